@@ -1,0 +1,61 @@
+// The one interface of both estimation modes (--mode=ekf and --mode=window).
+// Estimators know nothing of files or sockets: each tick they take the frames
+// received since the last tick and return an Estimate.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "mocap/core/recording.h"
+
+namespace mocap {
+
+enum class MarkerSource { kMeasured, kPredicted };
+const char* ToString(MarkerSource source);
+
+// kTracking: at least one marker of the body was used this tick.
+// kPredicted: no marker was seen this tick; the pose is the model's prediction.
+// kLost: no marker has been seen for longer than the estimator's lost timeout.
+// kOverrun: the solver did not finish within its budget; the pose is the prediction.
+// kUninitialized: no pose yet (the body has not been seen well enough to start).
+enum class EstimateStatus { kUninitialized, kTracking, kPredicted, kLost, kOverrun };
+const char* ToString(EstimateStatus status);
+
+struct Estimate {
+  double time_s = 0.0;  // capture time of the state (the newest frame used, or the tick)
+  EstimateStatus status = EstimateStatus::kUninitialized;
+
+  // Pose of the body point P in the world frame. Planar bodies have z = 0 and
+  // the orientation is the rotation about z by yaw_rad.
+  Eigen::Vector3d position_world_m = Eigen::Vector3d::Zero();
+  double yaw_rad = 0.0;
+  Eigen::Quaterniond q_world_body = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d velocity_world_mps = Eigen::Vector3d::Zero();
+
+  // Covariance of the pose. Planar: 3x3 over (x_m, y_m, yaw_rad).
+  // Spatial: 6x6 over (position m, rotation error rad in the body frame).
+  Eigen::MatrixXd pose_covariance;
+  bool covariance_valid = false;
+
+  // Every body marker, in the body's label order.
+  std::vector<Eigen::Vector3d> marker_world_m;
+  std::vector<MarkerSource> marker_source;
+
+  double solve_us = 0.0;  // wall time of the whole tick inside the estimator
+  int markers_rejected = 0;  // observations rejected by the gate this tick
+};
+
+class Estimator {
+ public:
+  virtual ~Estimator() = default;
+  // Consumes the frames captured since the last tick (possibly none, in capture
+  // order) and returns the estimate at the newest capture time (or tick_time_s
+  // when no frame arrived).
+  virtual Estimate Update(const std::vector<Frame>& frames, double tick_time_s) = 0;
+  virtual std::string name() const = 0;
+};
+
+}  // namespace mocap

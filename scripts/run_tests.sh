@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Quick start 2: set up, build, and run every test:
+#   1. the GoogleTest suite (Release build) with ctest;
+#   2. the same suite built with AddressSanitizer + UndefinedBehaviorSanitizer;
+#   3. each libFuzzer target for a bounded time from its committed seed corpus.
+# Set MOCAP_FUZZ_SECONDS (default 60) to change the fuzzing time per target,
+# MOCAP_SKIP_SANITIZERS=1 to run step 1 only.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+jobs=$(nproc)
+
+echo
+echo "== 1/3 test suite (Release)"
+ctest --test-dir build --output-on-failure -j"$jobs"
+
+if [ "${MOCAP_SKIP_SANITIZERS:-0}" = "1" ]; then
+  echo "MOCAP_SKIP_SANITIZERS=1: sanitizer and fuzzing steps skipped"
+  exit 0
+fi
+
+echo
+echo "== 2/3 test suite under AddressSanitizer + UndefinedBehaviorSanitizer"
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOCAP_SANITIZE=ON \
+      -DMOCAP_BUILD_BENCH=OFF >/dev/null
+cmake --build build-asan -j"$jobs"
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ctest --test-dir build-asan --output-on-failure -j"$jobs"
+
+echo
+echo "== 3/3 fuzzing (libFuzzer, ${MOCAP_FUZZ_SECONDS:-60} s per target)"
+CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DMOCAP_BUILD_FUZZERS=ON -DMOCAP_BUILD_TESTS=OFF -DMOCAP_BUILD_BENCH=OFF \
+      -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined" \
+      >/dev/null
+cmake --build build-fuzz -j"$jobs"
+for fuzzer in build-fuzz/tests/fuzz/*_fuzz; do
+  name=$(basename "$fuzzer" _fuzz)
+  corpus_seed="tests/fuzz/corpus/$name"
+  work_corpus="build-fuzz/corpus-$name"
+  mkdir -p "$work_corpus"
+  echo "-- $name: corpus $corpus_seed"
+  log="build-fuzz/$name.log"
+  status=0
+  "$fuzzer" -max_total_time="${MOCAP_FUZZ_SECONDS:-60}" -print_final_stats=1 \
+            -timeout=10 -rss_limit_mb=4096 "$work_corpus" "$corpus_seed" >"$log" 2>&1 || status=$?
+  grep -E 'stat::number_of_executed_units|stat::peak_rss_mb|^Done' "$log" || true
+  # libFuzzer exits non-zero on a crash, leak, timeout or sanitizer report.
+  if [ "$status" -ne 0 ]; then
+    echo "fuzzer $name failed (exit $status); the last lines of $log:"
+    tail -n 40 "$log"
+    exit 1
+  fi
+done
+echo "all test steps passed"

@@ -1,0 +1,21 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Registers one gtest file: tests/<name>.cc becomes the executable <name>.
+function(mocap_add_test test_source)
+  get_filename_component(test_name ${test_source} NAME_WE)
+  add_executable(${test_name} ${test_source})
+  target_link_libraries(${test_name} PRIVATE mocap GTest::gtest_main)
+  target_compile_options(${test_name} PRIVATE ${MOCAP_WARNINGS})
+  target_compile_definitions(${test_name} PRIVATE
+    MOCAP_SHARED_DATA_DIR="${MOCAP_SHARED_DATA_DIR}"
+    MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MOCAP_TOOLS_DIR="$<TARGET_FILE_DIR:mocap>")
+  gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60
+                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endfunction()
+
+file(GLOB MOCAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+foreach(test_source ${MOCAP_TEST_SOURCES})
+  mocap_add_test(${test_source})
+endforeach()

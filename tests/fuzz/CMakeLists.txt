@@ -1,0 +1,12 @@
+# libFuzzer targets: tests/fuzz/<name>_fuzz.cc becomes <name>_fuzz.
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "MOCAP_BUILD_FUZZERS needs clang (-DCMAKE_CXX_COMPILER=clang++)")
+endif()
+file(GLOB MOCAP_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc)
+foreach(fuzz_source ${MOCAP_FUZZ_SOURCES})
+  get_filename_component(fuzz_name ${fuzz_source} NAME_WE)
+  add_executable(${fuzz_name} ${fuzz_source})
+  target_link_libraries(${fuzz_name} PRIVATE mocap)
+  target_compile_options(${fuzz_name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(${fuzz_name} PRIVATE -fsanitize=fuzzer,address,undefined)
+endforeach()
