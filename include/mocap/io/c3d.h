@@ -1,5 +1,21 @@
 // C3D reader and writer, written from the format's public specification
 // (C3D.ORG "The C3D File Format User Guide").
+//
+// Conventions of this implementation:
+// - Values are taken from the parameter section (POINT:USED, POINT:FRAMES, POINT:SCALE,
+//   POINT:RATE, POINT:DATA_START, POINT:LABELS/LABELS2..., POINT:UNITS, ANALOG:USED,
+//   ANALOG:RATE); the header words are used only where a parameter is absent. When
+//   POINT:FRAMES is a 16-bit integer (read as unsigned, 0..65535) and the header's
+//   first/last frame or TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD (two 16-bit words each,
+//   low word first) describe more frames that fit in the file, the larger count is used.
+// - Recording::first_frame_number is the header's first frame (or TRIAL:ACTUAL_START_FIELD
+//   when that describes the frames read); frame i of the Recording has time_s = i / rate,
+//   i.e. time is relative to the first frame stored in the file.
+// - Analog samples interleaved after each frame's points are skipped: ANALOG:USED channels
+//   times ANALOG:RATE / POINT:RATE samples per point frame (stored like the points, int16
+//   or float); without an ANALOG:USED parameter the header's word 3 gives the count.
+// - POINT:UNITS "mm", "cm" or "m" (case-insensitive, spaces trimmed); absent = "mm";
+//   anything else is an error.
 #pragma once
 
 #include <cstddef>
@@ -16,8 +32,29 @@ enum class C3dProcessor { kIntel = 84, kDec = 85, kMips = 86 };
 
 struct C3dWriteOptions {
   C3dProcessor processor = C3dProcessor::kIntel;
-  // Units written in POINT:UNITS; positions are converted from metres.
+  // Units written in POINT:UNITS ("mm", "cm" or "m"); positions are converted from metres.
   std::string units = "mm";
+  // Store coordinates as 16-bit integers scaled by POINT:SCALE instead of floats.
+  bool int16_storage = false;
+  // |POINT:SCALE| in `units` per count; 0 = the specification's recommendation,
+  // max |coordinate| / 32000 (float files use it only for the residual word).
+  double scale = 0.0;
+};
+
+// What the reader found in a C3D file besides the Recording.
+struct C3dFileInfo {
+  C3dProcessor processor = C3dProcessor::kIntel;
+  int parameter_block = 0;        // first block of the parameter section (1-based)
+  int parameter_block_count = 0;  // byte 3 of the parameter header
+  int data_start_block = 0;       // POINT:DATA_START (1-based block)
+  bool float_storage = false;     // POINT:SCALE < 0
+  double point_scale = 0.0;       // POINT:SCALE as stored
+  int header_first_frame = 0;     // header words 4 and 5
+  int header_last_frame = 0;
+  int analog_channels = 0;        // ANALOG:USED
+  double analog_rate_hz = 0.0;    // ANALOG:RATE
+  int analog_samples_per_frame = 0;
+  int num_parameters = 0;         // parameter records read
 };
 
 // Reads a C3D file into a Recording (positions converted to metres; a sample is
@@ -28,10 +65,15 @@ bool ReadC3d(const std::string& path, Recording* recording, std::string* error);
 // The same from memory; `name` is used in error messages.
 bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name,
                        Recording* recording, std::string* error);
+// The same, also filling *info (may be null).
+bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name,
+                       Recording* recording, C3dFileInfo* info, std::string* error);
 
 // Writes a Recording as C3D (float data, POINT:SCALE negative, not-seen markers
 // with residual -1). The file appears atomically: it is written to a temporary
 // file beside `path` and renamed, so a failed write never leaves half a file.
+// A seen marker at exactly (0, 0, 0) in the stored units cannot be represented
+// (C3D readers treat it as not seen).
 bool WriteC3d(const Recording& recording, const std::string& path, const C3dWriteOptions& options,
               std::string* error);
 

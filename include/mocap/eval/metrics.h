@@ -1,0 +1,109 @@
+// Accuracy metrics of mocap_evaluate (issue 5): the paper-case table (per case
+// and method: mean and mean absolute error of x, y and yaw, position RMSE,
+// hidden-marker RMSE, p99 solve time) and the rows of the real-capture gap
+// protocol, with their CSV headers.
+//
+// Conventions: an error is estimate - truth; the yaw error is wrapped to
+// (-pi, pi]. A mean or RMSE over no samples is NaN (printed "nan").
+// Percentiles use the nearest-rank definition: the p-th percentile of n sorted
+// values v[1..n] is v[ceil(p/100 * n)] (1-based; p = 0 gives v[1]).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace mocap {
+
+// Header of `mocap_evaluate --cases=paper --format=csv`.
+inline constexpr const char kPaperCaseCsvHeader[] =
+    "case,method,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,mean_abs_err_y_m,"
+    "mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,p99_solve_us";
+// Header of `mocap_evaluate --input=FILE --format=csv`.
+inline constexpr const char kGapProtocolCsvHeader[] =
+    "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m";
+
+// Nearest-rank percentile (see above) of the values, p in [0, 100]; NaN when empty.
+double PercentileNearestRank(std::vector<double> values, double percentile);
+
+struct PaperCaseMetrics {
+  double mean_err_x_m = 0.0;
+  double mean_err_y_m = 0.0;
+  double mean_err_yaw_rad = 0.0;
+  double mean_abs_err_x_m = 0.0;
+  double mean_abs_err_y_m = 0.0;
+  double mean_abs_err_yaw_rad = 0.0;
+  double rmse_pos_m = 0.0;             // sqrt(mean(ex^2 + ey^2)) over the pose samples
+  double hidden_marker_rmse_m = 0.0;   // sqrt(mean |marker error|^2) over the hidden samples
+  double p99_solve_us = 0.0;
+  int num_pose_samples = 0;
+  int num_hidden_samples = 0;
+  int num_solve_times = 0;
+};
+
+// Collects one (case, method) run tick by tick.
+class PaperCaseAccumulator {
+ public:
+  // One tick's planar pose: estimate and truth (yaw error wrapped).
+  void AddPose(double est_x_m, double est_y_m, double est_yaw_rad, double true_x_m,
+               double true_y_m, double true_yaw_rad);
+  // One hidden marker sample: its estimated and true position (planar bodies: z = 0).
+  void AddHiddenMarker(const Eigen::Vector3d& est_world_m, const Eigen::Vector3d& true_world_m);
+  void AddSolveTime(double solve_us);
+  PaperCaseMetrics Finish() const;
+
+ private:
+  double sum_x_ = 0.0, sum_y_ = 0.0, sum_yaw_ = 0.0;
+  double sum_abs_x_ = 0.0, sum_abs_y_ = 0.0, sum_abs_yaw_ = 0.0;
+  double sum_sq_pos_ = 0.0;
+  int num_pose_ = 0;
+  double sum_sq_hidden_ = 0.0;
+  int num_hidden_ = 0;
+  std::vector<double> solve_us_;
+};
+
+// "case,method,..." row for kPaperCaseCsvHeader (no newline). Numbers with up
+// to 9 significant digits; NaN as "nan".
+std::string FormatPaperCaseCsvRow(const std::string& case_name, const std::string& method,
+                                  const PaperCaseMetrics& metrics);
+
+// One row of the real-capture gap protocol.
+struct GapResultRow {
+  std::string file;
+  std::string body;
+  int hidden = 0;       // markers hidden
+  double gap_s = 0.0;   // nominal gap length
+  std::string method;
+  int n = 0;            // trials (drawn gap windows)
+  double hidden_marker_rmse_m = 0.0;  // over all hidden samples of all trials
+  // Hidden samples the method left unfilled (not finite); they are excluded
+  // from the RMSE and reported here so that a method cannot hide them.
+  int unfilled_samples = 0;
+};
+
+// Row for kGapProtocolCsvHeader (no newline). Fields containing a comma or a
+// quote are quoted as in RFC 4180.
+std::string FormatGapCsvRow(const GapResultRow& row);
+
+// Accumulates squared errors for an RMSE.
+class RmseAccumulator {
+ public:
+  void Add(const Eigen::Vector3d& est, const Eigen::Vector3d& truth) {
+    sum_sq_ += (est - truth).squaredNorm();
+    ++count_;
+  }
+  void AddSquared(double squared_error, int count) {
+    sum_sq_ += squared_error;
+    count_ += count;
+  }
+  int count() const { return count_; }
+  double sum_sq() const { return sum_sq_; }
+  double Rmse() const;  // NaN when empty
+
+ private:
+  double sum_sq_ = 0.0;
+  int count_ = 0;
+};
+
+}  // namespace mocap

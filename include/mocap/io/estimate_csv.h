@@ -1,0 +1,57 @@
+// The estimate CSV of DESIGN.md, one row per tick:
+//   time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,
+//   cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,cov_yawyaw,
+//   then per marker <label>_x_m,<label>_y_m,<label>_z_m,<label>_source.
+// Covariance entries: the planar pose covariance over (x_m, y_m, yaw_rad), in
+// m^2, m*rad and rad^2 (empty when the estimate has none).
+#pragma once
+
+#include <memory>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "mocap/estimation/estimator.h"
+#include "mocap/io/atomic_file.h"
+
+namespace mocap {
+
+// The header columns for the given marker labels.
+std::vector<std::string> EstimateCsvColumns(const std::vector<std::string>& labels);
+
+// Streams rows to a file (temporary file, committed by Close: the file appears
+// whole or not at all) or to stdout for path "-".
+class EstimateCsvWriter {
+ public:
+  EstimateCsvWriter() = default;
+  ~EstimateCsvWriter();
+  // Writes the header. body: the body name column; mode: "ekf", "window".
+  bool Open(const std::string& path, const std::string& body, const std::string& mode,
+            const std::vector<std::string>& labels, std::string* error);
+  bool Write(const Estimate& estimate, std::string* error);
+  // Flushes and commits the file.
+  bool Close(std::string* error);
+
+ private:
+  std::string path_;
+  std::string body_;
+  std::string mode_;
+  int num_markers_ = 0;
+  std::unique_ptr<AtomicFileWriter> file_;
+  std::ostream* out_ = nullptr;
+};
+
+// One parsed row of an estimate CSV (for tests and evaluation).
+struct EstimateCsvRow {
+  double time_s = 0.0;
+  std::string body, mode, status;
+  double x_m = 0.0, y_m = 0.0, z_m = 0.0, yaw_rad = 0.0, solve_us = 0.0;
+  std::vector<double> covariance;  // 6 upper-triangle entries, or empty
+  std::vector<Eigen::Vector3d> marker_world_m;
+  std::vector<std::string> marker_source;
+};
+// False with *error naming the file, line and column on malformed input.
+bool ReadEstimateCsv(const std::string& path, std::vector<std::string>* labels,
+                     std::vector<EstimateCsvRow>* rows, std::string* error);
+
+}  // namespace mocap

@@ -1,0 +1,70 @@
+// A small POSIX UDP receiver and sender for the live wire format, and the
+// parser of "udp://HOST:PORT" addresses (HOST: an IPv4 address, a host name
+// such as localhost, or an IPv6 address in brackets, "udp://[::1]:9000").
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace mocap {
+
+struct UdpEndpoint {
+  std::string host;
+  int port = 0;  // 0..65535; 0 only for a receiver (any free port)
+};
+
+// True when text starts with "udp://".
+bool IsUdpUrl(const std::string& text);
+// Parses "udp://HOST:PORT". False (with *error naming the part) for a missing
+// scheme, an empty host, or a port that is not an integer in 0..65535.
+bool ParseUdpUrl(const std::string& url, UdpEndpoint* endpoint, std::string* error);
+
+class UdpReceiver {
+ public:
+  UdpReceiver() = default;
+  ~UdpReceiver();
+  UdpReceiver(const UdpReceiver&) = delete;
+  UdpReceiver& operator=(const UdpReceiver&) = delete;
+
+  // Binds HOST:PORT (port 0 picks a free port; see port()). False with *error
+  // when the host does not resolve or the address is in use.
+  bool Bind(const UdpEndpoint& endpoint, std::string* error);
+  // The bound port (useful after binding port 0); 0 before Bind.
+  int port() const { return port_; }
+
+  // Waits at most timeout_s (0 = do not wait) for one datagram. Returns true
+  // with *received = true and the payload in *datagram, or *received = false
+  // on timeout (or EINTR). False with *error on a socket error.
+  bool Receive(double timeout_s, std::string* datagram, bool* received, std::string* error);
+
+  // Datagrams longer than the receive buffer (they are cut and should be
+  // treated as malformed; Receive returns them truncated and counts them).
+  int64_t truncated() const { return truncated_; }
+
+ private:
+  int fd_ = -1;
+  int port_ = 0;
+  int64_t truncated_ = 0;
+};
+
+class UdpSender {
+ public:
+  UdpSender() = default;
+  ~UdpSender();
+  UdpSender(const UdpSender&) = delete;
+  UdpSender& operator=(const UdpSender&) = delete;
+
+  // Resolves HOST:PORT (port 1..65535). False with *error when it does not resolve.
+  bool Open(const UdpEndpoint& endpoint, std::string* error);
+  // Sends one datagram. Nobody listening is not an error (UDP); a payload
+  // too large for a datagram is.
+  bool Send(const std::string& payload, std::string* error);
+
+ private:
+  int fd_ = -1;
+  // sockaddr_storage, kept opaque so that this header needs no socket headers.
+  alignas(8) unsigned char address_[128] = {};
+  unsigned address_length_ = 0;
+};
+
+}  // namespace mocap

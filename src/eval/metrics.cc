@@ -1,0 +1,114 @@
+#include "mocap/eval/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include <glog/logging.h>
+
+#include "mocap/model/planar_kinematics.h"
+
+namespace mocap {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double MeanOrNaN(double sum, int count) { return count > 0 ? sum / count : kNaN; }
+
+std::string FormatNumber(double value) {
+  if (std::isnan(value)) return "nan";
+  std::ostringstream out;
+  out.precision(9);
+  out << value;
+  return out.str();
+}
+
+std::string CsvField(const std::string& text) {
+  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
+  std::string quoted = "\"";
+  for (char c : text) {
+    if (c == '"') quoted += '"';
+    quoted += c;
+  }
+  return quoted + "\"";
+}
+
+}  // namespace
+
+double PercentileNearestRank(std::vector<double> values, double percentile) {
+  CHECK(percentile >= 0.0 && percentile <= 100.0) << percentile;
+  if (values.empty()) return kNaN;
+  std::sort(values.begin(), values.end());
+  const double n = static_cast<double>(values.size());
+  // Tiny slack so that e.g. 99% of 100 values is rank 99, not 100 by rounding.
+  int rank = static_cast<int>(std::ceil(percentile / 100.0 * n - 1e-9));
+  rank = std::clamp(rank, 1, static_cast<int>(values.size()));
+  return values[rank - 1];
+}
+
+void PaperCaseAccumulator::AddPose(double est_x_m, double est_y_m, double est_yaw_rad,
+                                   double true_x_m, double true_y_m, double true_yaw_rad) {
+  const double ex = est_x_m - true_x_m;
+  const double ey = est_y_m - true_y_m;
+  const double eyaw = WrapAngleRad(est_yaw_rad - true_yaw_rad);
+  sum_x_ += ex;
+  sum_y_ += ey;
+  sum_yaw_ += eyaw;
+  sum_abs_x_ += std::abs(ex);
+  sum_abs_y_ += std::abs(ey);
+  sum_abs_yaw_ += std::abs(eyaw);
+  sum_sq_pos_ += ex * ex + ey * ey;
+  ++num_pose_;
+}
+
+void PaperCaseAccumulator::AddHiddenMarker(const Eigen::Vector3d& est_world_m,
+                                           const Eigen::Vector3d& true_world_m) {
+  sum_sq_hidden_ += (est_world_m - true_world_m).squaredNorm();
+  ++num_hidden_;
+}
+
+void PaperCaseAccumulator::AddSolveTime(double solve_us) { solve_us_.push_back(solve_us); }
+
+PaperCaseMetrics PaperCaseAccumulator::Finish() const {
+  PaperCaseMetrics m;
+  m.mean_err_x_m = MeanOrNaN(sum_x_, num_pose_);
+  m.mean_err_y_m = MeanOrNaN(sum_y_, num_pose_);
+  m.mean_err_yaw_rad = MeanOrNaN(sum_yaw_, num_pose_);
+  m.mean_abs_err_x_m = MeanOrNaN(sum_abs_x_, num_pose_);
+  m.mean_abs_err_y_m = MeanOrNaN(sum_abs_y_, num_pose_);
+  m.mean_abs_err_yaw_rad = MeanOrNaN(sum_abs_yaw_, num_pose_);
+  m.rmse_pos_m = std::sqrt(MeanOrNaN(sum_sq_pos_, num_pose_));
+  m.hidden_marker_rmse_m = std::sqrt(MeanOrNaN(sum_sq_hidden_, num_hidden_));
+  m.p99_solve_us = PercentileNearestRank(solve_us_, 99.0);
+  m.num_pose_samples = num_pose_;
+  m.num_hidden_samples = num_hidden_;
+  m.num_solve_times = static_cast<int>(solve_us_.size());
+  return m;
+}
+
+std::string FormatPaperCaseCsvRow(const std::string& case_name, const std::string& method,
+                                  const PaperCaseMetrics& m) {
+  std::ostringstream out;
+  out << CsvField(case_name) << ',' << CsvField(method);
+  for (double value : {m.mean_err_x_m, m.mean_err_y_m, m.mean_err_yaw_rad, m.mean_abs_err_x_m,
+                       m.mean_abs_err_y_m, m.mean_abs_err_yaw_rad, m.rmse_pos_m,
+                       m.hidden_marker_rmse_m, m.p99_solve_us}) {
+    out << ',' << FormatNumber(value);
+  }
+  return out.str();
+}
+
+std::string FormatGapCsvRow(const GapResultRow& row) {
+  std::ostringstream out;
+  out << CsvField(row.file) << ',' << CsvField(row.body) << ',' << row.hidden << ','
+      << FormatNumber(row.gap_s) << ',' << CsvField(row.method) << ',' << row.n << ','
+      << FormatNumber(row.hidden_marker_rmse_m);
+  return out.str();
+}
+
+double RmseAccumulator::Rmse() const {
+  return count_ > 0 ? std::sqrt(sum_sq_ / count_) : kNaN;
+}
+
+}  // namespace mocap

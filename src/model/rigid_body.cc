@@ -1,0 +1,417 @@
+#include "mocap/model/rigid_body.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <utility>
+
+#include <Eigen/Dense>
+#include <glog/logging.h>
+
+namespace mocap {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Eigen::Matrix2d Rotation2d(double yaw_rad) {
+  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
+  Eigen::Matrix2d R;
+  R << c, -s, s, c;
+  return R;
+}
+
+double Median(std::vector<double> values) {
+  CHECK(!values.empty());
+  const size_t mid = values.size() / 2;
+  std::nth_element(values.begin(), values.begin() + mid, values.end());
+  double median = values[mid];
+  if (values.size() % 2 == 0) {
+    median = 0.5 * (median + *std::max_element(values.begin(), values.begin() + mid));
+  }
+  return median;
+}
+
+// Classical MDS: n x dims coordinates (centred) from a distance matrix.
+Eigen::MatrixXd ClassicalMds(const Eigen::MatrixXd& distance_m, int dims) {
+  const int n = static_cast<int>(distance_m.rows());
+  const Eigen::MatrixXd D2 = distance_m.array().square().matrix();
+  const Eigen::MatrixXd J =
+      Eigen::MatrixXd::Identity(n, n) - Eigen::MatrixXd::Constant(n, n, 1.0 / n);
+  const Eigen::MatrixXd B = -0.5 * J * D2 * J;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(B);
+  Eigen::MatrixXd X = Eigen::MatrixXd::Zero(n, dims);
+  for (int d = 0; d < dims && d < n; ++d) {
+    const int col = n - 1 - d;  // eigenvalues ascending
+    const double lambda = std::max(0.0, eig.eigenvalues()(col));
+    X.col(d) = eig.eigenvectors().col(col) * std::sqrt(lambda);
+  }
+  return X;
+}
+
+// Proper rotation R and translation t with R * from_i + t ~ to_i (rows are points).
+void Kabsch(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to, Eigen::MatrixXd* R,
+            Eigen::VectorXd* t) {
+  const int dims = static_cast<int>(from.cols());
+  const Eigen::VectorXd from_mean = from.colwise().mean().transpose();
+  const Eigen::VectorXd to_mean = to.colwise().mean().transpose();
+  const Eigen::MatrixXd A = from.rowwise() - from_mean.transpose();
+  const Eigen::MatrixXd B = to.rowwise() - to_mean.transpose();
+  const Eigen::MatrixXd H = A.transpose() * B;
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::MatrixXd S = Eigen::MatrixXd::Identity(dims, dims);
+  if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) S(dims - 1, dims - 1) = -1;
+  *R = svd.matrixV() * S * svd.matrixU().transpose();
+  *t = to_mean - *R * from_mean;
+}
+
+double AlignedRms(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to) {
+  Eigen::MatrixXd R;
+  Eigen::VectorXd t;
+  Kabsch(from, to, &R, &t);
+  const Eigen::MatrixXd moved = (from * R.transpose()).rowwise() + t.transpose();
+  return std::sqrt((moved - to).squaredNorm() / from.rows());
+}
+
+std::string Describe(const std::vector<std::string>& labels) {
+  std::ostringstream out;
+  out << labels.size() << " markers";
+  return out.str();
+}
+
+}  // namespace
+
+bool RigidBody::FromLayout(std::vector<std::string> labels, std::vector<Eigen::Vector3d> marker_body_m,
+                           RigidBody* body, std::string* error) {
+  CHECK(body != nullptr && error != nullptr);
+  if (labels.size() != marker_body_m.size()) {
+    *error = "rigid body layout: " + std::to_string(labels.size()) + " labels but " +
+             std::to_string(marker_body_m.size()) + " marker positions";
+    return false;
+  }
+  if (labels.size() < 2) {
+    *error = "rigid body layout: needs at least 2 markers, got " + Describe(labels);
+    return false;
+  }
+  for (size_t i = 0; i < marker_body_m.size(); ++i) {
+    if (!marker_body_m[i].allFinite()) {
+      *error = "rigid body layout: marker '" + labels[i] + "' has a non-finite position";
+      return false;
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (labels[i] == labels[j]) {
+        *error = "rigid body layout: label '" + labels[i] + "' appears twice";
+        return false;
+      }
+    }
+  }
+  body->labels_ = std::move(labels);
+  body->marker_body_m_ = std::move(marker_body_m);
+  return true;
+}
+
+bool RigidBody::FromDistances(std::vector<std::string> labels, const Eigen::MatrixXd& distance_m,
+                              RigidBody* body, std::string* error) {
+  CHECK(body != nullptr && error != nullptr);
+  const int n = static_cast<int>(labels.size());
+  if (distance_m.rows() != n || distance_m.cols() != n) {
+    *error = "rigid body distances: expected a " + std::to_string(n) + " x " + std::to_string(n) +
+             " matrix for " + Describe(labels) + ", got " + std::to_string(distance_m.rows()) +
+             " x " + std::to_string(distance_m.cols());
+    return false;
+  }
+  if (n < 2) {
+    *error = "rigid body distances: needs at least 2 markers";
+    return false;
+  }
+  constexpr double kSymmetryToleranceM = 1e-9;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      const double d = distance_m(i, j);
+      if (!std::isfinite(d) || d < 0.0 || (i == j && d != 0.0) ||
+          std::abs(d - distance_m(j, i)) > kSymmetryToleranceM || (i != j && d == 0.0)) {
+        *error = "rigid body distances: entry (" + std::to_string(i) + ", " + std::to_string(j) +
+                 ") = " + std::to_string(d) +
+                 " is invalid (need finite, symmetric, zero diagonal, positive off-diagonal)";
+        return false;
+      }
+    }
+  }
+  Eigen::MatrixXd X = ClassicalMds(distance_m, 2);
+  // Check that the distances are those of a planar layout.
+  constexpr double kEmbedToleranceM = 1e-3;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < i; ++j) {
+      const double d = (X.row(i) - X.row(j)).norm();
+      if (std::abs(d - distance_m(i, j)) > kEmbedToleranceM + 1e-3 * distance_m(i, j)) {
+        std::ostringstream out;
+        out << "rigid body distances: no planar layout has them (markers '" << labels[i] << "' and '"
+            << labels[j] << "': given " << distance_m(i, j) << " m, best planar " << d
+            << " m; check the triangle inequality)";
+        *error = out.str();
+        return false;
+      }
+    }
+  }
+  // Marker 0 -> marker 1 along +x, marker 2 on the +y side.
+  const Eigen::Vector2d d01 = (X.row(1) - X.row(0)).transpose();
+  const Eigen::Matrix2d R = Rotation2d(-std::atan2(d01.y(), d01.x()));
+  X = X * R.transpose();
+  if (n >= 3) {
+    const Eigen::Vector2d a = (X.row(1) - X.row(0)).transpose();
+    const Eigen::Vector2d b = (X.row(2) - X.row(0)).transpose();
+    if (a.x() * b.y() - a.y() * b.x() < 0) X.col(1) *= -1.0;
+  }
+  std::vector<Eigen::Vector3d> layout(n);
+  for (int i = 0; i < n; ++i) layout[i] = Eigen::Vector3d(X(i, 0), X(i, 1), 0.0);
+  RigidBody made;
+  if (!FromLayout(std::move(labels), std::move(layout), &made, error)) return false;
+  *body = made.WithOriginAtCentroid();
+  return true;
+}
+
+bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibrationOptions& options,
+                          RigidBody* body, std::string* error) {
+  CHECK(body != nullptr && error != nullptr);
+  const int n = recording.num_markers();
+  if (n < 2) {
+    *error = "rigid body calibration: needs at least 2 markers, the recording has " +
+             std::to_string(n);
+    return false;
+  }
+  std::vector<int> complete;
+  for (int f = 0; f < recording.num_frames(); ++f) {
+    bool all = true;
+    for (int m = 0; m < n && all; ++m) all = recording.IsSeen(f, m);
+    if (all) complete.push_back(f);
+  }
+  if (static_cast<int>(complete.size()) < options.min_complete_frames) {
+    *error = "rigid body calibration: only " + std::to_string(complete.size()) + " of " +
+             std::to_string(recording.num_frames()) +
+             " frames have every marker seen; need at least " +
+             std::to_string(options.min_complete_frames);
+    return false;
+  }
+  std::vector<int> used = complete;
+  if (options.max_complete_frames > 0 &&
+      static_cast<int>(used.size()) > options.max_complete_frames) {
+    used.clear();
+    const double step = static_cast<double>(complete.size()) / options.max_complete_frames;
+    for (int i = 0; i < options.max_complete_frames; ++i) {
+      used.push_back(complete[static_cast<size_t>(i * step)]);
+    }
+  }
+  const int dims = options.planar ? 2 : 3;
+  auto frame_points = [&](int f) {
+    Eigen::MatrixXd points(n, dims);
+    for (int m = 0; m < n; ++m) points.row(m) = recording.Position(f, m).head(dims).transpose();
+    return points;
+  };
+  // Median distances and the MDS start.
+  Eigen::MatrixXd distance = Eigen::MatrixXd::Zero(n, n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < i; ++j) {
+      std::vector<double> d;
+      d.reserve(used.size());
+      for (int f : used) {
+        d.push_back((recording.Position(f, i).head(dims) - recording.Position(f, j).head(dims)).norm());
+      }
+      distance(i, j) = distance(j, i) = Median(std::move(d));
+    }
+  }
+  Eigen::MatrixXd layout = ClassicalMds(distance, dims);
+  // Distances do not fix the handedness: keep the mirror image the frames fit better.
+  {
+    Eigen::MatrixXd mirrored = layout;
+    mirrored.col(dims - 1) *= -1.0;
+    std::vector<double> plain_rms, mirrored_rms;
+    for (int f : used) {
+      const Eigen::MatrixXd points = frame_points(f);
+      plain_rms.push_back(AlignedRms(layout, points));
+      mirrored_rms.push_back(AlignedRms(mirrored, points));
+    }
+    if (Median(mirrored_rms) < Median(plain_rms)) layout = mirrored;
+  }
+  // Generalized Procrustes refinement without the outlier frames.
+  for (int iteration = 0; iteration < options.refinement_iterations; ++iteration) {
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, dims);
+    int kept = 0;
+    for (int f : used) {
+      const Eigen::MatrixXd points = frame_points(f);
+      Eigen::MatrixXd R;
+      Eigen::VectorXd t;
+      Kabsch(points, layout, &R, &t);  // world -> body
+      const Eigen::MatrixXd in_body = (points * R.transpose()).rowwise() + t.transpose();
+      const double rms = std::sqrt((in_body - layout).squaredNorm() / n);
+      if (rms > options.outlier_residual_m) continue;
+      sum += in_body;
+      ++kept;
+    }
+    if (kept < options.min_complete_frames) {
+      *error = "rigid body calibration: only " + std::to_string(kept) +
+               " complete frames fit the median layout within " +
+               std::to_string(options.outlier_residual_m) + " m (the markers are not rigid?)";
+      return false;
+    }
+    layout = sum / kept;
+    layout = layout.rowwise() - layout.colwise().mean();
+  }
+  std::vector<Eigen::Vector3d> marker_body(n, Eigen::Vector3d::Zero());
+  for (int m = 0; m < n; ++m) {
+    marker_body[m].head(dims) = layout.row(m).transpose();
+    if (options.planar) {
+      std::vector<double> z;
+      for (int f : used) z.push_back(recording.Position(f, m).z());
+      marker_body[m].z() = Median(std::move(z));
+    }
+  }
+  RigidBody made;
+  if (!FromLayout(recording.labels(), std::move(marker_body), &made, error)) return false;
+  if (options.planar && options.align_x_with_motion) {
+    // Direction of travel of the body point in the body frame, from displacements
+    // of at least min_travel_for_heading_m between complete frames.
+    double sum_cos = 0.0, sum_sin = 0.0;
+    int samples = 0;
+    bool have_anchor = false;
+    PlanarPose anchor;
+    std::string fit_error;
+    for (int f : complete) {
+      PlanarPose pose;
+      if (!FitPlanarPose(made, recording.FrameAt(f), &pose, &fit_error)) continue;
+      if (!have_anchor) {
+        anchor = pose;
+        have_anchor = true;
+        continue;
+      }
+      const double dx = pose.x_m - anchor.x_m, dy = pose.y_m - anchor.y_m;
+      if (std::hypot(dx, dy) < options.min_travel_for_heading_m) continue;
+      const double mid_yaw = anchor.yaw_rad + 0.5 * std::remainder(pose.yaw_rad - anchor.yaw_rad,
+                                                                   2.0 * kPi);
+      const double angle_body = std::atan2(dy, dx) - mid_yaw;
+      sum_cos += std::cos(angle_body);
+      sum_sin += std::sin(angle_body);
+      ++samples;
+      anchor = pose;
+    }
+    constexpr double kMinConsistency = 0.5;  // length of the mean unit vector
+    if (samples >= 2 && std::hypot(sum_cos, sum_sin) > kMinConsistency * samples) {
+      made = made.RotatedAboutZ(-std::atan2(sum_sin, sum_cos));
+    }
+  }
+  *body = made;
+  return true;
+}
+
+double RigidBody::BodyAngleRad(int i, int j) const {
+  const Eigen::Vector3d d = marker_body_m_[j] - marker_body_m_[i];
+  return std::atan2(d.y(), d.x());
+}
+
+Eigen::Vector3d RigidBody::Centroid() const {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& m : marker_body_m_) sum += m;
+  return marker_body_m_.empty() ? sum : Eigen::Vector3d(sum / marker_body_m_.size());
+}
+
+bool RigidBody::WithOriginAt(const Eigen::VectorXd& weights, RigidBody* moved,
+                             std::string* error) const {
+  CHECK(moved != nullptr && error != nullptr);
+  if (weights.size() != num_markers()) {
+    *error = "body point weights: " + std::to_string(weights.size()) + " weights for " +
+             std::to_string(num_markers()) + " markers";
+    return false;
+  }
+  constexpr double kSumTolerance = 1e-9;
+  if (!weights.allFinite() || std::abs(weights.sum() - 1.0) > kSumTolerance) {
+    *error = "body point weights must be finite and sum to 1 (a + b + c = 1), sum is " +
+             std::to_string(weights.sum());
+    return false;
+  }
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  for (int i = 0; i < num_markers(); ++i) origin += weights(i) * marker_body_m_[i];
+  origin.z() = 0.0;  // planar bodies keep the marker heights
+  *moved = *this;
+  for (Eigen::Vector3d& m : moved->marker_body_m_) m -= origin;
+  return true;
+}
+
+RigidBody RigidBody::WithOriginAtCentroid() const {
+  RigidBody moved;
+  std::string error;
+  CHECK(WithOriginAt(Eigen::VectorXd::Constant(num_markers(), 1.0 / num_markers()), &moved, &error))
+      << error;
+  return moved;
+}
+
+RigidBody RigidBody::RotatedAboutZ(double yaw_rad) const {
+  RigidBody rotated = *this;
+  const Eigen::Matrix2d R = Rotation2d(yaw_rad);
+  for (Eigen::Vector3d& m : rotated.marker_body_m_) m.head<2>() = R * m.head<2>();
+  return rotated;
+}
+
+bool FitPlanarPose(const RigidBody& body, const Frame& frame, PlanarPose* T_world_body,
+                   std::string* error) {
+  CHECK(T_world_body != nullptr && error != nullptr);
+  if (static_cast<int>(frame.marker_world_m.size()) != body.num_markers()) {
+    *error = "frame " + std::to_string(frame.frame_index) + " has " +
+             std::to_string(frame.marker_world_m.size()) + " markers, the body " +
+             std::to_string(body.num_markers());
+    return false;
+  }
+  Eigen::Vector2d body_mean = Eigen::Vector2d::Zero(), world_mean = Eigen::Vector2d::Zero();
+  int seen = 0;
+  for (int i = 0; i < body.num_markers(); ++i) {
+    if (!frame.marker_world_m[i]) continue;
+    body_mean += body.marker_body_m(i).head<2>();
+    world_mean += frame.marker_world_m[i]->head<2>();
+    ++seen;
+  }
+  if (seen < 2) {
+    *error = "frame " + std::to_string(frame.frame_index) + ": " + std::to_string(seen) +
+             " marker(s) seen, a planar pose needs at least 2";
+    return false;
+  }
+  body_mean /= seen;
+  world_mean /= seen;
+  double sum_cos = 0.0, sum_sin = 0.0, spread = 0.0;
+  for (int i = 0; i < body.num_markers(); ++i) {
+    if (!frame.marker_world_m[i]) continue;
+    const Eigen::Vector2d b = body.marker_body_m(i).head<2>() - body_mean;
+    const Eigen::Vector2d w = frame.marker_world_m[i]->head<2>() - world_mean;
+    sum_cos += b.dot(w);
+    sum_sin += b.x() * w.y() - b.y() * w.x();
+    spread += b.squaredNorm();
+  }
+  constexpr double kMinSpreadM2 = 1e-12;
+  if (spread < kMinSpreadM2) {
+    *error = "frame " + std::to_string(frame.frame_index) +
+             ": the seen markers coincide in the body layout; no heading";
+    return false;
+  }
+  T_world_body->yaw_rad = std::atan2(sum_sin, sum_cos);
+  const Eigen::Vector2d P = world_mean - Rotation2d(T_world_body->yaw_rad) * body_mean;
+  T_world_body->x_m = P.x();
+  T_world_body->y_m = P.y();
+  return true;
+}
+
+double PlanarFitRmsM(const RigidBody& body, const Frame& frame, const PlanarPose& T_world_body) {
+  double sum = 0.0;
+  int seen = 0;
+  for (int i = 0; i < body.num_markers(); ++i) {
+    if (!frame.marker_world_m[i]) continue;
+    sum += (MarkerWorldPlanar(body, T_world_body, i).head<2>() - frame.marker_world_m[i]->head<2>())
+               .squaredNorm();
+    ++seen;
+  }
+  return seen == 0 ? 0.0 : std::sqrt(sum / seen);
+}
+
+Eigen::Vector3d MarkerWorldPlanar(const RigidBody& body, const PlanarPose& T_world_body, int marker) {
+  const Eigen::Vector3d& b = body.marker_body_m(marker);
+  const Eigen::Vector2d xy =
+      Rotation2d(T_world_body.yaw_rad) * b.head<2>() + Eigen::Vector2d(T_world_body.x_m, T_world_body.y_m);
+  return Eigen::Vector3d(xy.x(), xy.y(), b.z());
+}
+
+}  // namespace mocap
