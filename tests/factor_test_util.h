@@ -2,6 +2,7 @@
 // evaluation into NaN-filled outputs.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -15,19 +16,36 @@ namespace mocap {
 namespace testing_util {
 
 // Runs ceres::GradientChecker at `parameters` (manifolds may hold nullptr for
-// Euclidean blocks). Returns the probe result; prints the checker's report on failure.
+// Euclidean blocks) and compares the analytic (autodiff) and numeric (Ridders)
+// Jacobians in the tangent space of the manifolds: every entry must agree to
+// `precision` relative to the largest entry of its block (the checker's own
+// per-entry relative error is meaningless for entries that are ~0).
 inline ::testing::AssertionResult GradientsMatch(const ceres::CostFunction& cost,
                                                  const std::vector<const ceres::Manifold*>& manifolds,
                                                  const std::vector<const double*>& parameters,
-                                                 double relative_precision = 1e-7) {
+                                                 double precision = 1e-7) {
   ceres::NumericDiffOptions numeric_options;
-  numeric_options.relative_step_size = 1e-7;
+  numeric_options.relative_step_size = 1e-6;
+  numeric_options.ridders_relative_initial_step_size = 1e-4;  // the checker uses Ridders
   ceres::GradientChecker checker(&cost, &manifolds, numeric_options);
   ceres::GradientChecker::ProbeResults results;
-  if (checker.Probe(parameters.data(), relative_precision, &results)) {
-    return ::testing::AssertionSuccess() << "max relative error " << results.maximum_relative_error;
+  checker.Probe(parameters.data(), precision, &results);
+  if (!results.return_value) return ::testing::AssertionFailure() << "Evaluate returned false";
+  double worst = 0.0;
+  for (size_t b = 0; b < results.local_jacobians.size(); ++b) {
+    const Eigen::MatrixXd& user = results.local_jacobians[b];
+    const Eigen::MatrixXd& numeric = results.local_numeric_jacobians[b];
+    if (user.size() == 0) continue;
+    if (!user.allFinite() || !numeric.allFinite()) {
+      return ::testing::AssertionFailure() << "non-finite Jacobian in block " << b;
+    }
+    const double scale = std::max({1.0, user.cwiseAbs().maxCoeff(), numeric.cwiseAbs().maxCoeff()});
+    worst = std::max(worst, (user - numeric).cwiseAbs().maxCoeff() / scale);
   }
-  return ::testing::AssertionFailure() << results.error_log;
+  if (worst <= precision) {
+    return ::testing::AssertionSuccess() << "worst scaled error " << worst;
+  }
+  return ::testing::AssertionFailure() << "worst scaled error " << worst << "\n" << results.error_log;
 }
 
 struct Evaluation {

@@ -10,6 +10,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include "mocap/io/c3d.h"
 #include "mocap/io/recording_file.h"
@@ -23,7 +24,7 @@ bool ReadText(const std::string& text, Recording* recording, std::string* error)
 }
 
 std::string TempPath(const std::string& name) {
-  return ::testing::TempDir() + "/marker_csv_test_" + name;
+  return ::testing::TempDir() + "/marker_csv_test_" + std::to_string(::getpid()) + "_" + name;
 }
 
 std::string ReadWholeFile(const std::string& path) {
@@ -240,6 +241,17 @@ INSTANTIATE_TEST_SUITE_P(AllCases, MalformedCsvTest, ::testing::ValuesIn(kMalfor
                          [](const ::testing::TestParamInfo<MalformedCase>& info) {
                            return std::string(info.param.name);
                          });
+
+TEST(MarkerCsvTest, LongBadCellIsShortenedInTheMessage) {
+  Recording recording;
+  std::string error;
+  const std::string junk(100000, 'q');
+  EXPECT_FALSE(ReadText("time_s,a_x_m,a_y_m\n0,1," + junk + "\n", &recording, &error));
+  EXPECT_NE(error.find("test.csv:2:3: column 'a_y_m': not a number: 'qqq"), std::string::npos)
+      << error.substr(0, 200);
+  EXPECT_NE(error.find("...' (100000 bytes)"), std::string::npos) << error.substr(0, 200);
+  EXPECT_LT(error.size(), 200u);
+}
 
 TEST(MarkerCsvTest, MissingFileIsAnError) {
   Recording recording;

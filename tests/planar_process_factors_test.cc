@@ -105,9 +105,14 @@ TEST(TruckProcessFactorTest, GradientsIncludingYawWrapAndTinyDt) {
   const auto tiny_eval = EvaluateNanFilled(*tiny, {same, same, actuator});
   ASSERT_TRUE(tiny_eval.ok);
   ASSERT_TRUE(tiny_eval.AllFinite());
-  for (double r : tiny_eval.residuals) EXPECT_LT(std::abs(r), 1e-3);
-  // d r_x / d x_k1 = -sigma^-1 (identity rotation at yaw 0.2 rotated): |.| ~ 1 / (0.01 sqrt(dt)).
+  // Standing at the same pose: the along-track residual is v dt / (sigma sqrt(dt)) -> 0.
+  const double v_mps = 0.03 * 80.0 - 0.2;
+  EXPECT_NEAR(tiny_eval.residuals[0], v_mps * std::sqrt(dt_s) / 0.01, 1e-9);
+  EXPECT_NEAR(tiny_eval.residuals[1], 0.0, 1e-6);
+  EXPECT_NEAR(tiny_eval.residuals[2], (-0.02 * 60.0 + 0.3) * std::sqrt(dt_s) / 0.1, 1e-9);
+  // d r_yaw / d yaw_k1 = -1 / (sigma_yaw sqrt(dt)).
   EXPECT_NEAR(tiny_eval.J(1, 2, 2, 3), -1.0 / (0.1 * std::sqrt(dt_s)), 1e-3);
+  EXPECT_TRUE(GradientsMatch(*tiny, manifolds, {same, same, actuator}));
 }
 
 TEST(ActuatorPriorFactorTest, HandCheckedAndGradients) {

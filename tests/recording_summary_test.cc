@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include "mocap/io/marker_csv.h"
 
@@ -170,8 +171,11 @@ TEST(RecordingSummaryTest, FormatsAnAlignedTableAndTheHistogram) {
 }
 
 TEST(RecordingSummaryTest, InspectAndConvertFiles) {
-  const std::string csv_path = ::testing::TempDir() + "/recording_summary_test_in.csv";
-  const std::string out_path = ::testing::TempDir() + "/recording_summary_test_out.csv";
+  // Unique per process: ctest may run several test processes at once.
+  const std::string prefix =
+      ::testing::TempDir() + "/recording_summary_test_" + std::to_string(::getpid());
+  const std::string csv_path = prefix + "_in.csv";
+  const std::string out_path = prefix + "_out.csv";
   std::remove(out_path.c_str());
   std::string error;
   Recording recording = MakeRecording();

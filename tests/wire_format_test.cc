@@ -171,7 +171,9 @@ TEST(WireFormatTest, RandomBytesNeverCrashOrThrow) {
     } else {
       EXPECT_TRUE(std::isfinite(frame.time_s));
       for (const auto& marker : frame.marker_world_m) {
-        if (marker) EXPECT_TRUE(marker->allFinite());
+        if (marker) {
+          EXPECT_TRUE(marker->allFinite());
+        }
       }
     }
   }
@@ -204,7 +206,9 @@ TEST(WireFormatTest, FrameRoundTripIsExact) {
     ASSERT_EQ(back.marker_world_m.size(), frame.marker_world_m.size());
     for (size_t m = 0; m < kLabels.size(); ++m) {
       ASSERT_EQ(back.marker_world_m[m].has_value(), frame.marker_world_m[m].has_value());
-      if (frame.marker_world_m[m]) EXPECT_EQ(*back.marker_world_m[m], *frame.marker_world_m[m]);
+      if (frame.marker_world_m[m]) {
+        EXPECT_EQ(*back.marker_world_m[m], *frame.marker_world_m[m]);
+      }
     }
     ASSERT_EQ(back.controls.has_value(), frame.controls.has_value());
     if (frame.controls) {

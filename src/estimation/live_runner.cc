@@ -208,7 +208,10 @@ bool LiveRunner::Tick(double wall_s, std::string* error) {
   if (!frames.empty()) {
     estimator_time_s = frames.back().time_s;
   } else if (have_used_frame_) {
-    estimator_time_s = newest_used_time_s_ + (wall_s - newest_used_arrival_wall_s_);
+    // Lags the sender's clock by one period, so that the first frames after a
+    // silence are not behind the prediction (they would be dropped as late).
+    estimator_time_s =
+        newest_used_time_s_ + std::max(0.0, wall_s - newest_used_arrival_wall_s_ - stats_.period_s);
   } else {
     estimator_time_s = wall_s;
   }

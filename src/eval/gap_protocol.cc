@@ -41,8 +41,11 @@ uint64_t SplitMix64(uint64_t x) {
   return x ^ (x >> 31);
 }
 
+// Frames j = 1, 2, ... before s whose time lies strictly within seen_before_s of
+// the gap start: j / rate < seen_before_s (19 frames for 0.2 s at 100 Hz).
 int SeenBeforeFrames(const Recording& body, const GapProtocolOptions& options) {
-  return static_cast<int>(std::lround(options.seen_before_s * body.rate_hz()));
+  const double frames = options.seen_before_s * body.rate_hz();
+  return std::max(0, static_cast<int>(std::ceil(frames - 1e-9)) - 1);
 }
 
 // Markers seen in every frame of [first, last].

@@ -53,7 +53,12 @@ constexpr const char* kThrottleColumn = "u_throttle";
 constexpr const char* kSteeringColumn = "u_steering";
 constexpr const char* kAxisSuffix[3] = {"_x_m", "_y_m", "_z_m"};
 
-std::string Quote(const std::string& text) { return "'" + text + "'"; }
+// 'text' for messages, shortened when long (a corrupt cell can be megabytes).
+std::string Quote(const std::string& text) {
+  constexpr size_t kMaxShown = 60;
+  if (text.size() <= kMaxShown) return "'" + text + "'";
+  return "'" + text.substr(0, kMaxShown) + "...' (" + std::to_string(text.size()) + " bytes)";
+}
 
 // "name:line:column: " (column 1-based; 0 = whole line).
 std::string Where(const std::string& name, int line, int column) {

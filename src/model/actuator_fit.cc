@@ -25,7 +25,12 @@ bool FitLine(const std::vector<double>& u, const std::vector<double>& y, double 
     u_min = std::min(u_min, u[i]);
     u_max = std::max(u_max, u[i]);
   }
-  if (u_max - u_min < min_spread) return false;
+  if (u_max - u_min < min_spread) {
+    *gain = 0.0;
+    *offset = b.mean();
+    *rms = std::sqrt((b.array() - *offset).square().mean());
+    return false;
+  }
   const Eigen::Vector2d x = A.colPivHouseholderQr().solve(b);
   *gain = x(0);
   *offset = x(1);
@@ -112,6 +117,9 @@ bool FitTruckActuatorModel(const Recording& recording, const RigidBody& body,
   out.model.steering_delay_ticks = options.steering_delay_ticks;
   if (!FitLine(u_throttle, speed, options.min_command_spread, &out.model.throttle_gain_mps_per_unit,
                &out.model.throttle_offset_mps, &out.speed_rms_mps)) {
+    out.throttle_gain_observable = false;
+  }
+  if (!out.throttle_gain_observable && !options.allow_constant_command) {
     *error = "actuator fit: u_throttle varies by less than " +
              std::to_string(options.min_command_spread) +
              " over the recording; the throttle gain h is not observable (use a calibration drive)";
@@ -120,6 +128,9 @@ bool FitTruckActuatorModel(const Recording& recording, const RigidBody& body,
   if (!FitLine(u_steering, yaw_rate, options.min_command_spread,
                &out.model.steering_gain_radps_per_unit, &out.model.steering_offset_radps,
                &out.yaw_rate_rms_radps)) {
+    out.steering_gain_observable = false;
+  }
+  if (!out.steering_gain_observable && !options.allow_constant_command) {
     *error = "actuator fit: u_steering varies by less than " +
              std::to_string(options.min_command_spread) +
              " over the recording; the steering gain k is not observable (use a calibration drive)";

@@ -276,7 +276,9 @@ bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibration
     std::string fit_error;
     for (int f : complete) {
       PlanarPose pose;
-      if (!FitPlanarPose(made, recording.FrameAt(f), &pose, &fit_error)) continue;
+      const Frame frame = recording.FrameAt(f);
+      if (!FitPlanarPose(made, frame, &pose, &fit_error)) continue;
+      if (PlanarFitRmsM(made, frame, pose) > options.outlier_residual_m) continue;  // mislabelled
       if (!have_anchor) {
         anchor = pose;
         have_anchor = true;

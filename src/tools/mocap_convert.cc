@@ -7,6 +7,8 @@
 
 #include "mocap/io/recording_summary.h"
 
+DECLARE_bool(help);
+
 DEFINE_string(body_prefix, "",
               "Keep only the markers labelled NAME:* (Vicon/Motive convention).");
 DEFINE_string(markers, "",
@@ -17,12 +19,18 @@ int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "converts a motion-capture recording between C3D and the marker CSV.\n"
       "Usage: mocap_convert IN OUT [--body_prefix=NAME | --markers=A,B,C]\n"
-      "  IN, OUT  .c3d (C3D, case-insensitive) or .csv (marker CSV); the format of each is "
-      "chosen by its extension, so .c3d -> .csv, .csv -> .c3d and same-format copies work.\n"
-      "C3D is written as Intel float in mm. OUT appears whole or not at all (written to a "
-      "temporary file and renamed). Prints one summary line.\n"
+      "  IN, OUT  .c3d (C3D, any case) or .csv (marker CSV); the format of each is\n"
+      "           chosen by its extension (.c3d -> .csv, .csv -> .c3d, or copies).\n"
+      "C3D is written as Intel float in mm. OUT appears whole or not at all (it is\n"
+      "written to a temporary file and renamed). Prints one summary line.\n"
       "Exit status 0 on success, 1 on bad input or bad flags.");
-  gflags::ParseCommandLineFlags(&argc, &argv, /*remove_flags=*/true);
+  // --help shows this tool's flags only and exits 0; unknown flags exit 1.
+  gflags::ParseCommandLineNonHelpFlags(&argc, &argv, /*remove_flags=*/true);
+  if (FLAGS_help) {
+    gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_convert");
+    return 0;
+  }
+  gflags::HandleCommandLineHelpFlags();  // --helpfull, --version, ...
   if (argc != 3) {
     std::fprintf(stderr, "mocap_convert: expected IN and OUT arguments, got %d argument(s)\n%s\n",
                  argc - 1, gflags::ProgramUsage());

@@ -8,6 +8,8 @@
 
 #include "mocap/io/recording_summary.h"
 
+DECLARE_bool(help);
+
 DEFINE_string(body_prefix, "",
               "Restrict the summary to one body: the markers labelled NAME:* (Vicon/Motive "
               "convention), and add a histogram of frames by number of markers missing.");
@@ -19,15 +21,21 @@ int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "summarises a motion-capture recording.\n"
       "Usage: mocap_inspect FILE [--body_prefix=NAME | --markers=A,B,C]\n"
-      "  FILE  a C3D file (.c3d) or a marker CSV (.csv: time_s,<label>_x_m,<label>_y_m,"
-      "<label>_z_m,...)\n"
-      "Prints the system (C3D MANUFACTURER), marker count, frames (first..last frame "
-      "numbers), rate, units and duration, then per marker the samples missing, the "
-      "number of gaps and the longest gap in frames and seconds. With a body selection "
-      "(--body_prefix or --markers) it summarises only those markers and adds how many "
-      "frames have 0, 1, 2, ... of them missing.\n"
+      "  FILE  a C3D file (.c3d, any case) or a marker CSV (.csv: time_s,\n"
+      "        <label>_x_m,<label>_y_m[,<label>_z_m]...[,u_throttle,u_steering])\n"
+      "Prints the system (C3D MANUFACTURER), the number of markers, the frames\n"
+      "(first..last frame numbers), rate, units and duration, then per marker the\n"
+      "samples missing, the number of gaps and the longest gap in frames and\n"
+      "seconds. With --body_prefix or --markers it summarises only those markers\n"
+      "and adds how many frames have 0, 1, 2, ... of them missing.\n"
       "Exit status 0 on success, 1 on bad input or bad flags.");
-  gflags::ParseCommandLineFlags(&argc, &argv, /*remove_flags=*/true);
+  // --help shows this tool's flags only and exits 0; unknown flags exit 1.
+  gflags::ParseCommandLineNonHelpFlags(&argc, &argv, /*remove_flags=*/true);
+  if (FLAGS_help) {
+    gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_inspect");
+    return 0;
+  }
+  gflags::HandleCommandLineHelpFlags();  // --helpfull, --version, ...
   if (argc != 2) {
     std::fprintf(stderr, "mocap_inspect: expected exactly one FILE argument, got %d\n%s\n",
                  argc - 1, gflags::ProgramUsage());

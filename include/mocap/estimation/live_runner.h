@@ -8,7 +8,8 @@
 // and counted as late, or as a duplicate when its time stamp equals that of a
 // frame already used. A tick without new frames asks the estimator for a
 // prediction at the capture time extrapolated on the wall clock from the
-// newest frame used (newest time_s + wall time since it arrived).
+// newest frame used (newest time_s + wall time since it arrived - one period;
+// the lag keeps the first frames after a silence from being dropped as late).
 //
 // Status: the estimator's status on ticks with frames. On a tick without new
 // frames the status is `predicted`, and `lost` once no frame has been used for

@@ -1,9 +1,10 @@
 // The real-capture gap protocol of ../shared/data/REFERENCE.md.
 //
 // For each hidden count k (1..n markers) and gap length L (frames = round(L_s * rate)):
-//  1. Candidate start frames s: the window [s - round(0.2 s * rate), s + L + 10)
-//     (10 frames after the gap, half-open as in REFERENCE.md's counts) lies in
-//     the recording, at least k markers are seen in every
+//  1. Candidate start frames s: the window of frames whose time lies strictly
+//     within 0.2 s before the gap start (s - 19 at 100 Hz), the gap, and the 10
+//     frames after it, [s - ceil(0.2 s * rate) + 1, s + L + 10), lies in the
+//     recording, at least k markers are seen in every
 //     frame of it (the same k or more markers throughout, so that the hidden ones
 //     have ground truth), and the body's mean marker speed over the gap exceeds
 //     0.2 m/s. The mean marker speed is the mean of |p(f+1) - p(f)| / dt over the
@@ -19,6 +20,8 @@
 //  4. The method runs on the frames [first, s + L + 10), first = 0 by default
 //     (history_s limits it), so causal methods see nothing after the window. The
 //     same trials are used for every method.
+//     These bounds reproduce every n of REFERENCE.md (with the closed window
+//     [s - 20, s + L + 10] at 100 Hz, the five Vicon rows with n < 60 get n - 1).
 //  5. Per row and method: RMSE over all hidden samples of all trials (metres),
 //     n = number of trials. Rows with no candidate are left out.
 #pragma once
@@ -40,7 +43,7 @@ struct GapProtocolOptions {
   int max_hidden = 0;                // 0: up to all markers of the body
   int max_trials = 60;
   double min_mean_speed_mps = 0.2;
-  double seen_before_s = 0.2;        // seen margin before the gap
+  double seen_before_s = 0.2;        // seen margin before the gap (strictly within)
   int seen_after_frames = 10;        // seen margin after the gap
   uint64_t seed = 1;
   // Frames given to the method start at max(0, s - round(history_s * rate));
@@ -53,7 +56,7 @@ struct GapProtocolOptions {
 struct GapTrial {
   int start_frame = 0;          // s
   int gap_frames = 0;           // L
-  int window_first_frame = 0;   // s - seen margin
+  int window_first_frame = 0;   // s - seen margin (first frame of the window)
   int window_last_frame = 0;    // s + L + seen_after_frames - 1 (inclusive)
   std::vector<int> hidden_markers;  // increasing marker indices
 };

@@ -25,6 +25,9 @@ struct ActuatorFitOptions {
   // Minimum spread of each command over the samples, in command units; below it
   // the gain is not observable and the fit fails with an error.
   double min_command_spread = 1.0;
+  // When a command does not vary (a circle drive), fit its gain as 0 and the
+  // offset as the mean rate instead of failing (valid for that command only).
+  bool allow_constant_command = false;
 };
 
 struct ActuatorFitResult {
@@ -32,6 +35,8 @@ struct ActuatorFitResult {
   int samples = 0;
   double speed_rms_mps = 0.0;     // RMS residual of the speed fit
   double yaw_rate_rms_radps = 0.0;  // RMS residual of the yaw-rate fit
+  bool throttle_gain_observable = true;  // false: constant throttle, h fixed at 0
+  bool steering_gain_observable = true;  // false: constant steering, k fixed at 0
 };
 
 // body_recording: only the body's markers, in the body's label order, with

@@ -24,11 +24,12 @@ struct TruckModelOptions {
   // White noise on the speed and yaw rate given by the actuator models: the
   // position variance along the heading grows by speed_noise^2 * dt (m^2) and
   // the yaw variance by yaw_rate_noise^2 * dt (rad^2). Units m/s * sqrt(s) and
-  // rad/s * sqrt(s) (= m/sqrt(s), rad/sqrt(s)).
-  double speed_noise_m_per_sqrt_s = 0.03;
-  double yaw_rate_noise_rad_per_sqrt_s = 0.03;
+  // rad/s * sqrt(s) (= m/sqrt(s), rad/sqrt(s)). Defaults tuned on the simulated
+  // truck (case 1 NEES about 2.9 for 3 dof).
+  double speed_noise_m_per_sqrt_s = 0.05;
+  double yaw_rate_noise_rad_per_sqrt_s = 0.05;
   // Lateral white noise (slip across the heading), m/sqrt(s).
-  double lateral_noise_m_per_sqrt_s = 0.01;
+  double lateral_noise_m_per_sqrt_s = 0.02;
 
   double throttle_delay_s() const { return actuator.throttle_delay_ticks / delay_tick_rate_hz; }
   double steering_delay_s() const { return actuator.steering_delay_ticks / delay_tick_rate_hz; }

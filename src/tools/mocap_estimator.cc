@@ -1,0 +1,336 @@
+// mocap_estimator: tracks one rigid body through a capture file and writes the
+// estimate CSV (one row per tick). With no arguments it runs the main job on the
+// bundled data/truck_markers.csv and prints a summary. See --help.
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gflags/gflags.h>
+
+#include "mocap/estimation/estimator_factory.h"
+#include "mocap/estimation/offline_run.h"
+#include "mocap/io/estimate_csv.h"
+#include "mocap/io/recording_file.h"
+#include "mocap/model/actuator_fit.h"
+#include "mocap/model/rigid_body.h"
+
+DEFINE_string(mode, "ekf", "estimator: ekf (the paper's extended Kalman filter); window (the "
+              "Ceres sliding-window smoother) is not in this build yet");
+DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no arguments: the "
+              "bundled data/truck_markers.csv)");
+DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary");
+DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:* (file order)");
+DEFINE_string(markers, "", "body selection: comma-separated marker labels, in this order");
+DEFINE_string(model, "truck", "process model: truck (the paper's; needs u_throttle,u_steering in "
+              "the input) or unicycle (control-free: x, y, yaw, v, w)");
+DEFINE_double(rate_hz, 10.0, "tick rate, Hz (the paper's 10; 0 = every frame); the newest frame "
+              "of each tick is used");
+DEFINE_string(layout_from, "", "capture to calibrate the marker layout from (default: the input; "
+              "frames where every body marker is seen)");
+DEFINE_string(actuator_from, "", "truck: capture with controls to fit h, m, k, n from (default: "
+              "the input's frames with >= 2 markers seen)");
+DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h u_throttle + m "
+              "m/s, w = k u_steering + n rad/s) instead of a fit");
+DEFINE_int32(throttle_delay_ticks, 4, "truck: throttle transport delay, 10 Hz ticks");
+DEFINE_int32(steering_delay_ticks, 2, "truck: steering transport delay, 10 Hz ticks");
+DEFINE_double(marker_noise_m, 0.001, "marker noise, standard deviation per axis, m");
+DEFINE_double(gate_chi2, 13.8, "gate: squared Mahalanobis distance of a marker (2 dof) above "
+              "which it is rejected");
+DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused marker, s");
+
+namespace {
+
+constexpr int kExitUsage = 2;
+constexpr int kExitFailure = 1;
+
+bool AllFlagsKnown(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    const char* arg = argv[i];
+    if (arg[0] != '-' || std::strcmp(arg, "-") == 0) continue;
+    if (std::strcmp(arg, "--") == 0) break;
+    std::string name = arg + (arg[1] == '-' ? 2 : 1);
+    name = name.substr(0, name.find('='));
+    gflags::CommandLineFlagInfo info;
+    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info) &&
+        !(name.size() > 2 && name.compare(0, 2, "no") == 0 &&
+          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info))) {
+      std::fprintf(stderr, "mocap_estimator: unknown flag '%s' (see --help)\n", arg);
+      return false;
+    }
+  }
+  return true;
+}
+
+bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
+
+// The bundled dataset: ./data, ../data, then beside the executable (its ../data and data).
+std::string FindBundledDataset(const char* argv0) {
+  const std::string name = "truck_markers.csv";
+  std::vector<std::string> candidates = {"data/" + name, "../data/" + name};
+  std::string exe = argv0;
+  char buffer[4096];
+  const ssize_t length = ::readlink("/proc/self/exe", buffer, sizeof(buffer) - 1);
+  if (length > 0) exe.assign(buffer, static_cast<size_t>(length));
+  const size_t slash = exe.find_last_of('/');
+  if (slash != std::string::npos) {
+    const std::string dir = exe.substr(0, slash);
+    candidates.push_back(dir + "/../data/" + name);
+    candidates.push_back(dir + "/data/" + name);
+  }
+  for (const std::string& candidate : candidates) {
+    if (FileExists(candidate)) return candidate;
+  }
+  return "";
+}
+
+int Fail(int code, const std::string& message) {
+  std::fprintf(stderr, "mocap_estimator: %s\n", message.c_str());
+  return code;
+}
+
+bool ParseHmkn(const std::string& text, mocap::TruckActuatorModel* model, std::string* error) {
+  const std::vector<std::string> items = mocap::SplitCommaList(text);
+  double values[4];
+  if (items.size() != 4) {
+    *error = "--actuator_hmkn='" + text + "': expected four numbers h,m,k,n";
+    return false;
+  }
+  for (int i = 0; i < 4; ++i) {
+    char* end = nullptr;
+    values[i] = std::strtod(items[i].c_str(), &end);
+    if (*end != '\0' || !std::isfinite(values[i])) {
+      *error = "--actuator_hmkn: item " + std::to_string(i + 1) + " '" + items[i] + "' is not a number";
+      return false;
+    }
+  }
+  model->throttle_gain_mps_per_unit = values[0];
+  model->throttle_offset_mps = values[1];
+  model->steering_gain_radps_per_unit = values[2];
+  model->steering_offset_radps = values[3];
+  return true;
+}
+
+// The body's markers of a recording, by the selection flags.
+bool SelectBody(const mocap::Recording& recording, const std::string& file, std::vector<int>* indices,
+                std::string* body_name, std::string* error) {
+  if (!FLAGS_markers.empty()) {
+    if (!mocap::SelectMarkersByName(recording.labels(), mocap::SplitCommaList(FLAGS_markers), indices,
+                                    error)) {
+      *error = file + ": " + *error;
+      return false;
+    }
+    *body_name = FLAGS_body_prefix.empty() ? "body" : FLAGS_body_prefix;
+    return true;
+  }
+  std::string prefix = FLAGS_body_prefix;
+  if (prefix.empty()) {
+    // One body in the file: every label shares the prefix before ':'.
+    for (const std::string& label : recording.labels()) {
+      const std::string p = label.substr(0, label.find(':'));
+      if (label.find(':') == std::string::npos || (!prefix.empty() && p != prefix)) {
+        *error = file + ": the labels are not one body; choose one with --body_prefix or --markers";
+        return false;
+      }
+      prefix = p;
+    }
+  }
+  if (!mocap::SelectMarkersByPrefix(recording.labels(), prefix, indices, error)) {
+    *error = file + ": " + *error;
+    return false;
+  }
+  if (!prefix.empty() && prefix.back() == ':') prefix.pop_back();
+  *body_name = prefix;
+  return true;
+}
+
+bool ReadBody(const std::string& path, const std::vector<std::string>& labels, mocap::Recording* body,
+              std::string* error) {
+  mocap::Recording recording;
+  if (!mocap::ReadRecording(path, &recording, error)) return false;
+  std::vector<int> indices;
+  if (!mocap::SelectMarkersByName(recording.labels(), labels, &indices, error)) {
+    *error = path + ": " + *error;
+    return false;
+  }
+  *body = recording.SelectMarkers(indices);
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "tracks one rigid body through a capture and writes one estimate per tick\n"
+      "  mocap_estimator --mode=ekf --input=CAPTURE.c3d|.csv --output=ESTIMATES.csv|-\n"
+      "                  [--body_prefix=NAME | --markers=A,B,C] [--model=truck|unicycle]\n"
+      "                  [--rate_hz=10]\n"
+      "  mocap_estimator      (no arguments: the main job on the bundled data/truck_markers.csv)\n"
+      "output columns: time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us, the pose covariance\n"
+      "cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,cov_yawyaw (m^2, m*rad, rad^2), then per marker\n"
+      "<label>_x_m,<label>_y_m,<label>_z_m,<label>_source (measured|predicted)\n"
+      "exit status: 0 done, 1 input or output failed, 2 bad flags");
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {
+      gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_estimator.cc");
+      return 0;
+    }
+  }
+  const bool no_arguments = argc == 1;
+  if (!AllFlagsKnown(argc, argv)) return kExitUsage;
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  if (argc > 1) return Fail(kExitUsage, std::string("unexpected argument '") + argv[1] + "' (see --help)");
+
+  std::string error;
+  mocap::EstimatorConfig config;
+  config.mode = FLAGS_mode;
+  config.rate_hz = FLAGS_rate_hz;
+  config.marker_noise_stddev_m = FLAGS_marker_noise_m;
+  config.ekf.gate_chi2 = FLAGS_gate_chi2;
+  config.ekf.lost_timeout_s = FLAGS_lost_timeout_s;
+  if (FLAGS_mode != "ekf" && FLAGS_mode != "window") {
+    return Fail(kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf or window");
+  }
+  if (!mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
+    return Fail(kExitUsage, "--model: " + error);
+  }
+  if (!std::isfinite(FLAGS_rate_hz) || FLAGS_rate_hz < 0.0) {
+    return Fail(kExitUsage, "--rate_hz=" + std::to_string(FLAGS_rate_hz) + ": must be >= 0 (0 = every frame)");
+  }
+  if (!(FLAGS_marker_noise_m > 0.0)) return Fail(kExitUsage, "--marker_noise_m must be > 0");
+  if (!(FLAGS_gate_chi2 > 0.0)) return Fail(kExitUsage, "--gate_chi2 must be > 0");
+  if (!(FLAGS_lost_timeout_s > 0.0)) return Fail(kExitUsage, "--lost_timeout_s must be > 0");
+  if (FLAGS_throttle_delay_ticks < 0 || FLAGS_steering_delay_ticks < 0) {
+    return Fail(kExitUsage, "--throttle_delay_ticks and --steering_delay_ticks must be >= 0");
+  }
+  std::string input = FLAGS_input;
+  if (input.empty()) {
+    if (!no_arguments) return Fail(kExitUsage, "--input is required (see --help)");
+    input = FindBundledDataset(argv[0]);
+    if (input.empty()) {
+      return Fail(kExitFailure, "no arguments: the bundled data/truck_markers.csv was not found in "
+                                "./data, ../data or beside the executable; give --input");
+    }
+  }
+
+  mocap::Recording recording;
+  if (!mocap::ReadRecording(input, &recording, &error)) return Fail(kExitFailure, error);
+  std::vector<int> indices;
+  std::string body_name;
+  if (!SelectBody(recording, input, &indices, &body_name, &error)) return Fail(kExitUsage, error);
+  const mocap::Recording body_recording = recording.SelectMarkers(indices);
+
+  // Layout.
+  mocap::Recording layout_recording;
+  if (!FLAGS_layout_from.empty()) {
+    if (!ReadBody(FLAGS_layout_from, body_recording.labels(), &layout_recording, &error)) {
+      return Fail(kExitFailure, error);
+    }
+  }
+  const mocap::Recording& layout_source = FLAGS_layout_from.empty() ? body_recording : layout_recording;
+  mocap::RigidBody body;
+  if (!mocap::RigidBody::Calibrate(layout_source, mocap::RigidBodyCalibrationOptions(), &body, &error)) {
+    return Fail(kExitFailure, (FLAGS_layout_from.empty() ? input : FLAGS_layout_from) + ": " + error);
+  }
+
+  // Truck actuator models.
+  if (config.model.kind == mocap::ProcessModelKind::kTruck) {
+    mocap::TruckActuatorModel& actuator = config.model.truck.actuator;
+    actuator.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
+    actuator.steering_delay_ticks = FLAGS_steering_delay_ticks;
+    if (!body_recording.has_controls()) {
+      return Fail(kExitUsage, input + ": --model=truck needs the controls u_throttle,u_steering in the "
+                              "input, which has none; use --model=unicycle");
+    }
+    if (!FLAGS_actuator_hmkn.empty()) {
+      if (!ParseHmkn(FLAGS_actuator_hmkn, &actuator, &error)) return Fail(kExitUsage, error);
+    } else {
+      mocap::Recording fit_recording;
+      if (!FLAGS_actuator_from.empty() &&
+          !ReadBody(FLAGS_actuator_from, body_recording.labels(), &fit_recording, &error)) {
+        return Fail(kExitFailure, error);
+      }
+      const mocap::Recording& fit_source = FLAGS_actuator_from.empty() ? body_recording : fit_recording;
+      mocap::ActuatorFitOptions fit_options;
+      fit_options.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
+      fit_options.steering_delay_ticks = FLAGS_steering_delay_ticks;
+      fit_options.allow_constant_command = true;
+      mocap::ActuatorFitResult fit;
+      if (!mocap::FitTruckActuatorModel(fit_source, body, fit_options, &fit, &error)) {
+        return Fail(kExitFailure, (FLAGS_actuator_from.empty() ? input : FLAGS_actuator_from) + ": " +
+                                      error + " (or give --actuator_hmkn)");
+      }
+      actuator = fit.model;
+      if (!fit.throttle_gain_observable || !fit.steering_gain_observable) {
+        std::fprintf(stderr, "warning: %s is constant in the fit data: its gain is fixed at 0 and "
+                     "its offset is the mean rate (give --actuator_from=CALIBRATION_DRIVE or "
+                     "--actuator_hmkn to model other commands)\n",
+                     !fit.throttle_gain_observable ? "u_throttle" : "u_steering");
+      }
+      std::fprintf(stderr, "actuator fit: h=%.5g m=%.5g k=%.5g n=%.5g (%d samples)\n",
+                   actuator.throttle_gain_mps_per_unit, actuator.throttle_offset_mps,
+                   actuator.steering_gain_radps_per_unit, actuator.steering_offset_radps, fit.samples);
+    }
+  }
+
+  std::unique_ptr<mocap::Estimator> estimator = mocap::CreateEstimator(config, body, &error);
+  if (!estimator) return Fail(kExitUsage, error);
+  std::vector<mocap::Estimate> estimates;
+  mocap::OfflineRunOptions run_options;
+  run_options.rate_hz = config.rate_hz;
+  if (!mocap::RunOffline(body_recording, run_options, estimator.get(), &estimates, &error)) {
+    return Fail(kExitFailure, input + ": " + error);
+  }
+
+  if (!FLAGS_output.empty()) {
+    mocap::EstimateCsvWriter writer;
+    if (!writer.Open(FLAGS_output, body_name, estimator->name(), body.labels(), &error)) {
+      return Fail(kExitFailure, error);
+    }
+    for (const mocap::Estimate& e : estimates) {
+      if (!writer.Write(e, &error)) return Fail(kExitFailure, error);
+    }
+    if (!writer.Close(&error)) return Fail(kExitFailure, error);
+  }
+
+  // Summary (stderr when the estimates go to stdout).
+  FILE* summary = FLAGS_output == "-" ? stderr : stdout;
+  std::vector<int> by_predicted(body.num_markers() + 1, 0);
+  int rejected = 0, uninitialized = 0, lost = 0;
+  std::vector<double> solve_us;
+  for (const mocap::Estimate& e : estimates) {
+    if (e.status == mocap::EstimateStatus::kUninitialized) {
+      ++uninitialized;
+    } else {
+      ++by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),
+                                mocap::MarkerSource::kPredicted)];
+    }
+    lost += e.status == mocap::EstimateStatus::kLost ? 1 : 0;
+    rejected += e.markers_rejected;
+    solve_us.push_back(e.solve_us);
+  }
+  std::sort(solve_us.begin(), solve_us.end());
+  double mean_us = 0.0;
+  for (double us : solve_us) mean_us += us;
+  mean_us /= std::max<size_t>(1, solve_us.size());
+  const double p99_us = solve_us.empty() ? 0.0 : solve_us[std::min(solve_us.size() - 1,
+                                                                    static_cast<size_t>(0.99 * solve_us.size()))];
+  std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %.4g Hz ticks\n",
+               input.c_str(), body_name.c_str(), body.num_markers(), estimator->name().c_str(),
+               mocap::ToString(config.model.kind), config.rate_hz);
+  std::fprintf(summary, "ticks: %zu (%d uninitialized, %d lost)\n", estimates.size(), uninitialized, lost);
+  for (int k = 0; k <= body.num_markers(); ++k) {
+    std::fprintf(summary, "  ticks with %d marker(s) predicted: %d\n", k, by_predicted[k]);
+  }
+  std::fprintf(summary, "markers rejected by the gate: %d\n", rejected);
+  std::fprintf(summary, "solve time per tick: mean %.1f us, p99 %.1f us\n", mean_us, p99_us);
+  if (!FLAGS_output.empty() && FLAGS_output != "-") {
+    std::fprintf(summary, "estimates written to %s\n", FLAGS_output.c_str());
+  }
+  return 0;
+}

@@ -1,0 +1,255 @@
+// mocap_replay --input=FILE --output=udp://HOST:PORT|- [--speed=1.0] [faults]
+// Streams a C3D or marker CSV in the live wire format (docs/wire_format.md), one
+// JSON object per datagram or line, at the capture rate, so that a recording can
+// be played into a live mocap_estimator as if from a capture system. Optional
+// seeded fault injection: loss, reordering, duplicates, malformed messages,
+// jitter and a pause of the sender.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gflags/gflags.h>
+
+#include "mocap/core/recording.h"
+#include "mocap/io/recording_file.h"
+#include "mocap/io/udp.h"
+#include "mocap/io/wire_format.h"
+
+DECLARE_bool(help);
+
+DEFINE_string(input, "", "recording to stream: a C3D file (.c3d) or a marker CSV (.csv)");
+DEFINE_string(output, "", "where to send: udp://HOST:PORT (one datagram per frame) or - "
+              "(one line per frame on stdout)");
+DEFINE_double(speed, 1.0, "time scale: 2 plays twice as fast; 0 sends as fast as possible");
+DEFINE_string(body_prefix, "", "send only the markers labelled NAME:* (default: every marker)");
+DEFINE_string(markers, "", "send only these markers, comma-separated labels, in this order");
+DEFINE_double(drop, 0.0, "fault: probability that a frame is not sent (random loss), 0..1");
+DEFINE_bool(reorder, false, "fault: swap a frame with the next one (probability --fault_rate)");
+DEFINE_bool(duplicate, false, "fault: send a frame twice, the copy up to 50 ms later "
+            "(probability --fault_rate)");
+DEFINE_bool(garbage, false, "fault: after a frame, send a malformed message (probability "
+            "--fault_rate; not JSON, truncated, NaN, bad types, negative frame, binary)");
+DEFINE_double(fault_rate, 0.05, "probability per frame of each of --reorder, --duplicate and "
+              "--garbage, 0..1");
+DEFINE_double(jitter_ms, 0.0, "fault: delay each message by a uniform random 0..N ms (wall "
+              "time; more than the frame period also reorders)");
+DEFINE_double(pause_at_s, -1.0, "fault: the sender falls silent at this recording time, s "
+              "(negative: never)");
+DEFINE_double(pause_s, 0.0, "fault: for this long (recording time, s): the frames captured "
+              "meanwhile are not sent");
+DEFINE_uint64(seed, 1, "seed of the fault injection (std::mt19937_64)");
+DEFINE_int32(max_frames, 0, "send at most this many frames of the recording (0 = all)");
+
+namespace {
+
+constexpr int kExitFailure = 1;
+constexpr int kExitUsage = 2;
+
+int Fail(int code, const std::string& message) {
+  std::fprintf(stderr, "mocap_replay: %s\n", message.c_str());
+  return code;
+}
+
+struct Message {
+  double send_s;  // wall time after the start
+  std::string text;
+  bool is_frame = true;
+  bool swap_with_next_frame = false;  // --reorder
+};
+
+// Malformed messages of several kinds, in turn.
+std::string Garbage(int index, const std::string& valid, std::mt19937_64* rng) {
+  switch (index % 7) {
+    case 0: return "this is not json";
+    case 1: return valid.substr(0, valid.size() / 2);  // truncated
+    case 2: return R"({"frame": 1, "time_s": NaN, "markers": {}})";
+    case 3: return R"({"frame": -5, "time_s": 1.0, "markers": {}})";
+    case 4: return R"({"time_s": "soon", "markers": {}})";
+    case 5: return R"({"time_s": 1.0, "markers": [1, 2, 3]})";
+    default: {
+      std::string bytes(16 + (*rng)() % 48, '\0');
+      for (char& c : bytes) c = static_cast<char>((*rng)() % 256);
+      // A line sink would split on newlines: keep it one message.
+      std::replace(bytes.begin(), bytes.end(), '\n', ' ');
+      return bytes;
+    }
+  }
+}
+
+bool InUnitInterval(double value) { return value >= 0.0 && value <= 1.0; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "streams a recording in the live wire format at its capture rate.\n"
+      "Usage: mocap_replay --input=FILE --output=udp://HOST:PORT|- [--speed=1.0]\n"
+      "                    [--body_prefix=NAME | --markers=A,B,C]\n"
+      "                    [--drop=0.2] [--reorder] [--duplicate] [--garbage] [--fault_rate=0.05]\n"
+      "                    [--jitter_ms=N] [--pause_at_s=T --pause_s=D] [--seed=S]\n"
+      "Each frame becomes one JSON object (one UDP datagram, or one line on stdout):\n"
+      "  {\"frame\":1203,\"time_s\":12.03,\"markers\":{\"M1\":[0.512,1.204,0.081],\"M2\":null},\n"
+      "   \"controls\":{\"u_throttle\":80,\"u_steering\":61}}\n"
+      "(metres, seconds; null = not seen; planar recordings send [x, y]). See\n"
+      "docs/wire_format.md. Two terminals:\n"
+      "  mocap_estimator --input=udp://127.0.0.1:9000 --layout_from=FILE ... --output=-\n"
+      "  mocap_replay --input=FILE --output=udp://127.0.0.1:9000\n"
+      "Faults are seeded (--seed), so a run can be repeated. Prints what it sent to\n"
+      "stderr. Exit status 0 when done (also when the reader of stdout goes away),\n"
+      "1 on unreadable input or a send error, 2 on bad flags.");
+  gflags::ParseCommandLineNonHelpFlags(&argc, &argv, /*remove_flags=*/true);
+  if (FLAGS_help) {
+    gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_replay");
+    return 0;
+  }
+  gflags::HandleCommandLineHelpFlags();
+  if (argc > 1) {
+    return Fail(kExitUsage, std::string("unexpected argument '") + argv[1] + "' (see --help)");
+  }
+  if (FLAGS_input.empty()) return Fail(kExitUsage, "--input=FILE is required (see --help)");
+  if (FLAGS_output.empty()) {
+    return Fail(kExitUsage, "--output=udp://HOST:PORT or --output=- is required (see --help)");
+  }
+  if (!std::isfinite(FLAGS_speed) || FLAGS_speed < 0.0) {
+    return Fail(kExitUsage, "--speed=" + std::to_string(FLAGS_speed) +
+                                ": must be > 0 (or 0 = as fast as possible)");
+  }
+  if (!InUnitInterval(FLAGS_drop)) return Fail(kExitUsage, "--drop must be in 0..1");
+  if (!InUnitInterval(FLAGS_fault_rate)) return Fail(kExitUsage, "--fault_rate must be in 0..1");
+  if (!std::isfinite(FLAGS_jitter_ms) || FLAGS_jitter_ms < 0.0) {
+    return Fail(kExitUsage, "--jitter_ms must be >= 0");
+  }
+  if (!std::isfinite(FLAGS_pause_s) || FLAGS_pause_s < 0.0 || !std::isfinite(FLAGS_pause_at_s)) {
+    return Fail(kExitUsage, "--pause_s must be >= 0 and --pause_at_s a number");
+  }
+  if (FLAGS_max_frames < 0) return Fail(kExitUsage, "--max_frames must be >= 0");
+  if (!FLAGS_body_prefix.empty() && !FLAGS_markers.empty()) {
+    return Fail(kExitUsage, "give --body_prefix or --markers, not both");
+  }
+
+  std::string error;
+  const bool to_stdout = FLAGS_output == "-";
+  mocap::UdpSender sender;
+  if (!to_stdout) {
+    mocap::UdpEndpoint endpoint;
+    if (!mocap::ParseUdpUrl(FLAGS_output, &endpoint, &error)) {
+      return Fail(kExitUsage, "--output: " + error + "; or - for stdout");
+    }
+    if (!sender.Open(endpoint, &error)) return Fail(kExitFailure, "--output: " + error);
+  }
+
+  mocap::Recording recording;
+  if (!mocap::ReadRecording(FLAGS_input, &recording, &error)) return Fail(kExitFailure, error);
+  if (recording.num_frames() == 0) return Fail(kExitFailure, FLAGS_input + ": no frames");
+  if (!FLAGS_body_prefix.empty() || !FLAGS_markers.empty()) {
+    std::vector<int> indices;
+    const bool ok = FLAGS_markers.empty()
+                        ? mocap::SelectMarkersByPrefix(recording.labels(), FLAGS_body_prefix,
+                                                       &indices, &error)
+                        : mocap::SelectMarkersByName(recording.labels(),
+                                                     mocap::SplitCommaList(FLAGS_markers),
+                                                     &indices, &error);
+    if (!ok) return Fail(kExitUsage, FLAGS_input + ": " + error);
+    recording = recording.SelectMarkers(indices);
+  }
+
+  // The schedule: every message with its wall send time, faults applied.
+  std::mt19937_64 rng(FLAGS_seed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const double speed = FLAGS_speed;
+  const double t0_s = recording.time_s(0);
+  const int num_frames = FLAGS_max_frames > 0 ? std::min(FLAGS_max_frames, recording.num_frames())
+                                              : recording.num_frames();
+  std::vector<Message> messages;
+  int64_t sent_frames = 0, dropped = 0, paused = 0, duplicated = 0, reordered = 0, garbage = 0;
+  for (int f = 0; f < num_frames; ++f) {
+    const double recording_s = recording.time_s(f) - t0_s;
+    if (FLAGS_pause_at_s >= 0.0 && recording_s >= FLAGS_pause_at_s &&
+        recording_s < FLAGS_pause_at_s + FLAGS_pause_s) {
+      ++paused;
+      continue;
+    }
+    // Draw every fault for every frame, so one fault's flag does not shift the others.
+    const bool drop = unit(rng) < FLAGS_drop;
+    const bool duplicate = unit(rng) < FLAGS_fault_rate && FLAGS_duplicate;
+    const bool reorder = unit(rng) < FLAGS_fault_rate && FLAGS_reorder;
+    const bool add_garbage = unit(rng) < FLAGS_fault_rate && FLAGS_garbage;
+    const double jitter_s = unit(rng) * FLAGS_jitter_ms * 1e-3;
+    const double duplicate_delay_s = unit(rng) * 0.05;
+    if (drop) {
+      ++dropped;
+      continue;
+    }
+    mocap::Frame frame = recording.FrameAt(f);
+    frame.frame_index = recording.first_frame_number + f;
+    const std::string text = mocap::FrameToWireJson(frame, recording.labels(), recording.planar);
+    const double send_s = speed > 0.0 ? recording_s / speed + jitter_s : 0.0;
+    messages.push_back({send_s, text, true, reorder});
+    ++sent_frames;
+    if (duplicate) {
+      messages.push_back({send_s + (speed > 0.0 ? duplicate_delay_s : 0.0), text, true, false});
+      ++duplicated;
+    }
+    if (add_garbage) {
+      messages.push_back(
+          {send_s + 1e-4, Garbage(static_cast<int>(garbage), text, &rng), false, false});
+      ++garbage;
+    }
+  }
+  std::stable_sort(messages.begin(), messages.end(),
+                   [](const Message& a, const Message& b) { return a.send_s < b.send_s; });
+  // Reordering: a marked frame trades places with the next other frame.
+  for (size_t i = 0; i < messages.size(); ++i) {
+    if (!messages[i].swap_with_next_frame) continue;
+    for (size_t j = i + 1; j < messages.size(); ++j) {
+      if (messages[j].is_frame && messages[j].text != messages[i].text) {
+        std::swap(messages[i].text, messages[j].text);
+        ++reordered;
+        break;
+      }
+    }
+  }
+
+  std::signal(SIGPIPE, SIG_IGN);  // a closed stdout is seen as a write error
+  const auto start = std::chrono::steady_clock::now();
+  int64_t sent_messages = 0;
+  bool reader_gone = false;
+  for (const Message& message : messages) {
+    if (speed > 0.0) {
+      std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                                std::chrono::duration<double>(message.send_s)));
+    }
+    if (to_stdout) {
+      if (std::fwrite(message.text.data(), 1, message.text.size(), stdout) !=
+              message.text.size() ||
+          std::fputc('\n', stdout) == EOF || std::fflush(stdout) != 0) {
+        reader_gone = true;
+        break;
+      }
+    } else if (!sender.Send(message.text, &error)) {
+      return Fail(kExitFailure, FLAGS_output + ": " + error);
+    }
+    ++sent_messages;
+  }
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::fprintf(stderr,
+               "mocap_replay: %s -> %s: %lld messages in %.2f s (%d frames in the recording "
+               "at %.4g Hz, %d markers; %lld frames sent, %lld dropped, %lld paused, "
+               "%lld duplicated, %lld reordered, %lld garbage)%s\n",
+               FLAGS_input.c_str(), FLAGS_output.c_str(), static_cast<long long>(sent_messages),
+               elapsed_s, num_frames, recording.rate_hz(), recording.num_markers(),
+               static_cast<long long>(sent_frames), static_cast<long long>(dropped),
+               static_cast<long long>(paused), static_cast<long long>(duplicated),
+               static_cast<long long>(reordered), static_cast<long long>(garbage),
+               reader_gone ? "; stopped: the reader of stdout went away" : "");
+  return 0;
+}

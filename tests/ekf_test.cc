@@ -1,0 +1,310 @@
+#include "mocap/estimation/ekf.h"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Dense>
+#include <glog/logging.h>
+#include <gtest/gtest.h>
+
+#include "mocap/estimation/offline_run.h"
+#include "mocap/model/actuator_fit.h"
+#include "mocap/sim/truck_simulator.h"
+#include "mocap/sim/truth_errors.h"
+
+namespace mocap {
+namespace {
+
+// The actuator models fitted once on a calibration drive, as the paper did.
+const TruckActuatorModel& FittedActuator() {
+  static const TruckActuatorModel model = [] {
+    TruckSimulation calibration;
+    std::string error;
+    CHECK(SimulateCalibrationDrive(100, 60.0, &calibration, &error)) << error;
+    ActuatorFitResult fit;
+    CHECK(FitTruckActuatorModel(calibration.markers, calibration.body, ActuatorFitOptions(), &fit, &error))
+        << error;
+    return fit.model;
+  }();
+  return model;
+}
+
+EkfOptions TruckOptions() {
+  EkfOptions options;
+  options.model.truck.actuator = FittedActuator();
+  return options;
+}
+
+struct SimRun {
+  TruckSimulation sim;
+  std::vector<Estimate> estimates;
+};
+
+SimRun Simulate(TruckSimulatorOptions sim_options, const EkfOptions& ekf_options,
+             void (*tamper)(Recording*) = nullptr) {
+  SimRun run;
+  std::string error;
+  EXPECT_TRUE(SimulateTruck(sim_options, &run.sim, &error)) << error;
+  if (tamper != nullptr) tamper(&run.sim.markers);
+  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(ekf_options, run.sim.body, &error);
+  EXPECT_TRUE(ekf != nullptr) << error;
+  EXPECT_TRUE(RunOffline(run.sim.markers, OfflineRunOptions(), ekf.get(), &run.estimates, &error)) << error;
+  return run;
+}
+
+SimRun SimulateCase(int case_number, DrivePath path = DrivePath::kCircle, uint64_t seed = 1,
+                 const EkfOptions& options = TruckOptions()) {
+  TruckSimulatorOptions sim_options;
+  sim_options.seed = seed;
+  sim_options.path = path;
+  std::string error;
+  EXPECT_TRUE(OcclusionCase(case_number, &sim_options.occlusions, &error));
+  return Simulate(sim_options, options);
+}
+
+std::unique_ptr<EkfEstimator> MakeEkf(ProcessModelKind kind) {
+  EkfOptions options = TruckOptions();
+  options.model.kind = kind;
+  std::string error;
+  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, SimulatedTruckBody(), &error);
+  CHECK(ekf != nullptr) << error;
+  ekf->AddControls(0.0, Controls{80.0, 60.0});
+  ekf->AddControls(0.5, Controls{83.0, 75.0});
+  return ekf;
+}
+
+// Central differences of a vector function of the state.
+template <typename Function>
+Eigen::MatrixXd NumericJacobian(const Eigen::VectorXd& x, int rows, Function f) {
+  constexpr double kStep = 1e-6;
+  Eigen::MatrixXd J(rows, x.size());
+  for (int c = 0; c < x.size(); ++c) {
+    Eigen::VectorXd plus = x, minus = x;
+    plus(c) += kStep;
+    minus(c) -= kStep;
+    J.col(c) = (f(plus) - f(minus)) / (2.0 * kStep);
+  }
+  return J;
+}
+
+TEST(EkfTest, ProcessAndObservationJacobiansMatchNumericDifferentiation) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  for (ProcessModelKind kind : {ProcessModelKind::kTruck, ProcessModelKind::kUnicycle}) {
+    const std::unique_ptr<EkfEstimator> ekf = MakeEkf(kind);
+    for (int trial = 0; trial < 20; ++trial) {
+      Eigen::VectorXd x(ekf->state_size());
+      for (int i = 0; i < x.size(); ++i) x(i) = 3.0 * uniform(rng);
+      const double time_s = 0.3 + 0.5 * (trial % 3);
+      const double dt_s = 0.1;
+      Eigen::VectorXd next;
+      Eigen::MatrixXd F, Q;
+      ekf->PredictStep(x, time_s, dt_s, &next, &F, &Q);
+      const Eigen::MatrixXd F_numeric = NumericJacobian(x, x.size(), [&](const Eigen::VectorXd& v) {
+        Eigen::VectorXd n;
+        Eigen::MatrixXd f, q;
+        ekf->PredictStep(v, time_s, dt_s, &n, &f, &q);
+        return n;
+      });
+      EXPECT_LT((F - F_numeric).cwiseAbs().maxCoeff(), 1e-7) << ToString(kind) << "\n" << F << "\n" << F_numeric;
+      EXPECT_LT((Q - Q.transpose()).norm(), 1e-15);
+      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Q).eigenvalues().minCoeff(), -1e-15);
+      for (int marker = 0; marker < 3; ++marker) {
+        Eigen::Vector2d z;
+        Eigen::MatrixXd H;
+        ekf->ObserveMarker(x, marker, &z, &H);
+        const Eigen::MatrixXd H_numeric = NumericJacobian(x, 2, [&](const Eigen::VectorXd& v) {
+          Eigen::Vector2d zz;
+          Eigen::MatrixXd hh;
+          ekf->ObserveMarker(v, marker, &zz, &hh);
+          return Eigen::VectorXd(zz);
+        });
+        EXPECT_LT((H - H_numeric).cwiseAbs().maxCoeff(), 1e-8) << ToString(kind);
+      }
+    }
+  }
+}
+
+TEST(EkfTest, TruckPredictionUsesTheDelayedCommands) {
+  const std::unique_ptr<EkfEstimator> ekf = MakeEkf(ProcessModelKind::kTruck);
+  const TruckActuatorModel& a = FittedActuator();
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3), next;
+  Eigen::MatrixXd F, Q;
+  // At 0.85 s the throttle in effect is the one sent at 0.45 s (80), the
+  // steering the one sent at 0.65 s (75).
+  ekf->PredictStep(x, 0.85, 0.1, &next, &F, &Q);
+  const double w = a.YawRateRadps(75.0);
+  EXPECT_NEAR(next(kTruckYaw), 0.1 * w, 1e-12);
+  EXPECT_NEAR(std::hypot(next(kTruckX), next(kTruckY)), 0.1 * a.SpeedMps(80.0), 1e-12);
+  ekf->PredictStep(x, 0.95, 0.1, &next, &F, &Q);
+  EXPECT_NEAR(std::hypot(next(kTruckX), next(kTruckY)), 0.1 * a.SpeedMps(83.0), 1e-12);
+}
+
+// Two-sided 95% bounds of the mean of n_samples chi-square(dof) values
+// (Wilson-Hilferty approximation of the chi-square(dof * n) quantiles).
+void NeesBounds(int dof, int n_samples, double* lower, double* upper) {
+  const double k = static_cast<double>(dof) * n_samples;
+  auto quantile = [k](double z) {
+    const double a = 2.0 / (9.0 * k);
+    return k * std::pow(1.0 - a + z * std::sqrt(a), 3.0);
+  };
+  *lower = quantile(-1.959964) / n_samples;
+  *upper = quantile(1.959964) / n_samples;
+}
+
+TEST(EkfTest, NeesOnCase1IsInsideIts95PercentChiSquareBounds) {
+  const SimRun run = SimulateCase(1);
+  const PoseErrorStats stats = ComputePoseErrors(run.sim, run.estimates);
+  ASSERT_EQ(stats.ticks, 601);
+  double lower, upper;
+  NeesBounds(3, stats.ticks, &lower, &upper);
+  EXPECT_GT(stats.mean_nees, lower);
+  EXPECT_LT(stats.mean_nees, upper);
+  std::printf("case 1 mean NEES %.3f (95%% bounds %.3f .. %.3f over %d ticks)\n", stats.mean_nees, lower,
+              upper, stats.ticks);
+}
+
+struct ReconstructionCase {
+  const char* name;
+  double steering;       // 70 = straight
+  const char* occlusion;  // 50 ticks, one or two markers
+  double mean_tolerance_m;
+  double max_tolerance_m;
+};
+
+TEST(EkfTest, ReconstructsOneAndTwoHiddenMarkersOnStraightAndTurningPaths) {
+  const ReconstructionCase cases[] = {
+      {"straight, M1 hidden", 70.0, "1:100:50", 0.0025, 0.007},
+      {"straight, M1+M2 hidden", 70.0, "1+2:100:50", 0.004, 0.010},
+      {"turning, M2 hidden", 55.0, "2:100:50", 0.0025, 0.007},
+      {"turning, M2+M3 hidden", 55.0, "2+3:100:50", 0.004, 0.010},
+  };
+  for (const ReconstructionCase& c : cases) {
+    TruckSimulatorOptions sim_options;
+    sim_options.circle_steering = c.steering;
+    std::string error;
+    ASSERT_TRUE(ParseOcclusionSpecs(c.occlusion, 3, &sim_options.occlusions, &error)) << error;
+    const SimRun run = Simulate(sim_options, TruckOptions());
+    const PoseErrorStats stats = ComputePoseErrors(run.sim, run.estimates, true);
+    EXPECT_EQ(stats.ticks, 50) << c.name;
+    EXPECT_LT(stats.mean_predicted_marker_error_m, c.mean_tolerance_m) << c.name;
+    EXPECT_LT(stats.max_predicted_marker_error_m, c.max_tolerance_m) << c.name;
+  }
+}
+
+struct CaseErrors {
+  double position_m;  // mean absolute error of x plus that of y
+  double yaw_rad;
+};
+
+TEST(EkfTest, TheSevenCasesErrorGrowsWithOcclusionLengthAndHiddenMarkers) {
+  CaseErrors e[8];
+  for (int n = 1; n <= 7; ++n) {
+    const SimRun run = SimulateCase(n);
+    const PoseErrorStats s = ComputePoseErrors(run.sim, run.estimates);
+    ASSERT_EQ(s.ticks, 601) << "case " << n;
+    e[n] = {s.mean_abs_error_x_m + s.mean_abs_error_y_m, s.mean_abs_error_yaw_rad};
+    std::printf("case %d: ME x %+.5f y %+.5f yaw %+.5f | MAE x %.5f y %.5f yaw %.5f\n", n, s.mean_error_x_m,
+                s.mean_error_y_m, s.mean_error_yaw_rad, s.mean_abs_error_x_m, s.mean_abs_error_y_m,
+                s.mean_abs_error_yaw_rad);
+  }
+  // Longer occlusion of one marker (50 -> 100 ticks).
+  EXPECT_LT(e[2].position_m, e[3].position_m);
+  EXPECT_LT(e[2].yaw_rad, e[3].yaw_rad);
+  // More hidden markers, 20 ticks three times (1 -> 2 -> 3 markers).
+  EXPECT_LT(e[5].position_m, e[6].position_m);
+  EXPECT_LT(e[6].position_m, e[7].position_m);
+  EXPECT_LT(e[5].yaw_rad, e[6].yaw_rad);
+  EXPECT_LT(e[6].yaw_rad, e[7].yaw_rad);
+  for (int n = 2; n <= 7; ++n) {
+    EXPECT_LE(e[1].position_m, e[n].position_m) << "case " << n;
+    if (n != 4) {
+      EXPECT_LT(e[n].position_m, e[4].position_m) << "case " << n;
+    }
+  }
+  // Absolute accuracy: 1 mm marker noise; case 4 is 15 s of dead reckoning.
+  EXPECT_LT(e[1].position_m, 0.0015);
+  EXPECT_LT(e[7].position_m, 0.003);
+  EXPECT_LT(e[4].position_m, 0.05);
+}
+
+void MislabelM1(Recording* r) {
+  // Ticks 200..204: marker M1 reported where M2 is (a label swap).
+  for (int f = 2000; f < 2050; ++f) r->SetPosition(f, 0, r->Position(f, 1));
+}
+
+TEST(EkfTest, GateRejectsAMislabelledMarker) {
+  TruckSimulatorOptions sim_options;
+  const SimRun run = Simulate(sim_options, TruckOptions(), &MislabelM1);
+  int rejected = 0;
+  for (const Estimate& e : run.estimates) {
+    rejected += e.markers_rejected;
+    if (e.time_s >= 20.0 - 1e-9 && e.time_s < 20.5 - 1e-9) {
+      EXPECT_EQ(e.markers_rejected, 1) << e.time_s;
+      EXPECT_EQ(e.marker_source[0], MarkerSource::kPredicted);
+      EXPECT_EQ(e.status, EstimateStatus::kTracking);
+      const int f = TruthFrameAt(run.sim, e.time_s);
+      EXPECT_LT((e.marker_world_m[0] - run.sim.marker_world_true_m[f][0]).norm(), 0.005);
+    }
+  }
+  EXPECT_EQ(rejected, 5);
+  const PoseErrorStats s = ComputePoseErrors(run.sim, run.estimates);
+  EXPECT_LT(s.max_position_error_m, 0.003);
+}
+
+TEST(EkfTest, StatusThroughATotalOcclusion) {
+  const SimRun run = SimulateCase(4);  // all hidden from 10 s to 25 s; lost after 5 s
+  for (const Estimate& e : run.estimates) {
+    EstimateStatus expected = EstimateStatus::kTracking;
+    if (e.time_s > 10.0 + 1e-6 && e.time_s < 25.0 - 1e-6) {
+      expected = e.time_s - 9.9 > 5.0 + 1e-6 ? EstimateStatus::kLost : EstimateStatus::kPredicted;
+    }
+    if (std::abs(e.time_s - 10.0) < 1e-6) expected = EstimateStatus::kPredicted;
+    ASSERT_EQ(ToString(e.status), std::string(ToString(expected))) << "t=" << e.time_s;
+    ASSERT_EQ(e.pose_covariance.rows(), 3);
+  }
+}
+
+TEST(EkfTest, UninitializedUntilTwoMarkersAreSeen) {
+  Recording recording(SimulatedTruckBody().labels(), 100.0);
+  recording.AddFrame(0.0);
+  recording.SetPosition(0, 0, Eigen::Vector3d(1.0, 2.0, 0.0));
+  recording.SetControls(0, Controls{79.0, 55.0});
+  std::string error;
+  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(TruckOptions(), SimulatedTruckBody(), &error);
+  ASSERT_TRUE(ekf != nullptr) << error;
+  Estimate e = ekf->Update({recording.FrameAt(0)}, 0.0);
+  EXPECT_EQ(e.status, EstimateStatus::kUninitialized);
+  EXPECT_EQ(e.marker_source[0], MarkerSource::kMeasured);
+  e = ekf->Update({}, 0.1);
+  EXPECT_EQ(e.status, EstimateStatus::kUninitialized);
+}
+
+TEST(EkfTest, UnicycleTracksWithoutControls) {
+  EkfOptions options;
+  options.model.kind = ProcessModelKind::kUnicycle;
+  const SimRun case1 = SimulateCase(1, DrivePath::kRandom, 3, options);
+  const PoseErrorStats s1 = ComputePoseErrors(case1.sim, case1.estimates);
+  EXPECT_LT(s1.mean_abs_error_x_m + s1.mean_abs_error_y_m, 0.0015);
+  const SimRun case7 = SimulateCase(7, DrivePath::kRandom, 3, options);
+  const PoseErrorStats s7 = ComputePoseErrors(case7.sim, case7.estimates);
+  EXPECT_LT(s7.mean_abs_error_x_m + s7.mean_abs_error_y_m, 0.01);
+  EXPECT_GT(s7.mean_abs_error_x_m + s7.mean_abs_error_y_m, s1.mean_abs_error_x_m + s1.mean_abs_error_y_m);
+}
+
+TEST(EkfTest, RejectsInvalidOptions) {
+  std::string error;
+  EkfOptions options;  // truck with h = m = k = n = 0
+  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
+  EXPECT_NE(error.find("h, m, k, n"), std::string::npos) << error;
+  options = TruckOptions();
+  options.gate_chi2 = -1.0;
+  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
+  EXPECT_NE(error.find("gate_chi2"), std::string::npos) << error;
+  options = TruckOptions();
+  options.model.truck.speed_noise_m_per_sqrt_s = std::nan("");
+  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
+}
+
+}  // namespace
+}  // namespace mocap
