@@ -4,5 +4,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 echo
-echo "== main job: build/mocap_inspect data/truck_markers.csv"
-build/mocap_inspect data/truck_markers.csv
+echo "== main job: build/mocap_estimator (no arguments: the bundled data/truck_markers.csv)"
+build/mocap_estimator

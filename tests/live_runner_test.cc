@@ -527,8 +527,12 @@ TEST(LiveRunnerTest, ReplayToolOverLoopbackWithFaults) {
   EXPECT_EQ(stats.frames_received, frames + duplicated);
   EXPECT_EQ(stats.frames_malformed, garbage);
   EXPECT_EQ(stats.frames_used + stats.frames_late + stats.frames_duplicate, stats.frames_received);
-  EXPECT_EQ(stats.frames_duplicate, duplicated);  // each copy follows its original
-  EXPECT_LE(stats.frames_late, reordered);        // a swapped frame may cross a tick
+  // Of a frame and its copy one is used at most; the other is a duplicate, or
+  // late when the pair came after a newer frame (a swap across a tick).
+  // Jitter (< 2 ms) cannot reorder frames 3.3 ms apart.
+  EXPECT_LE(stats.frames_duplicate, duplicated);
+  EXPECT_GE(stats.frames_duplicate + stats.frames_late, duplicated);
+  EXPECT_LE(stats.frames_late, 2 * reordered);
   EXPECT_EQ(estimator.order_violations, 0);
   // Every tick produced an estimate; ~1.4 s at 10 Hz.
   EXPECT_EQ(stats.ticks, static_cast<int64_t>(collected.estimates.size()));

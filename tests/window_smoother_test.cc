@@ -115,12 +115,34 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
     const TruckSimulation sim = SimulateCase(c, kSeed);
     window[c] = RunWindow(sim, DefaultWindowOptions());
     ekf[c] = RunEkf(sim);
-    std::printf("case %d: window %.2f mm %.4f rad (markers %.2f mm)  ekf %.2f mm %.4f rad (markers %.2f mm)\n", c,
+    std::printf("case %d: window %.3f mm %.5f rad (markers %.3f mm)  ekf %.3f mm %.5f rad (markers %.3f mm)\n", c,
                 1e3 * window[c].mean_position_error_m, window[c].mean_abs_yaw_error_rad,
                 1e3 * window[c].mean_predicted_marker_error_m, 1e3 * ekf[c].mean_position_error_m,
                 ekf[c].mean_abs_yaw_error_rad, 1e3 * ekf[c].mean_predicted_marker_error_m);
   }
 }
 
+}  // namespace
+}  // namespace mocap
+namespace mocap {
+namespace {
+TEST(WindowSmootherExplore, Ablations) {
+  for (int c : {1, 2, 3, 4, 6, 7}) {
+    const TruckSimulation sim = SimulateCase(c, kSeed);
+    WindowSmootherOptions o = DefaultWindowOptions();
+    const CaseErrors full = RunWindow(sim, o);
+    o = DefaultWindowOptions(); o.use_distance_factors = false;
+    const CaseErrors nodist = RunWindow(sim, o);
+    o = DefaultWindowOptions(); o.use_prior = false;
+    const CaseErrors noprior = RunWindow(sim, o);
+    o = DefaultWindowOptions(); o.estimate_actuator = false;
+    const CaseErrors noact = RunWindow(sim, o);
+    std::printf("case %d full %.3f/%.3f nodist %.3f/%.3f noprior %.3f/%.3f noact %.3f/%.3f\n", c,
+                1e3 * full.mean_position_error_m, 1e3 * full.mean_predicted_marker_error_m,
+                1e3 * nodist.mean_position_error_m, 1e3 * nodist.mean_predicted_marker_error_m,
+                1e3 * noprior.mean_position_error_m, 1e3 * noprior.mean_predicted_marker_error_m,
+                1e3 * noact.mean_position_error_m, 1e3 * noact.mean_predicted_marker_error_m);
+  }
+}
 }  // namespace
 }  // namespace mocap
