@@ -90,9 +90,12 @@ class FakeEstimator : public Estimator {
       last_time_s = frame.time_s;
       used_times_s.push_back(frame.time_s);
     }
-    if (have_time && tick_time_s < last_time_s) ++order_violations;
-    last_time_s = std::max(last_time_s, tick_time_s);
-    have_time = true;
+    // Before the first frame the runner asks at the wall time (no state yet);
+    // from the first frame on, capture time never goes back.
+    if (have_time) {
+      if (tick_time_s < last_time_s) ++order_violations;
+      last_time_s = std::max(last_time_s, tick_time_s);
+    }
     tick_times_s.push_back(tick_time_s);
     frames_per_call.push_back(static_cast<int>(frames.size()));
 
@@ -325,6 +328,28 @@ TEST(LiveRunnerTest, PausedSenderIsPredictedThenLostThenReacquired) {
   }
   EXPECT_GE(predictions, 8);
   EXPECT_GT(estimator.tick_times_s.back(), 1.3);
+}
+
+TEST(LiveRunnerTest, SenderStartingAfterTheEstimatorIsNotLate) {
+  // Capture clock from 0 s, but the first frame arrives 0.5 s after the start.
+  std::vector<ScriptedSource::Item> items;
+  for (int i = 0; i < 30; ++i) items.push_back({0.5 + 0.01 * i, FrameText(i, 0.01 * i)});
+  ScriptedSource source(items, /*end_when_done=*/true);
+  FakeEstimator estimator;
+  Collected collected;
+  LiveRunnerOptions options;
+  options.rate_hz = 20.0;
+  LiveRunner runner(options, &source, &estimator, CollectInto(&collected));
+  std::string error;
+  ASSERT_TRUE(runner.Run(nullptr, &error)) << error;
+  const LiveStats stats = runner.stats();
+  EXPECT_EQ(stats.frames_late, 0);
+  EXPECT_EQ(stats.frames_used, 30);
+  EXPECT_GE(stats.TicksWith(EstimateStatus::kUninitialized), 5);
+  EXPECT_GE(stats.TicksWith(EstimateStatus::kTracking), 3);
+  EXPECT_EQ(Runs(collected.estimates),
+            (std::vector<EstimateStatus>{EstimateStatus::kUninitialized,
+                                         EstimateStatus::kTracking}));
 }
 
 TEST(LiveRunnerTest, EndOfInputRunsAFinalTickAndCountsGarbage) {

@@ -126,22 +126,57 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
 }  // namespace mocap
 namespace mocap {
 namespace {
+// Replaces marker 0 by marker 1's position over [first, last) frames (a label swap).
+void InjectMislabel(TruckSimulation* sim, int first, int last) {
+  for (int f = first; f < last; ++f) {
+    if (sim->markers.IsSeen(f, 1)) sim->markers.SetPosition(f, 0, sim->markers.Position(f, 1));
+  }
+}
+// The body with its layout shape perturbed by a few mm (zero mean): a poor calibration.
+RigidBody PerturbedBody(const RigidBody& body) {
+  const double dx[3] = {0.003, -0.001, -0.002}, dy[3] = {-0.002, 0.004, -0.002};
+  std::vector<Eigen::Vector3d> layout = body.markers_body_m();
+  for (int i = 0; i < 3; ++i) layout[i] += Eigen::Vector3d(dx[i], dy[i], 0.0);
+  RigidBody perturbed;
+  std::string error;
+  CHECK(RigidBody::FromLayout(body.labels(), layout, &perturbed, &error)) << error;
+  return perturbed;
+}
 TEST(WindowSmootherExplore, Ablations) {
-  for (int c : {1, 2, 3, 4, 6, 7}) {
-    const TruckSimulation sim = SimulateCase(c, kSeed);
+  for (int c : {1, 3, 4}) {
+    TruckSimulation sim = SimulateCase(c, kSeed);
+    const RigidBody truth = sim.body;
+    sim.body = PerturbedBody(truth);
     WindowSmootherOptions o = DefaultWindowOptions();
     const CaseErrors full = RunWindow(sim, o);
-    o = DefaultWindowOptions(); o.use_distance_factors = false;
+    o.use_distance_factors = false;
     const CaseErrors nodist = RunWindow(sim, o);
-    o = DefaultWindowOptions(); o.use_prior = false;
+    o.use_prior = false;
+    const CaseErrors nodist_noprior = RunWindow(sim, o);
+    o.use_distance_factors = true;
     const CaseErrors noprior = RunWindow(sim, o);
-    o = DefaultWindowOptions(); o.estimate_actuator = false;
-    const CaseErrors noact = RunWindow(sim, o);
-    std::printf("case %d full %.3f/%.3f nodist %.3f/%.3f noprior %.3f/%.3f noact %.3f/%.3f\n", c,
+    std::printf("perturbed layout case %d full %.3f/%.3f nodist %.3f/%.3f noprior %.3f/%.3f nodist+noprior %.3f/%.3f ekf %.3f\n", c,
                 1e3 * full.mean_position_error_m, 1e3 * full.mean_predicted_marker_error_m,
                 1e3 * nodist.mean_position_error_m, 1e3 * nodist.mean_predicted_marker_error_m,
                 1e3 * noprior.mean_position_error_m, 1e3 * noprior.mean_predicted_marker_error_m,
-                1e3 * noact.mean_position_error_m, 1e3 * noact.mean_predicted_marker_error_m);
+                1e3 * nodist_noprior.mean_position_error_m, 1e3 * nodist_noprior.mean_predicted_marker_error_m, 1e3*RunEkf(sim).mean_position_error_m);
+  }
+  TruckSimulation sim = SimulateCase(1, kSeed);
+  InjectMislabel(&sim, 1500, 1600);
+  for (int loss = 0; loss < 3; ++loss) for (int dist = 0; dist < 2; ++dist) {
+    WindowSmootherOptions o = DefaultWindowOptions();
+    o.use_robust_loss = loss > 0;
+    o.loss_type = loss == 2 ? RobustLossType::kCauchy : RobustLossType::kHuber;
+    o.use_distance_factors = dist == 1;
+    const CaseErrors r = RunWindow(sim, o);
+    std::printf("mislabel loss %d dist %d: %.3f mm yaw %.5f\n", loss, dist, 1e3 * r.mean_position_error_m, r.mean_abs_yaw_error_rad);
+  }
+  std::printf("ekf %.3f\n", 1e3 * RunEkf(sim).mean_position_error_m);
+  for (int c = 1; c <= 7; ++c) {
+    WindowSmootherOptions o = DefaultWindowOptions();
+    o.loss_type = RobustLossType::kCauchy;
+    const CaseErrors r = RunWindow(SimulateCase(c, kSeed), o);
+    std::printf("cauchy case %d: %.3f mm\n", c, 1e3 * r.mean_position_error_m);
   }
 }
 }  // namespace

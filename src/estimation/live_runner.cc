@@ -213,13 +213,17 @@ bool LiveRunner::Tick(double wall_s, std::string* error) {
     estimator_time_s =
         newest_used_time_s_ + std::max(0.0, wall_s - newest_used_arrival_wall_s_ - stats_.period_s);
   } else {
+    // Nothing seen yet: the wall time since the start, which sets no
+    // watermark (the sender's clock is not known yet).
     estimator_time_s = wall_s;
   }
   if (have_estimator_time_) estimator_time_s = std::max(estimator_time_s, estimator_time_s_);
 
   Estimate estimate = estimator_->Update(frames, estimator_time_s);
-  have_estimator_time_ = true;
-  estimator_time_s_ = estimator_time_s;
+  if (have_used_frame_ || !frames.empty()) {
+    have_estimator_time_ = true;
+    estimator_time_s_ = estimator_time_s;
+  }
 
   if (!frames.empty()) {
     for (const Frame& frame : frames) recent_used_times_s_.push_back(frame.time_s);

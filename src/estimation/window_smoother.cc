@@ -681,6 +681,10 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   ceres::Solve(solver_options, problem_.get(), &solver_summary);
   summary.solve_ms = MsSince(solve_start);
   summary.iterations = static_cast<int>(solver_summary.iterations.size()) - 1;
+  summary.preprocessor_ms = 1e3 * solver_summary.preprocessor_time_in_seconds;
+  summary.linear_solver_ms = 1e3 * solver_summary.linear_solver_time_in_seconds;
+  summary.evaluation_ms = 1e3 * (solver_summary.residual_evaluation_time_in_seconds +
+                                 solver_summary.jacobian_evaluation_time_in_seconds);
   summary.initial_cost = solver_summary.initial_cost;
   summary.final_cost = solver_summary.final_cost;
   summary.window_states = static_cast<int>(states_.size());
@@ -701,12 +705,14 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
 
   Estimate e = MakeEstimate(newest, overrun ? newest.predicted : newest.x, newest_frame, overrun);
   if (options_.compute_covariance) {
+    const Clock::time_point covariance_start = Clock::now();
     Eigen::MatrixXd covariance;
     if (ComputeNewestCovariance(&covariance)) {
       e.pose_covariance = covariance.topLeftCorner<3, 3>();
       e.covariance_valid = true;
       summary.covariance_ok = true;
     }
+    summary.covariance_ms = MsSince(covariance_start);
   }
   summary.tick_ms = MsSince(start);
   e.solve_us = 1e3 * summary.tick_ms;

@@ -908,12 +908,14 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
           std::max(max_abs_units, recording.Position(f, m).cwiseAbs().maxCoeff() / metres_per_unit);
     }
   }
-  if (max_abs_units > 1.0e37) {
+  // Largest magnitude accepted as a float (values within rounding of FLT_MAX become FLT_MAX).
+  const double float_limit = static_cast<double>(std::numeric_limits<float>::max()) * (1.0 + 1e-7);
+  if (max_abs_units > float_limit) {
     return Fail(path, "a coordinate exceeds the range of a C3D float", error);
   }
   double scale = options.scale;
-  if (!(scale >= 0.0) || !std::isfinite(scale)) {
-    return Fail(path, "C3dWriteOptions::scale must be finite and >= 0", error);
+  if (!(scale >= 0.0) || scale > std::numeric_limits<float>::max()) {
+    return Fail(path, "C3dWriteOptions::scale must be a finite float >= 0", error);
   }
   if (scale == 0.0) scale = max_abs_units / 32000.0;
   if (!std::isnormal(static_cast<float>(scale))) scale = options.int16_storage ? 1e-3 : 1.0;
@@ -1034,7 +1036,10 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
         order.PutI16(seen ? 0 : -1, point + 6);
       } else {
         for (int k = 0; k < 3; ++k) {
-          if (!order.PutF32(static_cast<float>(units[k]), point + 4 * k)) {
+          const double clamped =
+              std::max(-static_cast<double>(std::numeric_limits<float>::max()),
+                       std::min(static_cast<double>(std::numeric_limits<float>::max()), units[k]));
+          if (!order.PutF32(static_cast<float>(clamped), point + 4 * k)) {
             return Fail(path, "frame " + std::to_string(f) + ", marker '" + recording.labels()[m] +
                                   "': coordinate cannot be encoded for this processor type",
                         error);

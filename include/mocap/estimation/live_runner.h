@@ -10,6 +10,10 @@
 // prediction at the capture time extrapolated on the wall clock from the
 // newest frame used (newest time_s + wall time since it arrived - one period;
 // the lag keeps the first frames after a silence from being dropped as late).
+// Before the first frame the sender's clock is unknown: the estimator (which
+// has no state yet) is asked at the wall time since the start, and this sets
+// no limit for the frames to come. From the first frame on, the times handed
+// to the estimator never decrease.
 //
 // Status: the estimator's status on ticks with frames. On a tick without new
 // frames the status is `predicted`, and `lost` once no frame has been used for

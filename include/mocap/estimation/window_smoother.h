@@ -102,6 +102,11 @@ struct WindowTickSummary {
   int iterations = 0;
   double solve_ms = 0.0;   // Ceres Solve only
   double tick_ms = 0.0;    // the whole tick (as Estimate::solve_us)
+  // Parts of the solve (Ceres' own timers) and of the tick, ms.
+  double preprocessor_ms = 0.0;
+  double linear_solver_ms = 0.0;
+  double evaluation_ms = 0.0;  // residuals and Jacobians
+  double covariance_ms = 0.0;
   bool solved = false;     // a solve ran and its solution is used
   bool overrun = false;    // budget exceeded or solve failed: the prediction was returned
   int overruns_so_far = 0;

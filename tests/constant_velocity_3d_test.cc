@@ -1,0 +1,184 @@
+#include "mocap/model/constant_velocity_3d.h"
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include <gtest/gtest.h>
+
+namespace mocap {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+SpatialState GenericState() {
+  SpatialState s;
+  s.position_world_m = Eigen::Vector3d(0.3, -1.2, 0.9);
+  s.q_world_body = QuaternionExp(Eigen::Vector3d(0.4, -0.7, 1.1));
+  s.velocity_world_mps = Eigen::Vector3d(0.5, 0.2, -0.3);
+  s.angular_velocity_body_radps = Eigen::Vector3d(1.3, -0.4, 2.2);
+  return s;
+}
+
+// Numerical error-state Jacobian of the step: column j is
+// BoxMinus(f(BoxPlus(x, h e_j)), f(BoxPlus(x, -h e_j))) / (2 h).
+ErrorStateMatrix NumericTransition(const SpatialState& x, double dt_s) {
+  constexpr double h = 1e-6;
+  ErrorStateMatrix F;
+  for (int j = 0; j < kErrorStateSize; ++j) {
+    ErrorStateVector d = ErrorStateVector::Zero();
+    d[j] = h;
+    const SpatialState plus = ConstantVelocity3dPredict(BoxPlus(x, d), dt_s);
+    const SpatialState minus = ConstantVelocity3dPredict(BoxPlus(x, -d), dt_s);
+    const SpatialState centre = ConstantVelocity3dPredict(x, dt_s);
+    F.col(j) = (BoxMinus(plus, centre) - BoxMinus(minus, centre)) / (2 * h);
+  }
+  return F;
+}
+
+TEST(ConstantVelocity3dTest, StepIsHandCheckable) {
+  SpatialState s;
+  s.position_world_m = Eigen::Vector3d(1.0, 2.0, 3.0);
+  s.velocity_world_mps = Eigen::Vector3d(0.5, -1.0, 2.0);
+  s.angular_velocity_body_radps = Eigen::Vector3d(0.0, 0.0, 1.0);
+  const SpatialState next = ConstantVelocity3dPredict(s, 0.5);
+  EXPECT_NEAR((next.position_world_m - Eigen::Vector3d(1.25, 1.5, 4.0)).norm(), 0.0, 1e-12);
+  // Identity turned by w dt = 0.5 rad about z.
+  const Eigen::Quaterniond expected(Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ()));
+  EXPECT_NEAR(next.q_world_body.angularDistance(expected), 0.0, 1e-12);
+  EXPECT_EQ(next.velocity_world_mps, s.velocity_world_mps);
+  EXPECT_EQ(next.angular_velocity_body_radps, s.angular_velocity_body_radps);
+  // The angular velocity is in the body frame: q' = q Exp(w dt), not Exp(w dt) q.
+  s.q_world_body = Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitX()));
+  const SpatialState turned = ConstantVelocity3dPredict(s, 0.5);
+  const Eigen::Quaterniond body_expected = s.q_world_body * expected;
+  EXPECT_NEAR(turned.q_world_body.angularDistance(body_expected), 0.0, 1e-12);
+  EXPECT_GT(turned.q_world_body.angularDistance(expected * s.q_world_body), 0.1);
+}
+
+TEST(ConstantVelocity3dTest, TransitionMatchesNumericDerivative) {
+  const double dt_s = 0.05;
+  SpatialState generic = GenericState();
+  SpatialState identity = generic;
+  identity.q_world_body = Eigen::Quaterniond::Identity();
+  SpatialState near_pi = generic;
+  near_pi.q_world_body = QuaternionExp(Eigen::Vector3d(0.0, 0.0, kPi - 1e-4));
+  SpatialState still = generic;
+  still.angular_velocity_body_radps.setZero();  // Exp at exactly zero
+  for (const SpatialState& x : {generic, identity, near_pi, still}) {
+    const ErrorStateMatrix analytic = ConstantVelocity3dTransition(x, dt_s);
+    const ErrorStateMatrix numeric = NumericTransition(x, dt_s);
+    EXPECT_LT((analytic - numeric).cwiseAbs().maxCoeff(), 1e-7)
+        << "analytic\n" << analytic << "\nnumeric\n" << numeric;
+  }
+}
+
+TEST(ConstantVelocity3dTest, ProcessNoiseValues) {
+  ConstantVelocity3dOptions options;
+  options.linear_acceleration_noise_mps2_sqrt_s = 2.0;        // q_a = 4
+  options.angular_acceleration_noise_radps2_sqrt_s = 3.0;     // q_alpha = 9
+  const double dt = 0.1;
+  const ErrorStateMatrix Q = ConstantVelocity3dProcessNoise(options, dt);
+  EXPECT_NEAR(Q(kErrPosition, kErrPosition), 4.0 * dt * dt * dt / 3.0, 1e-15);
+  EXPECT_NEAR(Q(kErrPosition + 1, kErrVelocity + 1), 4.0 * dt * dt / 2.0, 1e-15);
+  EXPECT_NEAR(Q(kErrVelocity + 2, kErrVelocity + 2), 4.0 * dt, 1e-15);
+  EXPECT_NEAR(Q(kErrRotation, kErrRotation), 9.0 * dt * dt * dt / 3.0, 1e-15);
+  EXPECT_NEAR(Q(kErrAngularVelocity, kErrRotation), 9.0 * dt * dt / 2.0, 1e-15);
+  EXPECT_NEAR(Q(kErrAngularVelocity + 1, kErrAngularVelocity + 1), 9.0 * dt, 1e-15);
+  EXPECT_EQ(Q(kErrPosition, kErrRotation), 0.0);
+  EXPECT_EQ(Q(kErrPosition, kErrPosition + 1), 0.0);
+  EXPECT_LT((Q - Q.transpose()).cwiseAbs().maxCoeff(), 1e-18);
+  const Eigen::SelfAdjointEigenSolver<ErrorStateMatrix> eigen(Q);
+  EXPECT_GT(eigen.eigenvalues().minCoeff(), 0.0);
+}
+
+// The process noise is the covariance of the model's error: simulate the
+// continuous white-acceleration model finely and compare the spread of the
+// error of one step against Q.
+TEST(ConstantVelocity3dTest, ProcessNoiseMatchesMonteCarlo) {
+  ConstantVelocity3dOptions options;
+  options.linear_acceleration_noise_mps2_sqrt_s = 1.5;
+  options.angular_acceleration_noise_radps2_sqrt_s = 2.5;
+  const double dt = 0.1;
+  const int substeps = 50, runs = 4000;
+  const double h = dt / substeps;
+  std::mt19937_64 engine(7);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const SpatialState start = GenericState();
+  const SpatialState predicted = ConstantVelocity3dPredict(start, dt);
+  ErrorStateMatrix sample = ErrorStateMatrix::Zero();
+  for (int r = 0; r < runs; ++r) {
+    SpatialState x = start;
+    for (int k = 0; k < substeps; ++k) {
+      Eigen::Vector3d a, alpha;
+      for (int i = 0; i < 3; ++i) {
+        a[i] = normal(engine) * options.linear_acceleration_noise_mps2_sqrt_s / std::sqrt(h);
+        alpha[i] = normal(engine) * options.angular_acceleration_noise_radps2_sqrt_s / std::sqrt(h);
+      }
+      x.position_world_m += x.velocity_world_mps * h + 0.5 * a * h * h;
+      x.q_world_body = x.q_world_body *
+                       QuaternionExp(Eigen::Vector3d((x.angular_velocity_body_radps + 0.5 * alpha * h) * h));
+      x.velocity_world_mps += a * h;
+      x.angular_velocity_body_radps += alpha * h;
+    }
+    const ErrorStateVector e = BoxMinus(x, predicted);
+    sample += e * e.transpose();
+  }
+  sample /= runs;
+  const ErrorStateMatrix Q = ConstantVelocity3dProcessNoise(options, dt);
+  // Diagonal within 10% (4000 runs: about 2.2% sampling error per variance);
+  // the rotation block within 15% (the noise turns with the body over the step).
+  for (int i = 0; i < kErrorStateSize; ++i) {
+    const double tolerance = (i >= kErrRotation && i < kErrVelocity) ? 0.15 : 0.10;
+    EXPECT_NEAR(sample(i, i) / Q(i, i), 1.0, tolerance) << "index " << i;
+  }
+  EXPECT_NEAR(sample(kErrPosition, kErrVelocity) / Q(kErrPosition, kErrVelocity), 1.0, 0.1);
+}
+
+TEST(ConstantVelocity3dTest, ExpLogAndBoxPlusRoundTrip) {
+  for (const Eigen::Vector3d& phi :
+       {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1e-9, -2e-9, 3e-9), Eigen::Vector3d(0.3, -0.2, 0.1),
+        Eigen::Vector3d(0, kPi - 1e-6, 0), Eigen::Vector3d(1.0, 1.0, 1.0).normalized() * 3.0}) {
+    EXPECT_LT((QuaternionLog(QuaternionExp(phi)) - phi).norm(), 1e-9) << phi.transpose();
+  }
+  const SpatialState a = GenericState();
+  ErrorStateVector d;
+  d << 0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 1, 2, 3, -1, -2, -3;
+  EXPECT_LT((BoxMinus(BoxPlus(a, d), a) - d).norm(), 1e-12);
+  // The rotation error is in the body frame: q_b = q_a Exp(dtheta).
+  const SpatialState b = BoxPlus(a, d);
+  const Eigen::Quaterniond body_turn = a.q_world_body * QuaternionExp(Eigen::Vector3d(0.4, -0.5, 0.6));
+  EXPECT_NEAR(b.q_world_body.angularDistance(body_turn), 0.0, 1e-12);
+}
+
+TEST(ConstantVelocity3dTest, RightJacobianMatchesDefinition) {
+  for (const Eigen::Vector3d& phi : {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(1e-8, 0, 0),
+                                     Eigen::Vector3d(0.5, -1.0, 0.7), Eigen::Vector3d(0, 0, 3.0)}) {
+    const Eigen::Matrix3d Jr = RightJacobianSo3(phi);
+    for (int j = 0; j < 3; ++j) {
+      const double h = 1e-6;
+      const Eigen::Vector3d d = h * Eigen::Vector3d::Unit(j);
+      const Eigen::Vector3d column =
+          (QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi + d)))) -
+           QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi - d))))) /
+          (2 * h);
+      EXPECT_LT((Jr.col(j) - column).norm(), 1e-7) << "phi " << phi.transpose() << " col " << j;
+    }
+  }
+}
+
+TEST(ConstantVelocity3dTest, OptionsAreValidated) {
+  std::string error;
+  ConstantVelocity3dOptions options;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  options.linear_acceleration_noise_mps2_sqrt_s = -1.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("linear_acceleration_noise_mps2_sqrt_s"), std::string::npos) << error;
+  options = ConstantVelocity3dOptions();
+  options.angular_acceleration_noise_radps2_sqrt_s = std::nan("");
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("angular_acceleration_noise_radps2_sqrt_s"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace mocap

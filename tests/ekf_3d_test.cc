@@ -1,0 +1,313 @@
+#include "mocap/estimation/ekf_3d.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+#include <gtest/gtest.h>
+
+#include "mocap/sim/rigid_body_simulator_3d.h"
+
+namespace mocap {
+namespace {
+
+// Wilson-Hilferty approximation of the chi-square quantile (dof k, normal quantile z).
+double Chi2Quantile(double k, double z) {
+  const double a = 2.0 / (9.0 * k);
+  return k * std::pow(1.0 - a + z * std::sqrt(a), 3);
+}
+
+// The pose error (position m, rotation rad in the estimate's body frame) of an estimate.
+Eigen::Matrix<double, 6, 1> PoseError(const Estimate& e, const SpatialState& truth) {
+  Eigen::Matrix<double, 6, 1> error;
+  error.head<3>() = truth.position_world_m - e.position_world_m;
+  error.tail<3>() = QuaternionLog(Eigen::Quaterniond(e.q_world_body.conjugate() * truth.q_world_body));
+  return error;
+}
+
+SimulatedBody3d Simulate(const RigidBodySimulator3dOptions& options) {
+  SimulatedBody3d sim;
+  std::string error;
+  EXPECT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  return sim;
+}
+
+Ekf3dOptions TestOptions() {
+  Ekf3dOptions options;
+  options.marker_noise_stddev_m = 0.0005;
+  return options;
+}
+
+std::vector<Estimate> Run(Estimator* estimator, const SimulatedBody3d& sim) {
+  std::vector<Estimate> estimates;
+  for (int f = 0; f < sim.recording.num_frames(); ++f) {
+    estimates.push_back(estimator->Update({sim.recording.FrameAt(f)}, sim.recording.time_s(f)));
+  }
+  return estimates;
+}
+
+TEST(Ekf3dTest, CreateValidatesOptionsAndBody) {
+  std::string error;
+  RigidBody body;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"},
+                                    {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0, 0.1, 0),
+                                     Eigen::Vector3d(0, 0, 0.1)},
+                                    &body, &error));
+  Ekf3dOptions options = TestOptions();
+  EXPECT_NE(Ekf3dEstimator::Create(options, body, &error), nullptr) << error;
+  options.gate_chi2 = -1.0;
+  EXPECT_EQ(Ekf3dEstimator::Create(options, body, &error), nullptr);
+  EXPECT_NE(error.find("gate_chi2"), std::string::npos) << error;
+  options = TestOptions();
+  options.model.linear_acceleration_noise_mps2_sqrt_s = 0.0;
+  EXPECT_EQ(Ekf3dEstimator::Create(options, body, &error), nullptr);
+  RigidBody two;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b"}, {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0, 0.1, 0)},
+                                    &two, &error));
+  EXPECT_EQ(Ekf3dEstimator::Create(TestOptions(), two, &error), nullptr);
+  EXPECT_NE(error.find("3 markers"), std::string::npos) << error;
+}
+
+TEST(Ekf3dTest, InitialisesOnlyFromThreeMarkers) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.duration_s = 0.5;
+  sim_options.occlusions = {{{2, 3}, 0.0, 0.1}};  // only 2 markers seen at first
+  const SimulatedBody3d sim = Simulate(sim_options);
+  std::string error;
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  const std::vector<Estimate> estimates = Run(ekf.get(), sim);
+  EXPECT_EQ(estimates[0].status, EstimateStatus::kUninitialized);
+  EXPECT_EQ(estimates[5].status, EstimateStatus::kUninitialized);
+  EXPECT_EQ(estimates[5].marker_source[0], MarkerSource::kMeasured);
+  EXPECT_EQ(estimates[10].status, EstimateStatus::kTracking);
+  EXPECT_LT((estimates[10].position_world_m - sim.truth[10].state.position_world_m).norm(), 0.002);
+}
+
+TEST(Ekf3dTest, TracksAndPredictsHiddenMarkers) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = 3;
+  sim_options.num_markers = 5;
+  sim_options.duration_s = 8.0;
+  // One marker hidden 2 s; two markers hidden 1 s; all but one hidden 0.3 s.
+  sim_options.occlusions = {{{0}, 1.0, 2.0}, {{1, 2}, 3.5, 1.0}, {{0, 1, 2, 3}, 5.5, 0.3}};
+  const SimulatedBody3d sim = Simulate(sim_options);
+  std::string error;
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  const std::vector<Estimate> estimates = Run(ekf.get(), sim);
+  double position_sq = 0.0, rotation_sq = 0.0;
+  int count = 0;
+  double hidden_sq[3] = {0, 0, 0};
+  int hidden_count[3] = {0, 0, 0};
+  for (size_t f = 50; f < estimates.size(); ++f) {
+    const Estimate& e = estimates[f];
+    ASSERT_EQ(e.status, EstimateStatus::kTracking) << "frame " << f;
+    const Eigen::Matrix<double, 6, 1> err = PoseError(e, sim.truth[f].state);
+    position_sq += err.head<3>().squaredNorm();
+    rotation_sq += err.tail<3>().squaredNorm();
+    ++count;
+    const double t = sim.truth[f].time_s;
+    const int gap = t >= 1.0 && t < 3.0 ? 0 : (t >= 3.5 && t < 4.5 ? 1 : (t >= 5.5 && t < 5.8 ? 2 : -1));
+    for (int i = 0; i < sim.body.num_markers(); ++i) {
+      if (e.marker_source[i] != MarkerSource::kPredicted) continue;
+      ASSERT_GE(gap, 0) << "marker " << i << " predicted outside a gap at frame " << f;
+      hidden_sq[gap] += (e.marker_world_m[i] - sim.truth[f].marker_world_m[i]).squaredNorm();
+      ++hidden_count[gap];
+    }
+  }
+  const double position_rmse = std::sqrt(position_sq / count);
+  const double rotation_rmse = std::sqrt(rotation_sq / count);
+  EXPECT_LT(position_rmse, 0.0008);
+  EXPECT_LT(rotation_rmse, 0.008);
+  ASSERT_GT(hidden_count[0], 0);
+  ASSERT_GT(hidden_count[1], 0);
+  ASSERT_GT(hidden_count[2], 0);
+  const double rmse_one = std::sqrt(hidden_sq[0] / hidden_count[0]);
+  const double rmse_two = std::sqrt(hidden_sq[1] / hidden_count[1]);
+  const double rmse_four = std::sqrt(hidden_sq[2] / hidden_count[2]);
+  // Four (then three) markers seen: the pose is a rigid fit.
+  EXPECT_LT(rmse_one, 0.0015);
+  EXPECT_LT(rmse_two, 0.002);
+  // One marker seen for 0.3 s: the rotation is dead-reckoned.
+  EXPECT_LT(rmse_four, 0.02);
+  RecordProperty("hidden_rmse_mm_one", std::to_string(1e3 * rmse_one));
+  RecordProperty("hidden_rmse_mm_four", std::to_string(1e3 * rmse_four));
+}
+
+// Monte Carlo NEES of the 6-dof pose, averaged over M seeded runs at each
+// instant, inside its two-sided 95% chi-square bounds.
+TEST(Ekf3dTest, PoseNeesIsConsistent) {
+  constexpr int kRuns = 25;
+  constexpr int kFirstFrame = 100;
+  constexpr int kFrames = 400;
+  std::vector<double> anees(kFrames, 0.0);
+  for (int run = 0; run < kRuns; ++run) {
+    RigidBodySimulator3dOptions sim_options;
+    sim_options.seed = 100 + run;
+    sim_options.duration_s = (kFrames - 1) / sim_options.rate_hz;
+    // Gaps make the covariance move: the consistency must hold through them.
+    sim_options.occlusions = {{{0, 1}, 1.5, 0.5}, {{1, 2, 3}, 2.5, 0.2}};
+    const SimulatedBody3d sim = Simulate(sim_options);
+    std::string error;
+    auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+    ASSERT_NE(ekf, nullptr) << error;
+    const std::vector<Estimate> estimates = Run(ekf.get(), sim);
+    ASSERT_EQ(static_cast<int>(estimates.size()), kFrames);
+    for (int f = kFirstFrame; f < kFrames; ++f) {
+      ASSERT_TRUE(estimates[f].covariance_valid);
+      const Eigen::Matrix<double, 6, 1> err = PoseError(estimates[f], sim.truth[f].state);
+      const Eigen::Matrix<double, 6, 6> P = estimates[f].pose_covariance;
+      anees[f] += err.dot(P.ldlt().solve(err)) / kRuns;
+    }
+  }
+  const double lower = Chi2Quantile(6.0 * kRuns, -1.959964) / kRuns;
+  const double upper = Chi2Quantile(6.0 * kRuns, 1.959964) / kRuns;
+  int inside = 0;
+  double mean = 0.0;
+  for (int f = kFirstFrame; f < kFrames; ++f) {
+    inside += anees[f] >= lower && anees[f] <= upper;
+    mean += anees[f];
+  }
+  const int n = kFrames - kFirstFrame;
+  mean /= n;
+  RecordProperty("mean_anees", std::to_string(mean));
+  EXPECT_GE(inside, static_cast<int>(0.85 * n))
+      << "ANEES inside [" << lower << ", " << upper << "] at " << inside << " of " << n
+      << " instants; mean " << mean;
+  EXPECT_GT(mean, lower);
+  EXPECT_LT(mean, upper);
+}
+
+// Two markers seen: the rotation about the line through them is unobserved;
+// its variance grows and becomes the dominant direction of the rotation
+// covariance, while the other two stay small. One marker: position only.
+TEST(Ekf3dTest, UnobservedRotationShowsInTheCovariance) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = 11;
+  sim_options.num_markers = 4;
+  sim_options.duration_s = 4.0;
+  sim_options.occlusions = {{{2, 3}, 1.0, 1.0}, {{1, 2, 3}, 2.5, 1.0}};
+  const SimulatedBody3d sim = Simulate(sim_options);
+  std::string error;
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  const std::vector<Estimate> estimates = Run(ekf.get(), sim);
+  const Eigen::Vector3d line_body =
+      (sim.body.marker_body_m(1) - sim.body.marker_body_m(0)).normalized();
+  auto rotation_block = [&](int f) -> Eigen::Matrix3d {
+    return estimates[f].pose_covariance.bottomRightCorner<3, 3>();
+  };
+  const Eigen::Matrix3d before = rotation_block(99);
+  const Eigen::Matrix3d early = rotation_block(105);
+  const Eigen::Matrix3d late = rotation_block(199);
+  const double along_before = line_body.dot(before * line_body);
+  const double along_early = line_body.dot(early * line_body);
+  const double along_late = line_body.dot(late * line_body);
+  EXPECT_GT(along_early, along_before);
+  EXPECT_GT(along_late, 10.0 * along_early) << along_before << " " << along_early << " " << along_late;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(late);
+  EXPECT_GT(std::abs(eigen.eigenvectors().col(2).dot(line_body)), 0.99);
+  // The observed directions stay near their two-marker precision.
+  EXPECT_LT(eigen.eigenvalues()[1], 0.05 * eigen.eigenvalues()[2]);
+  // The hidden markers are still carried: error at the gap's end below 3 cm.
+  for (int i : {2, 3}) {
+    EXPECT_EQ(estimates[199].marker_source[i], MarkerSource::kPredicted);
+    EXPECT_LT((estimates[199].marker_world_m[i] - sim.truth[199].marker_world_m[i]).norm(), 0.03);
+  }
+  // One marker: all rotation variances grow, the position stays observed.
+  const Eigen::Matrix3d one_early = rotation_block(255);
+  const Eigen::Matrix3d one_late = rotation_block(349);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> one(one_late);
+  EXPECT_GT(one.eigenvalues()[0], 10.0 * before.eigenvalues().real().minCoeff());
+  EXPECT_GT(one_late.trace(), 5.0 * one_early.trace());
+  const double position_sd = std::sqrt(estimates[349].pose_covariance.topLeftCorner<3, 3>().trace() / 3.0);
+  EXPECT_LT(position_sd, 0.003);
+  EXPECT_LT((estimates[349].position_world_m - sim.truth[349].state.position_world_m).norm(), 0.02);
+}
+
+TEST(Ekf3dTest, GatesAnOutlierAndReportsLost) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = 5;
+  sim_options.duration_s = 3.0;
+  sim_options.occlusions = {{{0, 1, 2, 3}, 1.5, 1.5}};
+  SimulatedBody3d sim = Simulate(sim_options);
+  // A reflection 5 cm off marker 2 in frame 100.
+  sim.recording.SetPosition(100, 2, sim.truth[100].marker_world_m[2] + Eigen::Vector3d(0.05, 0, 0));
+  std::string error;
+  Ekf3dOptions options = TestOptions();
+  options.lost_timeout_s = 1.0;
+  auto ekf = Ekf3dEstimator::Create(options, sim.body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  const std::vector<Estimate> estimates = Run(ekf.get(), sim);
+  EXPECT_EQ(estimates[100].markers_rejected, 1);
+  EXPECT_EQ(estimates[100].marker_source[2], MarkerSource::kPredicted);
+  EXPECT_LT((estimates[100].marker_world_m[2] - sim.truth[100].marker_world_m[2]).norm(), 0.002);
+  EXPECT_EQ(ekf->total_markers_rejected(), 1);
+  EXPECT_EQ(estimates[160].status, EstimateStatus::kPredicted);
+  EXPECT_EQ(estimates[280].status, EstimateStatus::kLost);
+  // Position variance grows without markers.
+  EXPECT_GT(estimates[280].pose_covariance(0, 0), 100.0 * estimates[140].pose_covariance(0, 0));
+}
+
+TEST(Ekf3dTest, FitSpatialPoseNeedsThreeMarkers) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.duration_s = 0.1;
+  const SimulatedBody3d sim = Simulate(sim_options);
+  Frame frame = sim.recording.FrameAt(3);
+  Eigen::Vector3d p;
+  Eigen::Quaterniond q;
+  double rms_m = 0.0;
+  std::string error;
+  ASSERT_TRUE(FitSpatialPose(sim.body, frame, &p, &q, &rms_m, &error)) << error;
+  EXPECT_LT((p - sim.truth[3].state.position_world_m).norm(), 0.001);
+  EXPECT_LT(q.angularDistance(sim.truth[3].state.q_world_body), 0.01);
+  EXPECT_LT(rms_m, 0.002);
+  frame.marker_world_m[0].reset();
+  frame.marker_world_m[1].reset();
+  EXPECT_FALSE(FitSpatialPose(sim.body, frame, &p, &q, &rms_m, &error));
+  EXPECT_NE(error.find("frame 3"), std::string::npos) << error;
+}
+
+TEST(RigidBodySimulator3dTest, ValidatesOptionsAndIsSeeded) {
+  RigidBodySimulator3dOptions options;
+  std::string error;
+  SimulatedBody3d a, b, c;
+  options.num_markers = 9;
+  EXPECT_FALSE(SimulateRigidBody3d(options, &a, &error));
+  options.num_markers = 4;
+  options.occlusions = {{{4}, 0.0, 1.0}};
+  EXPECT_FALSE(SimulateRigidBody3d(options, &a, &error));
+  EXPECT_NE(error.find("marker 4"), std::string::npos) << error;
+  options.occlusions = {{{1}, 0.5, 0.25}};
+  options.duration_s = 1.0;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &a, &error)) << error;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &b, &error)) << error;
+  options.seed = 2;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &c, &error)) << error;
+  EXPECT_EQ(a.recording.num_frames(), 101);
+  EXPECT_EQ(a.recording.Position(10, 0), b.recording.Position(10, 0));
+  EXPECT_NE(a.recording.Position(10, 0), c.recording.Position(10, 0));
+  EXPECT_TRUE(a.recording.IsSeen(49, 1));
+  EXPECT_FALSE(a.recording.IsSeen(50, 1));
+  EXPECT_FALSE(a.recording.IsSeen(74, 1));
+  EXPECT_TRUE(a.recording.IsSeen(75, 1));
+  // The truth velocity is the derivative of the truth position.
+  const Eigen::Vector3d numeric =
+      (a.truth[51].state.position_world_m - a.truth[49].state.position_world_m) / 0.02;
+  EXPECT_LT((numeric - a.truth[50].state.velocity_world_mps).norm(), 1e-3);
+  // Measurement noise about 0.5 mm per axis.
+  double sq = 0.0;
+  int n = 0;
+  for (int f = 0; f < a.recording.num_frames(); ++f) {
+    if (!a.recording.IsSeen(f, 0)) continue;
+    sq += (a.recording.Position(f, 0) - a.truth[f].marker_world_m[0]).squaredNorm();
+    n += 3;
+  }
+  EXPECT_NEAR(std::sqrt(sq / n), 0.0005, 0.0001);
+}
+
+}  // namespace
+}  // namespace mocap
