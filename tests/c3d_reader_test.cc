@@ -359,7 +359,12 @@ TEST_P(C3dReaderProcessorTest, HandBuiltFloatFile) {
   EXPECT_FALSE(r.IsSeen(2, 1));  // NaN coordinate
 }
 
-INSTANTIATE_TEST_SUITE_P(AllProcessors, C3dReaderProcessorTest, ::testing::Values(84, 85, 86));
+INSTANTIATE_TEST_SUITE_P(AllProcessors, C3dReaderProcessorTest, ::testing::Values(84, 85, 86),
+                         [](const ::testing::TestParamInfo<int>& info) {
+                           return info.param == 84 ? std::string("Intel")
+                                  : info.param == 85 ? std::string("Dec")
+                                                     : std::string("Mips");
+                         });
 
 TEST(C3dReaderTest, DecFloatBytesAreVaxF) {
   // Hand-computed VAX F bytes: 1.0 = 80 40 00 00, -1.0 = 80 C0 00 00, 100.0 = C8 43 00 00,

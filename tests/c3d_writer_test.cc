@@ -188,7 +188,12 @@ TEST_P(C3dRoundTripTest, Int16Storage) {
 
 INSTANTIATE_TEST_SUITE_P(AllProcessors, C3dRoundTripTest,
                          ::testing::Values(C3dProcessor::kIntel, C3dProcessor::kDec,
-                                           C3dProcessor::kMips));
+                                           C3dProcessor::kMips),
+                         [](const ::testing::TestParamInfo<C3dProcessor>& info) {
+                           return info.param == C3dProcessor::kIntel ? std::string("Intel")
+                                  : info.param == C3dProcessor::kDec ? std::string("Dec")
+                                                                      : std::string("Mips");
+                         });
 
 TEST(C3dWriterTest, UnitsMetresAndCentimetres) {
   const Recording in = MakeRecording(2, 30, 100.0, 3);

@@ -4,6 +4,7 @@
 #include <random>
 #include <string>
 
+#include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
 namespace mocap {
@@ -138,7 +139,7 @@ TEST(ConstantVelocity3dTest, ProcessNoiseMatchesMonteCarlo) {
 TEST(ConstantVelocity3dTest, ExpLogAndBoxPlusRoundTrip) {
   for (const Eigen::Vector3d& phi :
        {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1e-9, -2e-9, 3e-9), Eigen::Vector3d(0.3, -0.2, 0.1),
-        Eigen::Vector3d(0, kPi - 1e-6, 0), Eigen::Vector3d(1.0, 1.0, 1.0).normalized() * 3.0}) {
+        Eigen::Vector3d(0, kPi - 1e-6, 0), Eigen::Vector3d(Eigen::Vector3d(1.0, 1.0, 1.0).normalized() * 3.0)}) {
     EXPECT_LT((QuaternionLog(QuaternionExp(phi)) - phi).norm(), 1e-9) << phi.transpose();
   }
   const SpatialState a = GenericState();

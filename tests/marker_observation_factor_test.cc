@@ -63,5 +63,22 @@ TEST(MarkerObservationFactorTest, GradientsAtRandomPointsAndNearPi) {
   }
 }
 
+TEST(MarkerObservationFactorTest, UnicycleStateBlockIgnoresSpeeds) {
+  const Eigen::Matrix2d S = SqrtInformationFromStddev<2>(Eigen::Vector2d(0.001, 0.001));
+  std::unique_ptr<ceres::CostFunction> cost(
+      MarkerObservationFactor::Create(Eigen::Vector2d(1.0, 2.1), S, 5));
+  ASSERT_EQ(cost->parameter_block_sizes()[0], 5);
+  const double state[5] = {1.0, 2.0, kPi / 2, 0.7, -0.2};
+  const double marker_body[2] = {0.1, 0.0};
+  const auto eval = EvaluateNanFilled(*cost, {state, marker_body});
+  ASSERT_TRUE(eval.ok);
+  ASSERT_TRUE(eval.AllFinite());
+  EXPECT_NEAR(eval.residuals[0], 0.0, 1e-9);
+  EXPECT_EQ(eval.J(0, 0, 3, 5), 0.0);
+  EXPECT_EQ(eval.J(0, 1, 4, 5), 0.0);
+  const PlanarStateManifold manifold(5);
+  EXPECT_TRUE(GradientsMatch(*cost, {&manifold, nullptr}, {state, marker_body}));
+}
+
 }  // namespace
 }  // namespace mocap

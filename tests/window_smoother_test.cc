@@ -109,75 +109,317 @@ CaseErrors RunEkf(const TruckSimulation& sim) {
   return Errors(sim, estimates);
 }
 
-TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
-  std::vector<CaseErrors> window(8), ekf(8);
-  for (int c = 1; c <= 7; ++c) {
-    const TruckSimulation sim = SimulateCase(c, kSeed);
-    window[c] = RunWindow(sim, DefaultWindowOptions());
-    ekf[c] = RunEkf(sim);
-    std::printf("case %d: window %.3f mm %.5f rad (markers %.3f mm)  ekf %.3f mm %.5f rad (markers %.3f mm)\n", c,
-                1e3 * window[c].mean_position_error_m, window[c].mean_abs_yaw_error_rad,
-                1e3 * window[c].mean_predicted_marker_error_m, 1e3 * ekf[c].mean_position_error_m,
-                ekf[c].mean_abs_yaw_error_rad, 1e3 * ekf[c].mean_predicted_marker_error_m);
-  }
-}
-
-}  // namespace
-}  // namespace mocap
-namespace mocap {
-namespace {
 // Replaces marker 0 by marker 1's position over [first, last) frames (a label swap).
 void InjectMislabel(TruckSimulation* sim, int first, int last) {
   for (int f = first; f < last; ++f) {
     if (sim->markers.IsSeen(f, 1)) sim->markers.SetPosition(f, 0, sim->markers.Position(f, 1));
   }
 }
-// The body with its layout shape perturbed by a few mm (zero mean): a poor calibration.
-RigidBody PerturbedBody(const RigidBody& body) {
-  const double dx[3] = {0.003, -0.001, -0.002}, dy[3] = {-0.002, 0.004, -0.002};
-  std::vector<Eigen::Vector3d> layout = body.markers_body_m();
-  for (int i = 0; i < 3; ++i) layout[i] += Eigen::Vector3d(dx[i], dy[i], 0.0);
-  RigidBody perturbed;
+
+std::vector<Estimate> RunWindowEstimates(const TruckSimulation& sim,
+                                         const WindowSmootherOptions& options,
+                                         WindowSmoother** keep = nullptr) {
   std::string error;
-  CHECK(RigidBody::FromLayout(body.labels(), layout, &perturbed, &error)) << error;
-  return perturbed;
+  static std::unique_ptr<WindowSmoother> last;
+  last = WindowSmoother::Create(options, sim.body, &error);
+  CHECK(last) << error;
+  std::vector<Estimate> estimates;
+  CHECK(RunOffline(sim.markers, OfflineRunOptions(), last.get(), &estimates, &error)) << error;
+  if (keep != nullptr) *keep = last.get();
+  return estimates;
 }
-TEST(WindowSmootherExplore, Ablations) {
-  for (int c : {1, 3, 4}) {
-    TruckSimulation sim = SimulateCase(c, kSeed);
-    const RigidBody truth = sim.body;
-    sim.body = PerturbedBody(truth);
-    WindowSmootherOptions o = DefaultWindowOptions();
-    const CaseErrors full = RunWindow(sim, o);
-    o.use_distance_factors = false;
-    const CaseErrors nodist = RunWindow(sim, o);
-    o.use_prior = false;
-    const CaseErrors nodist_noprior = RunWindow(sim, o);
-    o.use_distance_factors = true;
-    const CaseErrors noprior = RunWindow(sim, o);
-    std::printf("perturbed layout case %d full %.3f/%.3f nodist %.3f/%.3f noprior %.3f/%.3f nodist+noprior %.3f/%.3f ekf %.3f\n", c,
-                1e3 * full.mean_position_error_m, 1e3 * full.mean_predicted_marker_error_m,
-                1e3 * nodist.mean_position_error_m, 1e3 * nodist.mean_predicted_marker_error_m,
-                1e3 * noprior.mean_position_error_m, 1e3 * noprior.mean_predicted_marker_error_m,
-                1e3 * nodist_noprior.mean_position_error_m, 1e3 * nodist_noprior.mean_predicted_marker_error_m, 1e3*RunEkf(sim).mean_position_error_m);
+
+// Mean over the ticks (with predicted markers) of the predicted markers' error, m.
+double LayoutErrorM(const WindowSmoother& window, const RigidBody& truth) {
+  double sum = 0.0;
+  for (int i = 0; i < truth.num_markers(); ++i) {
+    sum += (window.layout_body_m(i) - truth.marker_body_m(i).head<2>()).norm();
   }
-  TruckSimulation sim = SimulateCase(1, kSeed);
-  InjectMislabel(&sim, 1500, 1600);
-  for (int loss = 0; loss < 3; ++loss) for (int dist = 0; dist < 2; ++dist) {
-    WindowSmootherOptions o = DefaultWindowOptions();
-    o.use_robust_loss = loss > 0;
-    o.loss_type = loss == 2 ? RobustLossType::kCauchy : RobustLossType::kHuber;
-    o.use_distance_factors = dist == 1;
-    const CaseErrors r = RunWindow(sim, o);
-    std::printf("mislabel loss %d dist %d: %.3f mm yaw %.5f\n", loss, dist, 1e3 * r.mean_position_error_m, r.mean_abs_yaw_error_rad);
-  }
-  std::printf("ekf %.3f\n", 1e3 * RunEkf(sim).mean_position_error_m);
+  return sum / truth.num_markers();
+}
+
+TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
+  std::vector<CaseErrors> window(8), ekf(8);
   for (int c = 1; c <= 7; ++c) {
-    WindowSmootherOptions o = DefaultWindowOptions();
-    o.loss_type = RobustLossType::kCauchy;
-    const CaseErrors r = RunWindow(SimulateCase(c, kSeed), o);
-    std::printf("cauchy case %d: %.3f mm\n", c, 1e3 * r.mean_position_error_m);
+    const TruckSimulation sim = SimulateCase(c, kSeed);
+    window[c] = RunWindow(sim, DefaultWindowOptions());
+    ekf[c] = RunEkf(sim);
+    std::printf("case %d: window %.3f mm %.5f rad (predicted markers %.3f mm) | ekf %.3f mm %.5f rad "
+                "(predicted markers %.3f mm)\n",
+                c, 1e3 * window[c].mean_position_error_m, window[c].mean_abs_yaw_error_rad,
+                1e3 * window[c].mean_predicted_marker_error_m, 1e3 * ekf[c].mean_position_error_m,
+                ekf[c].mean_abs_yaw_error_rad, 1e3 * ekf[c].mean_predicted_marker_error_m);
+    EXPECT_EQ(window[c].overruns, 0);
+    EXPECT_LE(window[c].mean_position_error_m, ekf[c].mean_position_error_m) << "case " << c;
+  }
+  for (int c : {2, 3, 5, 6}) {
+    EXPECT_LE(window[c].mean_position_error_m, 1.1 * window[1].mean_position_error_m) << "case " << c;
+  }
+  // Case 4 (all markers hidden 15 s): the online actuator calibration keeps dead
+  // reckoning within centimetres where the EKF drifts by decimetres.
+  EXPECT_LT(window[4].mean_position_error_m, 0.2 * ekf[4].mean_position_error_m);
+}
+
+TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
+  const TruckSimulation sim = SimulateCase(4, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  const CaseErrors full = RunWindow(sim, options);
+  options.use_prior = false;
+  const CaseErrors no_prior = RunWindow(sim, options);
+  options = DefaultWindowOptions();
+  options.estimate_actuator = false;
+  const CaseErrors fixed_actuator = RunWindow(sim, options);
+  std::printf("case 4: full %.3f mm, no prior %.3f mm, fixed actuator %.3f mm\n",
+              1e3 * full.mean_position_error_m, 1e3 * no_prior.mean_position_error_m,
+              1e3 * fixed_actuator.mean_position_error_m);
+  EXPECT_LT(full.mean_position_error_m, 0.5 * no_prior.mean_position_error_m);
+  EXPECT_LT(full.mean_position_error_m, 0.2 * fixed_actuator.mean_position_error_m);
+}
+
+TEST(WindowSmootherTest, AblationRobustLossAgainstMislabelledMarker) {
+  TruckSimulation sim = SimulateCase(1, kSeed);
+  InjectMislabel(&sim, 1500, 1600);  // 10 ticks in which "M1" reports M2
+  WindowSmootherOptions options = DefaultWindowOptions();
+  const CaseErrors huber = RunWindow(sim, options);
+  options.loss_type = RobustLossType::kCauchy;
+  const CaseErrors cauchy = RunWindow(sim, options);
+  options.use_robust_loss = false;
+  const CaseErrors plain = RunWindow(sim, options);
+  const CaseErrors clean = RunWindow(SimulateCase(1, kSeed), DefaultWindowOptions());
+  std::printf("mislabel: huber %.3f mm, cauchy %.3f mm, no robust loss %.3f mm (clean %.3f mm)\n",
+              1e3 * huber.mean_position_error_m, 1e3 * cauchy.mean_position_error_m,
+              1e3 * plain.mean_position_error_m, 1e3 * clean.mean_position_error_m);
+  EXPECT_LT(huber.mean_position_error_m, 0.5 * plain.mean_position_error_m);
+  EXPECT_LE(cauchy.mean_position_error_m, huber.mean_position_error_m);
+  EXPECT_LT(cauchy.mean_position_error_m, 1.05 * clean.mean_position_error_m);
+}
+
+TEST(WindowSmootherTest, AblationDistanceFactors) {
+  // Where the distances matter: no prior, and marker 1 hidden for longer than
+  // the window (case 3, 100 ticks, window 50): inside the window only the
+  // distance factors (and the gauge) hold the hidden marker's layout.
+  const TruckSimulation sim = SimulateCase(3, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.window_ticks = 50;
+  options.use_prior = false;
+  WindowSmoother* window = nullptr;
+  const CaseErrors with = Errors(sim, RunWindowEstimates(sim, options, &window));
+  const double with_layout_m = LayoutErrorM(*window, sim.body);
+  options.use_distance_factors = false;
+  const CaseErrors without = Errors(sim, RunWindowEstimates(sim, options, &window));
+  const double without_layout_m = LayoutErrorM(*window, sim.body);
+  // And with the prior (normal use): the observations dominate the layout.
+  options = DefaultWindowOptions();
+  const CaseErrors full = Errors(sim, RunWindowEstimates(sim, options, &window));
+  const double full_layout_m = LayoutErrorM(*window, sim.body);
+  options.use_distance_factors = false;
+  const CaseErrors full_without = Errors(sim, RunWindowEstimates(sim, options, &window));
+  const double full_without_layout_m = LayoutErrorM(*window, sim.body);
+  std::printf("distances, no prior, window 50: with %.3f mm (predicted %.3f mm, layout %.3f mm), "
+              "without %.3f mm (predicted %.3f mm, layout %.3f mm)\n",
+              1e3 * with.mean_position_error_m, 1e3 * with.mean_predicted_marker_error_m,
+              1e3 * with_layout_m, 1e3 * without.mean_position_error_m,
+              1e3 * without.mean_predicted_marker_error_m, 1e3 * without_layout_m);
+  std::printf("distances, with prior, window 100: with %.3f mm (predicted %.3f mm, layout %.3f mm), "
+              "without %.3f mm (predicted %.3f mm, layout %.3f mm)\n",
+              1e3 * full.mean_position_error_m, 1e3 * full.mean_predicted_marker_error_m,
+              1e3 * full_layout_m, 1e3 * full_without.mean_position_error_m,
+              1e3 * full_without.mean_predicted_marker_error_m, 1e3 * full_without_layout_m);
+  EXPECT_LT(with.mean_position_error_m, 0.75 * without.mean_position_error_m);
+  EXPECT_LT(with.mean_predicted_marker_error_m, 0.5 * without.mean_predicted_marker_error_m);
+  EXPECT_LE(full.mean_position_error_m, 1.01 * full_without.mean_position_error_m);
+}
+
+// Edge case: no marker seen for longer than the window (case 4: 150 ticks, window
+// 50). The window then holds only predicted states, tied to the past by the prior.
+TEST(WindowSmootherTest, BodyUnseenForLongerThanTheWindow) {
+  const TruckSimulation sim = SimulateCase(4, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.window_ticks = 50;
+  const std::vector<Estimate> estimates = RunWindowEstimates(sim, options);
+  // Ticks 100..249 are hidden (tick k at t0 + k / 10 Hz).
+  ASSERT_GT(estimates.size(), 300u);
+  double previous_variance = 0.0;
+  for (int k = 100; k < 250; ++k) {
+    const Estimate& e = estimates[k];
+    ASSERT_TRUE(e.covariance_valid) << "tick " << k;
+    EXPECT_TRUE(e.status == EstimateStatus::kPredicted || e.status == EstimateStatus::kLost)
+        << "tick " << k << " " << ToString(e.status);
+    for (const MarkerSource source : e.marker_source) EXPECT_EQ(source, MarkerSource::kPredicted);
+    const double variance = e.pose_covariance(0, 0) + e.pose_covariance(1, 1);
+    EXPECT_GT(variance, previous_variance) << "the uncertainty must grow while unseen, tick " << k;
+    previous_variance = variance;
+  }
+  EXPECT_EQ(estimates[249].status, EstimateStatus::kLost);  // > 5 s unseen
+  const CaseErrors errors = Errors(sim, estimates);
+  EXPECT_LT(errors.mean_position_error_m, 0.03);
+  // Markers back: tracking again within a tick, and the error back to millimetres.
+  EXPECT_EQ(estimates[251].status, EstimateStatus::kTracking);
+  for (int k = 255; k < 300; ++k) {
+    const PlanarPose& truth = sim.T_world_body[TruthFrameAt(sim, estimates[k].time_s)];
+    EXPECT_LT(std::hypot(estimates[k].position_world_m.x() - truth.x_m,
+                         estimates[k].position_world_m.y() - truth.y_m), 0.003) << "tick " << k;
   }
 }
+
+// Edge case: a stationary body (neutral commands) through a total occlusion; the
+// prior is re-marginalized at the same pose hundreds of times.
+TEST(WindowSmootherTest, StationaryBody) {
+  TruckSimulatorOptions sim_options;
+  sim_options.seed = kSeed;
+  sim_options.circle_throttle = sim_options.throttle_neutral;
+  sim_options.circle_steering = sim_options.steering_neutral;
+  sim_options.slip_lateral_stddev_mps = 0.0;
+  sim_options.slip_yaw_scale_stddev = 0.0;
+  std::string error;
+  ASSERT_TRUE(OcclusionCase(4, &sim_options.occlusions, &error)) << error;
+  sim_options.duration_s = MinimumDurationS(sim_options.occlusions, 10.0);
+  TruckSimulation sim;
+  ASSERT_TRUE(SimulateTruck(sim_options, &sim, &error)) << error;
+  const PlanarPose start = sim.T_world_body.front();
+  const PlanarPose end = sim.T_world_body.back();
+  ASSERT_LT(std::hypot(end.x_m - start.x_m, end.y_m - start.y_m), 0.01) << "the truth must stand still";
+  const std::vector<Estimate> estimates = RunWindowEstimates(sim, DefaultWindowOptions());
+  const CaseErrors errors = Errors(sim, estimates);
+  std::printf("stationary: mean error %.3f mm\n", 1e3 * errors.mean_position_error_m);
+  EXPECT_LT(errors.mean_position_error_m, 0.005);
+  for (const Estimate& e : estimates) {
+    ASSERT_TRUE(e.covariance_valid);
+    ASSERT_TRUE(e.pose_covariance.allFinite());
+    EXPECT_GT(e.pose_covariance.determinant(), 0.0);
+  }
+}
+
+// Edge case: states that have only the prior. With a 2-state window and every
+// marker hidden, the older state of each tick is held by the prior and the
+// process factor alone; the O(N) covariance must equal ceres::Covariance there
+// and grow like dead reckoning.
+TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
+  const TruckSimulation sim = SimulateCase(4, kSeed);
+  for (int window_ticks : {2, 30}) {
+    WindowSmootherOptions options = DefaultWindowOptions();
+    options.window_ticks = window_ticks;
+    std::string error;
+    std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+    ASSERT_TRUE(window) << error;
+    std::vector<double> tick_time_s;
+    const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
+    double previous_variance = 0.0;
+    for (int k = 0; k < 140; ++k) {
+      std::vector<Frame> frames;
+      for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
+      const Estimate e = window->Update(frames, tick_time_s[k]);
+      ASSERT_TRUE(e.covariance_valid) << "tick " << k;
+      if (k % 10 == 5 || k > 100) {
+        Eigen::MatrixXd by_ceres;
+        ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
+        const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
+        EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
+            << "window " << window_ticks << " tick " << k << "\n" << by_ceres << "\n" << e.pose_covariance;
+      }
+      if (k >= 100) {  // all hidden from tick 100
+        const double variance = e.pose_covariance(0, 0) + e.pose_covariance(1, 1);
+        EXPECT_GT(variance, previous_variance) << "tick " << k;
+        previous_variance = variance;
+      }
+    }
+    EXPECT_EQ(window->num_states(), window_ticks);
+  }
+}
+
+TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
+  const TruckSimulation sim = SimulateCase(1, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.max_solve_ms = 1e-6;  // nothing fits
+  std::string error;
+  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+  ASSERT_TRUE(window) << error;
+  std::vector<double> tick_time_s;
+  const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
+  int overruns = 0;
+  for (int k = 0; k < 30; ++k) {
+    std::vector<Frame> frames;
+    for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
+    const Eigen::VectorXd before = k > 0 ? window->newest_state() : Eigen::VectorXd();
+    const Estimate e = window->Update(frames, tick_time_s[k]);
+    if (k == 0) continue;
+    ASSERT_EQ(e.status, EstimateStatus::kOverrun) << "tick " << k;
+    ++overruns;
+    EXPECT_TRUE(window->last_summary().overrun);
+    EXPECT_EQ(window->last_summary().overruns_so_far, window->total_overruns());
+    // The prediction: the previous state moved by the process model over one tick.
+    const double step_m = std::hypot(e.position_world_m.x() - before[0], e.position_world_m.y() - before[1]);
+    EXPECT_LT(step_m, 0.1);
+    EXPECT_TRUE(e.position_world_m.allFinite());
+    ASSERT_EQ(e.marker_world_m.size(), 3u);
+  }
+  EXPECT_GE(window->total_overruns(), overruns);
+}
+
+TEST(WindowSmootherTest, EveryMarkerIsReportedWithItsSource) {
+  const TruckSimulation sim = SimulateCase(2, kSeed);  // M1 hidden ticks 100..149
+  const std::vector<Estimate> estimates = RunWindowEstimates(sim, DefaultWindowOptions());
+  ASSERT_GT(estimates.size(), 160u);
+  EXPECT_EQ(estimates[50].marker_source, (std::vector<MarkerSource>(3, MarkerSource::kMeasured)));
+  const Estimate& hidden = estimates[120];
+  EXPECT_EQ(hidden.marker_source[0], MarkerSource::kPredicted);
+  EXPECT_EQ(hidden.marker_source[1], MarkerSource::kMeasured);
+  const int f = TruthFrameAt(sim, hidden.time_s);
+  EXPECT_LT((hidden.marker_world_m[0].head<2>() - sim.marker_world_true_m[f][0].head<2>()).norm(), 0.005);
+  EXPECT_GT(hidden.solve_us, 0.0);
+}
+
+TEST(WindowSmootherTest, UnicycleModelTracks) {
+  const TruckSimulation sim = SimulateCase(5, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.model.kind = ProcessModelKind::kUnicycle;
+  const CaseErrors errors = RunWindow(sim, options);
+  EkfOptions ekf_options;
+  ekf_options.model.kind = ProcessModelKind::kUnicycle;
+  std::string error;
+  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(ekf_options, sim.body, &error);
+  ASSERT_TRUE(ekf) << error;
+  std::vector<Estimate> ekf_estimates;
+  ASSERT_TRUE(RunOffline(sim.markers, OfflineRunOptions(), ekf.get(), &ekf_estimates, &error));
+  const CaseErrors ekf_errors = Errors(sim, ekf_estimates);
+  std::printf("unicycle case 5: window %.3f mm, ekf %.3f mm\n", 1e3 * errors.mean_position_error_m,
+              1e3 * ekf_errors.mean_position_error_m);
+  EXPECT_LT(errors.mean_position_error_m, 0.002);
+  // The unicycle is not the paper's model: on par with the EKF (measured 0.769 vs 0.768 mm).
+  EXPECT_LE(errors.mean_position_error_m, 1.02 * ekf_errors.mean_position_error_m);
+}
+
+TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
+  std::string error;
+  WindowSmootherOptions options = DefaultWindowOptions();
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  options.window_ticks = 1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("window_ticks"), std::string::npos) << error;
+  options = DefaultWindowOptions();
+  options.loss_scale_m = 0.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("loss_scale_m"), std::string::npos) << error;
+  options = DefaultWindowOptions();
+  options.max_solve_ms = std::nan("");
+  EXPECT_FALSE(WindowSmoother::Create(options, SimulatedTruckBody(), &error));
+  EXPECT_NE(error.find("max_solve_ms"), std::string::npos) << error;
+  options = DefaultWindowOptions();
+  options.model.truck.actuator = TruckActuatorModel();
+  EXPECT_FALSE(WindowSmoother::Create(options, SimulatedTruckBody(), &error));
+  EXPECT_NE(error.find("actuator"), std::string::npos) << error;
+  RigidBody coincident;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b"}, {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0.1, 0, 0)},
+                                    &coincident, &error));
+  EXPECT_FALSE(WindowSmoother::Create(DefaultWindowOptions(), coincident, &error));
+  EXPECT_NE(error.find("coincide"), std::string::npos) << error;
+  RobustLossType type;
+  EXPECT_TRUE(ParseRobustLossType("cauchy", &type, &error));
+  EXPECT_EQ(type, RobustLossType::kCauchy);
+  EXPECT_FALSE(ParseRobustLossType("tukey", &type, &error));
+  EXPECT_NE(error.find("huber or cauchy"), std::string::npos) << error;
+}
+
+
 }  // namespace
 }  // namespace mocap

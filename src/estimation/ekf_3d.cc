@@ -50,6 +50,7 @@ bool Ekf3dOptions::IsValid(std::string* error) const {
   const std::pair<const char*, double> positives[] = {
       {"marker_noise_stddev_m", marker_noise_stddev_m},
       {"gate_chi2", gate_chi2},
+      {"reanchor_fit_rms_m", reanchor_fit_rms_m},
       {"lost_timeout_s", lost_timeout_s},
       {"max_prediction_step_s", max_prediction_step_s},
       {"init_position_stddev_m", init_position_stddev_m},
@@ -124,6 +125,30 @@ bool Ekf3dEstimator::TryInitialize(const Frame& frame) {
   return true;
 }
 
+bool Ekf3dEstimator::TryReanchor(const Frame& frame) {
+  Eigen::Vector3d p;
+  Eigen::Quaterniond q;
+  double rms_m = 0.0;
+  std::string error;
+  if (!FitSpatialPose(body_, frame, &p, &q, &rms_m, &error) ||
+      !(rms_m < options_.reanchor_fit_rms_m)) {
+    return false;
+  }
+  x_.position_world_m = p;
+  x_.q_world_body = q;
+  // Pose variances to the initial ones, their correlations with the velocities dropped.
+  P_.topRows<6>().setZero();
+  P_.leftCols<6>().setZero();
+  P_.block<3, 3>(kErrPosition, kErrPosition) = Eigen::Matrix3d::Identity() *
+                                               options_.init_position_stddev_m *
+                                               options_.init_position_stddev_m;
+  P_.block<3, 3>(kErrRotation, kErrRotation) = Eigen::Matrix3d::Identity() *
+                                               options_.init_rotation_stddev_rad *
+                                               options_.init_rotation_stddev_rad;
+  ++total_reanchors_;
+  return true;
+}
+
 void Ekf3dEstimator::PredictTo(double time_s) {
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
@@ -157,6 +182,14 @@ int Ekf3dEstimator::UpdateWithFrame(const Frame& frame, std::vector<bool>* used,
       continue;
     }
     accepted.push_back(i);
+  }
+  if (rejected > 0 && *seen >= 3 && TryReanchor(frame)) {
+    // The markers agree with each other: fuse them all at the re-anchored pose.
+    rejected = 0;
+    accepted.clear();
+    for (int i = 0; i < num_markers; ++i) {
+      if (frame.marker_world_m[i] && frame.marker_world_m[i]->allFinite()) accepted.push_back(i);
+    }
   }
   if (accepted.empty()) return rejected;
   const int m = static_cast<int>(accepted.size());

@@ -29,8 +29,10 @@ std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const 
     return EkfEstimator::Create(options, body, error);
   }
   if (config.mode == "window") {
-    *error = "mode 'window' (the Ceres sliding-window smoother) is not available in this build yet";
-    return nullptr;
+    WindowSmootherOptions options = config.window;
+    options.model = config.model;
+    options.marker_noise_stddev_m = config.marker_noise_stddev_m;
+    return WindowSmoother::Create(options, body, error);
   }
   *error = "unknown mode '" + config.mode + "' (expected ekf or window)";
   return nullptr;

@@ -268,7 +268,8 @@ LiveStats LiveRunner::stats() const {
   out.unknown_labels = source.unknown_labels;
   out.solve_us_median = Percentile(solve_us_, 0.5);
   out.solve_us_p99 = Percentile(solve_us_, 0.99);
-  out.solve_us_max = solve_us_.empty() ? 0.0 : *std::max_element(solve_us_.begin(), solve_us_.end());
+  out.solve_us_max =
+      solve_us_.empty() ? 0.0 : *std::max_element(solve_us_.begin(), solve_us_.end());
   return out;
 }
 

@@ -59,48 +59,62 @@ class DenseLayout {
 // linearised at the current parameter values, to the dense system. A robust
 // loss enters with its first-order (IRLS) weight sqrt(rho'(|r|^2)). Constant
 // parameter blocks are skipped; every other block must be in the layout.
+// scratch is reused between calls (no allocation once grown).
 void AccumulateResidualBlock(const ceres::Problem& problem, ceres::ResidualBlockId id,
                              const DenseLayout& layout, Eigen::MatrixXd* information,
-                             Eigen::VectorXd* gradient) {
+                             Eigen::VectorXd* gradient, std::vector<double>* scratch,
+                             std::vector<double*>* blocks) {
   const ceres::CostFunction* cost = problem.GetCostFunctionForResidualBlock(id);
   const ceres::LossFunction* loss = problem.GetLossFunctionForResidualBlock(id);
-  std::vector<double*> blocks;
-  problem.GetParameterBlocksForResidualBlock(id, &blocks);
+  problem.GetParameterBlocksForResidualBlock(id, blocks);
+  const int num_blocks = static_cast<int>(blocks->size());
   const int num_residuals = cost->num_residuals();
   const std::vector<int32_t>& sizes = cost->parameter_block_sizes();
-  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  std::vector<RowMajor> jacobians(blocks.size());
-  std::vector<double*> jacobian_ptrs(blocks.size());
-  for (size_t b = 0; b < blocks.size(); ++b) {
-    jacobians[b].resize(num_residuals, sizes[b]);
-    jacobian_ptrs[b] = jacobians[b].data();
+  int total = num_residuals;
+  for (int b = 0; b < num_blocks; ++b) total += num_residuals * sizes[b];
+  if (static_cast<int>(scratch->size()) < total) scratch->resize(total);
+  double* residuals = scratch->data();
+  double* jacobian_ptrs[16];
+  CHECK_LE(num_blocks, 16);
+  double* next = residuals + num_residuals;
+  for (int b = 0; b < num_blocks; ++b) {
+    jacobian_ptrs[b] = next;
+    next += num_residuals * sizes[b];
   }
-  Eigen::VectorXd residuals(num_residuals);
-  const bool ok = cost->Evaluate(blocks.data(), residuals.data(), jacobian_ptrs.data());
+  const bool ok = cost->Evaluate(blocks->data(), residuals, jacobian_ptrs);
   CHECK(ok) << "a window factor failed to evaluate";
+  using RowMajorMap =
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+  Eigen::Map<Eigen::VectorXd> r(residuals, num_residuals);
   double weight = 1.0;
   if (loss != nullptr) {
     double rho[3];
-    loss->Evaluate(residuals.squaredNorm(), rho);
+    loss->Evaluate(r.squaredNorm(), rho);
     weight = std::sqrt(std::max(rho[1], 0.0));
   }
-  std::vector<int> offsets(blocks.size(), -1);
-  for (size_t b = 0; b < blocks.size(); ++b) {
-    if (problem.IsParameterBlockConstant(blocks[b])) continue;
-    offsets[b] = layout.Offset(blocks[b]);
+  int offsets[16];
+  for (int b = 0; b < num_blocks; ++b) {
+    offsets[b] = -1;
+    if (problem.IsParameterBlockConstant((*blocks)[b])) continue;
+    offsets[b] = layout.Offset((*blocks)[b]);
     CHECK_GE(offsets[b], 0) << "residual block reaches a parameter block outside the system";
-    jacobians[b] *= weight;
   }
-  residuals *= weight;
-  for (size_t a = 0; a < blocks.size(); ++a) {
+  const double weight2 = weight * weight;
+  for (int a = 0; a < num_blocks; ++a) {
     if (offsets[a] < 0) continue;
+    const RowMajorMap ja(jacobian_ptrs[a], num_residuals, sizes[a]);
     if (gradient != nullptr) {
-      gradient->segment(offsets[a], sizes[a]) += jacobians[a].transpose() * residuals;
+      gradient->segment(offsets[a], sizes[a]).noalias() += weight2 * (ja.transpose() * r);
     }
-    for (size_t b = 0; b < blocks.size(); ++b) {
+    for (int b = a; b < num_blocks; ++b) {
       if (offsets[b] < 0) continue;
-      information->block(offsets[a], offsets[b], sizes[a], sizes[b]) +=
-          jacobians[a].transpose() * jacobians[b];
+      const RowMajorMap jb(jacobian_ptrs[b], num_residuals, sizes[b]);
+      information->block(offsets[a], offsets[b], sizes[a], sizes[b]).noalias() +=
+          weight2 * (ja.transpose() * jb);
+      if (b != a) {
+        information->block(offsets[b], offsets[a], sizes[b], sizes[a]).noalias() +=
+            weight2 * (jb.transpose() * ja);
+      }
     }
   }
 }
@@ -424,7 +438,7 @@ void WindowSmoother::AddState(double time_s, const Frame* frame) {
       const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
       if (!seen || !seen->allFinite()) continue;
       state->observation_ids.push_back(problem_->AddResidualBlock(
-          MarkerObservationFactor::Create(seen->head<2>(), sqrt_information), loss_.get(),
+          MarkerObservationFactor::Create(seen->head<2>(), sqrt_information, n), loss_.get(),
           state->x, layout_m_[i].data()));
       state->observed_markers.push_back(i);
     }
@@ -447,13 +461,13 @@ void WindowSmoother::MarginalizeOldest() {
   Eigen::MatrixXd information = Eigen::MatrixXd::Zero(dim, dim);
   Eigen::VectorXd gradient = Eigen::VectorXd::Zero(dim);
   if (prior_id_ != nullptr) {
-    AccumulateResidualBlock(*problem_, prior_id_, layout, &information, &gradient);
+    AccumulateResidualBlock(*problem_, prior_id_, layout, &information, &gradient, &scratch_, &scratch_blocks_);
   }
   for (ceres::ResidualBlockId id : oldest.observation_ids) {
-    AccumulateResidualBlock(*problem_, id, layout, &information, &gradient);
+    AccumulateResidualBlock(*problem_, id, layout, &information, &gradient, &scratch_, &scratch_blocks_);
   }
   if (oldest.process_to_next != nullptr) {
-    AccumulateResidualBlock(*problem_, oldest.process_to_next, layout, &information, &gradient);
+    AccumulateResidualBlock(*problem_, oldest.process_to_next, layout, &information, &gradient, &scratch_, &scratch_blocks_);
   }
   Eigen::MatrixXd information_kept;
   Eigen::VectorXd gradient_kept;
@@ -505,7 +519,8 @@ bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const 
     for (double* g : globals) global_layout.Add(g, problem_->ParameterBlockSize(g));
     Eigen::MatrixXd global_information = Eigen::MatrixXd::Zero(num_global, num_global);
     for (ceres::ResidualBlockId id : global_factor_ids_) {
-      AccumulateResidualBlock(*problem_, id, global_layout, &global_information, nullptr);
+      AccumulateResidualBlock(*problem_, id, global_layout, &global_information, nullptr, &scratch_,
+                              &scratch_blocks_);
     }
     carry.bottomRightCorner(num_global, num_global) = global_information;
   }
@@ -527,10 +542,10 @@ bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const 
     information.bottomRightCorner(num_global, num_global) +=
         carry.bottomRightCorner(num_global, num_global);
     if (k == 0 && prior_id_ != nullptr) {
-      AccumulateResidualBlock(*problem_, prior_id_, layout, &information, nullptr);
+      AccumulateResidualBlock(*problem_, prior_id_, layout, &information, nullptr, &scratch_, &scratch_blocks_);
     }
     for (ceres::ResidualBlockId id : state.observation_ids) {
-      AccumulateResidualBlock(*problem_, id, layout, &information, nullptr);
+      AccumulateResidualBlock(*problem_, id, layout, &information, nullptr, &scratch_, &scratch_blocks_);
     }
     if (last) {
       if (!information.allFinite()) return false;
@@ -538,7 +553,7 @@ bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const 
       *covariance = full.topLeftCorner(n, n);
       return covariance->allFinite() && covariance->diagonal().minCoeff() > 0.0;
     }
-    AccumulateResidualBlock(*problem_, state.process_to_next, layout, &information, nullptr);
+    AccumulateResidualBlock(*problem_, state.process_to_next, layout, &information, nullptr, &scratch_, &scratch_blocks_);
     // Eliminate s_k: carry = H_rr - H_rk H_kk^-1 H_kr over [s_k+1, globals].
     const int r = dim - n;
     const Eigen::MatrixXd h_kk_inverse = InverseSpd(information.topLeftCorner(n, n));

@@ -175,10 +175,11 @@ struct WindowSmoother3d::State {
     return s;
   }
   void Set(const SpatialState& s) {
-    Eigen::Map<Eigen::Vector3d>(p) = s.position_world_m;
-    Eigen::Map<Eigen::Quaterniond>(q) = s.q_world_body.normalized();
-    Eigen::Map<Eigen::Vector3d>(v) = s.velocity_world_mps;
-    Eigen::Map<Eigen::Vector3d>(w) = s.angular_velocity_body_radps;
+    const Eigen::Quaterniond unit = s.q_world_body.normalized();
+    std::copy(s.position_world_m.data(), s.position_world_m.data() + 3, p);
+    std::copy(unit.coeffs().data(), unit.coeffs().data() + 4, q);
+    std::copy(s.velocity_world_mps.data(), s.velocity_world_mps.data() + 3, v);
+    std::copy(s.angular_velocity_body_radps.data(), s.angular_velocity_body_radps.data() + 3, w);
   }
   std::vector<double*> Blocks() { return {p, q, v, w}; }
 };

@@ -4,6 +4,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <csignal>
+#include <iostream>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -14,17 +17,34 @@
 #include <gflags/gflags.h>
 
 #include "mocap/estimation/estimator_factory.h"
+#include "mocap/estimation/live_runner.h"
+#include "mocap/io/frame_source.h"
+#include "mocap/io/udp.h"
+#include "mocap/io/wire_format.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/io/estimate_csv.h"
 #include "mocap/io/recording_file.h"
 #include "mocap/model/actuator_fit.h"
 #include "mocap/model/rigid_body.h"
 
-DEFINE_string(mode, "ekf", "estimator: ekf (the paper's extended Kalman filter); window (the "
-              "Ceres sliding-window smoother) is not in this build yet");
+DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-window smoother) "
+              "or ekf (the paper's extended Kalman filter, the baseline)");
+DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2)");
+DEFINE_double(max_solve_ms, 5.0, "window: budget of a whole tick (solve and covariance), ms; a "
+              "tick over budget returns the prediction, flagged 'overrun', and is counted");
+DEFINE_int32(max_iterations, 4, "window: Levenberg-Marquardt iterations per tick (>= 1)");
+DEFINE_double(loss_scale_m, 0.005, "window: scale of the robust (Huber) loss on the marker "
+              "observations, m");
+DEFINE_string(loss, "huber", "window: robust loss on the marker observations: huber or cauchy");
 DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no arguments: the "
-              "bundled data/truck_markers.csv)");
-DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary");
+              "bundled data/truck_markers.csv); live: udp://HOST:PORT (one JSON frame per "
+              "datagram) or - (one per line on stdin), see docs/wire_format.md; live needs "
+              "--layout_from");
+DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
+              "live: FILE.csv, - (one JSON estimate per tick and line) or udp://HOST:PORT");
+DEFINE_double(lost_after_s, 1.0, "live: status lost after this long without a frame, s");
+DEFINE_double(stats_every_s, 0.0, "live: also print the statistics to stderr this often, s "
+              "(0: only at exit)");
 DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:* (file order)");
 DEFINE_string(markers, "", "body selection: comma-separated marker labels, in this order");
 DEFINE_string(model, "truck", "process model: truck (the paper's; needs u_throttle,u_steering in "
@@ -162,6 +182,78 @@ bool ReadBody(const std::string& path, const std::vector<std::string>& labels, m
   return true;
 }
 
+std::atomic<bool> g_stop_requested{false};
+extern "C" void RequestStop(int /*signal*/) { g_stop_requested = true; }
+
+// Live mode: frames from UDP or stdin, one estimate per wall-clock tick, until
+// SIGINT/SIGTERM or the end of stdin; then flushes the output, prints the
+// statistics and returns 0.
+int RunLive(const std::string& input, const std::string& body_name,
+            const std::vector<std::string>& labels, bool planar, mocap::Estimator* estimator) {
+  std::string error;
+  mocap::LiveRunnerOptions options;
+  options.rate_hz = FLAGS_rate_hz;
+  options.lost_after_s = FLAGS_lost_after_s;
+  options.stats_every_s = FLAGS_stats_every_s;
+  options.stats_out = &std::cerr;
+  if (!options.IsValid(&error)) return Fail(kExitUsage, "live mode: " + error);
+  mocap::FrameSourceOptions source_options;
+  source_options.labels = labels;
+  source_options.log = &std::cerr;
+  std::unique_ptr<mocap::FrameSource> source;
+  if (!mocap::OpenFrameSource(input, source_options, &source, &error)) {
+    return Fail(kExitUsage, "--input: " + error);
+  }
+  // Sinks: estimate CSV, JSON lines on stdout, or JSON datagrams.
+  mocap::EstimateWireContext context;
+  context.body = body_name;
+  context.mode = estimator->name();
+  context.labels = labels;
+  context.planar = planar;  // planar bodies send markers as [x, y]
+  mocap::EstimateCsvWriter csv;
+  mocap::UdpSender udp;
+  const bool to_udp = mocap::IsUdpUrl(FLAGS_output);
+  const bool to_stdout = FLAGS_output == "-";
+  if (to_udp) {
+    mocap::UdpEndpoint endpoint;
+    if (!mocap::ParseUdpUrl(FLAGS_output, &endpoint, &error) || !udp.Open(endpoint, &error)) {
+      return Fail(kExitUsage, "--output: " + error);
+    }
+  } else if (!FLAGS_output.empty() && !to_stdout &&
+             !csv.Open(FLAGS_output, body_name, estimator->name(), labels, &error)) {
+    return Fail(kExitFailure, error);
+  }
+  mocap::EstimateSink sink = [&](const mocap::Estimate& estimate, const mocap::LiveTick& tick,
+                                 std::string* sink_error) {
+    if (FLAGS_output.empty()) return true;
+    if (!to_udp && !to_stdout) return csv.Write(estimate, sink_error);
+    context.tick = tick.index;
+    context.frames_used = tick.frames_used;
+    const std::string line = mocap::EstimateToWireJson(estimate, context);
+    if (to_udp) return udp.Send(line, sink_error);
+    std::cout << line << '\n' << std::flush;
+    if (!std::cout) *sink_error = "writing to stdout failed";
+    return static_cast<bool>(std::cout);
+  };
+  struct sigaction action {};
+  action.sa_handler = RequestStop;  // no SA_RESTART: poll() returns at once
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  std::signal(SIGPIPE, SIG_IGN);
+  std::fprintf(stderr, "mocap_estimator: live from %s, body '%s' (%zu markers), mode %s, "
+               "%.4g Hz ticks; Ctrl-C to stop\n", source->name().c_str(), body_name.c_str(),
+               labels.size(), estimator->name().c_str(), options.rate_hz);
+  mocap::LiveRunner runner(options, source.get(), estimator, sink);
+  const bool ok = runner.Run(&g_stop_requested, &error);
+  std::string close_error;
+  const bool closed = FLAGS_output.empty() || to_udp || to_stdout || csv.Close(&close_error);
+  std::cerr << runner.stats().ToString() << std::flush;
+  if (!ok) return Fail(kExitFailure, error);
+  if (!closed) return Fail(kExitFailure, close_error);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -193,6 +285,14 @@ int main(int argc, char** argv) {
   config.marker_noise_stddev_m = FLAGS_marker_noise_m;
   config.ekf.gate_chi2 = FLAGS_gate_chi2;
   config.ekf.lost_timeout_s = FLAGS_lost_timeout_s;
+  config.window.window_ticks = FLAGS_window;
+  config.window.max_solve_ms = FLAGS_max_solve_ms;
+  config.window.max_iterations = FLAGS_max_iterations;
+  config.window.loss_scale_m = FLAGS_loss_scale_m;
+  config.window.lost_timeout_s = FLAGS_lost_timeout_s;
+  if (!mocap::ParseRobustLossType(FLAGS_loss, &config.window.loss_type, &error)) {
+    return Fail(kExitUsage, "--loss: " + error);
+  }
   if (FLAGS_mode != "ekf" && FLAGS_mode != "window") {
     return Fail(kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf or window");
   }
@@ -218,11 +318,19 @@ int main(int argc, char** argv) {
     }
   }
 
+  // Live mode: the body (labels, layout, actuator fit) comes from --layout_from.
+  const bool live = input == "-" || mocap::IsUdpUrl(input);
+  if (live && FLAGS_layout_from.empty()) {
+    return Fail(kExitUsage, "--input=" + input + " (live) needs --layout_from=CAPTURE, a capture "
+                            "of the body that gives its marker labels and layout");
+  }
+  if (live && !(FLAGS_rate_hz > 0.0)) return Fail(kExitUsage, "live mode needs --rate_hz > 0");
+  const std::string body_file = live ? FLAGS_layout_from : input;
   mocap::Recording recording;
-  if (!mocap::ReadRecording(input, &recording, &error)) return Fail(kExitFailure, error);
+  if (!mocap::ReadRecording(body_file, &recording, &error)) return Fail(kExitFailure, error);
   std::vector<int> indices;
   std::string body_name;
-  if (!SelectBody(recording, input, &indices, &body_name, &error)) return Fail(kExitUsage, error);
+  if (!SelectBody(recording, body_file, &indices, &body_name, &error)) return Fail(kExitUsage, error);
   const mocap::Recording body_recording = recording.SelectMarkers(indices);
 
   // Layout.
@@ -244,7 +352,7 @@ int main(int argc, char** argv) {
     actuator.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
     actuator.steering_delay_ticks = FLAGS_steering_delay_ticks;
     if (!body_recording.has_controls()) {
-      return Fail(kExitUsage, input + ": --model=truck needs the controls u_throttle,u_steering in the "
+      return Fail(kExitUsage, body_file + ": --model=truck needs the controls u_throttle,u_steering in the "
                               "input, which has none; use --model=unicycle");
     }
     if (!FLAGS_actuator_hmkn.empty()) {
@@ -262,7 +370,7 @@ int main(int argc, char** argv) {
       fit_options.allow_constant_command = true;
       mocap::ActuatorFitResult fit;
       if (!mocap::FitTruckActuatorModel(fit_source, body, fit_options, &fit, &error)) {
-        return Fail(kExitFailure, (FLAGS_actuator_from.empty() ? input : FLAGS_actuator_from) + ": " +
+        return Fail(kExitFailure, (FLAGS_actuator_from.empty() ? body_file : FLAGS_actuator_from) + ": " +
                                       error + " (or give --actuator_hmkn)");
       }
       actuator = fit.model;
@@ -280,6 +388,7 @@ int main(int argc, char** argv) {
 
   std::unique_ptr<mocap::Estimator> estimator = mocap::CreateEstimator(config, body, &error);
   if (!estimator) return Fail(kExitUsage, error);
+  if (live) return RunLive(input, body_name, body.labels(), body_recording.planar, estimator.get());
   std::vector<mocap::Estimate> estimates;
   mocap::OfflineRunOptions run_options;
   run_options.rate_hz = config.rate_hz;

@@ -21,7 +21,9 @@
 //   lost after lost_timeout_s without (the prediction continues and the next
 //   frame with >= 3 markers re-initialises). After reinit_after_rejected_ticks
 //   consecutive ticks in which >= 3 markers were seen and all were rejected,
-//   the filter re-initialises from them.
+//   the filter re-initialises from them. When only some fail the gate but all
+//   the seen markers fit the layout (reanchor_fit_rms_m), the pose is
+//   re-anchored at their rigid fit (counted in total_reanchors()).
 #pragma once
 
 #include <memory>
@@ -44,6 +46,12 @@ struct Ekf3dOptions {
   // 16.27 is the 0.999 quantile of chi-square(3).
   double gate_chi2 = 16.27;
   int reinit_after_rejected_ticks = 3;
+  // Re-anchoring: when >= 3 markers are seen, some fail the gate, and the rigid
+  // fit of all of them has an RMS residual below this, the markers agree with
+  // each other but not with the state (the pose drifted in a gap, typically
+  // about an unobserved axis): the pose is reset to the fit (its covariance to
+  // the initial one, velocities kept) and all of them are fused, m.
+  double reanchor_fit_rms_m = 0.003;
   // No marker fused for longer than this: status lost.
   double lost_timeout_s = 5.0;
   // Longest single prediction step, s.
@@ -77,11 +85,15 @@ class Ekf3dEstimator : public Estimator {
   const ErrorStateMatrix& covariance() const { return P_; }
   bool initialized() const { return initialized_; }
   int total_markers_rejected() const { return total_rejected_; }
+  int total_reanchors() const { return total_reanchors_; }
 
  private:
   Ekf3dEstimator(const Ekf3dOptions& options, const RigidBody& body);
   // Needs >= 3 seen markers; false when the fit fails.
   bool TryInitialize(const Frame& frame);
+  // Resets the pose (p, q) to the rigid fit of the frame's seen markers when it
+  // fits better than reanchor_fit_rms_m; keeps the velocities. False otherwise.
+  bool TryReanchor(const Frame& frame);
   void PredictTo(double time_s);
   // Fuses the frame's gated markers; fills used[i], *seen; returns the rejected count.
   int UpdateWithFrame(const Frame& frame, std::vector<bool>* used, int* seen);
@@ -96,6 +108,7 @@ class Ekf3dEstimator : public Estimator {
   double last_fused_time_s_ = 0.0;
   int consecutive_rejected_ticks_ = 0;
   int total_rejected_ = 0;
+  int total_reanchors_ = 0;
   bool lost_ = false;
 };
 

@@ -1,5 +1,5 @@
 // Builds an estimator from a configuration: the one place where --mode is
-// switched on (ekf now; window to come).
+// switched on.
 #pragma once
 
 #include <memory>
@@ -7,6 +7,7 @@
 
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/estimator.h"
+#include "mocap/estimation/window_smoother.h"
 #include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
 
@@ -18,6 +19,7 @@ struct EstimatorConfig {
   double rate_hz = 10.0;     // tick rate; 0 = every frame
   double marker_noise_stddev_m = 0.001;
   EkfOptions ekf;            // ekf.model and ekf.marker_noise_stddev_m are overwritten from above
+  WindowSmootherOptions window;  // likewise window.model and window.marker_noise_stddev_m
 
   bool IsValid(std::string* error) const;
 };

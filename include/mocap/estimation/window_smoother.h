@@ -168,6 +168,10 @@ class WindowSmoother : public Estimator {
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, actuator prior
 
+  // Reused buffers of the linearisation (marginalization and covariance).
+  mutable std::vector<double> scratch_;
+  mutable std::vector<double*> scratch_blocks_;
+
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;
   WindowTickSummary last_summary_;

@@ -38,7 +38,7 @@ struct ConstantVelocity3dOptions {
   // accelerations: over dt the velocity variance grows by noise^2 * dt.
   // Units m/s^2 * sqrt(s) and rad/s^2 * sqrt(s).
   double linear_acceleration_noise_mps2_sqrt_s = 2.0;
-  double angular_acceleration_noise_radps2_sqrt_s = 5.0;
+  double angular_acceleration_noise_radps2_sqrt_s = 2.0;
 
   bool IsValid(std::string* error) const;
 };
