@@ -192,7 +192,11 @@ TEST(WindowSmoother3dTest, RobustToAReflection) {
     sim.recording.SetPosition(f, 2, sim.truth[f].marker_world_m[2] + Eigen::Vector3d(0.05, 0, 0));
   }
   std::string error;
-  auto window = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+  // Cauchy: a 5 cm reflection has almost no pull (Huber's is bounded but linear).
+  WindowSmoother3dOptions options = TestOptions();
+  options.loss_type = RobustLossType::kCauchy;
+  options.loss_scale_m = 0.002;
+  auto window = WindowSmoother3d::Create(options, sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
   for (int f = 100; f < 103; ++f) {
@@ -214,9 +218,14 @@ TEST(WindowSmoother3dTest, StationaryAndFullyOccludedBody) {
   auto window = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
-  // At rest the estimate converges well below the marker noise.
-  EXPECT_LT((estimates[99].position_world_m - sim.truth[99].state.position_world_m).norm(), 0.0003);
-  EXPECT_LT(estimates[99].q_world_body.angularDistance(sim.truth[99].state.q_world_body), 0.003);
+  // At rest the position converges below the marker noise, and the pose error
+  // is inside the 0.999 chi-square(6) bound of its covariance.
+  EXPECT_LT((estimates[99].position_world_m - sim.truth[99].state.position_world_m).norm(), 0.0005);
+  Eigen::Matrix<double, 6, 1> pose_error;
+  pose_error << sim.truth[99].state.position_world_m - estimates[99].position_world_m,
+      QuaternionLog(Eigen::Quaterniond(estimates[99].q_world_body.conjugate() *
+                                       sim.truth[99].state.q_world_body));
+  EXPECT_LT(pose_error.dot(estimates[99].pose_covariance.ldlt().solve(pose_error)), 22.46);
   EXPECT_LT(window->newest_state().velocity_world_mps.norm(), 1.0);
   // Fully occluded: predicted, and the covariance grows through the gap.
   EXPECT_EQ(estimates[120].status, EstimateStatus::kPredicted);

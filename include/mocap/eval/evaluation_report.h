@@ -1,0 +1,37 @@
+// The work of mocap_evaluate, as a library call: parse the request, run the
+// paper cases or the real-capture gap protocol, print the table or CSV and
+// write the figures.
+#pragma once
+
+#include <cstdint>
+#include <cstdio>
+#include <string>
+
+namespace mocap {
+
+struct EvaluationRequest {
+  std::string cases;        // "paper" or "1,2,5"; empty: real capture
+  std::string input;        // real capture
+  std::string body_prefix;
+  std::string markers;
+  std::string methods;      // comma list; empty: the default set
+  std::string format = "table";  // table | csv
+  std::string plots_dir;    // empty: no figures
+  uint64_t seed = 1;
+  std::string path = "circle";
+  std::string model;        // --input: unicycle | constant_velocity_3d (default)
+  std::string gaps_s = "0.25,0.5,1,2";
+  int max_trials = 60;
+  double history_s = 2.0;
+  int window_ticks = 100;
+  double max_solve_ms = 5.0;
+  int max_iterations = 4;
+  bool progress = true;     // progress on stderr
+};
+
+// Runs the request, printing results to `out`. On failure returns false with
+// *error; *exit_code is 2 for a bad request (flags), 1 for a failure of the run.
+bool RunEvaluation(const EvaluationRequest& request, std::FILE* out, int* exit_code,
+                   std::string* error);
+
+}  // namespace mocap

@@ -1,0 +1,73 @@
+// The paper's Table IV cases on the simulated truck, run for every method
+// (mocap_evaluate --cases=paper).
+//
+// Methods:
+//   ekf, window               the estimators (EstimatorConfig of the options);
+//   window_no_distance, window_no_prior, window_no_robust   window ablations;
+//   hold, cv, rigid, spline   the reference fills of reference_fill.h (spline is
+//                             offline); their pose is the planar least-squares
+//                             fit of the true layout to the filled markers.
+// Every method is scored at the estimator ticks (the newest frame of each
+// 10 Hz tick): pose error against the truth of that frame, hidden-marker error
+// of every marker hidden in it (planar: x and y), and the per-tick solve time
+// (estimators only; NaN for the reference fills, which are not timed).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mocap/estimation/estimator_factory.h"
+#include "mocap/eval/metrics.h"
+#include "mocap/sim/truck_simulator.h"
+
+namespace mocap {
+
+struct PaperCaseOptions {
+  uint64_t seed = 1;                    // seed of the simulated drive
+  DrivePath path = DrivePath::kCircle;  // the paper's circle
+  // The actuator models are fitted once on a calibration drive, as the paper did.
+  uint64_t calibration_seed = 100;
+  double calibration_duration_s = 60.0;
+  // Base configuration of the estimator methods (model truck, 10 Hz ticks);
+  // its actuator model is replaced by the fitted one.
+  EstimatorConfig estimator;
+
+  bool IsValid(std::string* error) const;
+};
+
+// The method names RunPaperCase accepts, in table order.
+const std::vector<std::string>& PaperCaseMethodNames();
+bool IsOfflineMethod(const std::string& method);
+
+// One method's run of one case, with the per-tick series the plots need.
+struct PaperMethodRun {
+  std::string method;
+  bool offline = false;
+  PaperCaseMetrics metrics;
+  std::vector<double> time_s;           // scored ticks
+  std::vector<PlanarPose> estimate;     // per scored tick
+  std::vector<PlanarPose> truth;        // per scored tick
+  std::vector<double> stddev_x_m, stddev_y_m, stddev_yaw_rad;  // NaN where no covariance
+  int overruns = 0;                     // ticks flagged kOverrun
+};
+
+struct PaperCaseResult {
+  int case_number = 0;
+  TruckSimulation simulation;
+  std::vector<PaperMethodRun> runs;
+  // Occluded spans (at least one marker hidden) in seconds, for the plots.
+  std::vector<std::pair<double, double>> occluded_spans_s;
+};
+
+// Fits the truck actuator model on the calibration drive of the options.
+bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* model,
+                           std::string* error);
+
+// Simulates case 1..7 and runs every method. `actuator` is the fitted model
+// (FitPaperActuatorModel), passed in so that several cases share one fit.
+bool RunPaperCase(int case_number, const PaperCaseOptions& options,
+                  const TruckActuatorModel& actuator, const std::vector<std::string>& methods,
+                  PaperCaseResult* result, std::string* error);
+
+}  // namespace mocap

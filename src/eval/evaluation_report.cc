@@ -1,0 +1,494 @@
+#include "mocap/eval/evaluation_report.h"
+
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "mocap/core/recording.h"
+#include "mocap/estimation/estimator_factory.h"
+#include "mocap/estimation/offline_run.h"
+#include "mocap/eval/gap_protocol.h"
+#include "mocap/eval/metrics.h"
+#include "mocap/eval/paper_cases.h"
+#include "mocap/eval/reference_fill.h"
+#include "mocap/eval/svg_plot.h"
+#include "mocap/io/recording_file.h"
+#include "mocap/model/rigid_fit.h"
+
+namespace mocap {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool Fail(int code, const std::string& message, int* exit_code, std::string* error) {
+  *exit_code = code;
+  *error = message;
+  return false;
+}
+
+bool ParseDoubleList(const std::string& text, std::vector<double>* values, std::string* error) {
+  values->clear();
+  for (const std::string& item : SplitCommaList(text)) {
+    char* end = nullptr;
+    const double value = std::strtod(item.c_str(), &end);
+    if (end == item.c_str() || *end != '\0' || !std::isfinite(value) || value <= 0.0) {
+      *error = "'" + item + "' is not a positive number";
+      return false;
+    }
+    values->push_back(value);
+  }
+  if (values->empty()) {
+    *error = "the list is empty";
+    return false;
+  }
+  return true;
+}
+
+bool MakeDirectory(const std::string& dir, std::string* error) {
+  if (::mkdir(dir.c_str(), 0755) == 0 || errno == EEXIST) return true;
+  *error = "cannot create folder '" + dir + "': " + std::strerror(errno);
+  return false;
+}
+
+std::string MethodLabel(const std::string& method, bool offline) {
+  return offline ? method + " (offline)" : method;
+}
+
+// ---------------------------------------------------------------- paper cases
+
+void PrintPaperTable(const std::vector<PaperCaseResult>& results, std::FILE* out) {
+  std::fprintf(out,
+               "Paper cases (simulated truck, Table IV layout). Errors = estimate - truth, m and "
+               "rad; solve time per tick, us.\n");
+  std::fprintf(out, "%-4s %-20s %10s %10s %10s %9s %9s %9s %9s %11s %9s\n", "case", "method",
+               "ME_x", "ME_y", "ME_yaw", "MAE_x", "MAE_y", "MAE_yaw", "RMSE_pos", "hidden_RMSE",
+               "p99_us");
+  for (const PaperCaseResult& result : results) {
+    for (const PaperMethodRun& run : result.runs) {
+      const PaperCaseMetrics& m = run.metrics;
+      std::fprintf(out, "%-4d %-20s %+10.5f %+10.5f %+10.5f %9.5f %9.5f %9.5f %9.5f %11.5f %9.1f\n",
+                   result.case_number, MethodLabel(run.method, run.offline).c_str(),
+                   m.mean_err_x_m, m.mean_err_y_m, m.mean_err_yaw_rad, m.mean_abs_err_x_m,
+                   m.mean_abs_err_y_m, m.mean_abs_err_yaw_rad, m.rmse_pos_m,
+                   m.hidden_marker_rmse_m, m.p99_solve_us);
+    }
+  }
+}
+
+std::vector<SvgSpan> Spans(const PaperCaseResult& result) {
+  std::vector<SvgSpan> spans;
+  for (const auto& span : result.occluded_spans_s) spans.push_back({span.first, span.second});
+  return spans;
+}
+
+bool WritePaperPlots(const PaperCaseResult& result, const std::string& dir, std::string* error) {
+  const std::string prefix = dir + "/case" + std::to_string(result.case_number);
+  const TruckSimulation& sim = result.simulation;
+
+  // Trajectory: truth, then each estimator; hidden truth samples marked.
+  SvgPlot trajectory;
+  trajectory.title = "Case " + std::to_string(result.case_number) +
+                     ": trajectory of the body point (truth and estimates)";
+  trajectory.x_label = "x (m)";
+  trajectory.y_label = "y (m)";
+  trajectory.equal_aspect = true;
+  SvgSeries truth{"truth", {}, {}, "#000000", 1.0};
+  SvgSeries occluded{"truth while occluded", {}, {}, "#d62728", 0.0};
+  occluded.markers = true;
+  for (int f = 0; f < sim.markers.num_frames(); f += 10) {
+    truth.x.push_back(sim.T_world_body[f].x_m);
+    truth.y.push_back(sim.T_world_body[f].y_m);
+    if (sim.markers.FrameAt(f).NumSeen() < sim.markers.num_markers()) {
+      occluded.x.push_back(sim.T_world_body[f].x_m);
+      occluded.y.push_back(sim.T_world_body[f].y_m);
+    }
+  }
+  trajectory.series.push_back(truth);
+  for (const PaperMethodRun& run : result.runs) {
+    if (run.method != "ekf" && run.method != "window") continue;
+    SvgSeries series{run.method, {}, {}, run.method == "ekf" ? "#1f77b4" : "#2ca02c", 1.2};
+    series.dashed = run.method == "ekf";
+    for (const PlanarPose& pose : run.estimate) {
+      series.x.push_back(pose.x_m);
+      series.y.push_back(pose.y_m);
+    }
+    trajectory.series.push_back(series);
+  }
+  if (!occluded.x.empty()) trajectory.series.push_back(occluded);
+  if (!WriteSvgPlot(trajectory, prefix + "_trajectory.svg", error)) return false;
+
+  // Errors over time with the 3-sigma band, one figure per quantity.
+  struct Quantity {
+    const char* file;
+    const char* label;
+    std::function<double(const PaperMethodRun&, size_t)> error;
+    std::function<double(const PaperMethodRun&, size_t)> stddev;
+  };
+  const std::vector<Quantity> quantities = {
+      {"_error_x.svg", "x error (m)",
+       [](const PaperMethodRun& r, size_t i) { return r.estimate[i].x_m - r.truth[i].x_m; },
+       [](const PaperMethodRun& r, size_t i) { return r.stddev_x_m[i]; }},
+      {"_error_y.svg", "y error (m)",
+       [](const PaperMethodRun& r, size_t i) { return r.estimate[i].y_m - r.truth[i].y_m; },
+       [](const PaperMethodRun& r, size_t i) { return r.stddev_y_m[i]; }},
+      {"_error_yaw.svg", "yaw error (rad)",
+       [](const PaperMethodRun& r, size_t i) {
+         return WrapAngleRad(r.estimate[i].yaw_rad - r.truth[i].yaw_rad);
+       },
+       [](const PaperMethodRun& r, size_t i) { return r.stddev_yaw_rad[i]; }},
+  };
+  for (const Quantity& quantity : quantities) {
+    SvgPlot plot;
+    plot.title = "Case " + std::to_string(result.case_number) + ": " + quantity.label +
+                 " over time, with the 3-sigma band of each estimator's covariance";
+    plot.x_label = "time (s)";
+    plot.y_label = quantity.label;
+    plot.spans = Spans(result);
+    plot.span_label = "markers occluded";
+    for (const PaperMethodRun& run : result.runs) {
+      if (run.method != "ekf" && run.method != "window") continue;
+      const std::string color = run.method == "ekf" ? "#1f77b4" : "#2ca02c";
+      SvgSeries series{run.method, run.time_s, {}, color, 1.2};
+      SvgBand band{run.method + " 3-sigma", run.time_s, {}, {}, color, 0.15};
+      for (size_t i = 0; i < run.time_s.size(); ++i) {
+        series.y.push_back(quantity.error(run, i));
+        const double sigma = quantity.stddev(run, i);
+        band.lower.push_back(-3.0 * sigma);
+        band.upper.push_back(3.0 * sigma);
+      }
+      plot.series.push_back(series);
+      plot.bands.push_back(band);
+    }
+    if (!WriteSvgPlot(plot, prefix + quantity.file, error)) return false;
+  }
+  return true;
+}
+
+bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
+              std::string* error) {
+  std::vector<int> cases;
+  if (request.cases == "paper") {
+    cases = {1, 2, 3, 4, 5, 6, 7};
+  } else {
+    for (const std::string& item : SplitCommaList(request.cases)) {
+      char* end = nullptr;
+      const long value = std::strtol(item.c_str(), &end, 10);
+      if (*end != '\0' || value < 1 || value > 7) {
+        return Fail(2, "--cases: '" + item + "' is not a case number 1..7 (or use --cases=paper)",
+                    exit_code, error);
+      }
+      cases.push_back(static_cast<int>(value));
+    }
+    if (cases.empty()) return Fail(2, "--cases is empty", exit_code, error);
+  }
+  std::vector<std::string> methods = SplitCommaList(request.methods);
+  if (methods.empty()) {
+    methods = {"ekf", "window", "window_no_distance", "window_no_prior", "hold", "cv", "rigid",
+               "spline"};
+  }
+  const std::vector<std::string>& known = PaperCaseMethodNames();
+  for (const std::string& method : methods) {
+    if (std::find(known.begin(), known.end(), method) == known.end()) {
+      std::string list;
+      for (const std::string& name : known) list += " " + name;
+      return Fail(2, "--methods: unknown method '" + method + "'; known:" + list, exit_code,
+                  error);
+    }
+  }
+  PaperCaseOptions options;
+  options.seed = request.seed;
+  if (!ParseDrivePath(request.path, &options.path, error)) {
+    return Fail(2, "--path: " + *error, exit_code, error);
+  }
+  options.estimator.window.window_ticks = request.window_ticks;
+  options.estimator.window.max_solve_ms = request.max_solve_ms;
+  options.estimator.window.max_iterations = request.max_iterations;
+  if (!options.IsValid(error)) return Fail(2, *error, exit_code, error);
+  if (request.format != "table" && request.format != "csv") {
+    return Fail(2, "--format='" + request.format + "': expected table or csv", exit_code, error);
+  }
+  if (!request.plots_dir.empty() && !MakeDirectory(request.plots_dir, error)) {
+    return Fail(1, *error, exit_code, error);
+  }
+
+  TruckActuatorModel actuator;
+  if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
+  std::vector<PaperCaseResult> results;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    if (request.progress) {
+      std::fprintf(stderr, "mocap_evaluate: case %d (%zu of %zu), %zu methods...\n", cases[i],
+                   i + 1, cases.size(), methods.size());
+    }
+    PaperCaseResult result;
+    if (!RunPaperCase(cases[i], options, actuator, methods, &result, error)) {
+      return Fail(1, *error, exit_code, error);
+    }
+    if (!request.plots_dir.empty() && !WritePaperPlots(result, request.plots_dir, error)) {
+      return Fail(1, *error, exit_code, error);
+    }
+    result.simulation = TruckSimulation();  // release the capture; only the metrics remain
+    results.push_back(std::move(result));
+  }
+  if (request.format == "csv") {
+    std::fprintf(out, "%s\n", kPaperCaseCsvHeader);
+    for (const PaperCaseResult& result : results) {
+      for (const PaperMethodRun& run : result.runs) {
+        std::fprintf(out, "%s\n",
+                     FormatPaperCaseCsvRow(std::to_string(result.case_number),
+                                           MethodLabel(run.method, run.offline), run.metrics)
+                         .c_str());
+      }
+    }
+  } else {
+    PrintPaperTable(results, out);
+  }
+  *exit_code = 0;
+  return true;
+}
+
+// ------------------------------------------------------------ real captures
+
+// Sets the estimator configuration to the spatial constant-velocity model.
+bool ConfigureSpatialModel(EstimatorConfig* config, std::string* error) {
+  *error = "--model=constant_velocity_3d: the spatial model is not in the estimator factory yet; "
+           "use --methods=hold,cv,rigid,spline or --model=unicycle";
+  return false;
+}
+
+// The estimator as a fill method: runs on the frames it is given (every frame a
+// tick) and fills each hidden sample with the estimate's marker of that frame.
+FillMethod EstimatorFill(const EstimatorConfig& config, const RigidBody& body) {
+  return [config, body](const Recording& body_with_hidden, const HiddenMask& hidden) {
+    Recording filled = body_with_hidden;
+    std::string error;
+    std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
+    if (estimator == nullptr) return filled;  // hidden samples stay unfilled (counted)
+    std::vector<Estimate> estimates;
+    OfflineRunOptions run_options;
+    run_options.rate_hz = 0.0;
+    if (!RunOffline(body_with_hidden, run_options, estimator.get(), &estimates, &error)) {
+      return filled;
+    }
+    const int frames = std::min<int>(filled.num_frames(), static_cast<int>(estimates.size()));
+    for (int f = 0; f < frames; ++f) {
+      if (estimates[f].status == EstimateStatus::kUninitialized) continue;
+      for (int m = 0; m < filled.num_markers(); ++m) {
+        if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
+      }
+    }
+    return filled;
+  };
+}
+
+void PrintGapTable(const std::vector<GapResultRow>& rows, const std::vector<std::string>& methods,
+                   const std::vector<bool>& offline, std::FILE* out) {
+  if (rows.empty()) return;
+  std::fprintf(out, "%s body %s: hidden-marker RMSE over the gap, mm\n", rows[0].file.c_str(),
+               rows[0].body.c_str());
+  std::fprintf(out, "%6s %6s %4s", "hidden", "gap_s", "n");
+  for (size_t i = 0; i < methods.size(); ++i) {
+    std::fprintf(out, " %12s", MethodLabel(methods[i], offline[i]).c_str());
+  }
+  std::fprintf(out, "\n");
+  std::map<std::pair<int, double>, std::map<std::string, const GapResultRow*>> table;
+  for (const GapResultRow& row : rows) table[{row.hidden, row.gap_s}][row.method] = &row;
+  for (const auto& entry : table) {
+    const GapResultRow* any = entry.second.begin()->second;
+    std::fprintf(out, "%6d %6.2f %4d", entry.first.first, entry.first.second, any->n);
+    for (const std::string& method : methods) {
+      auto it = entry.second.find(method);
+      const double rmse_mm = it == entry.second.end() ? kNaN : 1000.0 * it->second->hidden_marker_rmse_m;
+      std::fprintf(out, " %12.1f", rmse_mm);
+    }
+    std::fprintf(out, "\n");
+  }
+}
+
+bool WriteGapPlots(const std::vector<GapResultRow>& rows, const std::vector<std::string>& methods,
+                   const std::vector<bool>& offline, const std::string& dir,
+                   const std::string& body_name, std::string* error) {
+  std::map<int, std::vector<const GapResultRow*>> by_hidden;
+  for (const GapResultRow& row : rows) by_hidden[row.hidden].push_back(&row);
+  std::string safe_body = body_name;
+  for (char& c : safe_body) {
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  }
+  for (const auto& entry : by_hidden) {
+    SvgPlot plot;
+    plot.title = body_name + ": hidden-marker RMSE against gap length, " +
+                 std::to_string(entry.first) + " marker(s) hidden";
+    plot.x_label = "gap length (s)";
+    plot.y_label = "hidden-marker RMSE (mm, log scale)";
+    plot.log_y = true;
+    for (size_t i = 0; i < methods.size(); ++i) {
+      SvgSeries series{MethodLabel(methods[i], offline[i]), {}, {}, "", 1.5};
+      series.markers = true;
+      series.dashed = offline[i];
+      for (const GapResultRow* row : entry.second) {
+        if (row->method != methods[i]) continue;
+        series.x.push_back(row->gap_s);
+        series.y.push_back(1000.0 * row->hidden_marker_rmse_m);
+      }
+      plot.series.push_back(series);
+    }
+    const std::string path =
+        dir + "/" + safe_body + "_gap_rmse_hidden" + std::to_string(entry.first) + ".svg";
+    if (!WriteSvgPlot(plot, path, error)) return false;
+  }
+  return true;
+}
+
+bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_code,
+                    std::string* error) {
+  if (request.body_prefix.empty() == request.markers.empty()) {
+    return Fail(2, "--input needs exactly one of --body_prefix or --markers", exit_code, error);
+  }
+  if (request.format != "table" && request.format != "csv") {
+    return Fail(2, "--format='" + request.format + "': expected table or csv", exit_code, error);
+  }
+  GapProtocolOptions protocol;
+  if (!ParseDoubleList(request.gaps_s, &protocol.gap_lengths_s, error)) {
+    return Fail(2, "--gaps_s: " + *error, exit_code, error);
+  }
+  protocol.max_trials = request.max_trials;
+  protocol.seed = request.seed;
+  if (!protocol.IsValid(error)) return Fail(2, *error, exit_code, error);
+
+  Recording recording;
+  if (!ReadRecording(request.input, &recording, error)) return Fail(1, *error, exit_code, error);
+  std::vector<int> indices;
+  const bool selected =
+      request.body_prefix.empty()
+          ? SelectMarkersByName(recording.labels(), SplitCommaList(request.markers), &indices, error)
+          : SelectMarkersByPrefix(recording.labels(), request.body_prefix, &indices, error);
+  if (!selected) return Fail(2, request.input + ": " + *error, exit_code, error);
+  const Recording body_recording = recording.SelectMarkers(indices);
+  const std::string body_name = request.body_prefix.empty() ? request.markers : request.body_prefix;
+
+  MeanLayout layout;
+  if (!ComputeMeanLayout(body_recording, MeanLayoutOptions(), &layout, error)) {
+    return Fail(1, request.input + ": " + *error, exit_code, error);
+  }
+  std::vector<NamedFillMethod> all = ReferenceFillMethods(layout.marker_body_m, ReferenceFillOptions());
+
+  // The estimators, on the model chosen for the body.
+  std::vector<std::string> wanted = SplitCommaList(request.methods);
+  const std::string model = request.model.empty() ? "constant_velocity_3d" : request.model;
+  const bool want_estimators =
+      wanted.empty() || std::find_if(wanted.begin(), wanted.end(), [](const std::string& m) {
+                          return m == "ekf" || m.rfind("window", 0) == 0;
+                        }) != wanted.end();
+  if (want_estimators) {
+    EstimatorConfig config;
+    config.rate_hz = 0.0;
+    config.window.window_ticks = request.window_ticks;
+    config.window.max_solve_ms = request.max_solve_ms;
+    config.window.max_iterations = request.max_iterations;
+    RigidBody body;
+    RigidBodyCalibrationOptions calibration;
+    if (model == "unicycle") {
+      config.model.kind = ProcessModelKind::kUnicycle;
+      calibration.planar = true;
+    } else if (model == "constant_velocity_3d") {
+      if (!ConfigureSpatialModel(&config, error)) return Fail(2, *error, exit_code, error);
+      calibration.planar = false;
+      calibration.align_x_with_motion = false;
+    } else {
+      return Fail(2, "--model='" + model + "': expected unicycle or constant_velocity_3d",
+                  exit_code, error);
+    }
+    if (!RigidBody::Calibrate(body_recording, calibration, &body, error)) {
+      return Fail(1, request.input + ": layout calibration: " + *error, exit_code, error);
+    }
+    for (const char* mode : {"ekf", "window"}) {
+      EstimatorConfig mode_config = config;
+      mode_config.mode = mode;
+      all.push_back({mode, false, EstimatorFill(mode_config, body)});
+    }
+    protocol.history_s = request.history_s;
+  }
+  std::vector<NamedFillMethod> methods;
+  if (wanted.empty()) {
+    methods = all;
+  } else {
+    for (const std::string& name : wanted) {
+      auto it = std::find_if(all.begin(), all.end(),
+                             [&name](const NamedFillMethod& m) { return m.name == name; });
+      if (it == all.end()) {
+        return Fail(2, "--methods: unknown method '" + name +
+                           "' for a real capture (hold, cv, rigid, spline, ekf, window)",
+                    exit_code, error);
+      }
+      methods.push_back(*it);
+    }
+  }
+  std::vector<std::string> names;
+  std::vector<bool> offline;
+  for (const NamedFillMethod& method : methods) {
+    names.push_back(method.name);
+    offline.push_back(method.offline);
+  }
+  std::vector<GapResultRow> rows;
+  GapProgressCallback progress;
+  if (request.progress) {
+    progress = [](int done, int total) {
+      std::fprintf(stderr, "\rmocap_evaluate: %d of %d rows", done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    };
+  }
+  std::string file_name = request.input;
+  const size_t slash = file_name.find_last_of('/');
+  if (slash != std::string::npos) file_name = file_name.substr(slash + 1);
+  if (!RunGapProtocol(body_recording, file_name, body_name, methods, protocol, &rows, error,
+                      progress)) {
+    return Fail(1, *error, exit_code, error);
+  }
+  if (request.format == "csv") {
+    std::fprintf(out, "%s\n", kGapProtocolCsvHeader);
+    for (GapResultRow row : rows) {
+      for (size_t i = 0; i < names.size(); ++i) {
+        if (names[i] == row.method) row.method = MethodLabel(row.method, offline[i]);
+      }
+      std::fprintf(out, "%s\n", FormatGapCsvRow(row).c_str());
+    }
+  } else {
+    PrintGapTable(rows, names, offline, out);
+  }
+  for (const GapResultRow& row : rows) {
+    if (row.unfilled_samples > 0) {
+      std::fprintf(stderr, "mocap_evaluate: %s left %d hidden samples unfilled (hidden %d, gap %.2f s)\n",
+                   row.method.c_str(), row.unfilled_samples, row.hidden, row.gap_s);
+    }
+  }
+  if (!request.plots_dir.empty()) {
+    if (!MakeDirectory(request.plots_dir, error) ||
+        !WriteGapPlots(rows, names, offline, request.plots_dir, body_name, error)) {
+      return Fail(1, *error, exit_code, error);
+    }
+  }
+  *exit_code = 0;
+  return true;
+}
+
+}  // namespace
+
+bool RunEvaluation(const EvaluationRequest& request, std::FILE* out, int* exit_code,
+                   std::string* error) {
+  if (request.cases.empty() == request.input.empty()) {
+    return Fail(2, "give exactly one of --cases=paper (simulated truck) or --input=FILE (real "
+                   "capture); see --help",
+                exit_code, error);
+  }
+  return request.cases.empty() ? RunRealCapture(request, out, exit_code, error)
+                               : RunPaper(request, out, exit_code, error);
+}
+
+}  // namespace mocap

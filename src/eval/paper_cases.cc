@@ -1,0 +1,224 @@
+#include "mocap/eval/paper_cases.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include <glog/logging.h>
+
+#include "mocap/estimation/offline_run.h"
+#include "mocap/eval/reference_fill.h"
+#include "mocap/model/actuator_fit.h"
+#include "mocap/model/rigid_fit.h"
+#include "mocap/sim/truth_errors.h"
+
+namespace mocap {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool IsEstimatorMethod(const std::string& method) {
+  return method == "ekf" || method.rfind("window", 0) == 0;
+}
+
+// The estimator configuration of an estimator method (ablations switch one
+// window family off).
+EstimatorConfig ConfigFor(const std::string& method, const EstimatorConfig& base,
+                          const TruckActuatorModel& actuator) {
+  EstimatorConfig config = base;
+  config.model.truck.actuator = actuator;
+  config.mode = method == "ekf" ? "ekf" : "window";
+  if (method == "window_no_distance") config.window.use_distance_factors = false;
+  if (method == "window_no_prior") config.window.use_prior = false;
+  if (method == "window_no_robust") config.window.use_robust_loss = false;
+  return config;
+}
+
+Eigen::Vector3d Planar(const Eigen::Vector3d& p) { return Eigen::Vector3d(p.x(), p.y(), 0.0); }
+
+void AddPoseSample(const PlanarPose& estimate, const PlanarPose& truth, double time_s,
+                   PaperCaseAccumulator* accumulator, PaperMethodRun* run) {
+  accumulator->AddPose(estimate.x_m, estimate.y_m, estimate.yaw_rad, truth.x_m, truth.y_m,
+                       truth.yaw_rad);
+  run->time_s.push_back(time_s);
+  run->estimate.push_back(estimate);
+  run->truth.push_back(truth);
+}
+
+bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& options,
+                        const TruckActuatorModel& actuator, const TruckSimulation& sim,
+                        PaperMethodRun* run, std::string* error) {
+  const EstimatorConfig config = ConfigFor(method, options.estimator, actuator);
+  std::unique_ptr<Estimator> estimator = CreateEstimator(config, sim.body, error);
+  if (estimator == nullptr) return false;
+  OfflineRunOptions run_options;
+  run_options.rate_hz = config.rate_hz;
+  std::vector<Estimate> estimates;
+  if (!RunOffline(sim.markers, run_options, estimator.get(), &estimates, error)) return false;
+
+  PaperCaseAccumulator accumulator;
+  for (const Estimate& estimate : estimates) {
+    if (estimate.status == EstimateStatus::kUninitialized) continue;
+    const int f = TruthFrameAt(sim, estimate.time_s);
+    if (f < 0) continue;
+    PlanarPose pose{estimate.position_world_m.x(), estimate.position_world_m.y(), estimate.yaw_rad};
+    AddPoseSample(pose, sim.T_world_body[f], estimate.time_s, &accumulator, run);
+    const bool has_cov = estimate.covariance_valid && estimate.pose_covariance.rows() >= 3;
+    run->stddev_x_m.push_back(has_cov ? std::sqrt(estimate.pose_covariance(0, 0)) : kNaN);
+    run->stddev_y_m.push_back(has_cov ? std::sqrt(estimate.pose_covariance(1, 1)) : kNaN);
+    run->stddev_yaw_rad.push_back(has_cov ? std::sqrt(estimate.pose_covariance(2, 2)) : kNaN);
+    for (int m = 0; m < sim.markers.num_markers(); ++m) {
+      if (sim.markers.IsSeen(f, m)) continue;
+      accumulator.AddHiddenMarker(Planar(estimate.marker_world_m[m]),
+                                  Planar(sim.marker_world_true_m[f][m]));
+    }
+    accumulator.AddSolveTime(estimate.solve_us);
+    if (estimate.status == EstimateStatus::kOverrun) ++run->overruns;
+  }
+  run->metrics = accumulator.Finish();
+  return true;
+}
+
+bool RunReferenceMethod(const std::string& method, const PaperCaseOptions& options,
+                        const TruckSimulation& sim, PaperMethodRun* run, std::string* error) {
+  const Recording& markers = sim.markers;
+  HiddenMask hidden(markers.num_frames(), markers.num_markers());
+  for (int f = 0; f < markers.num_frames(); ++f) {
+    for (int m = 0; m < markers.num_markers(); ++m) {
+      if (!markers.IsSeen(f, m)) hidden.Hide(f, m);
+    }
+  }
+  MeanLayout layout;
+  if (!ComputeMeanLayout(markers, MeanLayoutOptions(), &layout, error)) return false;
+  const std::vector<Eigen::Vector3d>& layout_body_m = layout.marker_body_m;
+  const ReferenceFillOptions fill_options;
+  Recording filled;
+  if (method == "hold") {
+    filled = FillHold(markers, hidden);
+  } else if (method == "cv") {
+    filled = FillConstantVelocity(markers, hidden, fill_options);
+  } else if (method == "rigid") {
+    filled = FillRigid(markers, hidden, layout_body_m, fill_options);
+  } else {
+    CHECK_EQ(method, "spline");
+    filled = FillSpline(markers, hidden, fill_options);
+  }
+  std::vector<double> tick_time_s;
+  const std::vector<std::vector<int>> ticks =
+      GroupFramesIntoTicks(markers, options.estimator.rate_hz, &tick_time_s);
+  PaperCaseAccumulator accumulator;
+  for (const std::vector<int>& tick : ticks) {
+    if (tick.empty()) continue;
+    const int f = tick.back();
+    Frame frame = filled.FrameAt(f);
+    PlanarPose pose;
+    std::string fit_error;
+    if (!FitPlanarPose(sim.body, frame, &pose, &fit_error)) continue;  // nothing filled yet
+    AddPoseSample(pose, sim.T_world_body[f], markers.time_s(f), &accumulator, run);
+    run->stddev_x_m.push_back(kNaN);
+    run->stddev_y_m.push_back(kNaN);
+    run->stddev_yaw_rad.push_back(kNaN);
+    for (int m = 0; m < markers.num_markers(); ++m) {
+      if (!hidden.IsHidden(f, m) || !filled.IsSeen(f, m)) continue;
+      accumulator.AddHiddenMarker(Planar(filled.Position(f, m)),
+                                  Planar(sim.marker_world_true_m[f][m]));
+    }
+  }
+  run->metrics = accumulator.Finish();
+  run->metrics.p99_solve_us = kNaN;
+  return true;
+}
+
+}  // namespace
+
+bool PaperCaseOptions::IsValid(std::string* error) const {
+  if (!(calibration_duration_s > 0.0)) {
+    *error = "calibration_duration_s must be > 0";
+    return false;
+  }
+  if (!(estimator.rate_hz > 0.0)) {
+    *error = "the paper cases need a tick rate > 0 Hz";
+    return false;
+  }
+  return estimator.IsValid(error);
+}
+
+const std::vector<std::string>& PaperCaseMethodNames() {
+  static const std::vector<std::string> names = {
+      "ekf",  "window", "window_no_distance", "window_no_prior", "window_no_robust",
+      "hold", "cv",     "rigid",              "spline"};
+  return names;
+}
+
+bool IsOfflineMethod(const std::string& method) { return method == "spline"; }
+
+bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* model,
+                           std::string* error) {
+  TruckSimulation calibration;
+  if (!SimulateCalibrationDrive(options.calibration_seed, options.calibration_duration_s,
+                                &calibration, error)) {
+    return false;
+  }
+  ActuatorFitResult fit;
+  if (!FitTruckActuatorModel(calibration.markers, calibration.body, ActuatorFitOptions(), &fit,
+                             error)) {
+    return false;
+  }
+  *model = fit.model;
+  return true;
+}
+
+bool RunPaperCase(int case_number, const PaperCaseOptions& options,
+                  const TruckActuatorModel& actuator, const std::vector<std::string>& methods,
+                  PaperCaseResult* result, std::string* error) {
+  CHECK(result != nullptr && error != nullptr);
+  if (!options.IsValid(error)) return false;
+  const std::vector<std::string>& known = PaperCaseMethodNames();
+  for (const std::string& method : methods) {
+    if (std::find(known.begin(), known.end(), method) == known.end()) {
+      *error = "unknown method '" + method + "'";
+      return false;
+    }
+  }
+  TruckSimulatorOptions sim_options;
+  sim_options.seed = options.seed;
+  sim_options.path = options.path;
+  if (!OcclusionCase(case_number, &sim_options.occlusions, error)) return false;
+  sim_options.duration_s = std::max(sim_options.duration_s,
+                                    MinimumDurationS(sim_options.occlusions, sim_options.tick_rate_hz));
+  *result = PaperCaseResult();
+  result->case_number = case_number;
+  if (!SimulateTruck(sim_options, &result->simulation, error)) return false;
+  const TruckSimulation& sim = result->simulation;
+
+  // Occluded spans: runs of frames with any marker hidden.
+  const Recording& markers = sim.markers;
+  double span_begin = kNaN;
+  for (int f = 0; f < markers.num_frames(); ++f) {
+    const bool occluded = markers.FrameAt(f).NumSeen() < markers.num_markers();
+    if (occluded && std::isnan(span_begin)) span_begin = markers.time_s(f);
+    const bool last = f + 1 == markers.num_frames();
+    if (!std::isnan(span_begin) && (!occluded || last)) {
+      result->occluded_spans_s.emplace_back(span_begin, markers.time_s(f));
+      span_begin = kNaN;
+    }
+  }
+
+  for (const std::string& method : methods) {
+    PaperMethodRun run;
+    run.method = method;
+    run.offline = IsOfflineMethod(method);
+    const bool ok = IsEstimatorMethod(method)
+                        ? RunEstimatorMethod(method, options, actuator, sim, &run, error)
+                        : RunReferenceMethod(method, options, sim, &run, error);
+    if (!ok) {
+      *error = "case " + std::to_string(case_number) + ", method " + method + ": " + *error;
+      return false;
+    }
+    result->runs.push_back(std::move(run));
+  }
+  return true;
+}
+
+}  // namespace mocap

@@ -1,0 +1,91 @@
+// mocap_evaluate: compares the estimators with the reference fill methods on
+// occlusion cases, as tables, CSV and SVG figures.
+//
+//   mocap_evaluate --cases=paper [--methods=...] [--format=table|csv] [--plots=DIR]
+//   mocap_evaluate --input=FILE --body_prefix=NAME|--markers=A,B,C [--methods=...]
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <gflags/gflags.h>
+
+#include "mocap/eval/evaluation_report.h"
+
+DEFINE_string(cases, "", "simulated truck cases: 'paper' (the seven cases of the paper's Table "
+              "IV) or a comma-separated list of case numbers 1..7");
+DEFINE_string(input, "", "real capture (.c3d or marker .csv) for the gap protocol of "
+              "REFERENCE.md; needs --body_prefix or --markers");
+DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:*");
+DEFINE_string(markers, "", "body selection: comma-separated marker labels");
+DEFINE_string(methods, "", "comma-separated methods (default: all for --cases; the references "
+              "plus ekf and window for --input). Known: ekf, window, window_no_distance, "
+              "window_no_prior, window_no_robust, hold, cv, rigid, spline (offline)");
+DEFINE_string(format, "table", "output: table (aligned text) or csv");
+DEFINE_string(plots, "", "folder to write SVG figures to (created if absent)");
+DEFINE_uint64(seed, 1, "seed of the simulated drives and of the random gap draw");
+DEFINE_string(path, "circle", "simulated drive: circle (the paper's), figure8 or random");
+DEFINE_string(model, "", "process model for --input: unicycle (planar ground vehicles) or "
+              "constant_velocity_3d (spatial bodies; default for --input)");
+DEFINE_string(gaps_s, "0.25,0.5,1,2", "--input: gap lengths, s");
+DEFINE_int32(max_trials, 60, "--input: gap windows drawn per (hidden count, gap length)");
+DEFINE_double(history_s, 2.0, "--input: seconds of capture before each gap given to every "
+              "method when estimators are compared (bounds their run time)");
+DEFINE_int32(window, 100, "window: length, ticks");
+DEFINE_double(max_solve_ms, 5.0, "window: tick budget, ms");
+DEFINE_int32(max_iterations, 4, "window: iterations per tick");
+DEFINE_bool(quiet, false, "no progress on stderr");
+
+int main(int argc, char** argv) {
+  gflags::SetUsageMessage(
+      "compares methods of predicting hidden markers on occlusion cases.\n\n"
+      "  mocap_evaluate --cases=paper [--format=csv] [--plots=DIR]\n"
+      "      the seven cases of the paper's Table IV on the simulated truck (seeded): per case\n"
+      "      and method the mean error and mean absolute error of x, y and yaw, position RMSE,\n"
+      "      hidden-marker RMSE and the p99 per-tick solve time. The actuator models are fitted\n"
+      "      once on a separate calibration drive, as the paper did.\n"
+      "  mocap_evaluate --input=FILE --body_prefix=NAME|--markers=A,B,C [--format=csv]\n"
+      "      the protocol of ../shared/data/REFERENCE.md on a real capture: for k = 1..n hidden\n"
+      "      markers and gaps of 0.25, 0.5, 1 and 2 s, gap windows where the body moves faster\n"
+      "      than 0.2 m/s and k markers are seen throughout (so the truth is known) are drawn at\n"
+      "      random (seeded), k markers are hidden over the gap, the others keep their natural\n"
+      "      gaps; the hidden-marker RMSE over all hidden samples is reported.\n"
+      "spline uses frames after the gap (offline) and is marked so in every table.");
+  gflags::SetVersionString("0.1.0");
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {
+      gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_evaluate.cc");
+      return 0;
+    }
+  }
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  if (argc > 1) {
+    std::fprintf(stderr, "mocap_evaluate: unexpected argument '%s' (see --help)\n", argv[1]);
+    return 2;
+  }
+  mocap::EvaluationRequest request;
+  request.cases = FLAGS_cases;
+  request.input = FLAGS_input;
+  request.body_prefix = FLAGS_body_prefix;
+  request.markers = FLAGS_markers;
+  request.methods = FLAGS_methods;
+  request.format = FLAGS_format;
+  request.plots_dir = FLAGS_plots;
+  request.seed = FLAGS_seed;
+  request.path = FLAGS_path;
+  request.model = FLAGS_model;
+  request.gaps_s = FLAGS_gaps_s;
+  request.max_trials = FLAGS_max_trials;
+  request.history_s = FLAGS_history_s;
+  request.window_ticks = FLAGS_window;
+  request.max_solve_ms = FLAGS_max_solve_ms;
+  request.max_iterations = FLAGS_max_iterations;
+  request.progress = !FLAGS_quiet;
+  std::string error;
+  int exit_code = 0;
+  if (!mocap::RunEvaluation(request, stdout, &exit_code, &error)) {
+    std::fprintf(stderr, "mocap_evaluate: %s\n", error.c_str());
+  }
+  return exit_code;
+}
