@@ -83,9 +83,34 @@ TEST_F(ToolTest, WritesOneRowPerTickWithEveryMarkerTagged) {
   }
   EXPECT_EQ(two_predicted, 60);  // case 6: M1 and M2 hidden 20 ticks, three times
   // Every frame: 6001 rows.
-  ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output + " --rate_hz=0"), 0);
+  ASSERT_EQ(RunCommand(Estimator() + " --mode=ekf --input=" + markers_ + " --output=" + output +
+                       " --rate_hz=0"),
+            0);
   ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
   EXPECT_EQ(rows.size(), 6001u);
+}
+
+TEST_F(ToolTest, WindowModeIsTheDefaultAndTagsEveryMarker) {
+  // The circle drive holds its commands constant, so the actuator gains are
+  // fitted on the bundled calibration drive, as the paper fitted them once.
+  const std::string output = dir_ + "/tool_window_estimates.csv";
+  ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output +
+                       " --actuator_from=" + MOCAP_SOURCE_DIR +
+                       "/data/truck_calibration_markers.csv --window=50"),
+            0);
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> rows;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+  ASSERT_EQ(rows.size(), 601u);
+  int two_predicted = 0;
+  for (const mocap::EstimateCsvRow& row : rows) {
+    EXPECT_EQ(row.mode, "window");
+    two_predicted += row.marker_source[0] == "predicted" && row.marker_source[1] == "predicted" ? 1 : 0;
+  }
+  EXPECT_EQ(two_predicted, 60);
+  // A window of one tick cannot hold a process factor.
+  EXPECT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --window=1"), 2);
 }
 
 TEST(ToolNoArgumentsTest, RunsTheBundledDataset) {

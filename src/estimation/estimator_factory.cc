@@ -15,13 +15,27 @@ bool EstimatorConfig::IsValid(std::string* error) const {
     *error = "marker noise must be > 0 m, got " + std::to_string(marker_noise_stddev_m);
     return false;
   }
-  return model.IsValid(error);
+  return spatial ? model_3d.IsValid(error) : model.IsValid(error);
 }
 
 std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const RigidBody& body,
                                            std::string* error) {
   CHECK(error != nullptr);
   if (!config.IsValid(error)) return nullptr;
+  if (config.spatial) {
+    if (config.mode == "ekf") {
+      Ekf3dOptions options = config.ekf_3d;
+      options.model = config.model_3d;
+      options.marker_noise_stddev_m = config.marker_noise_stddev_m;
+      return Ekf3dEstimator::Create(options, body, error);
+    }
+    if (config.mode == "window") {
+      WindowSmoother3dOptions options = config.window_3d;
+      options.model = config.model_3d;
+      options.marker_noise_stddev_m = config.marker_noise_stddev_m;
+      return WindowSmoother3d::Create(options, body, error);
+    }
+  }
   if (config.mode == "ekf") {
     EkfOptions options = config.ekf;
     options.model = config.model;

@@ -99,21 +99,24 @@ void AccumulateResidualBlock(const ceres::Problem& problem, ceres::ResidualBlock
     offsets[b] = layout.Offset((*blocks)[b]);
     CHECK_GE(offsets[b], 0) << "residual block reaches a parameter block outside the system";
   }
-  const double weight2 = weight * weight;
+  if (weight != 1.0) {
+    for (int i = 0; i < total; ++i) residuals[i] *= weight;  // residuals and Jacobians
+  }
+  // Tiny blocks: coefficient-wise (lazy) products, no GEMM set-up, no temporaries.
   for (int a = 0; a < num_blocks; ++a) {
     if (offsets[a] < 0) continue;
     const RowMajorMap ja(jacobian_ptrs[a], num_residuals, sizes[a]);
     if (gradient != nullptr) {
-      gradient->segment(offsets[a], sizes[a]).noalias() += weight2 * (ja.transpose() * r);
+      gradient->segment(offsets[a], sizes[a]).noalias() += ja.transpose().lazyProduct(r);
     }
     for (int b = a; b < num_blocks; ++b) {
       if (offsets[b] < 0) continue;
       const RowMajorMap jb(jacobian_ptrs[b], num_residuals, sizes[b]);
-      information->block(offsets[a], offsets[b], sizes[a], sizes[b]).noalias() +=
-          weight2 * (ja.transpose() * jb);
+      auto target = information->block(offsets[a], offsets[b], sizes[a], sizes[b]);
+      target.noalias() += ja.transpose().lazyProduct(jb);
       if (b != a) {
         information->block(offsets[b], offsets[a], sizes[b], sizes[a]).noalias() +=
-            weight2 * (jb.transpose() * ja);
+            jb.transpose().lazyProduct(ja);
       }
     }
   }
@@ -557,8 +560,9 @@ bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const 
     // Eliminate s_k: carry = H_rr - H_rk H_kk^-1 H_kr over [s_k+1, globals].
     const int r = dim - n;
     const Eigen::MatrixXd h_kk_inverse = InverseSpd(information.topLeftCorner(n, n));
-    const Eigen::MatrixXd h_rk = information.bottomLeftCorner(r, n);
-    carry = information.bottomRightCorner(r, r) - h_rk * h_kk_inverse * h_rk.transpose();
+    const Eigen::MatrixXd gain = information.bottomLeftCorner(r, n).lazyProduct(h_kk_inverse);
+    carry = information.bottomRightCorner(r, r);
+    carry.noalias() -= gain.lazyProduct(information.topRightCorner(n, r));
   }
   return false;
 }

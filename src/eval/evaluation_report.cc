@@ -208,9 +208,9 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   if (!ParseDrivePath(request.path, &options.path, error)) {
     return Fail(2, "--path: " + *error, exit_code, error);
   }
-  options.estimator.window.window_ticks = request.window_ticks;
-  options.estimator.window.max_solve_ms = request.max_solve_ms;
-  options.estimator.window.max_iterations = request.max_iterations;
+  if (request.window_ticks > 0) options.estimator.window.window_ticks = request.window_ticks;
+  if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
+  if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
   if (!options.IsValid(error)) return Fail(2, *error, exit_code, error);
   if (request.format != "table" && request.format != "csv") {
     return Fail(2, "--format='" + request.format + "': expected table or csv", exit_code, error);
@@ -258,9 +258,8 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
 
 // Sets the estimator configuration to the spatial constant-velocity model.
 bool ConfigureSpatialModel(EstimatorConfig* config, std::string* error) {
-  *error = "--model=constant_velocity_3d: the spatial model is not in the estimator factory yet; "
-           "use --methods=hold,cv,rigid,spline or --model=unicycle";
-  return false;
+  config->spatial = true;
+  return config->IsValid(error);
 }
 
 // The estimator as a fill method: runs on the frames it is given (every frame a
@@ -389,9 +388,18 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
   if (want_estimators) {
     EstimatorConfig config;
     config.rate_hz = 0.0;
-    config.window.window_ticks = request.window_ticks;
-    config.window.max_solve_ms = request.max_solve_ms;
-    config.window.max_iterations = request.max_iterations;
+    if (request.window_ticks > 0) {
+      config.window.window_ticks = request.window_ticks;
+      config.window_3d.window_ticks = request.window_ticks;
+    }
+    if (request.max_solve_ms > 0) {
+      config.window.max_solve_ms = request.max_solve_ms;
+      config.window_3d.max_solve_ms = request.max_solve_ms;
+    }
+    if (request.max_iterations > 0) {
+      config.window.max_iterations = request.max_iterations;
+      config.window_3d.max_iterations = request.max_iterations;
+    }
     RigidBody body;
     RigidBodyCalibrationOptions calibration;
     if (model == "unicycle") {

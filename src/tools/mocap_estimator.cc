@@ -89,9 +89,8 @@ bool AllFlagsKnown(int argc, char** argv) {
 
 bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
 
-// The bundled dataset: ./data, ../data, then beside the executable (its ../data and data).
-std::string FindBundledDataset(const char* argv0) {
-  const std::string name = "truck_markers.csv";
+// A bundled dataset: ./data, ../data, then beside the executable (its ../data and data).
+std::string FindBundledDataset(const char* argv0, const std::string& name) {
   std::vector<std::string> candidates = {"data/" + name, "../data/" + name};
   std::string exe = argv0;
   char buffer[4096];
@@ -311,10 +310,14 @@ int main(int argc, char** argv) {
   std::string input = FLAGS_input;
   if (input.empty()) {
     if (!no_arguments) return Fail(kExitUsage, "--input is required (see --help)");
-    input = FindBundledDataset(argv[0]);
-    if (input.empty()) {
-      return Fail(kExitFailure, "no arguments: the bundled data/truck_markers.csv was not found in "
-                                "./data, ../data or beside the executable; give --input");
+    input = FindBundledDataset(argv[0], "truck_markers.csv");
+    // The actuator models are fitted on the bundled calibration drive (varied
+    // commands), as the paper fitted them once on separate data.
+    FLAGS_actuator_from = FindBundledDataset(argv[0], "truck_calibration_markers.csv");
+    if (input.empty() || FLAGS_actuator_from.empty()) {
+      return Fail(kExitFailure, "no arguments: the bundled data/truck_markers.csv and "
+                                "data/truck_calibration_markers.csv were not found in ./data, "
+                                "../data or beside the executable; give --input");
     }
   }
 

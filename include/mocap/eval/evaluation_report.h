@@ -23,9 +23,10 @@ struct EvaluationRequest {
   std::string gaps_s = "0.25,0.5,1,2";
   int max_trials = 60;
   double history_s = 2.0;
-  int window_ticks = 100;
-  double max_solve_ms = 5.0;
-  int max_iterations = 4;
+  // Window settings; 0 keeps each mode's default (planar and spatial differ).
+  int window_ticks = 0;
+  double max_solve_ms = 0.0;
+  int max_iterations = 0;
   bool progress = true;     // progress on stderr
 };
 
