@@ -1,141 +1,118 @@
-// BM_WindowTick: the wall time of one WindowSmoother::Update (add the tick's
-// state and factors, slide and marginalize, solve, covariance) on a recorded
-// simulated drive of the paper's truck (planar, 3 markers, 10 Hz ticks, case 1),
-// for window lengths 10..200. Inputs (simulation, actuator fit, frames grouped
-// into ticks) are built once outside the timing loop; the window is filled
-// before timing starts. Reported per tick: the mean (the benchmark's time,
-// manual timing) and the median and 99th percentile as counters
-// (median_us, p99_us), plus the iterations per tick and the overruns.
+// BM_WindowTick: the wall time of one window-smoother tick (Estimator::Update:
+// add the tick's state and factors, slide and marginalize, solve, covariance)
+// on a recorded simulated tick sequence (10 Hz ticks of a 100 Hz capture).
 //
-//   build-window/bench/mocap_bench --benchmark_filter=BM_WindowTick
+// Arguments: window (ticks in the window), markers, hidden (0 every marker
+// seen, 1 marker 1 hidden, 2 all hidden = prediction only, during the timed
+// ticks), model (0 truck, 1 unicycle: planar WindowSmoother on the simulated
+// truck, 3 markers; 2 cv3d: WindowSmoother3d on rigid_body_simulator_3d).
+// The sequence, the occlusion and the estimator are built outside the timing
+// loop, and the window is filled (window + 10 ticks, all markers seen) before
+// timing starts; each timed iteration is one tick (manual timing), so the
+// benchmark's time is the mean tick time. Counters (bench_util.h): median_us,
+// p90_us, p99_us, max_us, margin_10hz, margin_100hz; and from the solver
+// summary: iterations per tick, overruns, and the mean Ceres split
+// (preprocess_us, linear_us, eval_us) and covariance time (cov_us).
+//
+//   build-bench/bench/mocap_bench --benchmark_filter=BM_WindowTick
+#include <benchmark/benchmark.h>
+#include <glog/logging.h>
+
 #include <algorithm>
 #include <chrono>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <benchmark/benchmark.h>
-#include <glog/logging.h>
-
-#include "mocap/estimation/offline_run.h"
+#include "bench_util.h"
 #include "mocap/estimation/window_smoother.h"
-#include "mocap/model/actuator_fit.h"
-#include "mocap/sim/truck_simulator.h"
+#include "mocap/estimation/window_smoother_3d.h"
 
 namespace mocap {
+namespace bench {
 namespace {
 
-constexpr int kTimedTicks = 1000;
+constexpr int kTimedTicks = 300;
 constexpr int kMaxWindowTicks = 200;
+constexpr int kWarmupExtraTicks = 10;
+constexpr int kSequenceTicks = kMaxWindowTicks + kWarmupExtraTicks + kTimedTicks + 5;
 
-struct TickInputs {
-  RigidBody body;
-  TruckActuatorModel actuator;
-  std::vector<std::vector<Frame>> frames;  // per tick
-  std::vector<double> tick_time_s;
-};
-
-const TickInputs& Inputs() {
-  static const TickInputs inputs = [] {
-    TickInputs in;
-    std::string error;
-    TruckSimulation calibration;
-    CHECK(SimulateCalibrationDrive(2013, 120.0, &calibration, &error)) << error;
-    ActuatorFitResult fit;
-    CHECK(FitTruckActuatorModel(calibration.markers, calibration.body, ActuatorFitOptions(), &fit,
-                                &error))
-        << error;
-    in.actuator = fit.model;
-    TruckSimulatorOptions options;
-    options.seed = 2012;
-    options.duration_s = (kMaxWindowTicks + kTimedTicks + 50) / options.tick_rate_hz;
-    TruckSimulation sim;
-    CHECK(SimulateTruck(options, &sim, &error)) << error;
-    in.body = sim.body;
-    const std::vector<std::vector<int>> groups =
-        GroupFramesIntoTicks(sim.markers, options.tick_rate_hz, &in.tick_time_s);
-    for (const std::vector<int>& group : groups) {
-      std::vector<Frame> frames;
-      for (int f : group) frames.push_back(sim.markers.FrameAt(f));
-      in.frames.push_back(std::move(frames));
-    }
-    CHECK_GE(static_cast<int>(in.frames.size()), kMaxWindowTicks + kTimedTicks);
-    return in;
-  }();
-  return inputs;
-}
-
-double Percentile(std::vector<double> values, double fraction) {
-  std::sort(values.begin(), values.end());
-  const size_t index = std::min(values.size() - 1,
-                                static_cast<size_t>(fraction * static_cast<double>(values.size())));
-  return values[index];
+const WindowTickSummary* Summary(const Estimator& estimator) {
+  if (const auto* w = dynamic_cast<const WindowSmoother*>(&estimator)) return &w->last_summary();
+  if (const auto* w = dynamic_cast<const WindowSmoother3d*>(&estimator)) return &w->last_summary();
+  return nullptr;
 }
 
 void BM_WindowTick(benchmark::State& state) {
-  const TickInputs& in = Inputs();
   const int window_ticks = static_cast<int>(state.range(0));
-  WindowSmootherOptions options;
-  options.model.kind = ProcessModelKind::kTruck;
-  options.model.truck.actuator = in.actuator;
-  options.window_ticks = window_ticks;
-  options.max_solve_ms = 1000.0;  // measure the cost, do not cut it
-  std::string error;
-  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, in.body, &error);
-  CHECK(window) << error;
+  const int markers = static_cast<int>(state.range(1));
+  const int hidden = static_cast<int>(state.range(2));
+  const int model = static_cast<int>(state.range(3));
+  const TickSequence& sequence = model == kModel3d ? Spatial3dSequence(markers, kSequenceTicks)
+                                                   : PlanarTruckSequence(kSequenceTicks);
+  CHECK_EQ(sequence.body.num_markers(), markers);
+  const int warmup_ticks = window_ticks + kWarmupExtraTicks;
+  const std::vector<std::vector<Frame>> frames = WithHidden(sequence.frames, warmup_ticks, hidden);
+  std::unique_ptr<Estimator> estimator =
+      MakeEstimator("window", model, window_ticks, sequence.body, sequence.actuator);
   int tick = 0;
-  for (; tick < window_ticks + 10; ++tick) window->Update(in.frames[tick], in.tick_time_s[tick]);
+  for (; tick < warmup_ticks; ++tick) estimator->Update(frames[tick], sequence.tick_time_s[tick]);
+  const WindowTickSummary* summary = Summary(*estimator);
+  CHECK(summary != nullptr);
+  const int overruns_before = summary->overruns_so_far;
 
   std::vector<double> tick_us;
   tick_us.reserve(kTimedTicks);
-  std::vector<double> solve_us;
-  solve_us.reserve(kTimedTicks);
   double iterations = 0.0;
   double preprocessor_us = 0.0, linear_us = 0.0, evaluation_us = 0.0, covariance_us = 0.0;
   for (auto _ : state) {
-    CHECK_LT(tick, static_cast<int>(in.frames.size()));
+    CHECK_LT(tick, sequence.num_ticks());
     const auto start = std::chrono::steady_clock::now();
-    const Estimate estimate = window->Update(in.frames[tick], in.tick_time_s[tick]);
+    const Estimate estimate = estimator->Update(frames[tick], sequence.tick_time_s[tick]);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     benchmark::DoNotOptimize(estimate.position_world_m);
     state.SetIterationTime(seconds);
     tick_us.push_back(1e6 * seconds);
-    iterations += window->last_summary().iterations;
-    const WindowTickSummary& summary = window->last_summary();
-    solve_us.push_back(1e3 * summary.solve_ms);
-    preprocessor_us += 1e3 * summary.preprocessor_ms;
-    linear_us += 1e3 * summary.linear_solver_ms;
-    evaluation_us += 1e3 * summary.evaluation_ms;
-    covariance_us += 1e3 * summary.covariance_ms;
+    iterations += summary->iterations;
+    preprocessor_us += 1e3 * summary->preprocessor_ms;
+    linear_us += 1e3 * summary->linear_solver_ms;
+    evaluation_us += 1e3 * summary->evaluation_ms;
+    covariance_us += 1e3 * summary->covariance_ms;
     ++tick;
   }
-  state.counters["median_us"] = Percentile(tick_us, 0.5);
-  state.counters["p99_us"] = Percentile(tick_us, 0.99);
-  state.counters["solve_median_us"] = Percentile(solve_us, 0.5);
-  const double ticks = static_cast<double>(tick_us.size());
+  ReportTickStatistics(tick_us, &state);
+  const double ticks = static_cast<double>(std::max<size_t>(1, tick_us.size()));
+  state.counters["iterations"] = iterations / ticks;
+  state.counters["overruns"] = summary->overruns_so_far - overruns_before;
   state.counters["preprocess_us"] = preprocessor_us / ticks;
   state.counters["linear_us"] = linear_us / ticks;
   state.counters["eval_us"] = evaluation_us / ticks;
   state.counters["cov_us"] = covariance_us / ticks;
-  state.counters["max_us"] = Percentile(tick_us, 1.0);
-  state.counters["iterations"] = iterations / static_cast<double>(tick_us.size());
-  state.counters["overruns"] = window->total_overruns();
+  state.SetLabel(std::string(ModelName(model)) + " " + HiddenName(hidden));
+}
+
+void WindowSweep(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"window", "markers", "hidden", "model"});
+  for (int model : {kModelTruck, kModelUnicycle}) {
+    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
+      for (int window : {10, 20, 50, 100, 200}) b->Args({window, 3, hidden, model});
+    }
+  }
+  for (int markers : {4, 8}) {
+    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
+      for (int window : {10, 20, 50, 100, 200}) b->Args({window, markers, hidden, kModel3d});
+    }
+  }
 }
 
 BENCHMARK(BM_WindowTick)
-    ->Arg(10)
-    ->Arg(20)
-    ->Arg(50)
-    ->Arg(100)
-    ->Arg(200)
+    ->Apply(WindowSweep)
+    ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
     ->Iterations(kTimedTicks)
     ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
+}  // namespace bench
 }  // namespace mocap
-
-// bench/CMakeLists.txt links benchmark::benchmark (not benchmark_main) and no
-// other bench file defines main() yet; move this to a bench_main.cc when one does.
-BENCHMARK_MAIN();

@@ -225,8 +225,10 @@ std::unique_ptr<WindowSmoother> WindowSmoother::Create(const WindowSmootherOptio
   }
   if (options.model.kind == ProcessModelKind::kTruck) {
     const TruckActuatorModel& a = options.model.truck.actuator;
-    if (a.throttle_gain_mps_per_unit == 0.0 && a.steering_gain_radps_per_unit == 0.0) {
-      *error = "the truck model needs a fitted actuator model (h and k are both 0)";
+    if (a.throttle_gain_mps_per_unit == 0.0 && a.throttle_offset_mps == 0.0 &&
+        a.steering_gain_radps_per_unit == 0.0 && a.steering_offset_radps == 0.0) {
+      *error = "window: the truck model needs its actuator models (h, m, k, n are all 0; fit them "
+               "first)";
       return nullptr;
     }
   }

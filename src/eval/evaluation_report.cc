@@ -27,6 +27,8 @@ namespace mocap {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// Tick budget of the window in offline evaluation, ms (iterations bound it).
+constexpr double kOfflineBudgetMs = 1000.0;
 
 bool Fail(int code, const std::string& message, int* exit_code, std::string* error) {
   *exit_code = code;
@@ -68,17 +70,17 @@ void PrintPaperTable(const std::vector<PaperCaseResult>& results, std::FILE* out
   std::fprintf(out,
                "Paper cases (simulated truck, Table IV layout). Errors = estimate - truth, m and "
                "rad; solve time per tick, us.\n");
-  std::fprintf(out, "%-4s %-20s %10s %10s %10s %9s %9s %9s %9s %11s %9s\n", "case", "method",
-               "ME_x", "ME_y", "ME_yaw", "MAE_x", "MAE_y", "MAE_yaw", "RMSE_pos", "hidden_RMSE",
-               "p99_us");
+  std::fprintf(out, "%-4s %-20s %10s %10s %10s %9s %9s %9s %9s %11s %9s %8s\n", "case",
+               "method", "ME_x", "ME_y", "ME_yaw", "MAE_x", "MAE_y", "MAE_yaw", "RMSE_pos",
+               "hidden_RMSE", "p99_us", "overruns");
   for (const PaperCaseResult& result : results) {
     for (const PaperMethodRun& run : result.runs) {
       const PaperCaseMetrics& m = run.metrics;
-      std::fprintf(out, "%-4d %-20s %+10.5f %+10.5f %+10.5f %9.5f %9.5f %9.5f %9.5f %11.5f %9.1f\n",
+      std::fprintf(out, "%-4d %-20s %+10.5f %+10.5f %+10.5f %9.5f %9.5f %9.5f %9.5f %11.5f %9.1f %8d\n",
                    result.case_number, MethodLabel(run.method, run.offline).c_str(),
                    m.mean_err_x_m, m.mean_err_y_m, m.mean_err_yaw_rad, m.mean_abs_err_x_m,
                    m.mean_abs_err_y_m, m.mean_abs_err_yaw_rad, m.rmse_pos_m,
-                   m.hidden_marker_rmse_m, m.p99_solve_us);
+                   m.hidden_marker_rmse_m, m.p99_solve_us, run.overruns);
     }
   }
 }
@@ -208,6 +210,10 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   if (!ParseDrivePath(request.path, &options.path, error)) {
     return Fail(2, "--path: " + *error, exit_code, error);
   }
+  // Offline evaluation: the result must not depend on the machine's load, so
+  // each tick is bounded by its iteration count, not by wall time (the solve
+  // times are still measured and reported).
+  options.estimator.window.max_solve_ms = kOfflineBudgetMs;
   if (request.window_ticks > 0) options.estimator.window.window_ticks = request.window_ticks;
   if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
   if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
@@ -388,6 +394,8 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
   if (want_estimators) {
     EstimatorConfig config;
     config.rate_hz = 0.0;
+    config.window.max_solve_ms = kOfflineBudgetMs;  // see RunPaper
+    config.window_3d.max_solve_ms = kOfflineBudgetMs;
     if (request.window_ticks > 0) {
       config.window.window_ticks = request.window_ticks;
       config.window_3d.window_ticks = request.window_ticks;

@@ -117,7 +117,8 @@ struct WindowTickSummary {
 
 class WindowSmoother : public Estimator {
  public:
-  // Checks the options (and that a truck model has nonzero gains); nullptr with *error.
+  // Checks the options (and that a truck model has an actuator model, not all
+  // four of h, m, k, n zero); nullptr with *error.
   static std::unique_ptr<WindowSmoother> Create(const WindowSmootherOptions& options,
                                                 const RigidBody& body, std::string* error);
   ~WindowSmoother() override;
