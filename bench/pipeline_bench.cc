@@ -80,7 +80,7 @@ void BM_PipelineMocapEstimator(benchmark::State& state) {
   state.SetItemsProcessed(ticks);
   state.counters["ticks"] = static_cast<double>(ticks) / static_cast<double>(state.iterations());
   // Seconds of recording processed per second of wall time.
-  state.counters["x_realtime"] =
+  state.counters["realtime_factor"] =
       benchmark::Counter(static_cast<double>(ticks) / kTickRateHz, benchmark::Counter::kIsRate);
   state.SetLabel(mode);
   std::filesystem::remove(input_path);

@@ -14,6 +14,7 @@ Estimate MakeEstimate(double time_s) {
   e.status = EstimateStatus::kTracking;
   e.position_world_m = Eigen::Vector3d(1.25, -0.5, 0.0);
   e.yaw_rad = 0.75;
+  e.q_world_body = Eigen::Quaterniond(Eigen::AngleAxisd(0.75, Eigen::Vector3d::UnitZ()));
   e.solve_us = 12.5;
   e.pose_covariance = Eigen::Matrix3d::Identity() * 1e-6;
   e.pose_covariance(0, 2) = e.pose_covariance(2, 0) = 2e-7;
@@ -39,7 +40,7 @@ TEST(EstimateCsvTest, HeaderAndRowsRoundTrip) {
   std::string header;
   std::getline(in, header);
   EXPECT_EQ(header,
-            "time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,"
+            "time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,qw,qx,qy,qz,cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,"
             "cov_yawyaw,truck:M1_x_m,truck:M1_y_m,truck:M1_z_m,truck:M1_source,truck:M2_x_m,truck:M2_y_m,"
             "truck:M2_z_m,truck:M2_source");
   std::vector<std::string> labels;
@@ -49,6 +50,9 @@ TEST(EstimateCsvTest, HeaderAndRowsRoundTrip) {
   EXPECT_EQ(labels, (std::vector<std::string>{"truck:M1", "truck:M2"}));
   EXPECT_DOUBLE_EQ(rows[0].x_m, 1.25);
   EXPECT_DOUBLE_EQ(rows[0].yaw_rad, 0.75);
+  // The quaternion columns carry q_world_body (here the rotation about z by yaw).
+  EXPECT_NEAR(rows[0].qw, std::cos(0.375), 1e-9);
+  EXPECT_NEAR(rows[0].qz, std::sin(0.375), 1e-9);
   EXPECT_EQ(rows[0].status, "tracking");
   EXPECT_EQ(rows[0].mode, "ekf");
   ASSERT_EQ(rows[0].covariance.size(), 6u);
@@ -63,10 +67,10 @@ TEST(EstimateCsvTest, ErrorsNameTheFileLineAndColumn) {
   const std::string path = ::testing::TempDir() + "/bad_estimates.csv";
   {
     std::ofstream out(path);
-    out << "time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,"
+    out << "time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,qw,qx,qy,qz,cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,"
            "cov_yawyaw,a_x_m,a_y_m,a_z_m,a_source\n"
-        << "0.1,b,ekf,tracking,1,2,0,0.5,3,,,,,,,1,2,0,measured\n"
-        << "0.2,b,ekf,tracking,1,oops,0,0.5,3,,,,,,,1,2,0,measured\n";
+        << "0.1,b,ekf,tracking,1,2,0,0.5,3,1,0,0,0,,,,,,,1,2,0,measured\n"
+        << "0.2,b,ekf,tracking,1,oops,0,0.5,3,1,0,0,0,,,,,,,1,2,0,measured\n";
   }
   std::vector<std::string> labels;
   std::vector<EstimateCsvRow> rows;

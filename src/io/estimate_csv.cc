@@ -12,11 +12,12 @@
 namespace mocap {
 namespace {
 
-const char* const kPoseColumns[] = {"time_s", "body",  "mode",    "status", "x_m",
-                                    "y_m",    "z_m",   "yaw_rad", "solve_us"};
+const char* const kPoseColumns[] = {"time_s",  "body",     "mode", "status", "x_m",
+                                    "y_m",     "z_m",      "yaw_rad", "solve_us", "qw",
+                                    "qx",      "qy",       "qz"};
 const char* const kCovarianceColumns[] = {"cov_xx", "cov_xy",   "cov_xyaw",
                                           "cov_yy", "cov_yyaw", "cov_yawyaw"};
-constexpr int kNumPoseColumns = 9;
+constexpr int kNumPoseColumns = 13;
 constexpr int kNumCovarianceColumns = 6;
 
 std::vector<std::string> SplitCsvLine(const std::string& line) {
@@ -75,10 +76,18 @@ bool EstimateCsvWriter::Write(const Estimate& e, std::string* error) {
                 mode_.c_str(), ToString(e.status), e.position_world_m.x(), e.position_world_m.y(),
                 e.position_world_m.z(), e.yaw_rad, e.solve_us);
   *out_ << buffer;
-  if (e.covariance_valid && e.pose_covariance.rows() >= 3 && e.pose_covariance.cols() >= 3) {
-    const Eigen::MatrixXd& C = e.pose_covariance;
+  const Eigen::Quaterniond& q = e.q_world_body;
+  std::snprintf(buffer, sizeof(buffer), ",%.9f,%.9f,%.9f,%.9f", q.w(), q.x(), q.y(), q.z());
+  *out_ << buffer;
+  const Eigen::MatrixXd& C = e.pose_covariance;
+  if (e.covariance_valid && C.rows() == 3 && C.cols() == 3) {
     std::snprintf(buffer, sizeof(buffer), ",%.6e,%.6e,%.6e,%.6e,%.6e,%.6e", C(0, 0), C(0, 1), C(0, 2),
                   C(1, 1), C(1, 2), C(2, 2));
+    *out_ << buffer;
+  } else if (e.covariance_valid && C.rows() == 6 && C.cols() == 6) {
+    // Spatial: position block only; the rotation covariance is in the body
+    // frame (3 angles), which these planar columns cannot carry.
+    std::snprintf(buffer, sizeof(buffer), ",%.6e,%.6e,,%.6e,,", C(0, 0), C(0, 1), C(1, 1));
     *out_ << buffer;
   } else {
     *out_ << ",,,,,,";
@@ -136,7 +145,7 @@ bool ReadEstimateCsv(const std::string& path, std::vector<std::string>* labels,
   const int fixed = kNumPoseColumns + kNumCovarianceColumns;
   if (static_cast<int>(header.size()) < fixed || (header.size() - fixed) % 4 != 0) {
     *error = path + ":1: header has " + std::to_string(header.size()) +
-             " columns; expected 15 plus 4 per marker";
+             " columns; expected 19 plus 4 per marker";
     return false;
   }
   for (int i = 0; i < fixed; ++i) {
@@ -186,10 +195,11 @@ bool ReadEstimateCsv(const std::string& path, std::vector<std::string>* labels,
     row.mode = cells[2];
     row.status = cells[3];
     if (!number(0, &row.time_s) || !number(4, &row.x_m) || !number(5, &row.y_m) || !number(6, &row.z_m) ||
-        !number(7, &row.yaw_rad) || !number(8, &row.solve_us)) {
+        !number(7, &row.yaw_rad) || !number(8, &row.solve_us) || !number(9, &row.qw) ||
+        !number(10, &row.qx) || !number(11, &row.qy) || !number(12, &row.qz)) {
       return false;
     }
-    if (!cells[kNumPoseColumns].empty()) {
+    if (!cells[kNumPoseColumns].empty() && !cells[kNumPoseColumns + 2].empty()) {
       row.covariance.resize(kNumCovarianceColumns);
       for (int c = 0; c < kNumCovarianceColumns; ++c) {
         if (!number(kNumPoseColumns + c, &row.covariance[c])) return false;

@@ -29,7 +29,8 @@
 
 DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-window smoother) "
               "or ekf (the paper's extended Kalman filter, the baseline)");
-DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2)");
+DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2; spatial bodies "
+             "default to 20 unless given)");
 DEFINE_double(max_solve_ms, 5.0, "window: budget of a whole tick (solve and covariance), ms; a "
               "tick over budget returns the prediction, flagged 'overrun', and is counted");
 DEFINE_int32(max_iterations, 4, "window: Levenberg-Marquardt iterations per tick (>= 1)");
@@ -48,7 +49,9 @@ DEFINE_double(stats_every_s, 0.0, "live: also print the statistics to stderr thi
 DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:* (file order)");
 DEFINE_string(markers, "", "body selection: comma-separated marker labels, in this order");
 DEFINE_string(model, "truck", "process model: truck (the paper's; needs u_throttle,u_steering in "
-              "the input) or unicycle (control-free: x, y, yaw, v, w)");
+              "the input), unicycle (planar, control-free: x, y, yaw, v, w) or "
+              "constant_velocity_3d (spatial bodies: position, orientation, linear and angular "
+              "velocity)");
 DEFINE_double(rate_hz, 10.0, "tick rate, Hz (the paper's 10; 0 = every frame); the newest frame "
               "of each tick is used");
 DEFINE_string(layout_from, "", "capture to calibrate the marker layout from (default: the input; "
@@ -262,7 +265,7 @@ int main(int argc, char** argv) {
       "                  [--body_prefix=NAME | --markers=A,B,C] [--model=truck|unicycle]\n"
       "                  [--rate_hz=10]\n"
       "  mocap_estimator      (no arguments: the main job on the bundled data/truck_markers.csv)\n"
-      "output columns: time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us, the pose covariance\n"
+      "output columns: time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,qw,qx,qy,qz, the pose covariance\n"
       "cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,cov_yawyaw (m^2, m*rad, rad^2), then per marker\n"
       "<label>_x_m,<label>_y_m,<label>_z_m,<label>_source (measured|predicted)\n"
       "exit status: 0 done, 1 input or output failed, 2 bad flags");
@@ -295,8 +298,22 @@ int main(int argc, char** argv) {
   if (FLAGS_mode != "ekf" && FLAGS_mode != "window") {
     return Fail(kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf or window");
   }
-  if (!mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
-    return Fail(kExitUsage, "--model: " + error);
+  config.spatial = FLAGS_model == "constant_velocity_3d";
+  if (config.spatial) {
+    // The spatial window keeps its own defaults unless the flags are given.
+    if (!gflags::GetCommandLineFlagInfoOrDie("window").is_default) {
+      config.window_3d.window_ticks = FLAGS_window;
+    }
+    if (!gflags::GetCommandLineFlagInfoOrDie("max_solve_ms").is_default) {
+      config.window_3d.max_solve_ms = FLAGS_max_solve_ms;
+    }
+    if (!gflags::GetCommandLineFlagInfoOrDie("max_iterations").is_default) {
+      config.window_3d.max_iterations = FLAGS_max_iterations;
+    }
+    config.window_3d.loss_scale_m = FLAGS_loss_scale_m;
+    config.window_3d.loss_type = config.window.loss_type;
+  } else if (!mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
+    return Fail(kExitUsage, "--model: " + error + " (or constant_velocity_3d for spatial bodies)");
   }
   if (!std::isfinite(FLAGS_rate_hz) || FLAGS_rate_hz < 0.0) {
     return Fail(kExitUsage, "--rate_hz=" + std::to_string(FLAGS_rate_hz) + ": must be >= 0 (0 = every frame)");
@@ -345,12 +362,17 @@ int main(int argc, char** argv) {
   }
   const mocap::Recording& layout_source = FLAGS_layout_from.empty() ? body_recording : layout_recording;
   mocap::RigidBody body;
-  if (!mocap::RigidBody::Calibrate(layout_source, mocap::RigidBodyCalibrationOptions(), &body, &error)) {
+  mocap::RigidBodyCalibrationOptions calibration;
+  if (config.spatial) {
+    calibration.planar = false;
+    calibration.align_x_with_motion = false;
+  }
+  if (!mocap::RigidBody::Calibrate(layout_source, calibration, &body, &error)) {
     return Fail(kExitFailure, (FLAGS_layout_from.empty() ? input : FLAGS_layout_from) + ": " + error);
   }
 
   // Truck actuator models.
-  if (config.model.kind == mocap::ProcessModelKind::kTruck) {
+  if (!config.spatial && config.model.kind == mocap::ProcessModelKind::kTruck) {
     mocap::TruckActuatorModel& actuator = config.model.truck.actuator;
     actuator.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
     actuator.steering_delay_ticks = FLAGS_steering_delay_ticks;
@@ -434,7 +456,7 @@ int main(int argc, char** argv) {
                                                                     static_cast<size_t>(0.99 * solve_us.size()))];
   std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %.4g Hz ticks\n",
                input.c_str(), body_name.c_str(), body.num_markers(), estimator->name().c_str(),
-               mocap::ToString(config.model.kind), config.rate_hz);
+               FLAGS_model.c_str(), config.rate_hz);
   std::fprintf(summary, "ticks: %zu (%d uninitialized, %d lost)\n", estimates.size(), uninitialized, lost);
   for (int k = 0; k <= body.num_markers(); ++k) {
     std::fprintf(summary, "  ticks with %d marker(s) predicted: %d\n", k, by_predicted[k]);

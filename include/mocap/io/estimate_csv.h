@@ -1,9 +1,11 @@
 // The estimate CSV of DESIGN.md, one row per tick:
-//   time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,
+//   time_s,body,mode,status,x_m,y_m,z_m,yaw_rad,solve_us,qw,qx,qy,qz,
 //   cov_xx,cov_xy,cov_xyaw,cov_yy,cov_yyaw,cov_yawyaw,
 //   then per marker <label>_x_m,<label>_y_m,<label>_z_m,<label>_source.
+// qw..qz: q_world_body (planar bodies: the rotation about z by yaw_rad).
 // Covariance entries: the planar pose covariance over (x_m, y_m, yaw_rad), in
-// m^2, m*rad and rad^2 (empty when the estimate has none).
+// m^2, m*rad and rad^2 (empty when the estimate has none); spatial bodies fill
+// only cov_xx, cov_xy, cov_yy (their rotation covariance is not in these columns).
 #pragma once
 
 #include <memory>
@@ -46,6 +48,7 @@ struct EstimateCsvRow {
   double time_s = 0.0;
   std::string body, mode, status;
   double x_m = 0.0, y_m = 0.0, z_m = 0.0, yaw_rad = 0.0, solve_us = 0.0;
+  double qw = 1.0, qx = 0.0, qy = 0.0, qz = 0.0;
   std::vector<double> covariance;  // 6 upper-triangle entries, or empty
   std::vector<Eigen::Vector3d> marker_world_m;
   std::vector<std::string> marker_source;
