@@ -4,11 +4,13 @@
 # ../shared/data/REFERENCE.md on the shared recordings (skipped when absent).
 #   scripts/make_results.sh            (after scripts/setup.sh)
 # MOCAP_SHARED_DATA_DIR overrides the folder of the shared recordings;
-# MOCAP_RESULTS_TRIALS (default 60) the gap windows per row.
+# MOCAP_RESULTS_TRIALS (default 60) the gap windows per row, MOCAP_RESULTS_HISTORY_S
+# (default 1) the seconds of capture before each gap that every method is given.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data_dir=${MOCAP_SHARED_DATA_DIR:-../shared/data}
 trials=${MOCAP_RESULTS_TRIALS:-60}
+history_s=${MOCAP_RESULTS_HISTORY_S:-1}
 out=docs/RESULTS.md
 figures=docs/figures
 mkdir -p "$figures"
@@ -24,14 +26,14 @@ trap 'rm -f "$tmp"' EXIT
   echo
   echo "## The paper's seven cases (simulated truck, Table IV)"
   echo
-  echo "\`build/mocap_evaluate --cases=paper --plots=$figures\` (seed 1, circle drive, 60 s, 10 Hz"
+  echo "\`${MOCAP_BUILD_DIR:-build}/mocap_evaluate --cases=paper --plots=$figures\` (seed 1, circle drive, 60 s, 10 Hz"
   echo "ticks, actuator models fitted once on a separate calibration drive). ME = mean error,"
   echo "MAE = mean absolute error (estimate - truth), m and rad; hidden_RMSE over the hidden"
   echo "markers; p99_us = 99th percentile of the per-tick solve time (estimators only; the"
   echo "reference fills are not timed). spline is offline (it uses frames after the gap)."
   echo
   echo '```'
-  build/mocap_evaluate --cases=paper --plots="$figures" --quiet
+  ${MOCAP_BUILD_DIR:-build}/mocap_evaluate --cases=paper --plots="$figures" --quiet
   echo '```'
   echo
   echo "Figures per case N: [trajectory]($(basename $figures)/case4_trajectory.svg),"
@@ -47,11 +49,11 @@ trap 'rm -f "$tmp"' EXIT
                 "kinematics_racing_propulsion.c3d --markers=ForearmR1,ForearmR2,ForearmR3"; do
       file=${spec%% *}
       selection=${spec#* }
-      echo "\`build/mocap_evaluate --input=$file $selection --max_trials=$trials --plots=$figures\`"
+      echo "\`${MOCAP_BUILD_DIR:-build}/mocap_evaluate --input=$file $selection --max_trials=$trials --history_s=$history_s --plots=$figures\`"
       echo
       echo '```'
-      build/mocap_evaluate --input="$data_dir/$file" $selection --max_trials="$trials" \
-        --plots="$figures" --quiet 2>"$tmp" || { cat "$tmp" >&2; exit 1; }
+      ${MOCAP_BUILD_DIR:-build}/mocap_evaluate --input="$data_dir/$file" $selection --max_trials="$trials" \
+        --history_s="$history_s" --plots="$figures" --quiet 2>"$tmp" || { cat "$tmp" >&2; exit 1; }
       cat "$tmp"
       echo '```'
       echo

@@ -428,3 +428,33 @@ TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
 
 }  // namespace
 }  // namespace mocap
+
+namespace mocap {
+namespace {
+
+TEST(WindowSmootherTest, UninitializedEstimateReportsEveryMarker) {
+  std::string error;
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.model.kind = ProcessModelKind::kUnicycle;
+  std::unique_ptr<WindowSmoother> window =
+      WindowSmoother::Create(options, SimulatedTruckBody(), &error);
+  ASSERT_TRUE(window != nullptr) << error;
+  // No frame at all, then a frame with one marker: too little to start.
+  Estimate e = window->Update({}, 0.1);
+  EXPECT_EQ(e.status, EstimateStatus::kUninitialized);
+  ASSERT_EQ(e.marker_world_m.size(), 3u);
+  ASSERT_EQ(e.marker_source.size(), 3u);
+  Frame frame;
+  frame.time_s = 0.2;
+  frame.marker_world_m = {Eigen::Vector3d(0.1, 0.2, 0.0), std::nullopt, std::nullopt};
+  e = window->Update({frame}, 0.2);
+  EXPECT_EQ(e.status, EstimateStatus::kUninitialized);
+  ASSERT_EQ(e.marker_world_m.size(), 3u);
+  EXPECT_EQ(e.marker_source[0], MarkerSource::kMeasured);
+  EXPECT_EQ(e.marker_world_m[0], Eigen::Vector3d(0.1, 0.2, 0.0));
+  EXPECT_EQ(e.marker_source[1], MarkerSource::kPredicted);
+  EXPECT_FALSE(e.marker_world_m[1].allFinite());
+}
+
+}  // namespace
+}  // namespace mocap
