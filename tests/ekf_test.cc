@@ -164,6 +164,21 @@ TEST(EkfTest, NeesOnCase1IsInsideIts95PercentChiSquareBounds) {
               upper, stats.ticks);
 }
 
+// The noise defaults were chosen on the seed-1 circle of the test above; this
+// drive (another seed, the figure-eight path) was not used to choose them.
+TEST(EkfTest, NeesOnAHeldOutFigureEightDrive) {
+  const SimRun run = SimulateCase(1, DrivePath::kFigureEight, 11);
+  const PoseErrorStats stats = ComputePoseErrors(run.sim, run.estimates);
+  ASSERT_GT(stats.ticks, 500);
+  double lower, upper;
+  NeesBounds(3, stats.ticks, &lower, &upper);
+  std::printf("held-out figure-eight mean NEES %.3f (95%% bounds %.3f .. %.3f over %d ticks)\n",
+              stats.mean_nees, lower, upper, stats.ticks);
+  RecordProperty("mean_nees", std::to_string(stats.mean_nees));
+  EXPECT_GT(stats.mean_nees, lower);
+  EXPECT_LT(stats.mean_nees, upper);
+}
+
 struct ReconstructionCase {
   const char* name;
   double steering;       // 70 = straight
