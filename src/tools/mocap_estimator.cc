@@ -16,6 +16,8 @@
 
 #include <gflags/gflags.h>
 
+#include "flag_check.h"
+
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/estimation/live_runner.h"
 #include "mocap/io/frame_source.h"
@@ -72,23 +74,6 @@ namespace {
 constexpr int kExitUsage = 2;
 constexpr int kExitFailure = 1;
 
-bool AllFlagsKnown(int argc, char** argv) {
-  for (int i = 1; i < argc; ++i) {
-    const char* arg = argv[i];
-    if (arg[0] != '-' || std::strcmp(arg, "-") == 0) continue;
-    if (std::strcmp(arg, "--") == 0) break;
-    std::string name = arg + (arg[1] == '-' ? 2 : 1);
-    name = name.substr(0, name.find('='));
-    gflags::CommandLineFlagInfo info;
-    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info) &&
-        !(name.size() > 2 && name.compare(0, 2, "no") == 0 &&
-          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info))) {
-      std::fprintf(stderr, "mocap_estimator: unknown flag '%s' (see --help)\n", arg);
-      return false;
-    }
-  }
-  return true;
-}
 
 bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
 
@@ -276,7 +261,7 @@ int main(int argc, char** argv) {
     }
   }
   const bool no_arguments = argc == 1;
-  if (!AllFlagsKnown(argc, argv)) return kExitUsage;
+  if (!mocap::AllFlagsKnown("mocap_estimator", argc, argv)) return kExitUsage;
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   if (argc > 1) return Fail(kExitUsage, std::string("unexpected argument '") + argv[1] + "' (see --help)");
 

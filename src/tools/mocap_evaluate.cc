@@ -11,6 +11,7 @@
 
 #include <gflags/gflags.h>
 
+#include "flag_check.h"
 #include "mocap/eval/evaluation_report.h"
 
 DEFINE_string(cases, "", "simulated truck cases: 'paper' (the seven cases of the paper's Table "
@@ -60,6 +61,7 @@ int main(int argc, char** argv) {
       return 0;
     }
   }
+  if (!mocap::AllFlagsKnown("mocap_evaluate", argc, argv)) return 2;
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   if (argc > 1) {
     std::fprintf(stderr, "mocap_evaluate: unexpected argument '%s' (see --help)\n", argv[1]);

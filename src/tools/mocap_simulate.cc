@@ -6,6 +6,8 @@
 
 #include <gflags/gflags.h>
 
+#include "flag_check.h"
+
 #include "mocap/io/marker_csv.h"
 #include "mocap/sim/truck_simulator.h"
 
@@ -29,24 +31,6 @@ namespace {
 constexpr int kExitUsage = 2;
 constexpr int kExitFailure = 1;
 
-// gflags exits with 1 on an unknown flag; check the names first to exit with 2.
-bool AllFlagsKnown(int argc, char** argv) {
-  for (int i = 1; i < argc; ++i) {
-    const char* arg = argv[i];
-    if (arg[0] != '-') continue;
-    if (std::strcmp(arg, "--") == 0) break;
-    std::string name = arg + (arg[1] == '-' ? 2 : 1);
-    name = name.substr(0, name.find('='));
-    gflags::CommandLineFlagInfo info;
-    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info) &&
-        !(name.size() > 2 && name.compare(0, 2, "no") == 0 &&
-          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info))) {
-      std::fprintf(stderr, "mocap_simulate: unknown flag '%s' (see --help)\n", arg);
-      return false;
-    }
-  }
-  return true;
-}
 
 }  // namespace
 
@@ -64,7 +48,7 @@ int main(int argc, char** argv) {
       return 0;
     }
   }
-  if (!AllFlagsKnown(argc, argv)) return kExitUsage;
+  if (!mocap::AllFlagsKnown("mocap_simulate", argc, argv)) return kExitUsage;
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   if (argc > 1) {
     std::fprintf(stderr, "mocap_simulate: unexpected argument '%s' (see --help)\n", argv[1]);
