@@ -21,7 +21,8 @@ fi
 
 echo
 echo "== 2/3 test suite under AddressSanitizer + UndefinedBehaviorSanitizer"
-cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOCAP_SANITIZE=ON \
+# -O1 -g1: sanitizer builds of the Ceres-heavy sources compile much faster than at -O2 -g.
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g1" -DMOCAP_SANITIZE=ON \
       -DMOCAP_BUILD_BENCH=OFF >/dev/null
 cmake --build build-asan -j"$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
@@ -30,10 +31,10 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:ha
 echo
 echo "== 3/3 fuzzing (libFuzzer, ${MOCAP_FUZZ_SECONDS:-60} s per target)"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-      -DMOCAP_BUILD_FUZZERS=ON -DMOCAP_BUILD_TESTS=OFF -DMOCAP_BUILD_BENCH=OFF \
-      -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined" \
-      >/dev/null
-cmake --build build-fuzz -j"$jobs"
+      -DMOCAP_BUILD_FUZZERS=ON -DMOCAP_BUILD_TESTS=OFF -DMOCAP_BUILD_BENCH=OFF >/dev/null
+# Only the fuzz targets: they link the parsers alone (tests/fuzz/CMakeLists.txt).
+fuzz_targets=$(cd tests/fuzz && ls *_fuzz.cc | sed 's/\.cc$//')
+cmake --build build-fuzz -j"$jobs" --target $fuzz_targets
 for fuzzer in build-fuzz/tests/fuzz/*_fuzz; do
   name=$(basename "$fuzzer" _fuzz)
   corpus_seed="tests/fuzz/corpus/$name"
