@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates docs/RESULTS.md and its figures in docs/figures/ from the built
 # tools: the seven paper cases for all methods, and the gap protocol of
-# ../shared/data/REFERENCE.md on the shared recordings (skipped when absent).
+# ../shared/data/REFERENCE.md on the shared recordings (skipped when absent),
+# followed by the hand-written reading of the numbers in docs/results_discussion.md.
 #   scripts/make_results.sh            (after scripts/setup.sh)
 # MOCAP_SHARED_DATA_DIR overrides the folder of the shared recordings;
 # MOCAP_RESULTS_TRIALS (default 60) the gap windows per row, MOCAP_RESULTS_HISTORY_S
@@ -60,6 +61,10 @@ trap 'rm -f "$tmp"' EXIT
     done
   else
     echo "(skipped: $data_dir not found)"
+  fi
+  if [ -f docs/results_discussion.md ]; then
+    echo
+    cat docs/results_discussion.md
   fi
 } > "$out.tmp"
 mv "$out.tmp" "$out"
