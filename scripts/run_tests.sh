@@ -22,8 +22,14 @@ fi
 echo
 echo "== 2/3 test suite under AddressSanitizer + UndefinedBehaviorSanitizer"
 # -O1 -g1: sanitizer builds of the Ceres-heavy sources compile much faster than at -O2 -g.
-cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g1" -DMOCAP_SANITIZE=ON \
-      -DMOCAP_BUILD_BENCH=OFF >/dev/null
+# EIGEN_MALLOC_ALREADY_ALIGNED=1: under AddressSanitizer Eigen switches to its own aligned
+# allocator (it stops trusting glibc's 16-byte malloc alignment), while Debian's static
+# libceres.a, built without the sanitizer, frees the same Eigen buffers with plain free():
+# ASan then reports a bad free inside Ceres (Covariance, GradientChecker). Keeping Eigen on
+# malloc in our code too makes both sides agree; x86-64 malloc, ASan's included, returns
+# 16-byte aligned blocks, which is all Eigen needs without AVX.
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g1 -DEIGEN_MALLOC_ALREADY_ALIGNED=1" \
+      -DMOCAP_SANITIZE=ON -DMOCAP_BUILD_BENCH=OFF >/dev/null
 cmake --build build-asan -j"$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j"$jobs"

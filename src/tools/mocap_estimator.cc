@@ -420,7 +420,7 @@ int main(int argc, char** argv) {
   // Summary (stderr when the estimates go to stdout).
   FILE* summary = FLAGS_output == "-" ? stderr : stdout;
   std::vector<int> by_predicted(body.num_markers() + 1, 0);
-  int rejected = 0, uninitialized = 0, lost = 0;
+  int rejected = 0, uninitialized = 0, lost = 0, overruns = 0;
   std::vector<double> solve_us;
   for (const mocap::Estimate& e : estimates) {
     if (e.status == mocap::EstimateStatus::kUninitialized) {
@@ -430,6 +430,7 @@ int main(int argc, char** argv) {
                                 mocap::MarkerSource::kPredicted)];
     }
     lost += e.status == mocap::EstimateStatus::kLost ? 1 : 0;
+    overruns += e.status == mocap::EstimateStatus::kOverrun ? 1 : 0;
     rejected += e.markers_rejected;
     solve_us.push_back(e.solve_us);
   }
@@ -442,7 +443,8 @@ int main(int argc, char** argv) {
   std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %.4g Hz ticks\n",
                input.c_str(), body_name.c_str(), body.num_markers(), estimator->name().c_str(),
                FLAGS_model.c_str(), config.rate_hz);
-  std::fprintf(summary, "ticks: %zu (%d uninitialized, %d lost)\n", estimates.size(), uninitialized, lost);
+  std::fprintf(summary, "ticks: %zu (%d uninitialized, %d lost, %d over the --max_solve_ms budget)\n",
+               estimates.size(), uninitialized, lost, overruns);
   for (int k = 0; k <= body.num_markers(); ++k) {
     std::fprintf(summary, "  ticks with %d marker(s) predicted: %d\n", k, by_predicted[k]);
   }
