@@ -358,14 +358,9 @@ Estimate EkfEstimator::Update(const std::vector<Frame>& frames, double tick_time
   Estimate e = MakeEstimate(estimate_time_s, last_frame, used);
   if (initialized_) {
     const bool any_used = std::find(used.begin(), used.end(), true) != used.end();
-    if (any_used) {
-      e.status = EstimateStatus::kTracking;
-    } else if (estimate_time_s - last_fused_time_s_ > options_.lost_timeout_s) {
-      e.status = EstimateStatus::kLost;
-      lost_ = true;
-    } else {
-      e.status = EstimateStatus::kPredicted;
-    }
+    e.status = InitializedStatus(any_used, estimate_time_s - last_fused_time_s_,
+                                 options_.lost_timeout_s);
+    if (e.status == EstimateStatus::kLost) lost_ = true;
   }
   e.markers_rejected = rejected_this_tick;
   e.solve_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();

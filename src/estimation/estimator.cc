@@ -21,4 +21,10 @@ const char* ToString(EstimateStatus status) {
   return "unknown";
 }
 
+EstimateStatus InitializedStatus(bool any_marker_used, double time_since_last_used_s,
+                                 double lost_timeout_s) {
+  if (any_marker_used) return EstimateStatus::kTracking;
+  return time_since_last_used_s > lost_timeout_s ? EstimateStatus::kLost : EstimateStatus::kPredicted;
+}
+
 }  // namespace mocap

@@ -626,12 +626,8 @@ Estimate WindowSmoother::MakeEstimate(const State& state, const double* x, const
   if (used > 0 && !overrun) last_used_time_s_ = state.time_s;
   if (overrun) {
     e.status = EstimateStatus::kOverrun;
-  } else if (used > 0) {
-    e.status = EstimateStatus::kTracking;
-  } else if (state.time_s - last_used_time_s_ > options_.lost_timeout_s) {
-    e.status = EstimateStatus::kLost;
   } else {
-    e.status = EstimateStatus::kPredicted;
+    e.status = InitializedStatus(used > 0, state.time_s - last_used_time_s_, options_.lost_timeout_s);
   }
   return e;
 }

@@ -24,6 +24,12 @@ const char* ToString(MarkerSource source);
 enum class EstimateStatus { kUninitialized, kTracking, kPredicted, kLost, kOverrun };
 const char* ToString(EstimateStatus status);
 
+// The status rule every estimator shares for an initialised body: kTracking when
+// a marker was used this tick, kLost when none has been for longer than
+// lost_timeout_s, kPredicted in between. (kOverrun is the window's own flag.)
+EstimateStatus InitializedStatus(bool any_marker_used, double time_since_last_used_s,
+                                 double lost_timeout_s);
+
 struct Estimate {
   double time_s = 0.0;  // capture time of the state (the newest frame used, or the tick)
   EstimateStatus status = EstimateStatus::kUninitialized;
