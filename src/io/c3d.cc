@@ -615,9 +615,10 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
       trial_frames = end - start + 1;
     }
   }
-  if (frames_is_16bit && fits(num_frames)) {
+  if (frames_is_16bit && fits(num_frames) && frame_bytes > 0) {
     // A 16-bit count cannot describe more than 65535 frames: take a larger
-    // count from the header or the TRIAL fields when the file holds it.
+    // count from the header or the TRIAL fields when the file holds it (which
+    // says nothing when a frame has no bytes: no points and no analog data).
     if (header_frames > num_frames && fits(header_frames)) num_frames = header_frames;
     if (trial_frames > num_frames && fits(trial_frames)) num_frames = trial_frames;
   }
