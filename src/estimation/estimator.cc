@@ -1,5 +1,7 @@
 #include "mocap/estimation/estimator.h"
 
+#include <limits>
+
 namespace mocap {
 
 const char* ToString(MarkerSource source) {
@@ -25,6 +27,18 @@ EstimateStatus InitializedStatus(bool any_marker_used, double time_since_last_us
                                  double lost_timeout_s) {
   if (any_marker_used) return EstimateStatus::kTracking;
   return time_since_last_used_s > lost_timeout_s ? EstimateStatus::kLost : EstimateStatus::kPredicted;
+}
+
+void SetMarkersSeenOnly(const Frame* frame, int num_markers, Estimate* estimate) {
+  estimate->marker_world_m.assign(num_markers,
+                                  Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  estimate->marker_source.assign(num_markers, MarkerSource::kPredicted);
+  for (int i = 0; frame != nullptr && i < num_markers; ++i) {
+    if (frame->marker_world_m[i]) {
+      estimate->marker_world_m[i] = *frame->marker_world_m[i];
+      estimate->marker_source[i] = MarkerSource::kMeasured;
+    }
+  }
 }
 
 }  // namespace mocap

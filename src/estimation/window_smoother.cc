@@ -652,16 +652,7 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
       Estimate e;
       e.time_s = time_s;
       e.status = EstimateStatus::kUninitialized;
-      // Every marker is reported: the seen ones as measured, the others unknown.
-      const int num_markers = body_.num_markers();
-      e.marker_world_m.assign(num_markers, Eigen::Vector3d::Constant(std::nan("")));
-      e.marker_source.assign(num_markers, MarkerSource::kPredicted);
-      for (int i = 0; frame != nullptr && i < num_markers; ++i) {
-        if (frame->marker_world_m[i]) {
-          e.marker_world_m[i] = *frame->marker_world_m[i];
-          e.marker_source[i] = MarkerSource::kMeasured;
-        }
-      }
+      SetMarkersSeenOnly(frame, body_.num_markers(), &e);
       e.solve_us = 1e3 * MsSince(start);
       last_summary_ = summary;
       return e;

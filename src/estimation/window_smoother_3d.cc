@@ -465,16 +465,7 @@ Estimate WindowSmoother3d::Update(const std::vector<Frame>& frames, double tick_
       Estimate e;
       e.time_s = time_s;
       e.status = EstimateStatus::kUninitialized;
-      e.marker_world_m.assign(m, Eigen::Vector3d::Constant(std::nan("")));
-      e.marker_source.assign(m, MarkerSource::kPredicted);
-      if (frame != nullptr) {
-        for (int i = 0; i < m; ++i) {
-          if (frame->marker_world_m[i]) {
-            e.marker_world_m[i] = *frame->marker_world_m[i];
-            e.marker_source[i] = MarkerSource::kMeasured;
-          }
-        }
-      }
+      SetMarkersSeenOnly(frame, m, &e);
       e.solve_us = 1e3 * MsSince(start);
       last_summary_ = summary;
       return e;

@@ -30,6 +30,7 @@ const char* ToString(EstimateStatus status);
 EstimateStatus InitializedStatus(bool any_marker_used, double time_since_last_used_s,
                                  double lost_timeout_s);
 
+
 struct Estimate {
   double time_s = 0.0;  // capture time of the state (the newest frame used, or the tick)
   EstimateStatus status = EstimateStatus::kUninitialized;
@@ -53,6 +54,10 @@ struct Estimate {
   double solve_us = 0.0;  // wall time of the whole tick inside the estimator
   int markers_rejected = 0;  // observations rejected by the gate this tick
 };
+
+// Every body marker for an estimate without a pose (kUninitialized): the ones
+// seen in `frame` as measured, the others NaN and predicted. frame may be null.
+void SetMarkersSeenOnly(const Frame* frame, int num_markers, Estimate* estimate);
 
 class Estimator {
  public:
