@@ -37,9 +37,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   options.processor = info.processor;
   options.units = recording.source_units;
   if (!mocap::WriteC3d(recording, path, options, &error)) {
-    // The parameter section of the writer holds at most 255 blocks; anything
-    // else that was read must be writable.
-    Check(error.find("255 blocks") != std::string::npos, "write failed", error);
+    // The parameter section of the writer holds at most 255 blocks, and an
+    // integer file with a huge POINT:SCALE can hold coordinates beyond the range
+    // of the float the writer stores; anything else that was read must be writable.
+    Check(error.find("255 blocks") != std::string::npos ||
+              error.find("exceeds the range of a C3D float") != std::string::npos,
+          "write failed", error);
     return 0;
   }
   mocap::Recording again;
