@@ -2,8 +2,9 @@
 # Quick start 2: set up, build, and run every test:
 #   1. the GoogleTest suite (Release build) with ctest;
 #   2. the same suite built with AddressSanitizer + UndefinedBehaviorSanitizer;
-#   3. each libFuzzer target for a bounded time from its committed seed corpus.
-# Set MOCAP_FUZZ_SECONDS (default 60) to change the fuzzing time per target,
+#   3. each libFuzzer target for a fixed number of inputs, with a fixed seed, from its
+#      committed seed corpus.
+# Set MOCAP_FUZZ_RUNS (default 300000) and MOCAP_FUZZ_SEED (default 1) to change step 3,
 # MOCAP_SKIP_SANITIZERS=1 to run step 1 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +36,12 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:ha
   ctest --test-dir build-asan --output-on-failure -j"$jobs"
 
 echo
-echo "== 3/3 fuzzing (libFuzzer, ${MOCAP_FUZZ_SECONDS:-60} s per target)"
+echo "== 3/3 fuzzing (libFuzzer, seed ${MOCAP_FUZZ_SEED:-1}, ${MOCAP_FUZZ_RUNS:-300000} runs per target)"
+# A fixed seed, a fixed number of runs and a fresh work corpus grown only from the
+# committed seeds bound this step by work, not by the machine's speed, and keep it close to
+# repeatable (libFuzzer's coverage feedback still differs a little from run to run). Open-ended
+# exploration is a separate, longer run (tests/fuzz/README.md); what it finds is fixed and its
+# input committed to the seed corpus as a regression, which this step replays every time.
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DMOCAP_BUILD_FUZZERS=ON -DMOCAP_BUILD_TESTS=OFF -DMOCAP_BUILD_BENCH=OFF >/dev/null
 # Only the fuzz targets: they link the parsers alone (tests/fuzz/CMakeLists.txt).
@@ -45,16 +51,20 @@ for fuzzer in build-fuzz/tests/fuzz/*_fuzz; do
   name=$(basename "$fuzzer" _fuzz)
   corpus_seed="tests/fuzz/corpus/$name"
   work_corpus="build-fuzz/corpus-$name"
+  rm -rf "$work_corpus"
   mkdir -p "$work_corpus"
   echo "-- $name: corpus $corpus_seed"
   log="build-fuzz/$name.log"
   status=0
-  "$fuzzer" -max_total_time="${MOCAP_FUZZ_SECONDS:-60}" -print_final_stats=1 \
-            -timeout=10 -rss_limit_mb=4096 "$work_corpus" "$corpus_seed" >"$log" 2>&1 || status=$?
-  grep -E 'stat::number_of_executed_units|stat::peak_rss_mb|^Done' "$log" || true
-  # libFuzzer exits non-zero on a crash, leak, timeout or sanitizer report.
+  # -max_total_time only guards against a machine far slower than expected.
+  (cd build-fuzz && "../$fuzzer" -seed="${MOCAP_FUZZ_SEED:-1}" -runs="${MOCAP_FUZZ_RUNS:-300000}" \
+            -max_total_time=600 -print_final_stats=1 -timeout=10 -rss_limit_mb=4096 \
+            "../$work_corpus" "../$corpus_seed") >"$log" 2>&1 || status=$?
+  grep -E 'stat::number_of_executed_units|stat::new_units_added|stat::peak_rss_mb|^Done' "$log" || true
+  # libFuzzer exits non-zero on a crash, leak, timeout, out-of-memory or sanitizer report.
   if [ "$status" -ne 0 ]; then
-    echo "fuzzer $name failed (exit $status); the last lines of $log:"
+    echo "fuzzer $name failed (exit $status); the input is build-fuzz/crash-*, oom-* or"
+    echo "timeout-*; the last lines of $log:"
     tail -n 40 "$log"
     exit 1
   fi

@@ -276,6 +276,26 @@ TEST(C3dMalformedTest, LabelsAreNotText) {
   ExpectRejected(b.Build(), {"POINT:LABELS", "not a character string"});
 }
 
+TEST(C3dMalformedTest, TooManyEmptyLabels) {
+  // Zero-length strings take no bytes: the dimensions alone would ask for
+  // 255^4 strings (a fuzzer found the allocation of about 20 GB).
+  Builder b;
+  b.StandardPoint("LABELS");
+  b.Param(1, "LABELS", -1, {0, 255, 255, 255, 255}, {});
+  ExpectRejected(b.Build(), {"POINT:LABELS", "more than 65535 strings of length 0"});
+}
+
+TEST(C3dMalformedTest, EmptyLabelsAreNamedByPointNumber) {
+  Builder b;
+  b.StandardPoint("LABELS");
+  b.Param(1, "LABELS", -1, {0, 2}, {});
+  Recording recording;
+  std::string error;
+  const std::vector<uint8_t> bytes = b.Build();
+  ASSERT_TRUE(ReadC3dFromMemory(bytes.data(), bytes.size(), kName, &recording, &error)) << error;
+  EXPECT_EQ(recording.labels(), (std::vector<std::string>{"point1", "point2"}));
+}
+
 TEST(C3dMalformedTest, ZeroNegativeAndNanRate) {
   for (float rate : {0.0f, -100.0f, std::nanf("")}) {
     std::vector<uint8_t> bytes = ValidFile();

@@ -407,8 +407,20 @@ bool Strings(const Parameter& p, const std::string& file, std::vector<std::strin
   const size_t length = static_cast<size_t>(p.dimensions[0]);
   const size_t count = length == 0 ? 0 : p.num_bytes / length;
   if (length == 0) {
+    // Strings of length zero hold no bytes, so their count is not bounded by
+    // the file size: up to 255^6 from the dimensions alone. No C3D count
+    // (points, analog channels) exceeds 65535, so a larger one is refused.
+    constexpr size_t kMaxEmptyStrings = 65535;
     size_t strings = 1;
-    for (size_t d = 1; d < p.dimensions.size(); ++d) strings *= p.dimensions[d];
+    for (size_t d = 1; d < p.dimensions.size(); ++d) {
+      strings *= static_cast<size_t>(p.dimensions[d]);
+      if (strings > kMaxEmptyStrings) {
+        return Fail(file, "parameter " + p.FullName() + " at offset " + std::to_string(p.offset) +
+                              " declares more than " + std::to_string(kMaxEmptyStrings) +
+                              " strings of length 0",
+                    error);
+      }
+    }
     out->assign(strings, std::string());
     return true;
   }

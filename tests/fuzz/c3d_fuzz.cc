@@ -31,8 +31,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     return 0;
   }
 
-  static const std::string path =
-      "/tmp/c3d_fuzz_" + std::to_string(static_cast<long>(::getpid())) + ".c3d";
+  // A fixed name (in the working directory): a pid in it would make runs with one seed differ.
+  static const std::string path = "c3d_fuzz_round_trip.c3d";
   mocap::C3dWriteOptions options;
   options.processor = info.processor;
   options.units = recording.source_units;

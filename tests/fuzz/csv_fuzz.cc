@@ -32,7 +32,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   Require(recording.num_frames() > 0, "a successful read has frames");
 
-  static const std::string path = "/tmp/csv_fuzz_" + std::to_string(::getpid()) + ".csv";
+  // A fixed name (in the working directory): a pid in it would make runs with one seed differ.
+  static const std::string path = "csv_fuzz_round_trip.csv";
   const bool written = mocap::WriteMarkerCsv(recording, path, &error);
   if (!written) std::fprintf(stderr, "csv_fuzz: write failed: %s\n", error.c_str());
   Require(written, "what was read can be written");
