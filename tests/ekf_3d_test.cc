@@ -264,6 +264,57 @@ TEST(Ekf3dTest, GatesAnOutlierAndReportsLost) {
   EXPECT_GT(estimates[280].pose_covariance(0, 0), 100.0 * estimates[140].pose_covariance(0, 0));
 }
 
+// A 3-marker body tracked at rest, then displaced by 5 cm and rotated by 0.3 rad
+// at once (a fast jerk between two frames), with one marker hidden from then on.
+// The gate rejects both seen markers; after reinit_after_rejected_ticks frames
+// the pose is moved onto them (TryReanchorFewMarkers) and tracking resumes.
+TEST(Ekf3dTest, TwoRejectedMarkersReanchorThePose) {
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"},
+                                    {Eigen::Vector3d(0.08, 0, 0), Eigen::Vector3d(-0.04, 0.06, 0),
+                                     Eigen::Vector3d(-0.04, -0.05, 0.02)},
+                                    &body, &error));
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  // The jerk: a turn about z and a translation, both determined by the two
+  // markers that stay seen.
+  const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
+  const Eigen::Vector3d p_after(0.05, -0.02, 0.01);
+  auto frame_at = [&](int f, bool after) {
+    Frame frame;
+    frame.frame_index = f;
+    frame.time_s = 0.01 * f;
+    frame.marker_world_m.resize(3);
+    for (int i = 0; i < 3; ++i) {
+      if (after && i == 2) continue;
+      frame.marker_world_m[i] = after ? Eigen::Vector3d(q_after * body.marker_body_m(i) + p_after)
+                                      : body.marker_body_m(i);
+    }
+    return frame;
+  };
+  for (int f = 0; f < 100; ++f) ekf->Update({frame_at(f, false)}, 0.01 * f);
+  ASSERT_EQ(ekf->total_reanchors(), 0);
+  Estimate e;
+  for (int f = 100; f < 120; ++f) e = ekf->Update({frame_at(f, true)}, 0.01 * f);
+  EXPECT_GE(ekf->total_reanchors(), 1);
+  EXPECT_EQ(e.status, EstimateStatus::kTracking);
+  for (int i = 0; i < 2; ++i) EXPECT_EQ(e.marker_source[i], MarkerSource::kMeasured);
+  // The hidden marker follows: the jerk is a rotation the pair determines
+  // (about z, not about the pair's line) and a translation.
+  const Eigen::Vector3d hidden_truth = q_after * body.marker_body_m(2) + p_after;
+  EXPECT_LT((e.marker_world_m[2] - hidden_truth).norm(), 0.01);
+  // Two markers at the wrong distance (a mislabel) are not re-anchored on.
+  auto other = Ekf3dEstimator::Create(TestOptions(), body, &error);
+  for (int f = 0; f < 100; ++f) other->Update({frame_at(f, false)}, 0.01 * f);
+  for (int f = 100; f < 120; ++f) {
+    Frame frame = frame_at(f, true);
+    frame.marker_world_m[1] = *frame.marker_world_m[1] + Eigen::Vector3d(0.05, 0.0, 0.0);
+    other->Update({frame}, 0.01 * f);
+  }
+  EXPECT_EQ(other->total_reanchors(), 0);
+}
+
 TEST(Ekf3dTest, FitSpatialPoseNeedsThreeMarkers) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.duration_s = 0.1;

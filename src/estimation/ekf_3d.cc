@@ -149,6 +149,55 @@ bool Ekf3dEstimator::TryReanchor(const Frame& frame) {
   return true;
 }
 
+bool Ekf3dEstimator::TryReanchorFewMarkers(const Frame& frame) {
+  std::vector<int> seen;
+  for (int i = 0; i < body_.num_markers(); ++i) {
+    if (frame.marker_world_m[i] && frame.marker_world_m[i]->allFinite()) seen.push_back(i);
+  }
+  if (seen.empty() || seen.size() > 2) return false;
+  Eigen::Quaterniond q = x_.q_world_body;
+  Eigen::Vector3d p;
+  Eigen::Matrix3d rotation_covariance = P_.block<3, 3>(kErrRotation, kErrRotation);
+  const double init_rotation_variance = options_.init_rotation_stddev_rad * options_.init_rotation_stddev_rad;
+  if (seen.size() == 2) {
+    const int i = seen[0], j = seen[1];
+    const Eigen::Vector3d body_pair = body_.marker_body_m(j) - body_.marker_body_m(i);
+    const Eigen::Vector3d world_pair = *frame.marker_world_m[j] - *frame.marker_world_m[i];
+    // Two markers that are not this pair of the layout (a mislabel): no re-anchor.
+    if (!(std::abs(world_pair.norm() - body_pair.norm()) < 2.0 * options_.reanchor_fit_rms_m) ||
+        body_pair.norm() < 1e-6) {
+      return false;
+    }
+    // The smallest rotation that turns the predicted pair onto the seen one; the
+    // rotation about the pair stays the prediction's, with its variance.
+    const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(q * body_pair, world_pair);
+    q = (turn * q).normalized();
+    p = 0.5 * (*frame.marker_world_m[i] + *frame.marker_world_m[j]) -
+        q * (0.5 * (body_.marker_body_m(i) + body_.marker_body_m(j)));
+    const Eigen::Vector3d axis = body_pair.normalized();
+    const double about_axis = std::max(axis.dot(rotation_covariance * axis), init_rotation_variance);
+    rotation_covariance = init_rotation_variance * Eigen::Matrix3d::Identity() +
+                          (about_axis - init_rotation_variance) * axis * axis.transpose();
+  } else {
+    // One marker: the position only; the rotation stays the prediction's.
+    p = *frame.marker_world_m[seen[0]] - q * body_.marker_body_m(seen[0]);
+  }
+  x_.position_world_m = p;
+  x_.q_world_body = q;
+  // The velocities led the prediction away from the markers: back to the initial
+  // uncertainty, all correlations dropped.
+  ErrorStateVector variance;
+  variance.segment<3>(kErrPosition).setConstant(options_.init_position_stddev_m * options_.init_position_stddev_m);
+  variance.segment<3>(kErrRotation).setZero();
+  variance.segment<3>(kErrVelocity).setConstant(options_.init_velocity_stddev_mps * options_.init_velocity_stddev_mps);
+  variance.segment<3>(kErrAngularVelocity)
+      .setConstant(options_.init_angular_velocity_stddev_radps * options_.init_angular_velocity_stddev_radps);
+  P_ = variance.asDiagonal();
+  P_.block<3, 3>(kErrRotation, kErrRotation) = 0.5 * (rotation_covariance + rotation_covariance.transpose());
+  ++total_reanchors_;
+  return true;
+}
+
 void Ekf3dEstimator::PredictTo(double time_s) {
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
@@ -241,6 +290,9 @@ Estimate Ekf3dEstimator::MakeEstimate(double time_s, const Frame* frame,
   e.velocity_world_mps = x_.velocity_world_mps;
   e.pose_covariance = P_.topLeftCorner<6, 6>();
   e.covariance_valid = true;
+  e.motion.resize(6);
+  e.motion << x_.velocity_world_mps, x_.angular_velocity_body_radps;
+  e.state_covariance = P_;
   for (int j = 0; j < num_markers; ++j) {
     if (!used.empty() && used[j] && frame != nullptr) {
       e.marker_world_m[j] = *frame->marker_world_m[j];
@@ -296,6 +348,15 @@ Estimate Ekf3dEstimator::Update(const std::vector<Frame>& frames, double tick_ti
       if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks &&
           TryInitialize(*frame)) {
         mark_seen_used(*frame);
+      }
+    } else if (seen >= 1 && rejected == seen) {
+      if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks &&
+          TryReanchorFewMarkers(*frame)) {
+        consecutive_rejected_ticks_ = 0;
+        const int rejected_again = UpdateWithFrame(*frame, &used, &seen);
+        rejected_this_tick += rejected_again - rejected;
+        total_rejected_ += rejected_again - rejected;
+        if (std::find(used.begin(), used.end(), true) != used.end()) last_fused_time_s_ = frame->time_s;
       }
     }
   }

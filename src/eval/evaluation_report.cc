@@ -14,6 +14,7 @@
 
 #include "mocap/core/recording.h"
 #include "mocap/estimation/estimator_factory.h"
+#include "mocap/estimation/two_filter_smoother.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/eval/gap_protocol.h"
 #include "mocap/eval/metrics.h"
@@ -293,6 +294,24 @@ FillMethod EstimatorFill(const EstimatorConfig& config, const RigidBody& body) {
   };
 }
 
+// The two-filter smoother (forward and time-reversed estimator, fused) as an
+// offline fill method.
+FillMethod SmoothedFill(const EstimatorConfig& config, const RigidBody& body) {
+  return [config, body](const Recording& body_with_hidden, const HiddenMask& hidden) {
+    Recording filled = body_with_hidden;
+    std::string error;
+    std::vector<Estimate> estimates;
+    if (!SmoothOffline(body_with_hidden, config, body, &estimates, &error)) return filled;
+    for (int f = 0; f < filled.num_frames(); ++f) {
+      if (estimates[f].status == EstimateStatus::kUninitialized) continue;
+      for (int m = 0; m < filled.num_markers(); ++m) {
+        if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
+      }
+    }
+    return filled;
+  };
+}
+
 void PrintGapTable(const std::vector<GapResultRow>& rows, const std::vector<std::string>& methods,
                    const std::vector<bool>& offline, std::FILE* out) {
   if (rows.empty()) return;
@@ -429,6 +448,11 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       mode_config.mode = mode;
       all.push_back({mode, false, EstimatorFill(mode_config, body)});
     }
+    for (const char* mode : {"ekf", "window"}) {
+      EstimatorConfig mode_config = config;
+      mode_config.mode = mode;
+      all.push_back({std::string(mode) + "_smoothed", true, SmoothedFill(mode_config, body)});
+    }
     protocol.history_s = request.history_s;
   }
   std::vector<NamedFillMethod> methods;
@@ -440,7 +464,8 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
                              [&name](const NamedFillMethod& m) { return m.name == name; });
       if (it == all.end()) {
         return Fail(2, "--methods: unknown method '" + name +
-                           "' for a real capture (hold, cv, rigid, spline, ekf, window)",
+                           "' for a real capture (hold, cv, rigid, spline, ekf, window, ekf_smoothed, "
+                           "window_smoothed)",
                     exit_code, error);
       }
       methods.push_back(*it);

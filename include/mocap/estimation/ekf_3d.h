@@ -23,7 +23,9 @@
 //   consecutive ticks in which >= 3 markers were seen and all were rejected,
 //   the filter re-initialises from them. When only some fail the gate but all
 //   the seen markers fit the layout (reanchor_fit_rms_m), the pose is
-//   re-anchored at their rigid fit (counted in total_reanchors()).
+//   re-anchored at their rigid fit (counted in total_reanchors()). With one or
+//   two markers seen and all rejected for reinit_after_rejected_ticks frames, the
+//   pose is moved onto them as far as they determine it (TryReanchorFewMarkers).
 #pragma once
 
 #include <memory>
@@ -94,6 +96,13 @@ class Ekf3dEstimator : public Estimator {
   // Resets the pose (p, q) to the rigid fit of the frame's seen markers when it
   // fits better than reanchor_fit_rms_m; keeps the velocities. False otherwise.
   bool TryReanchor(const Frame& frame);
+  // One or two markers seen and rejected for reinit_after_rejected_ticks frames:
+  // the pose is moved onto them (two: the smallest rotation that aligns the
+  // predicted marker pair with the seen one, the rotation about the pair kept with
+  // its variance; one: the position only) and the velocities' uncertainty reset
+  // to the initial one. False when two seen markers are not as far apart as in
+  // the layout (within 2 reanchor_fit_rms_m).
+  bool TryReanchorFewMarkers(const Frame& frame);
   void PredictTo(double time_s);
   // Fuses the frame's gated markers; fills used[i], *seen; returns the rejected count.
   int UpdateWithFrame(const Frame& frame, std::vector<bool>* used, int* seen);

@@ -47,6 +47,16 @@ struct Estimate {
   Eigen::MatrixXd pose_covariance;
   bool covariance_valid = false;
 
+  // The motion part of the state with the covariance of the whole state error,
+  // where the estimator provides them (empty otherwise); the offline two-filter
+  // smoother fuses them (two_filter_smoother.h).
+  // Planar (unicycle model): motion = (speed along the heading m/s, yaw rate
+  // rad/s); state_covariance 5x5 over (x, y, yaw, speed, yaw rate).
+  // Spatial: motion = (velocity world m/s, angular velocity body rad/s);
+  // state_covariance 12x12 over (dp world, dtheta body, dv world, dw body).
+  Eigen::VectorXd motion;
+  Eigen::MatrixXd state_covariance;
+
   // Every body marker, in the body's label order.
   std::vector<Eigen::Vector3d> marker_world_m;
   std::vector<MarkerSource> marker_source;
