@@ -6,17 +6,51 @@
 #   scripts/make_results.sh            (after scripts/setup.sh)
 # MOCAP_SHARED_DATA_DIR overrides the folder of the shared recordings;
 # MOCAP_RESULTS_TRIALS (default 60) the gap windows per row, MOCAP_RESULTS_HISTORY_S
-# (default 1) the seconds of capture before each gap that every method is given.
+# (default 1) the seconds of capture before each gap that every method is given;
+# MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once.
+# The evaluations are independent and single-threaded; the accuracy columns do not depend
+# on the load (offline ticks are bounded by iterations, not wall time), the p99 solve
+# times of the paper table do: it runs first, alone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data_dir=${MOCAP_SHARED_DATA_DIR:-../shared/data}
 trials=${MOCAP_RESULTS_TRIALS:-60}
 history_s=${MOCAP_RESULTS_HISTORY_S:-1}
+jobs=${MOCAP_RESULTS_JOBS:-$(nproc)}
+build=${MOCAP_BUILD_DIR:-build}
 out=docs/RESULTS.md
 figures=docs/figures
 mkdir -p "$figures"
-tmp=$(mktemp)
-trap 'rm -f "$tmp"' EXIT
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+specs=("Vicon.c3d --body_prefix=boite"
+       "Qualisys.c3d --markers=L_HDF,L_HDB,R_HDB,R_HDF"
+       "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3"
+       "kinematics_racing_propulsion.c3d --markers=ForearmR1,ForearmR2,ForearmR3")
+
+echo "paper cases..." >&2
+"$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
+if [ -d "$data_dir" ]; then
+  for i in "${!specs[@]}"; do
+    spec=${specs[$i]}
+    file=${spec%% *}
+    selection=${spec#* }
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 1; done
+    echo "$file $selection ($trials trials per row)..." >&2
+    # shellcheck disable=SC2086
+    ( "$build"/mocap_evaluate --input="$data_dir/$file" $selection --max_trials="$trials" \
+        --history_s="$history_s" --plots="$figures" --quiet >"$work/real$i.txt" 2>"$work/real$i.err" \
+      || echo $? >"$work/real$i.failed" ) &
+  done
+  wait
+  for i in "${!specs[@]}"; do
+    if [ -f "$work/real$i.failed" ]; then
+      cat "$work/real$i.err" >&2
+      exit 1
+    fi
+  done
+fi
 
 {
   echo "# Results"
@@ -27,14 +61,14 @@ trap 'rm -f "$tmp"' EXIT
   echo
   echo "## The paper's seven cases (simulated truck, Table IV)"
   echo
-  echo "\`${MOCAP_BUILD_DIR:-build}/mocap_evaluate --cases=paper --plots=$figures\` (seed 1, circle drive, 60 s, 10 Hz"
+  echo "\`$build/mocap_evaluate --cases=paper --plots=$figures\` (seed 1, circle drive, 60 s, 10 Hz"
   echo "ticks, actuator models fitted once on a separate calibration drive). ME = mean error,"
   echo "MAE = mean absolute error (estimate - truth), m and rad; hidden_RMSE over the hidden"
   echo "markers; p99_us = 99th percentile of the per-tick solve time (estimators only; the"
   echo "reference fills are not timed). spline is offline (it uses frames after the gap)."
   echo
   echo '```'
-  ${MOCAP_BUILD_DIR:-build}/mocap_evaluate --cases=paper --plots="$figures" --quiet
+  cat "$work/paper.txt"
   echo '```'
   echo
   echo "Figures per case N: [trajectory]($(basename $figures)/case4_trajectory.svg),"
@@ -44,18 +78,19 @@ trap 'rm -f "$tmp"' EXIT
   echo "## Real captures (gap protocol of REFERENCE.md)"
   echo
   if [ -d "$data_dir" ]; then
-    for spec in "Vicon.c3d --body_prefix=boite" \
-                "Qualisys.c3d --markers=L_HDF,L_HDB,R_HDB,R_HDF" \
-                "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3" \
-                "kinematics_racing_propulsion.c3d --markers=ForearmR1,ForearmR2,ForearmR3"; do
+    echo "$trials gap windows per row, $history_s s of capture before each gap given to every"
+    echo "method. Methods marked (offline) use the frames after the gap: \`spline\`, and the"
+    echo "two-filter smoothers \`ekf_smoothed\` and \`window_smoothed\` (docs/smoothing.md), which see"
+    echo "the same frames as the spline."
+    echo
+    for i in "${!specs[@]}"; do
+      spec=${specs[$i]}
       file=${spec%% *}
       selection=${spec#* }
-      echo "\`${MOCAP_BUILD_DIR:-build}/mocap_evaluate --input=$file $selection --max_trials=$trials --history_s=$history_s --plots=$figures\`"
+      echo "\`$build/mocap_evaluate --input=$file $selection --max_trials=$trials --history_s=$history_s --plots=$figures\`"
       echo
       echo '```'
-      ${MOCAP_BUILD_DIR:-build}/mocap_evaluate --input="$data_dir/$file" $selection --max_trials="$trials" \
-        --history_s="$history_s" --plots="$figures" --quiet 2>"$tmp" || { cat "$tmp" >&2; exit 1; }
-      cat "$tmp"
+      cat "$work/real$i.txt"
       echo '```'
       echo
     done

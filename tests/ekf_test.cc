@@ -280,6 +280,58 @@ TEST(EkfTest, StatusThroughATotalOcclusion) {
   }
 }
 
+// The filter fuses the markers of a frame one 2-row update after another (no
+// heap allocation); with every H_i taken at the prior state that equals the
+// textbook batch update over the stacked markers. Hand-built batch update
+// (K = P H^T S^-1, Joseph form) on a frame at the time of the state, so that no
+// prediction runs in between.
+TEST(EkfTest, SequentialMarkerUpdateEqualsTheBatchUpdate) {
+  const RigidBody body = SimulatedTruckBody();
+  const EkfOptions options = TruckOptions();
+  std::string error;
+  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, body, &error);
+  ASSERT_TRUE(ekf != nullptr) << error;
+  const PlanarPose truth{1.0, 2.0, 0.3};
+  Frame first;
+  first.time_s = 0.0;
+  for (int i = 0; i < body.num_markers(); ++i) {
+    first.marker_world_m.push_back(MarkerWorldPlanar(body, truth, i));
+  }
+  ekf->Update({first}, 0.0);
+  ASSERT_TRUE(ekf->initialized());
+  const Eigen::VectorXd x0 = ekf->state();
+  const Eigen::MatrixXd P0 = ekf->covariance();
+  // The same instant, markers displaced by a few mm (inside the gate).
+  Frame second = first;
+  second.frame_index = 1;
+  const Eigen::Vector3d offsets_m[] = {{0.002, -0.001, 0.0}, {-0.0015, 0.0025, 0.0},
+                                       {0.001, 0.002, 0.0}};
+  for (int i = 0; i < body.num_markers(); ++i) *second.marker_world_m[i] += offsets_m[i % 3];
+  ekf->Update({second}, 0.0);
+
+  const int n = ekf->state_size(), m = body.num_markers();
+  Eigen::MatrixXd H(2 * m, n);
+  Eigen::VectorXd innovation(2 * m);
+  for (int i = 0; i < m; ++i) {
+    Eigen::Vector2d z;
+    Eigen::MatrixXd H_i;
+    ekf->ObserveMarker(x0, i, &z, &H_i);
+    H.middleRows(2 * i, 2) = H_i;
+    innovation.segment<2>(2 * i) = second.marker_world_m[i]->head<2>() - z;
+  }
+  const double r = options.marker_noise_stddev_m * options.marker_noise_stddev_m;
+  const Eigen::MatrixXd R = r * Eigen::MatrixXd::Identity(2 * m, 2 * m);
+  const Eigen::MatrixXd S = H * P0 * H.transpose() + R;
+  const Eigen::MatrixXd K = P0 * H.transpose() * S.inverse();
+  const Eigen::VectorXd x_batch = x0 + K * innovation;
+  const Eigen::MatrixXd I_KH = Eigen::MatrixXd::Identity(n, n) - K * H;
+  const Eigen::MatrixXd P_batch = I_KH * P0 * I_KH.transpose() + K * R * K.transpose();
+  EXPECT_LT((ekf->state() - x_batch).norm(), 1e-12) << ekf->state().transpose() << "\n"
+                                                     << x_batch.transpose();
+  EXPECT_LT((ekf->covariance() - P_batch).norm(), 1e-9 * P_batch.norm());
+  EXPECT_GT((x_batch - x0).norm(), 1e-4);  // the update moved the state
+}
+
 TEST(EkfTest, UninitializedUntilTwoMarkersAreSeen) {
   Recording recording(SimulatedTruckBody().labels(), 100.0);
   recording.AddFrame(0.0);

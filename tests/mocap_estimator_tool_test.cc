@@ -1,13 +1,21 @@
 // End-to-end checks of the mocap_simulate and mocap_estimator executables.
+#include <sys/stat.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
+#include "mocap/io/c3d.h"
 #include "mocap/io/estimate_csv.h"
+#include "two_body_capture.h"
 
 namespace {
 
@@ -18,13 +26,30 @@ int RunCommand(const std::string& command) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
+// The same, with stdout and stderr in *output.
+// ctest runs the tests of this file as parallel processes: each keeps its files
+// in a folder of its own.
+std::string PrivateDir() {
+  const std::string dir = ::testing::TempDir() + "/mocap_tool_test_" + std::to_string(::getpid());
+  ::mkdir(dir.c_str(), 0700);
+  return dir;
+}
+
+int RunCapture(const std::string& command, std::string* output) {
+  const std::string log = PrivateDir() + "/tool_command_output.txt";
+  const int status = std::system((command + " >" + log + " 2>&1").c_str());
+  std::ifstream in(log);
+  output->assign((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
 std::string Estimator() { return kToolsDir + "/mocap_estimator"; }
 std::string Simulate() { return kToolsDir + "/mocap_simulate"; }
 
 class ToolTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = ::testing::TempDir();
+    dir_ = PrivateDir();
     markers_ = dir_ + "/tool_markers.csv";
     ASSERT_EQ(RunCommand(Simulate() + " --case=6 --seed=2 --output=" + markers_ + " --truth=" + dir_ +
                          "/tool_truth.csv"),
@@ -111,6 +136,251 @@ TEST_F(ToolTest, WindowModeIsTheDefaultAndTagsEveryMarker) {
   EXPECT_EQ(two_predicted, 60);
   // A window of one tick cannot hold a process factor.
   EXPECT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --window=1"), 2);
+}
+
+// Several bodies and gap-filled C3D output, on the simulated two-body capture
+// of two_body_capture.h (A and B: 4 markers each, both with gaps).
+class MultiBodyToolTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = PrivateDir();
+    capture_ = mocap::testing_util::MakeTwoBodyCapture();
+    two_bodies_ = dir_ + "/tool_two_bodies.c3d";
+    std::string error;
+    ASSERT_TRUE(mocap::WriteC3d(capture_.recording, two_bodies_, mocap::C3dWriteOptions(), &error)) << error;
+    // The same with a body C that is never seen (cannot be calibrated) and a
+    // label without a body prefix.
+    std::vector<std::string> labels = capture_.recording.labels();
+    labels.insert(labels.end(), {"C:M1", "C:M2", "C:M3", "loose"});
+    mocap::Recording extended(labels, capture_.recording.rate_hz());
+    for (int f = 0; f < capture_.recording.num_frames(); ++f) {
+      extended.AddFrame(capture_.recording.time_s(f));
+      for (int m = 0; m < capture_.recording.num_markers(); ++m) {
+        if (capture_.recording.IsSeen(f, m)) extended.SetPosition(f, m, capture_.recording.Position(f, m));
+      }
+      extended.SetPosition(f, static_cast<int>(labels.size()) - 1, Eigen::Vector3d(0.5, 0.5, 0.5));
+    }
+    extended_ = dir_ + "/tool_extended.c3d";
+    ASSERT_TRUE(mocap::WriteC3d(extended, extended_, mocap::C3dWriteOptions(), &error)) << error;
+  }
+
+  std::string Spatial(const std::string& mode) const {
+    return Estimator() + " --model=constant_velocity_3d --mode=" + mode +
+           " --marker_noise_m=" + std::to_string(mocap::testing_util::kNoiseStddevM);
+  }
+
+  std::string dir_, two_bodies_, extended_;
+  mocap::testing_util::TwoBodyCapture capture_;
+};
+
+TEST_F(MultiBodyToolTest, SeveralBodiesShareOneCsvThatReadsBack) {
+  const std::vector<std::string> all_labels = capture_.recording.labels();
+  for (const std::string mode : {"ekf", "window"}) {
+    const std::string output = dir_ + "/tool_two_bodies_" + mode + ".csv";
+    std::string log;
+    ASSERT_EQ(RunCapture(Spatial(mode) + " --input=" + two_bodies_ + " --body_prefix=A,B --rate_hz=0 --output=" +
+                             output,
+                         &log),
+              0)
+        << log;
+    EXPECT_NE(log.find("2 bodies"), std::string::npos) << log;
+    EXPECT_NE(log.find("body 'A' (4 markers):"), std::string::npos) << log;
+    EXPECT_NE(log.find("body 'B' (4 markers):"), std::string::npos) << log;
+    std::vector<std::string> labels;
+    std::vector<mocap::EstimateCsvRow> rows;
+    std::string error;
+    ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+    EXPECT_EQ(labels, all_labels);  // A's markers, then B's
+    ASSERT_EQ(rows.size(), 2u * capture_.recording.num_frames());  // a tick per frame, a row per body
+    mocap::testing_util::FillErrors errors;
+    int predicted = 0;
+    for (size_t r = 0; r < rows.size(); ++r) {
+      const mocap::EstimateCsvRow& row = rows[r];
+      const bool a = r % 2 == 0;
+      EXPECT_EQ(row.body, a ? "A" : "B") << r;
+      EXPECT_EQ(row.mode, mode);
+      if (!a) {
+        EXPECT_EQ(row.time_s, rows[r - 1].time_s) << r;
+      }
+      ASSERT_EQ(row.marker_source.size(), 8u);
+      for (int m = 0; m < 8; ++m) {
+        const bool own = a == (m < 4);
+        EXPECT_EQ(row.marker_source[m].empty(), !own) << "row " << r << " marker " << m;
+        if (!own) {
+          EXPECT_TRUE(std::isnan(row.marker_world_m[m].x())) << r;
+        }
+        if (!own || row.marker_source[m] != "predicted" || row.status == "uninitialized") continue;
+        // A hidden marker: near the truth at the row's frame.
+        const int frame = static_cast<int>(std::lround(row.time_s * 100.0));
+        errors.Add(capture_.recording, frame, m, row.marker_world_m[m], capture_.truth_world_m[frame][m]);
+        ++predicted;
+      }
+    }
+    // Hidden: A's M2 100 frames, A's M1 and M3 30 frames, B's M3 200 frames.
+    EXPECT_EQ(predicted, 360) << mode;
+    EXPECT_TRUE(errors.WithinBounds()) << mode;
+  }
+}
+
+TEST_F(MultiBodyToolTest, BodiesAllSkipsWhatCannotBeCalibrated) {
+  const std::string output = dir_ + "/tool_all_bodies.csv";
+  std::string log;
+  ASSERT_EQ(RunCapture(Spatial("ekf") + " --input=" + extended_ + " --bodies=all --output=" + output, &log), 0)
+      << log;
+  EXPECT_NE(log.find("leaves out 1 label(s) without a 'BODY:' prefix (loose)"), std::string::npos) << log;
+  EXPECT_NE(log.find("warning: skipped (--bodies=all)"), std::string::npos) << log;
+  EXPECT_NE(log.find("body 'C'"), std::string::npos) << log;
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> rows;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+  EXPECT_EQ(labels, capture_.recording.labels());  // A and B only
+  // Named explicitly, a body that cannot be calibrated is an error naming it.
+  EXPECT_EQ(RunCapture(Spatial("ekf") + " --input=" + extended_ + " --body_prefix=A,C", &log), 1);
+  EXPECT_NE(log.find("body 'C'"), std::string::npos) << log;
+  EXPECT_EQ(RunCommand(Spatial("ekf") + " --input=" + extended_ + " --bodies=some"), 2);
+  EXPECT_EQ(RunCommand(Spatial("ekf") + " --input=" + extended_ + " --bodies=all --body_prefix=A"), 2);
+  EXPECT_EQ(RunCommand(Spatial("ekf") + " --input=" + extended_ + " --body_prefix=A,A"), 2);
+  EXPECT_EQ(RunCommand(Spatial("ekf") + " --input=" + extended_ + " --body_prefix=A,Z"), 2);
+  // Live mode tracks one body.
+  EXPECT_EQ(RunCommand(Spatial("ekf") + " --input=- --layout_from=" + two_bodies_ + " --body_prefix=A,B </dev/null"),
+            2);
+}
+
+TEST_F(MultiBodyToolTest, GapFilledC3dFillsTheSelectedBodyOnly) {
+  std::vector<uint8_t> in_bytes;
+  {
+    std::ifstream in(two_bodies_, std::ios::binary);
+    in_bytes.assign((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }
+  mocap::Recording original;
+  mocap::C3dFileInfo info;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadC3dFromMemory(in_bytes.data(), in_bytes.size(), two_bodies_, &original, &info, &error));
+  for (const std::string mode : {"ekf", "window"}) {
+    const std::string output = dir_ + "/tool_filled_" + mode + ".c3d";
+    std::string log;
+    ASSERT_EQ(RunCapture(Spatial(mode) + " --input=" + two_bodies_ + " --body_prefix=A --output=" + output, &log),
+              0)
+        << log;
+    EXPECT_NE(log.find("body 'A': 160 of 160 missing samples filled"), std::string::npos) << log;
+    std::ifstream in(output, std::ios::binary);
+    const std::vector<uint8_t> out_bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    ASSERT_EQ(out_bytes.size(), in_bytes.size());
+    EXPECT_EQ(std::memcmp(in_bytes.data(), out_bytes.data(), info.data_offset_bytes), 0);
+    mocap::Recording filled;
+    ASSERT_TRUE(mocap::ReadC3d(output, &filled, &error)) << error;
+    mocap::testing_util::FillErrors errors;
+    int filled_samples = 0, b_gaps = 0;
+    for (int f = 0; f < original.num_frames(); ++f) {
+      for (int p = 0; p < original.num_markers(); ++p) {
+        if (original.IsSeen(f, p)) {
+          ASSERT_TRUE(filled.IsSeen(f, p));
+          EXPECT_EQ(filled.Position(f, p), original.Position(f, p));
+        } else if (p < mocap::testing_util::kMarkersPerBody) {
+          ASSERT_TRUE(filled.IsSeen(f, p)) << mode << " frame " << f << " point " << p;
+          errors.Add(original, f, p, filled.Position(f, p), capture_.truth_world_m[f][p]);
+          ++filled_samples;
+        } else {
+          EXPECT_FALSE(filled.IsSeen(f, p));  // body B was not selected
+          ++b_gaps;
+        }
+      }
+    }
+    EXPECT_EQ(filled_samples, 160);
+    EXPECT_EQ(b_gaps, 200);
+    EXPECT_TRUE(errors.WithinBounds()) << mode;
+  }
+  // With ticks at 10 Hz only the newest frame of each tick is filled.
+  std::string log;
+  ASSERT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --rate_hz=10 --output=" +
+                           dir_ + "/tool_filled_10hz.c3d",
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("body 'A': 16 of 160 missing samples filled"), std::string::npos) << log;
+  // C3D output needs C3D input.
+  EXPECT_EQ(RunCommand(Estimator() + " --input=" + dir_ + "/tool_markers.csv --model=unicycle --output=" + dir_ +
+                       "/tool_never.c3d"),
+            2);
+}
+
+// --smooth fills the gaps from the two-filter smoother: the same samples, with a
+// smaller error than the causal fill on A's two-marker gap; its usage errors.
+TEST_F(MultiBodyToolTest, SmoothedGapFillIsMoreAccurateThanCausal) {
+  mocap::Recording original;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadC3d(two_bodies_, &original, &error)) << error;
+  double sum_sq[2] = {0.0, 0.0};
+  int count[2] = {0, 0};
+  for (int smooth = 0; smooth < 2; ++smooth) {
+    const std::string output = dir_ + "/tool_filled_smooth" + std::to_string(smooth) + ".c3d";
+    std::string log;
+    ASSERT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --output=" + output +
+                             (smooth ? " --smooth" : ""),
+                         &log),
+              0)
+        << log;
+    EXPECT_NE(log.find("body 'A': 160 of 160 missing samples filled"), std::string::npos) << log;
+    if (smooth) EXPECT_NE(log.find("mode ekf_smoothed"), std::string::npos) << log;
+    mocap::Recording filled;
+    ASSERT_TRUE(mocap::ReadC3d(output, &filled, &error)) << error;
+    for (int f = 0; f < original.num_frames(); ++f) {
+      for (int p = 0; p < mocap::testing_util::kMarkersPerBody; ++p) {
+        if (original.IsSeen(f, p)) {
+          EXPECT_EQ(filled.Position(f, p), original.Position(f, p));
+          continue;
+        }
+        ASSERT_TRUE(filled.IsSeen(f, p));
+        sum_sq[smooth] += (filled.Position(f, p) - capture_.truth_world_m[f][p]).squaredNorm();
+        ++count[smooth];
+      }
+    }
+  }
+  ASSERT_EQ(count[0], 160);
+  ASSERT_EQ(count[1], 160);
+  const double causal_rms_m = std::sqrt(sum_sq[0] / count[0]);
+  const double smoothed_rms_m = std::sqrt(sum_sq[1] / count[1]);
+  EXPECT_LT(smoothed_rms_m, causal_rms_m) << "causal " << causal_rms_m << " m";
+  // Smoothing: one estimate per frame, offline, not with the truck model.
+  std::string log;
+  EXPECT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --smooth --rate_hz=10", &log), 2);
+  EXPECT_NE(log.find("--smooth gives one estimate per frame"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=- --layout_from=" + two_bodies_ +
+                           " --body_prefix=A --model=constant_velocity_3d --smooth </dev/null",
+                       &log),
+            2);
+  EXPECT_NE(log.find("offline input only"), std::string::npos) << log;
+}
+
+// --layout_from=online: the layout is learned from the first 0.5 s (uninitialised
+// until then), then the body is tracked; the combinations it cannot serve are refused.
+TEST_F(MultiBodyToolTest, OnlineLayoutIsLearnedFromTheFirstFrames) {
+  const std::string output = dir_ + "/tool_online.csv";
+  std::string log;
+  ASSERT_EQ(RunCapture(Spatial("window") + " --input=" + two_bodies_ + " --body_prefix=A --rate_hz=0" +
+                           " --layout_from=online --output=" + output,
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("body 'A': layout learned online from"), std::string::npos) << log;
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> rows;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+  ASSERT_EQ(rows.size(), static_cast<size_t>(capture_.recording.num_frames()));
+  int uninitialized = 0;
+  for (const mocap::EstimateCsvRow& row : rows) uninitialized += row.status == "uninitialized" ? 1 : 0;
+  // The first 50 frames (all markers of A seen at the start) are buffered.
+  EXPECT_GE(uninitialized, 49);
+  EXPECT_LE(uninitialized, 51);
+  EXPECT_EQ(rows.back().status, "tracking");
+  EXPECT_EQ(RunCapture(Estimator() + " --input=- --layout_from=online --body_prefix=A --model=constant_velocity_3d"
+                       " </dev/null", &log), 2);
+  EXPECT_NE(log.find("not with live input"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --layout_from=online --smooth",
+                       &log), 2);
+  EXPECT_NE(log.find("not with --smooth"), std::string::npos) << log;
 }
 
 TEST(ToolNoArgumentsTest, RunsTheBundledDataset) {

@@ -1,10 +1,14 @@
 #include "mocap/model/rigid_body.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "layout_test_util.h"
+#include "mocap/model/rigid_fit.h"
+#include "mocap/sim/rigid_body_simulator_3d.h"
 #include "mocap/sim/truck_simulator.h"
 
 namespace mocap {
@@ -104,6 +108,153 @@ TEST(RigidBodyTest, CalibrateRecoversTheLayoutDespiteBadFrames) {
   // Same layout as the truth (same handedness, x along the heading) within 1 mm.
   for (int i = 0; i < 3; ++i) {
     EXPECT_NEAR((body.marker_body_m(i) - sim.body.marker_body_m(i)).norm(), 0.0, 1e-3) << "marker " << i;
+  }
+}
+
+// Bound on a calibrated distance error from the noise: each marker's body
+// position is a mean over n_seen frames of (measurement noise + pose-fit
+// error), each at most stddev per axis, so its error is at most
+// stddev sqrt(2 / n_seen) per axis; a distance error is the difference of two
+// such errors along the pair's direction: stddev * 2 / sqrt(n_seen). Four
+// of those standard deviations (for every pair: the maximum over up to 28).
+double DistanceBoundM(double stddev_m, int n_seen) { return 4.0 * stddev_m * 2.0 / std::sqrt(n_seen); }
+
+SimulatedBody3d Simulate3d(int num_markers, uint64_t seed, double duration_s) {
+  RigidBodySimulator3dOptions options;
+  options.seed = seed;
+  options.num_markers = num_markers;
+  options.duration_s = duration_s;
+  SimulatedBody3d sim;
+  std::string error;
+  EXPECT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  return sim;
+}
+
+TEST(RigidBodyTest, CalibrateFromPartialFrames3d) {
+  // No frame has every marker: frame f hides marker f % 5.
+  SimulatedBody3d sim = Simulate3d(5, 11, 6.0);
+  const int frames = sim.recording.num_frames();
+  for (int f = 0; f < frames; ++f) sim.recording.SetMissing(f, f % 5);
+  RigidBodyCalibrationOptions options;
+  options.planar = false;
+  options.align_x_with_motion = false;
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::Calibrate(sim.recording, options, &body, &error)) << error;
+  const double bound_m = DistanceBoundM(0.0005, frames * 4 / 5);
+  EXPECT_LT(testing_util::MaxDistanceErrorM(body, sim.body), bound_m);
+  EXPECT_NEAR(body.Centroid().norm(), 0.0, 1e-9);  // origin at the centroid
+  // Off: the complete-frame path is required.
+  options.allow_partial_frames = false;
+  EXPECT_FALSE(RigidBody::Calibrate(sim.recording, options, &body, &error));
+  EXPECT_NE(error.find("every marker seen"), std::string::npos) << error;
+}
+
+TEST(RigidBodyTest, PartialCalibrationKeepsTheHandednessOfTheBody) {
+  SimulatedBody3d sim = Simulate3d(5, 12, 4.0);
+  const int frames = sim.recording.num_frames();
+  for (int f = 0; f < frames; ++f) sim.recording.SetMissing(f, (f / 7) % 5);
+  RigidBodyCalibrationOptions options;
+  options.planar = false;
+  options.align_x_with_motion = false;
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::Calibrate(sim.recording, options, &body, &error)) << error;
+  // A proper rigid motion takes the calibrated layout onto the true one (a
+  // mirror image would leave centimetre residuals on this 0.1 m body).
+  RigidFitResult fit;
+  ASSERT_TRUE(FitRigidTransform(body.markers_body_m(), sim.body.markers_body_m(), {}, &fit));
+  EXPECT_LT(fit.rms_residual_m, DistanceBoundM(0.0005, frames * 4 / 5));
+}
+
+TEST(RigidBodyTest, CalibrateFromPartialFramesPlanar) {
+  // A planar four-marker body on the simulated truck's trajectory; frame f hides marker f % 4.
+  TruckSimulatorOptions truck;
+  truck.seed = 5;
+  truck.duration_s = 20.0;
+  TruckSimulation drive;
+  std::string error;
+  ASSERT_TRUE(SimulateTruck(truck, &drive, &error)) << error;
+  RigidBody truth;
+  ASSERT_TRUE(RigidBody::FromLayout({"p:1", "p:2", "p:3", "p:4"},
+                                    {{0.15, 0.02, 0.1}, {-0.1, 0.08, 0.1}, {-0.08, -0.09, 0.1}, {0.03, -0.01, 0.1}},
+                                    &truth, &error)) << error;
+  truth = truth.WithOriginAtCentroid();
+  constexpr double kNoiseM = 0.001;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0.0, kNoiseM);
+  Recording recording(truth.labels(), 100.0);
+  for (size_t f = 0; f < drive.T_world_body.size(); ++f) {
+    const int frame = recording.AddFrame(0.01 * f);
+    for (int i = 0; i < 4; ++i) {
+      if (i == frame % 4) continue;
+      const Eigen::Vector3d p = MarkerWorldPlanar(truth, drive.T_world_body[f], i);
+      recording.SetPosition(frame, i, p + Eigen::Vector3d(noise(rng), noise(rng), 0.0));
+    }
+  }
+  RigidBody body;
+  ASSERT_TRUE(RigidBody::Calibrate(recording, RigidBodyCalibrationOptions(), &body, &error)) << error;
+  const double bound_m = DistanceBoundM(kNoiseM, recording.num_frames() * 3 / 4);
+  EXPECT_LT(testing_util::MaxDistanceErrorM(body, truth), bound_m);
+  // Same frame as the truth: origin at the centroid, +x along the heading (the
+  // heading from motion is good to ~1e-2 rad, so allow 2 mm at a 0.15 m radius).
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR((body.marker_body_m(i) - truth.marker_body_m(i)).norm(), 0.0, 2e-3) << "marker " << i;
+  }
+}
+
+TEST(RigidBodyTest, PartialCalibrationChainsFramesForPairsNeverSeenTogether) {
+  // Frames see {M1..M4} or {M2..M5}: M1 and M5 are never together, but the
+  // three markers both sets share fix their relative position.
+  SimulatedBody3d sim = Simulate3d(5, 13, 4.0);
+  for (int f = 0; f < sim.recording.num_frames(); ++f) sim.recording.SetMissing(f, f % 2 == 0 ? 0 : 4);
+  RigidBodyCalibrationOptions options;
+  options.planar = false;
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::Calibrate(sim.recording, options, &body, &error)) << error;
+  EXPECT_NEAR(body.distance_m(0, 4), sim.body.distance_m(0, 4),
+              DistanceBoundM(0.0005, sim.recording.num_frames() / 2));
+  EXPECT_LT(testing_util::MaxDistanceErrorM(body, sim.body), DistanceBoundM(0.0005, sim.recording.num_frames() / 2));
+}
+
+TEST(RigidBodyTest, PartialCalibrationErrorsNameTheMarkers) {
+  RigidBodyCalibrationOptions options;
+  options.planar = false;
+  RigidBody body;
+  std::string error;
+  {  // A marker never seen.
+    SimulatedBody3d sim = Simulate3d(4, 14, 1.0);
+    for (int f = 0; f < sim.recording.num_frames(); ++f) sim.recording.SetMissing(f, 2);
+    EXPECT_FALSE(RigidBody::Calibrate(sim.recording, options, &body, &error));
+    EXPECT_NE(error.find("marker 'Sim3d:M3' is never seen"), std::string::npos) << error;
+  }
+  {  // Two triads never seen together: {M1, M2, M3} and {M4, M5, M6}.
+    SimulatedBody3d sim = Simulate3d(6, 15, 1.0);
+    for (int f = 0; f < sim.recording.num_frames(); ++f) {
+      for (int i = 0; i < 3; ++i) sim.recording.SetMissing(f, f % 2 == 0 ? i : i + 3);
+    }
+    EXPECT_FALSE(RigidBody::Calibrate(sim.recording, options, &body, &error));
+    EXPECT_NE(error.find("never seen together"), std::string::npos) << error;
+    EXPECT_NE(error.find("'Sim3d:M1' and 'Sim3d:M4'"), std::string::npos) << error;
+  }
+  {  // Sets sharing only two markers leave a rotation about their line free.
+    SimulatedBody3d sim = Simulate3d(6, 16, 1.0);
+    for (int f = 0; f < sim.recording.num_frames(); ++f) {
+      for (int i : (f % 2 == 0 ? std::vector<int>{0, 1} : std::vector<int>{4, 5})) sim.recording.SetMissing(f, i);
+    }
+    EXPECT_FALSE(RigidBody::Calibrate(sim.recording, options, &body, &error));
+    EXPECT_NE(error.find("never seen together"), std::string::npos) << error;
+  }
+  {  // The planar truck seen two markers at a time: the mirror image is not fixed.
+    TruckSimulatorOptions truck;
+    truck.duration_s = 5.0;
+    TruckSimulation drive;
+    ASSERT_TRUE(SimulateTruck(truck, &drive, &error)) << error;
+    for (int f = 0; f < drive.markers.num_frames(); ++f) drive.markers.SetMissing(f, f % 3);
+    EXPECT_FALSE(RigidBody::Calibrate(drive.markers, RigidBodyCalibrationOptions(), &body, &error));
+    EXPECT_NE(error.find("mirror image"), std::string::npos) << error;
+    EXPECT_NE(error.find("truck:M"), std::string::npos) << error;
   }
 }
 

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
 #include "mocap/estimation/offline_run.h"
@@ -193,6 +194,54 @@ TEST(TwoFilterSmootherTest, FillsGapsBetterThanCausalAndSpline) {
           EXPECT_EQ(smoothed[f].marker_source[m], MarkerSource::kMeasured);
           EXPECT_EQ(smoothed[f].marker_world_m[m], input.Position(f, m));
         }
+      }
+    }
+  }
+}
+
+// The four estimators that the smoother fuses report their whole state: the
+// motion with a covariance whose pose block is the pose covariance.
+TEST(TwoFilterSmootherTest, EstimatorsReportTheWholeState) {
+  RigidBodySimulator3dOptions options;
+  options.duration_s = 1.0;
+  SimulatedBody3d sim;
+  std::string error;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  TruckSimulatorOptions truck_options;
+  truck_options.duration_s = 3.0;
+  TruckSimulation truck;
+  ASSERT_TRUE(SimulateTruck(truck_options, &truck, &error)) << error;
+  for (const bool spatial : {false, true}) {
+    for (const std::string mode : {"ekf", "window"}) {
+      SCOPED_TRACE(mode + (spatial ? " spatial" : " planar"));
+      EstimatorConfig config;
+      config.mode = mode;
+      config.spatial = spatial;
+      config.model.kind = ProcessModelKind::kUnicycle;
+      config.rate_hz = 0.0;
+      config.window.max_solve_ms = 1000.0;
+      config.window_3d.max_solve_ms = 1000.0;
+      const RigidBody& body = spatial ? sim.body : truck.body;
+      const Recording& recording = spatial ? sim.recording : truck.markers;
+      std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
+      ASSERT_NE(estimator, nullptr) << error;
+      std::vector<Estimate> estimates;
+      OfflineRunOptions run;
+      run.rate_hz = 0.0;
+      ASSERT_TRUE(RunOffline(recording, run, estimator.get(), &estimates, &error)) << error;
+      const Estimate& e = estimates.back();
+      const int pose = spatial ? 6 : 3, motion = spatial ? 6 : 2;
+      ASSERT_EQ(e.motion.size(), motion);
+      ASSERT_EQ(e.state_covariance.rows(), pose + motion);
+      ASSERT_TRUE(e.covariance_valid);
+      EXPECT_LT((e.state_covariance.topLeftCorner(pose, pose) - e.pose_covariance).norm(),
+                1e-9 * e.pose_covariance.norm());
+      EXPECT_LT((e.state_covariance - e.state_covariance.transpose()).norm(), 1e-9 * e.state_covariance.norm());
+      EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(e.state_covariance).eigenvalues().minCoeff(), 0.0);
+      if (spatial) {
+        EXPECT_LT((e.motion.head<3>() - e.velocity_world_mps).norm(), 1e-12);
+      } else {
+        EXPECT_NEAR(e.motion(0), e.velocity_world_mps.head<2>().norm(), 1e-9);
       }
     }
   }

@@ -1,13 +1,19 @@
 #include "mocap/estimation/window_smoother_3d.h"
 
 #include <cmath>
+#include <random>
 #include <string>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
+#include "cost_functions/spatial_marker_distance_factor.h"
+#include "cost_functions/spatial_marker_observation_factor.h"
+#include "factor_test_util.h"
+#include "layout_test_util.h"
 #include "mocap/estimation/ekf_3d.h"
+#include "mocap/model/rigid_fit.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 
 namespace mocap {
@@ -101,30 +107,36 @@ TEST(WindowSmoother3dTest, TracksAndPredictsHiddenMarkers) {
 }
 
 // The O(N) elimination equals ceres::Covariance over the whole window, on a
-// window that holds a marginalization prior and a two-marker gap.
+// window that holds a marginalization prior and a two-marker gap; with the
+// layout held and with layout blocks (refine_layout: the dense border).
 TEST(WindowSmoother3dTest, NewestCovarianceMatchesCeres) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.seed = 8;
   sim_options.duration_s = 1.0;
   sim_options.occlusions = {{{2, 3}, 0.5, 0.5}};
   const SimulatedBody3d sim = Simulate(sim_options);
-  std::string error;
-  auto fresh = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
-  ASSERT_NE(fresh, nullptr) << error;
-  const std::vector<Estimate> estimates = RunEstimator(fresh.get(), sim, 70);
-  ASSERT_TRUE(estimates.back().covariance_valid);
-  Eigen::Matrix<double, 6, 6> by_ceres;
-  ASSERT_TRUE(fresh->NewestPoseCovarianceByCeres(&by_ceres));
-  const Eigen::Matrix<double, 6, 6> ours = estimates.back().pose_covariance;
-  const double scale = by_ceres.cwiseAbs().maxCoeff();
-  EXPECT_LT((ours - by_ceres).cwiseAbs().maxCoeff() / scale, 1e-6) << "ours\n"
-                                                                     << ours << "\nceres\n"
-                                                                     << by_ceres;
-  // Two markers seen: the rotation about their line is the largest uncertainty.
-  const Eigen::Vector3d line_body =
-      (sim.body.marker_body_m(1) - sim.body.marker_body_m(0)).normalized();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(ours.bottomRightCorner<3, 3>());
-  EXPECT_GT(std::abs(eigen.eigenvectors().col(2).dot(line_body)), 0.99);
+  for (bool refine_layout : {false, true}) {
+    SCOPED_TRACE(refine_layout ? "refine_layout" : "layout held");
+    WindowSmoother3dOptions options = TestOptions();
+    options.refine_layout = refine_layout;
+    std::string error;
+    auto fresh = WindowSmoother3d::Create(options, sim.body, &error);
+    ASSERT_NE(fresh, nullptr) << error;
+    const std::vector<Estimate> estimates = RunEstimator(fresh.get(), sim, 70);
+    ASSERT_TRUE(estimates.back().covariance_valid);
+    Eigen::Matrix<double, 6, 6> by_ceres;
+    ASSERT_TRUE(fresh->NewestPoseCovarianceByCeres(&by_ceres));
+    const Eigen::Matrix<double, 6, 6> ours = estimates.back().pose_covariance;
+    const double scale = by_ceres.cwiseAbs().maxCoeff();
+    EXPECT_LT((ours - by_ceres).cwiseAbs().maxCoeff() / scale, 1e-6) << "ours\n"
+                                                                       << ours << "\nceres\n"
+                                                                       << by_ceres;
+    // Two markers seen: the rotation about their line is the largest uncertainty.
+    const Eigen::Vector3d line_body =
+        (sim.body.marker_body_m(1) - sim.body.marker_body_m(0)).normalized();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(ours.bottomRightCorner<3, 3>());
+    EXPECT_GT(std::abs(eigen.eigenvectors().col(2).dot(line_body)), 0.99);
+  }
 }
 
 TEST(WindowSmoother3dTest, OverrunReturnsThePredictionAndIsCounted) {
@@ -261,6 +273,171 @@ TEST(WindowSmoother3dTest, PriorCarriesInformationOutOfTheWindow) {
   const double trace_without = eb[f].pose_covariance.bottomRightCorner<3, 3>().trace();
   const double trace_with = ea[f].pose_covariance.bottomRightCorner<3, 3>().trace();
   EXPECT_GT(trace_without, 2.0 * trace_with);
+}
+
+// ---- Online layout refinement (refine_layout) ----
+
+TEST(SpatialLayoutFactorsTest, DistanceFactorValuesAndGradients) {
+  const Eigen::Vector3d a(0.1, -0.02, 0.03), b(-0.05, 0.04, 0.0);
+  std::unique_ptr<ceres::CostFunction> cost(SpatialMarkerDistanceFactor::Create(0.15, 0.001));
+  const testing_util::Evaluation e = testing_util::EvaluateNanFilled(*cost, {a.data(), b.data()});
+  ASSERT_TRUE(e.ok);
+  ASSERT_TRUE(e.AllFinite());
+  EXPECT_NEAR(e.residuals[0], ((a - b).norm() - 0.15) / 0.001, 1e-9);
+  EXPECT_TRUE(testing_util::GradientsMatch(*cost, {nullptr, nullptr}, {a.data(), b.data()}));
+  // Coincident markers: finite, a subgradient.
+  const testing_util::Evaluation c = testing_util::EvaluateNanFilled(*cost, {a.data(), a.data()});
+  ASSERT_TRUE(c.ok);
+  EXPECT_TRUE(c.AllFinite());
+  EXPECT_NEAR(c.residuals[0], -150.0, 1e-9);
+}
+
+TEST(SpatialLayoutFactorsTest, GaugeMeasuresTheRigidMotionOfTheLayout) {
+  const std::vector<Eigen::Vector3d> l0 = {
+      {0.1, 0.0, 0.01}, {-0.03, 0.08, -0.02}, {-0.04, -0.07, 0.0}, {0.01, 0.02, 0.06}};
+  EXPECT_TRUE(SpatialLayoutGaugeFactor::CanHold(l0));
+  EXPECT_FALSE(SpatialLayoutGaugeFactor::CanHold({{0, 0, 0}, {0.1, 0, 0}, {0.2, 0, 0}}));
+  constexpr double kStddevM = 1e-3;
+  std::unique_ptr<ceres::CostFunction> cost(SpatialLayoutGaugeFactor::Create(l0, kStddevM));
+  Eigen::Vector3d centroid0 = Eigen::Vector3d::Zero();
+  double rms0 = 0.0;
+  for (const Eigen::Vector3d& l : l0) centroid0 += l / 4.0;
+  for (const Eigen::Vector3d& l : l0) rms0 += (l - centroid0).squaredNorm() / 4.0;
+  rms0 = std::sqrt(rms0);
+  // Moved rigidly by a small rotation phi and a shift t: r = [t; rho0 phi] / stddev
+  // to first order (phi = 1e-4 rad: second-order terms ~1e-8 m).
+  const Eigen::Vector3d phi(1e-4, -2e-4, 0.5e-4), shift(0.002, -0.001, 0.0005);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(phi.norm(), phi.normalized()).toRotationMatrix();
+  std::vector<Eigen::Vector3d> moved;
+  for (const Eigen::Vector3d& l : l0) moved.push_back(R * (l - centroid0) + centroid0 + shift);
+  std::vector<const double*> blocks;
+  for (const Eigen::Vector3d& l : moved) blocks.push_back(l.data());
+  const testing_util::Evaluation e = testing_util::EvaluateNanFilled(*cost, blocks);
+  ASSERT_TRUE(e.ok);
+  ASSERT_TRUE(e.AllFinite());
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(e.residuals[i], shift(i) / kStddevM, 1e-9);
+    EXPECT_NEAR(e.residuals[3 + i], rms0 * phi(i) / kStddevM, 1e-4);
+  }
+  EXPECT_TRUE(testing_util::GradientsMatch(*cost, std::vector<const ceres::Manifold*>(4, nullptr), blocks));
+  // A change of shape with no net rotation (one marker pushed along its radius) leaves it at 0.
+  std::vector<Eigen::Vector3d> stretched = l0;
+  stretched[0] += 0.01 * (l0[0] - centroid0).normalized();
+  for (Eigen::Vector3d& l : stretched) l -= 0.01 * (l0[0] - centroid0).normalized() / 4.0;
+  std::vector<const double*> stretched_blocks;
+  for (const Eigen::Vector3d& l : stretched) stretched_blocks.push_back(l.data());
+  const testing_util::Evaluation z = testing_util::EvaluateNanFilled(*cost, stretched_blocks);
+  for (int i = 0; i < 6; ++i) EXPECT_NEAR(z.residuals[i], 0.0, 1e-9) << i;
+}
+
+TEST(SpatialLayoutFactorsTest, LayoutObservationEqualsTheFixedLayoutFactor) {
+  const Eigen::Vector3d p(0.3, -0.2, 1.1), z(0.35, -0.1, 1.2), b(0.05, 0.08, -0.01);
+  const Eigen::Quaterniond q =
+      Eigen::Quaterniond(Eigen::AngleAxisd(3.1, Eigen::Vector3d(0.2, 0.9, -0.3).normalized()));
+  const Eigen::Matrix3d S = Eigen::Matrix3d::Identity() / 0.0005;
+  std::unique_ptr<ceres::CostFunction> fixed(SpatialMarkerObservationFactor::Create(z, b, S));
+  std::unique_ptr<ceres::CostFunction> free(SpatialMarkerLayoutObservationFactor::Create(z, S));
+  const testing_util::Evaluation ef = testing_util::EvaluateNanFilled(*fixed, {p.data(), q.coeffs().data()});
+  const testing_util::Evaluation el =
+      testing_util::EvaluateNanFilled(*free, {p.data(), q.coeffs().data(), b.data()});
+  ASSERT_TRUE(ef.ok && el.ok);
+  ASSERT_TRUE(el.AllFinite());
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(el.residuals[i], ef.residuals[i], 1e-9);
+  // d r / d b = S R.
+  const Eigen::Matrix3d expected = S * q.toRotationMatrix();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(el.J(2, r, c, 3), expected(r, c), 1e-6);
+  }
+  ceres::EigenQuaternionManifold manifold;
+  EXPECT_TRUE(testing_util::GradientsMatch(*free, {nullptr, &manifold, nullptr},
+                                           {p.data(), q.coeffs().data(), b.data()}));
+}
+
+WindowSmoother3dOptions RefiningOptions() {
+  WindowSmoother3dOptions options = TestOptions();
+  options.refine_layout = true;
+  return options;
+}
+
+TEST(WindowSmoother3dTest, CreateRejectsACollinearLayoutForRefinement) {
+  RigidBody line;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"}, {{-0.1, 0, 0}, {0, 0, 0}, {0.1, 0, 0}}, &line, &error));
+  EXPECT_EQ(WindowSmoother3d::Create(RefiningOptions(), line, &error), nullptr);
+  EXPECT_NE(error.find("collinear"), std::string::npos) << error;
+  WindowSmoother3dOptions options = RefiningOptions();
+  options.distance_stddev_m = 0.0;
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.duration_s = 0.1;
+  EXPECT_EQ(WindowSmoother3d::Create(options, Simulate(sim_options).body, &error), nullptr);
+  EXPECT_NE(error.find("distance_stddev_m"), std::string::npos) << error;
+}
+
+// A layout off by ~1 mm per marker (as from a few noisy frames) is refined
+// online toward the truth; the held layout keeps its error.
+TEST(WindowSmoother3dTest, RefinementReducesTheLayoutError) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = 31;
+  sim_options.num_markers = 5;
+  sim_options.duration_s = 6.0;
+  sim_options.occlusions = {{{0}, 2.0, 0.5}, {{1, 2}, 4.0, 0.4}};
+  const SimulatedBody3d sim = Simulate(sim_options);
+  std::mt19937_64 rng(31);
+  std::normal_distribution<double> noise(0.0, 0.001);
+  std::vector<Eigen::Vector3d> perturbed = sim.body.markers_body_m();
+  for (Eigen::Vector3d& l : perturbed) l += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  RigidBody start;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout(sim.body.labels(), perturbed, &start, &error)) << error;
+  const double start_error_m = testing_util::DistanceRmsErrorM(start, sim.body);
+  WindowSmoother3dOptions refine = RefiningOptions();
+  refine.distance_stddev_m = 0.002;  // the start is this uncertain
+  auto refining = WindowSmoother3d::Create(refine, start, &error);
+  auto holding = WindowSmoother3d::Create(TestOptions(), start, &error);
+  ASSERT_NE(refining, nullptr) << error;
+  ASSERT_NE(holding, nullptr) << error;
+  const std::vector<Estimate> er = RunEstimator(refining.get(), sim);
+  const std::vector<Estimate> eh = RunEstimator(holding.get(), sim);
+  const double end_error_m = testing_util::DistanceRmsErrorM(refining->layout(), sim.body);
+  RecordProperty("start_distance_rms_um", std::to_string(1e6 * start_error_m));
+  RecordProperty("refined_distance_rms_um", std::to_string(1e6 * end_error_m));
+  // 600 frames of 0.5 mm noise fix each distance to ~2 * 0.5 / sqrt(600) = 0.04 mm;
+  // the start is ~1.4 mm off. Ask for a 3x reduction and below 0.3 mm.
+  EXPECT_LT(end_error_m, start_error_m / 3.0);
+  EXPECT_LT(end_error_m, 0.0003);
+  // The hidden markers after the refinement are placed better than with the held layout.
+  int nr = 0, nh = 0;
+  const double rmse_refined = HiddenRmseM(er, sim, 400, 440, &nr);
+  const double rmse_held = HiddenRmseM(eh, sim, 400, 440, &nh);
+  ASSERT_GT(nr, 0);
+  RecordProperty("hidden_rmse_refined_mm", std::to_string(1e3 * rmse_refined));
+  RecordProperty("hidden_rmse_held_mm", std::to_string(1e3 * rmse_held));
+  EXPECT_LT(rmse_refined, rmse_held);
+  EXPECT_EQ(refining->total_overruns(), 0);
+}
+
+// Measured for the default: on a layout that is already exact (the calibrated
+// case), refinement changes the hidden-marker error by little.
+TEST(WindowSmoother3dTest, RefinementOnAnExactLayoutStaysAsAccurate) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = 3;
+  sim_options.num_markers = 5;
+  sim_options.duration_s = 4.0;
+  sim_options.occlusions = {{{0}, 0.5, 1.0}, {{1, 2}, 2.0, 0.5}, {{0, 1, 2, 3}, 3.0, 0.3}};
+  const SimulatedBody3d sim = Simulate(sim_options);
+  std::string error;
+  auto refining = WindowSmoother3d::Create(RefiningOptions(), sim.body, &error);
+  auto holding = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+  ASSERT_NE(refining, nullptr) << error;
+  const std::vector<Estimate> er = RunEstimator(refining.get(), sim);
+  const std::vector<Estimate> eh = RunEstimator(holding.get(), sim);
+  int n = 0;
+  const double refined = HiddenRmseM(er, sim, 50, 400, &n);
+  const double held = HiddenRmseM(eh, sim, 50, 400, &n);
+  RecordProperty("hidden_rmse_refined_mm", std::to_string(1e3 * refined));
+  RecordProperty("hidden_rmse_held_mm", std::to_string(1e3 * held));
+  EXPECT_LT(refined, 1.1 * held) << "refined " << refined << " held " << held;
+  EXPECT_LT(testing_util::DistanceRmsErrorM(refining->layout(), sim.body), 0.0002);
 }
 
 }  // namespace

@@ -394,10 +394,90 @@ TEST(WindowSmootherTest, UnicycleModelTracks) {
   EXPECT_LE(errors.mean_position_error_m, 1.02 * ekf_errors.mean_position_error_m);
 }
 
+// The solve stops after an iteration whose step is below converged_step_norm
+// (most ticks: one linear solve), an approximation of solving to Ceres' own
+// tolerances (converged_step_norm = 0, up to 20 iterations). On a long total
+// occlusion (4) and on two markers hidden three times (6, where one marker
+// alone leaves the yaw weakly determined) the per-tick poses must agree to a
+// small fraction of the marker noise (1 mm; measured at most 0.3 um / 45 um and
+// 0.07 / 0.46 mrad) and the errors against the truth must be the same.
+TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
+  for (int case_number : {4, 6}) {
+    const TruckSimulation sim = SimulateCase(case_number, kSeed);
+    WindowSmootherOptions converged = DefaultWindowOptions();
+    converged.converged_step_norm = 0.0;
+    converged.max_iterations = 20;
+    const WindowRun early = RunWindowFull(sim, DefaultWindowOptions());
+    const WindowRun full = RunWindowFull(sim, converged);
+    ASSERT_EQ(early.estimates.size(), full.estimates.size());
+    double max_position_m = 0.0, max_yaw_rad = 0.0, max_covariance = 0.0;
+    for (size_t t = 0; t < early.estimates.size(); ++t) {
+      const Estimate& a = early.estimates[t];
+      const Estimate& b = full.estimates[t];
+      ASSERT_EQ(a.status, b.status) << "tick " << t;
+      if (a.status == EstimateStatus::kUninitialized) continue;
+      max_position_m = std::max(max_position_m, (a.position_world_m - b.position_world_m).norm());
+      max_yaw_rad = std::max(max_yaw_rad, std::abs(WrapAngleRad(a.yaw_rad - b.yaw_rad)));
+      max_covariance = std::max(max_covariance, (a.pose_covariance - b.pose_covariance).norm() /
+                                                    b.pose_covariance.norm());
+    }
+    const CaseErrors early_errors = Errors(sim, early.estimates);
+    const CaseErrors full_errors = Errors(sim, full.estimates);
+    std::printf("case %d early stop vs converged: max position %.2e m, yaw %.2e rad, relative "
+                "covariance %.2e; mean error %.4f vs %.4f mm\n",
+                case_number, max_position_m, max_yaw_rad, max_covariance,
+                1e3 * early_errors.mean_position_error_m, 1e3 * full_errors.mean_position_error_m);
+    EXPECT_LT(max_position_m, 1e-4) << "case " << case_number;  // 10 % of the marker noise
+    EXPECT_LT(max_yaw_rad, 1e-3) << "case " << case_number;
+    EXPECT_LT(max_covariance, 1e-2) << "case " << case_number;
+    EXPECT_NEAR(early_errors.mean_position_error_m, full_errors.mean_position_error_m,
+                0.01 * full_errors.mean_position_error_m)
+        << "case " << case_number;
+    EXPECT_NEAR(early_errors.mean_abs_yaw_error_rad, full_errors.mean_abs_yaw_error_rad,
+                0.01 * full_errors.mean_abs_yaw_error_rad)
+        << "case " << case_number;
+  }
+}
+
+// The O(N) covariance (from the Jacobians of the solve) equals ceres::Covariance
+// for the unicycle's 5-entry states too, with markers seen and hidden (case 5).
+TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
+  const TruckSimulation sim = SimulateCase(5, kSeed);
+  WindowSmootherOptions options = DefaultWindowOptions();
+  options.model.kind = ProcessModelKind::kUnicycle;
+  options.window_ticks = 20;
+  std::string error;
+  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+  ASSERT_TRUE(window) << error;
+  std::vector<double> tick_time_s;
+  const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
+  int compared = 0;
+  for (int k = 0; k < static_cast<int>(ticks.size()) && k < 200; ++k) {
+    std::vector<Frame> frames;
+    for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
+    const Estimate e = window->Update(frames, tick_time_s[k]);
+    if (k % 7 != 3) continue;
+    ASSERT_TRUE(e.covariance_valid) << "tick " << k;
+    Eigen::MatrixXd by_ceres;
+    ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
+    ASSERT_EQ(by_ceres.rows(), 5);
+    const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
+    EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm()) << "tick " << k;
+    ++compared;
+  }
+  EXPECT_GT(compared, 20);
+}
+
 TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
   std::string error;
   WindowSmootherOptions options = DefaultWindowOptions();
   EXPECT_TRUE(options.IsValid(&error)) << error;
+  {
+    WindowSmootherOptions bad = options;
+    bad.converged_step_norm = -1.0;
+    EXPECT_FALSE(bad.IsValid(&error));
+    EXPECT_NE(error.find("converged_step_norm"), std::string::npos) << error;
+  }
   options.window_ticks = 1;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("window_ticks"), std::string::npos) << error;

@@ -86,11 +86,21 @@ int EkfEstimator::state_size() const {
 
 void EkfEstimator::PredictStep(const Eigen::VectorXd& x, double time_s, double dt_s,
                                Eigen::VectorXd* next, Eigen::MatrixXd* F, Eigen::MatrixXd* Q) const {
+  CHECK_EQ(x.size(), state_size());
+  StateVector next_bounded;
+  StateMatrix F_bounded, Q_bounded;
+  PredictStep(x.data(), time_s, dt_s, &next_bounded, &F_bounded, &Q_bounded);
+  *next = next_bounded;
+  *F = F_bounded;
+  *Q = Q_bounded;
+}
+
+void EkfEstimator::PredictStep(const double* x, double time_s, double dt_s, StateVector* next,
+                               StateMatrix* F, StateMatrix* Q) const {
   const int n = state_size();
-  CHECK_EQ(x.size(), n);
   next->resize(n);
-  *F = Eigen::MatrixXd::Identity(n, n);
-  *Q = Eigen::MatrixXd::Zero(n, n);
+  F->setIdentity(n, n);
+  Q->setZero(n, n);
   double v = 0.0, w = 0.0;
   if (options_.model.kind == ProcessModelKind::kTruck) {
     const TruckModelOptions& truck = options_.model.truck;
@@ -100,13 +110,13 @@ void EkfEstimator::PredictStep(const Eigen::VectorXd& x, double time_s, double d
       v = truck.actuator.SpeedMps(u->u_throttle);
       w = truck.actuator.YawRateRadps(u->u_steering);
     }
-    PlanarKinematicsStep(x.data(), v, w, dt_s, next->data());
+    PlanarKinematicsStep(x, v, w, dt_s, next->data());
   } else {
-    v = x(kUniV);
-    w = x(kUniW);
-    UnicycleStep(x.data(), dt_s, next->data());
+    v = x[kUniV];
+    w = x[kUniW];
+    UnicycleStep(x, dt_s, next->data());
   }
-  const double mid = x(kTruckYaw) + 0.5 * dt_s * w;
+  const double mid = x[kTruckYaw] + 0.5 * dt_s * w;
   const double c = std::cos(mid), s = std::sin(mid);
   (*F)(kTruckX, kTruckYaw) = -v * dt_s * s;
   (*F)(kTruckY, kTruckYaw) = v * dt_s * c;
@@ -121,7 +131,7 @@ void EkfEstimator::PredictStep(const Eigen::VectorXd& x, double time_s, double d
     const Eigen::Vector2d sigma2(truck.speed_noise_m_per_sqrt_s * truck.speed_noise_m_per_sqrt_s / dt_s,
                                  truck.yaw_rate_noise_rad_per_sqrt_s *
                                      truck.yaw_rate_noise_rad_per_sqrt_s / dt_s);
-    *Q = G * sigma2.asDiagonal() * G.transpose();
+    Q->noalias() = G * sigma2.asDiagonal() * G.transpose();
     Q->topLeftCorner<2, 2>() += truck.lateral_noise_m_per_sqrt_s * truck.lateral_noise_m_per_sqrt_s *
                                 dt_s * lateral * lateral.transpose();
   } else {
@@ -149,10 +159,18 @@ void EkfEstimator::PredictStep(const Eigen::VectorXd& x, double time_s, double d
 
 void EkfEstimator::ObserveMarker(const Eigen::VectorXd& x, int marker, Eigen::Vector2d* z,
                                  Eigen::MatrixXd* H) const {
+  CHECK_EQ(x.size(), state_size());
+  MarkerJacobian H_bounded;
+  ObserveMarker(x.data(), marker, z, &H_bounded);
+  *H = H_bounded;
+}
+
+void EkfEstimator::ObserveMarker(const double* x, int marker, Eigen::Vector2d* z,
+                                 MarkerJacobian* H) const {
   const Eigen::Vector2d b = body_.marker_body_m(marker).head<2>();
-  const double c = std::cos(x(kTruckYaw)), s = std::sin(x(kTruckYaw));
-  *z = Rotation2d(x(kTruckYaw)) * b + Eigen::Vector2d(x(kTruckX), x(kTruckY));
-  *H = Eigen::MatrixXd::Zero(2, state_size());
+  const double c = std::cos(x[kTruckYaw]), s = std::sin(x[kTruckYaw]);
+  *z = Eigen::Vector2d(c * b.x() - s * b.y() + x[kTruckX], s * b.x() + c * b.y() + x[kTruckY]);
+  H->setZero(2, state_size());
   (*H)(0, kTruckX) = 1.0;
   (*H)(1, kTruckY) = 1.0;
   (*H)(0, kTruckYaw) = -s * b.x() - c * b.y();
@@ -180,16 +198,20 @@ void EkfEstimator::Initialize(const Frame& frame, const PlanarPose& pose) {
 }
 
 void EkfEstimator::PredictTo(double time_s) {
-  Eigen::VectorXd next;
-  Eigen::MatrixXd F, Q;
+  StateVector next;
+  StateMatrix F, Q;
+  StateMatrix P = P_;
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
-    PredictStep(x_, state_time_s_, dt_s, &next, &F, &Q);
+    PredictStep(x_.data(), state_time_s_, dt_s, &next, &F, &Q);
     x_ = next;
     x_(kTruckYaw) = WrapAngleRad(x_(kTruckYaw));
-    P_ = F * P_ * F.transpose() + Q;
+    const StateMatrix FP = F * P;
+    P.noalias() = FP * F.transpose();
+    P += Q;
     state_time_s_ += dt_s;
   }
+  P_ = P;
   if (options_.model.kind == ProcessModelKind::kTruck) {
     const double keep = std::max(options_.model.truck.throttle_delay_s(),
                                  options_.model.truck.steering_delay_s());
@@ -203,42 +225,53 @@ int EkfEstimator::UpdateWithFrame(const Frame& frame, std::vector<bool>* used, i
   *seen = 0;
   const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
   const Eigen::Matrix2d R = r * Eigen::Matrix2d::Identity();
-  std::vector<int> accepted;
+  const StateMatrix P0 = P_;
+  accepted_.clear();
   int rejected = 0;
   Eigen::Vector2d z_pred;
-  Eigen::MatrixXd H;
+  MarkerJacobian H;
   for (int i = 0; i < num_markers; ++i) {
     if (!frame.marker_world_m[i]) continue;
     ++*seen;
-    ObserveMarker(x_, i, &z_pred, &H);
+    ObserveMarker(x_.data(), i, &z_pred, &H);
     const Eigen::Vector2d innovation = frame.marker_world_m[i]->head<2>() - z_pred;
-    const Eigen::Matrix2d S = H * P_ * H.transpose() + R;
+    const MarkerJacobian HP = H * P0;
+    const Eigen::Matrix2d S = HP * H.transpose() + R;
     const double d2 = innovation.dot(S.ldlt().solve(innovation));
     if (!(d2 <= options_.gate_chi2)) {
       ++rejected;
       continue;
     }
-    accepted.push_back(i);
+    accepted_.push_back(i);
   }
-  if (accepted.empty()) return rejected;
-  const int m = static_cast<int>(accepted.size());
-  const int n = state_size();
-  Eigen::VectorXd innovation(2 * m);
-  Eigen::MatrixXd H_all(2 * m, n);
-  for (int a = 0; a < m; ++a) {
-    ObserveMarker(x_, accepted[a], &z_pred, &H);
-    innovation.segment<2>(2 * a) = frame.marker_world_m[accepted[a]]->head<2>() - z_pred;
-    H_all.block(2 * a, 0, 2, n) = H;
-    (*used)[accepted[a]] = true;
+  if (accepted_.empty()) return rejected;
+  // The batch update over all accepted markers (stacked H, block-diagonal R),
+  // done as one 2-row update per marker: with every H_i and predicted z_i taken
+  // at the prior state x0 and the innovation of marker i corrected by the
+  // updates before it (nu_i - H_i (x - x0)), the sequence equals the batch
+  // Kalman update exactly (independent measurement blocks). Joseph form.
+  const StateVector x0 = x_;
+  StateVector x = x0;  // yaw unwrapped until the end
+  StateMatrix P = P0;
+  for (int i : accepted_) {
+    ObserveMarker(x0.data(), i, &z_pred, &H);
+    const Eigen::Vector2d innovation =
+        frame.marker_world_m[i]->head<2>() - z_pred - H * (x - x0);
+    const GainMatrix PHt = P * H.transpose();
+    const Eigen::Matrix2d S = H * PHt + R;
+    // K = P H^T S^-1, as (S^-1 (H P))^T with S and P symmetric.
+    const GainMatrix K = S.ldlt().solve(PHt.transpose()).transpose();
+    x += K * innovation;
+    StateMatrix I_KH = -K * H;
+    I_KH.diagonal().array() += 1.0;
+    const StateMatrix I_KH_P = I_KH * P;
+    P.noalias() = I_KH_P * I_KH.transpose();
+    P.noalias() += r * K * K.transpose();  // K R K^T with R = r I
+    (*used)[i] = true;
   }
-  const Eigen::MatrixXd R_all = r * Eigen::MatrixXd::Identity(2 * m, 2 * m);
-  const Eigen::MatrixXd S = H_all * P_ * H_all.transpose() + R_all;
-  const Eigen::MatrixXd K = S.ldlt().solve(H_all * P_).transpose();  // P H^T S^-1 (S, P symmetric)
-  x_ += K * innovation;
+  x_ = x;
   x_(kTruckYaw) = WrapAngleRad(x_(kTruckYaw));
-  const Eigen::MatrixXd I_KH = Eigen::MatrixXd::Identity(n, n) - K * H_all;
-  P_ = I_KH * P_ * I_KH.transpose() + K * R_all * K.transpose();  // Joseph form
-  P_ = 0.5 * (P_ + P_.transpose());
+  P_ = 0.5 * (P + P.transpose());
   return rejected;
 }
 
@@ -274,6 +307,11 @@ Estimate EkfEstimator::MakeEstimate(double time_s, const Frame* frame,
   e.velocity_world_mps = Eigen::Vector3d(speed * std::cos(yaw), speed * std::sin(yaw), 0.0);
   e.pose_covariance = P_.topLeftCorner<3, 3>();
   e.covariance_valid = true;
+  if (options_.model.kind == ProcessModelKind::kUnicycle) {
+    // The whole state, for the two-filter smoother.
+    e.motion = Eigen::Vector2d(x_(kUniV), x_(kUniW));
+    e.state_covariance = P_.topLeftCorner<kUnicycleStateSize, kUnicycleStateSize>();
+  }
   // The paper's reconstruction (eqs. 21-24): each missing marker from every
   // marker used this tick, with its known distance and direction (heading plus
   // the fixed body angle), averaged; from the predicted pose when none was used.
@@ -304,6 +342,11 @@ Estimate EkfEstimator::MakeEstimate(double time_s, const Frame* frame,
   return e;
 }
 
+void EkfEstimator::MarkSeenAsUsed(const Frame& frame) {
+  used_.assign(body_.num_markers(), false);
+  for (int i = 0; i < body_.num_markers(); ++i) used_[i] = frame.marker_world_m[i].has_value();
+}
+
 Estimate EkfEstimator::Update(const std::vector<Frame>& frames, double tick_time_s) {
   const auto start = std::chrono::steady_clock::now();
   for (const Frame& frame : frames) {
@@ -311,53 +354,55 @@ Estimate EkfEstimator::Update(const std::vector<Frame>& frames, double tick_time
         << "frame " << frame.frame_index << " does not hold the body's markers";
     if (frame.controls) controls_.Add(frame.time_s, *frame.controls);
   }
-  std::vector<const Frame*> to_fuse;
-  if (!frames.empty()) {
-    if (options_.newest_frame_only) {
-      to_fuse.push_back(&frames.back());
-    } else {
-      for (const Frame& frame : frames) to_fuse.push_back(&frame);
-    }
-  }
-  std::vector<bool> used;
+  // The frames to fuse: the newest only (the paper), or all in order.
+  const size_t first_fused =
+      options_.newest_frame_only && !frames.empty() ? frames.size() - 1 : 0;
+  used_.clear();
   const Frame* last_frame = nullptr;
   int rejected_this_tick = 0;
-  for (const Frame* frame : to_fuse) {
+  for (size_t f = first_fused; f < frames.size(); ++f) {
+    const Frame* frame = &frames[f];
     last_frame = frame;
+    // The pose fit is needed only to (re-)initialise: computed on demand.
     PlanarPose fitted;
-    std::string fit_error;
-    const bool can_fit = frame->NumSeen() >= 2 && FitPlanarPose(body_, *frame, &fitted, &fit_error);
-    if (!initialized_ || (lost_ && can_fit)) {
-      if (can_fit) {
-        Initialize(*frame, fitted);
-        used.assign(body_.num_markers(), false);
-        for (int i = 0; i < body_.num_markers(); ++i) used[i] = frame->marker_world_m[i].has_value();
+    int fit_state = -1;  // -1 not tried, 0 failed, 1 fitted
+    const auto can_fit = [&]() {
+      if (fit_state < 0) {
+        std::string fit_error;
+        fit_state = frame->NumSeen() >= 2 && FitPlanarPose(body_, *frame, &fitted, &fit_error);
       }
-      continue;
+      return fit_state == 1;
+    };
+    if (!initialized_ || lost_) {
+      if (can_fit()) {
+        Initialize(*frame, fitted);
+        MarkSeenAsUsed(*frame);
+        continue;
+      }
+      if (!initialized_) continue;
     }
     if (frame->time_s > state_time_s_) PredictTo(frame->time_s);
     int seen = 0;
-    const int rejected = UpdateWithFrame(*frame, &used, &seen);
+    const int rejected = UpdateWithFrame(*frame, &used_, &seen);
     rejected_this_tick += rejected;
     total_rejected_ += rejected;
-    const bool any_used = std::find(used.begin(), used.end(), true) != used.end();
+    const bool any_used = std::find(used_.begin(), used_.end(), true) != used_.end();
     if (any_used) {
       last_fused_time_s_ = frame->time_s;
       consecutive_rejected_ticks_ = 0;
     } else if (seen >= 2 && rejected == seen) {
-      if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks && can_fit) {
+      if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks && can_fit()) {
         Initialize(*frame, fitted);
-        used.assign(body_.num_markers(), false);
-        for (int i = 0; i < body_.num_markers(); ++i) used[i] = frame->marker_world_m[i].has_value();
+        MarkSeenAsUsed(*frame);
       }
     }
   }
   double estimate_time_s = last_frame != nullptr ? last_frame->time_s : tick_time_s;
   if (initialized_ && last_frame == nullptr && tick_time_s > state_time_s_) PredictTo(tick_time_s);
   if (initialized_) estimate_time_s = std::max(estimate_time_s, state_time_s_);
-  Estimate e = MakeEstimate(estimate_time_s, last_frame, used);
+  Estimate e = MakeEstimate(estimate_time_s, last_frame, used_);
   if (initialized_) {
-    const bool any_used = std::find(used.begin(), used.end(), true) != used.end();
+    const bool any_used = std::find(used_.begin(), used_.end(), true) != used_.end();
     e.status = InitializedStatus(any_used, estimate_time_s - last_fused_time_s_,
                                  options_.lost_timeout_s);
     if (e.status == EstimateStatus::kLost) lost_ = true;

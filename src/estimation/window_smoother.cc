@@ -29,94 +29,144 @@ double MsSince(Clock::time_point start) {
 
 bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
 
-// Where each parameter block of a dense Gauss-Newton system starts.
-class DenseLayout {
+// Every factor of the window is wrapped in a LinearizedFactor: it forwards to
+// the factor and keeps a copy of the residuals and Jacobians of its last
+// evaluation with Jacobians. Ceres evaluates the Jacobians of every residual
+// block at the start of a solve and again at every accepted point, and the
+// solution it returns is the last accepted point, so after a usable solve the
+// copies are the linearisation at the solution: the newest-state covariance
+// and the next tick's marginalization reuse them instead of evaluating every
+// factor again. (After a failed solve the smoother restores the warm start and
+// marks the copies stale; they are then re-evaluated on use.)
+class LinearizedFactor : public ceres::CostFunction {
  public:
-  void Add(const double* block, int size) {
-    entries_.push_back({block, dim_, size});
-    dim_ += size;
+  explicit LinearizedFactor(ceres::CostFunction* factor) : factor_(factor) {
+    set_num_residuals(factor_->num_residuals());
+    *mutable_parameter_block_sizes() = factor_->parameter_block_sizes();
+    int total = num_residuals();
+    for (int32_t size : parameter_block_sizes()) {
+      jacobian_offsets_.push_back(total);
+      total += num_residuals() * size;
+    }
+    values_.assign(total, 0.0);
+    jacobian_ptrs_.resize(jacobian_offsets_.size());
+    for (size_t b = 0; b < jacobian_offsets_.size(); ++b) {
+      jacobian_ptrs_[b] = values_.data() + jacobian_offsets_[b];
+    }
   }
-  int dim() const { return dim_; }
-  // Offset of `block`, or -1 when it is not in the layout.
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    if (!factor_->Evaluate(parameters, residuals, jacobians)) return false;
+    if (jacobians == nullptr) return true;
+    const int num_residuals = this->num_residuals();
+    std::copy(residuals, residuals + num_residuals, values_.begin());
+    for (size_t b = 0; b < jacobian_offsets_.size(); ++b) {
+      if (jacobians[b] == nullptr) continue;  // a constant block
+      const int size = num_residuals * parameter_block_sizes()[b];
+      std::copy(jacobians[b], jacobians[b] + size, values_.begin() + jacobian_offsets_[b]);
+    }
+    return true;
+  }
+
+  // Evaluates again at `parameters` (all Jacobians) into the copies.
+  bool Relinearize(double const* const* parameters) const {
+    return factor_->Evaluate(parameters, values_.data(), jacobian_ptrs_.data());
+  }
+  const double* residuals() const { return values_.data(); }
+  const double* jacobian(int block) const { return values_.data() + jacobian_offsets_[block]; }
+
+ private:
+  std::unique_ptr<ceres::CostFunction> factor_;
+  std::vector<int> jacobian_offsets_;
+  mutable std::vector<double> values_;  // residuals, then each block's row-major Jacobian
+  mutable std::vector<double*> jacobian_ptrs_;
+};
+
+ceres::CostFunction* Linearized(ceres::CostFunction* factor) { return new LinearizedFactor(factor); }
+
+// Where the parameter blocks of a small dense Gauss-Newton system start: the
+// state s_k at 0, optionally s_k+1 at n, and the global blocks (layout,
+// actuator) from global_offset on.
+struct SystemLayout {
+  struct Global {
+    const double* block;
+    int offset;  // within the globals
+    int size;
+  };
+  const double* state = nullptr;
+  const double* next_state = nullptr;
+  int state_size = 0;
+  int global_offset = 0;
+  const std::vector<Global>* globals = nullptr;
+
+  int dim() const {
+    if (globals->empty()) return global_offset;
+    return global_offset + globals->back().offset + globals->back().size;
+  }
+  // Offset of `block`, or -1 when it is not in the system.
   int Offset(const double* block) const {
-    for (const Entry& e : entries_) {
-      if (e.block == block) return e.offset;
+    if (block == state) return 0;
+    if (block == next_state) return state_size;
+    for (const Global& g : *globals) {
+      if (g.block == block) return global_offset + g.offset;
     }
     return -1;
   }
-
- private:
-  struct Entry {
-    const double* block;
-    int offset;
-    int size;
-  };
-  std::vector<Entry> entries_;
-  int dim_ = 0;
 };
 
-// Adds J^T J (and J^T r when gradient != nullptr) of one residual block,
-// linearised at the current parameter values, to the dense system. A robust
-// loss enters with its first-order (IRLS) weight sqrt(rho'(|r|^2)). Constant
-// parameter blocks are skipped; every other block must be in the layout.
-// scratch is reused between calls (no allocation once grown).
+// Adds J^T J (and J^T r when gradient != nullptr) of one residual block to the
+// dense system, from the block's linearisation (re-evaluated first when
+// `relinearize`). A robust loss enters with its first-order (IRLS) weight
+// sqrt(rho'(|r|^2)). Constant parameter blocks are skipped; every other block
+// must be in the layout. blocks is reused between calls.
 void AccumulateResidualBlock(const ceres::Problem& problem, ceres::ResidualBlockId id,
-                             const DenseLayout& layout, Eigen::MatrixXd* information,
-                             Eigen::VectorXd* gradient, std::vector<double>* scratch,
+                             const SystemLayout& layout, bool relinearize,
+                             Eigen::MatrixXd* information, Eigen::VectorXd* gradient,
                              std::vector<double*>* blocks) {
-  const ceres::CostFunction* cost = problem.GetCostFunctionForResidualBlock(id);
+  const auto* factor =
+      static_cast<const LinearizedFactor*>(problem.GetCostFunctionForResidualBlock(id));
   const ceres::LossFunction* loss = problem.GetLossFunctionForResidualBlock(id);
   problem.GetParameterBlocksForResidualBlock(id, blocks);
+  if (relinearize) CHECK(factor->Relinearize(blocks->data())) << "a window factor failed to evaluate";
   const int num_blocks = static_cast<int>(blocks->size());
-  const int num_residuals = cost->num_residuals();
-  const std::vector<int32_t>& sizes = cost->parameter_block_sizes();
-  int total = num_residuals;
-  for (int b = 0; b < num_blocks; ++b) total += num_residuals * sizes[b];
-  if (static_cast<int>(scratch->size()) < total) scratch->resize(total);
-  double* residuals = scratch->data();
-  double* jacobian_ptrs[16];
-  CHECK_LE(num_blocks, 16);
-  double* next = residuals + num_residuals;
-  for (int b = 0; b < num_blocks; ++b) {
-    jacobian_ptrs[b] = next;
-    next += num_residuals * sizes[b];
-  }
-  const bool ok = cost->Evaluate(blocks->data(), residuals, jacobian_ptrs);
-  CHECK(ok) << "a window factor failed to evaluate";
+  const int num_residuals = factor->num_residuals();
+  const std::vector<int32_t>& sizes = factor->parameter_block_sizes();
   using RowMajorMap =
-      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
-  Eigen::Map<Eigen::VectorXd> r(residuals, num_residuals);
-  double weight = 1.0;
+      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
+  const Eigen::Map<const Eigen::VectorXd> r(factor->residuals(), num_residuals);
+  // The IRLS weight enters both Jacobians of every product: weight^2 once.
+  double weight2 = 1.0;
   if (loss != nullptr) {
     double rho[3];
     loss->Evaluate(r.squaredNorm(), rho);
-    weight = std::sqrt(std::max(rho[1], 0.0));
+    weight2 = std::max(rho[1], 0.0);
   }
-  int offsets[16];
+  constexpr int kMaxBlocks = 16;
+  CHECK_LE(num_blocks, kMaxBlocks);
+  int offsets[kMaxBlocks];
   for (int b = 0; b < num_blocks; ++b) {
-    offsets[b] = -1;
-    if (problem.IsParameterBlockConstant((*blocks)[b])) continue;
     offsets[b] = layout.Offset((*blocks)[b]);
-    CHECK_GE(offsets[b], 0) << "residual block reaches a parameter block outside the system";
-  }
-  if (weight != 1.0) {
-    for (int i = 0; i < total; ++i) residuals[i] *= weight;  // residuals and Jacobians
+    if (offsets[b] < 0) {
+      CHECK(problem.IsParameterBlockConstant((*blocks)[b]))
+          << "residual block reaches a parameter block outside the system";
+    }
   }
   // Tiny blocks: coefficient-wise (lazy) products, no GEMM set-up, no temporaries.
   for (int a = 0; a < num_blocks; ++a) {
     if (offsets[a] < 0) continue;
-    const RowMajorMap ja(jacobian_ptrs[a], num_residuals, sizes[a]);
+    const RowMajorMap ja(factor->jacobian(a), num_residuals, sizes[a]);
     if (gradient != nullptr) {
-      gradient->segment(offsets[a], sizes[a]).noalias() += ja.transpose().lazyProduct(r);
+      gradient->segment(offsets[a], sizes[a]).noalias() += weight2 * ja.transpose().lazyProduct(r);
     }
     for (int b = a; b < num_blocks; ++b) {
       if (offsets[b] < 0) continue;
-      const RowMajorMap jb(jacobian_ptrs[b], num_residuals, sizes[b]);
+      const RowMajorMap jb(factor->jacobian(b), num_residuals, sizes[b]);
       auto target = information->block(offsets[a], offsets[b], sizes[a], sizes[b]);
-      target.noalias() += ja.transpose().lazyProduct(jb);
+      target.noalias() += weight2 * ja.transpose().lazyProduct(jb);
       if (b != a) {
         information->block(offsets[b], offsets[a], sizes[b], sizes[a]).noalias() +=
-            jb.transpose().lazyProduct(ja);
+            weight2 * jb.transpose().lazyProduct(ja);
       }
     }
   }
@@ -131,6 +181,25 @@ Eigen::MatrixXd InverseSpd(const Eigen::MatrixXd& matrix) {
   }
   return SymmetricPseudoInverse(matrix);
 }
+
+// Ends a solve after a successful iteration whose step norm is at most
+// max_step_norm (WindowSmootherOptions::converged_step_norm). Ceres' own
+// function tolerance would need one or two more linear solves that only
+// confirm the convergence.
+class ConvergedStepCallback : public ceres::IterationCallback {
+ public:
+  explicit ConvergedStepCallback(double max_step_norm) : max_step_norm_(max_step_norm) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    if (summary.iteration > 0 && summary.step_is_successful &&
+        summary.step_norm <= max_step_norm_) {
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const double max_step_norm_;
+};
 
 }  // namespace
 
@@ -158,6 +227,10 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
 bool WindowSmootherOptions::IsValid(std::string* error) const {
   if (window_ticks < 2) {
     *error = "window_ticks must be >= 2, got " + std::to_string(window_ticks);
+    return false;
+  }
+  if (!std::isfinite(converged_step_norm) || converged_step_norm < 0.0) {
+    *error = "converged_step_norm must be >= 0, got " + std::to_string(converged_step_norm);
     return false;
   }
   if (!Positive(max_solve_ms)) {
@@ -203,6 +276,46 @@ struct WindowSmoother::State {
   ceres::ResidualBlockId process_to_next = nullptr;
   bool has_frame = false;
   Frame frame;
+};
+
+struct WindowSmoother::Linearization {
+  // The global blocks (layout, then the actuator when estimated) and their
+  // offsets within the globals of a dense system.
+  std::vector<SystemLayout::Global> globals;
+  int num_global = 0;
+  // False when the factors' copies may not be the linearisation at the current
+  // values (after a failed solve): they are then evaluated again on use.
+  bool current = false;
+  int actuator_offset = -1;  // of the actuator within the globals (-1: not estimated)
+  // Work matrices of the marginalization and the covariance, reused (no
+  // allocation once sized): a dense system, and the state-globals and
+  // globals-globals blocks of the covariance's elimination.
+  Eigen::MatrixXd information;
+  Eigen::VectorXd gradient;
+  Eigen::MatrixXd state_global, carry_state_global, next_state_global, gain_global, global_global;
+  std::vector<double*> blocks;
+
+  // The factor of `id` with its linearisation at the current values.
+  const LinearizedFactor& Linearized(const ceres::Problem& problem,
+                                     ceres::ResidualBlockId id) {
+    const auto* factor =
+        static_cast<const LinearizedFactor*>(problem.GetCostFunctionForResidualBlock(id));
+    if (!current) {
+      problem.GetParameterBlocksForResidualBlock(id, &blocks);
+      CHECK(factor->Relinearize(blocks.data())) << "a window factor failed to evaluate";
+    }
+    return *factor;
+  }
+
+  SystemLayout Layout(const double* state, const double* next_state, int state_size) const {
+    SystemLayout layout;
+    layout.state = state;
+    layout.next_state = next_state;
+    layout.state_size = state_size;
+    layout.global_offset = next_state != nullptr ? 2 * state_size : state_size;
+    layout.globals = &globals;
+    return layout;
+  }
 };
 
 std::unique_ptr<WindowSmoother> WindowSmoother::Create(const WindowSmootherOptions& options,
@@ -266,7 +379,7 @@ WindowSmoother::WindowSmoother(const WindowSmootherOptions& options, const Rigid
       for (int j = i + 1; j < m; ++j) {
         const double distance_m = (layout0[i] - layout0[j]).norm();
         global_factor_ids_.push_back(problem_->AddResidualBlock(
-            MarkerDistanceFactor::Create(distance_m, options_.distance_stddev_m), nullptr,
+            Linearized(MarkerDistanceFactor::Create(distance_m, options_.distance_stddev_m)), nullptr,
             layout_m_[i].data(), layout_m_[j].data()));
       }
     }
@@ -274,7 +387,8 @@ WindowSmoother::WindowSmoother(const WindowSmootherOptions& options, const Rigid
   std::vector<double*> layout_blocks;
   for (int i = 0; i < m; ++i) layout_blocks.push_back(layout_m_[i].data());
   global_factor_ids_.push_back(problem_->AddResidualBlock(
-      LayoutGaugeFactor::Create(layout0, options_.layout_gauge_stddev_m), nullptr, layout_blocks));
+      Linearized(LayoutGaugeFactor::Create(layout0, options_.layout_gauge_stddev_m)), nullptr,
+      layout_blocks));
 
   // The actuator block (truck).
   const TruckActuatorModel& a = options_.model.truck.actuator;
@@ -287,11 +401,18 @@ WindowSmoother::WindowSmoother(const WindowSmootherOptions& options, const Rigid
                                    options_.steering_gain_stddev,
                                    options_.steering_offset_stddev_radps);
       global_factor_ids_.push_back(problem_->AddResidualBlock(
-          ActuatorPriorFactor::Create(actuator_, SqrtInformationFromStddev<4>(stddev)), nullptr,
-          actuator_.data()));
+          Linearized(ActuatorPriorFactor::Create(actuator_, SqrtInformationFromStddev<4>(stddev))),
+          nullptr, actuator_.data()));
     } else {
       problem_->SetParameterBlockConstant(actuator_.data());
     }
+  }
+  linearization_ = std::make_unique<Linearization>();
+  for (double* g : GlobalBlocks()) {
+    const int size = problem_->ParameterBlockSize(g);
+    if (g == actuator_.data()) linearization_->actuator_offset = linearization_->num_global;
+    linearization_->globals.push_back({g, linearization_->num_global, size});
+    linearization_->num_global += size;
   }
 }
 
@@ -358,8 +479,9 @@ void WindowSmoother::AddInitialPrior(State* state) {
   std::vector<bool> is_angle(n, false);
   is_angle[kTruckYaw] = true;
   prior_id_ = problem_->AddResidualBlock(
-      new MarginalizationPriorFactor({n}, Eigen::Map<Eigen::VectorXd>(state->x, n), is_angle,
-                                     stddev.cwiseInverse().asDiagonal(), Eigen::VectorXd::Zero(n)),
+      Linearized(new MarginalizationPriorFactor({n}, Eigen::Map<Eigen::VectorXd>(state->x, n),
+                                                is_angle, stddev.cwiseInverse().asDiagonal(),
+                                                Eigen::VectorXd::Zero(n))),
       nullptr, state->x);
 }
 
@@ -413,8 +535,8 @@ void WindowSmoother::AddState(double time_s, const Frame* frame) {
                                    truck.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s),
                                    truck.yaw_rate_noise_rad_per_sqrt_s * std::sqrt(dt_s));
       previous.process_to_next = problem_->AddResidualBlock(
-          TruckProcessFactor::Create(c.u_throttle, c.u_steering, dt_s,
-                                     SqrtInformationFromStddev<3>(stddev)),
+          Linearized(TruckProcessFactor::Create(c.u_throttle, c.u_steering, dt_s,
+                                                SqrtInformationFromStddev<3>(stddev))),
           nullptr, previous.x, state->x, actuator_.data());
     } else {
       const UnicycleModelOptions& uni = options_.model.unicycle;
@@ -430,8 +552,8 @@ void WindowSmoother::AddState(double time_s, const Frame* frame) {
           uni.linear_acceleration_noise_mps2_sqrt_s * std::sqrt(dt_s),
           uni.angular_acceleration_noise_radps2_sqrt_s * std::sqrt(dt_s);
       previous.process_to_next = problem_->AddResidualBlock(
-          UnicycleProcessFactor::Create(dt_s, SqrtInformationFromStddev<5>(stddev)), nullptr,
-          previous.x, state->x);
+          Linearized(UnicycleProcessFactor::Create(dt_s, SqrtInformationFromStddev<5>(stddev))),
+          nullptr, previous.x, state->x);
     }
   }
 
@@ -443,7 +565,8 @@ void WindowSmoother::AddState(double time_s, const Frame* frame) {
       const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
       if (!seen || !seen->allFinite()) continue;
       state->observation_ids.push_back(problem_->AddResidualBlock(
-          MarkerObservationFactor::Create(seen->head<2>(), sqrt_information, n), loss_.get(),
+          Linearized(MarkerObservationFactor::Create(seen->head<2>(), sqrt_information, n)),
+          loss_.get(),
           state->x, layout_m_[i].data()));
       state->observed_markers.push_back(i);
     }
@@ -457,26 +580,27 @@ void WindowSmoother::MarginalizeOldest() {
   State& oldest = *states_[0];
   State& next = *states_[1];
   const int n = state_size();
-  const std::vector<double*> globals = GlobalBlocks();
-  DenseLayout layout;
-  layout.Add(oldest.x, n);
-  layout.Add(next.x, n);
-  for (double* g : globals) layout.Add(g, problem_->ParameterBlockSize(g));
+  Linearization& lin = *linearization_;
+  const SystemLayout layout = lin.Layout(oldest.x, next.x, n);
   const int dim = layout.dim();
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(dim, dim);
-  Eigen::VectorXd gradient = Eigen::VectorXd::Zero(dim);
+  lin.information.setZero(dim, dim);
+  lin.gradient.setZero(dim);
+  const bool relinearize = !lin.current;
   if (prior_id_ != nullptr) {
-    AccumulateResidualBlock(*problem_, prior_id_, layout, &information, &gradient, &scratch_, &scratch_blocks_);
+    AccumulateResidualBlock(*problem_, prior_id_, layout, relinearize, &lin.information,
+                            &lin.gradient, &lin.blocks);
   }
   for (ceres::ResidualBlockId id : oldest.observation_ids) {
-    AccumulateResidualBlock(*problem_, id, layout, &information, &gradient, &scratch_, &scratch_blocks_);
+    AccumulateResidualBlock(*problem_, id, layout, relinearize, &lin.information, &lin.gradient,
+                            &lin.blocks);
   }
   if (oldest.process_to_next != nullptr) {
-    AccumulateResidualBlock(*problem_, oldest.process_to_next, layout, &information, &gradient, &scratch_, &scratch_blocks_);
+    AccumulateResidualBlock(*problem_, oldest.process_to_next, layout, relinearize,
+                            &lin.information, &lin.gradient, &lin.blocks);
   }
   Eigen::MatrixXd information_kept;
   Eigen::VectorXd gradient_kept;
-  SchurComplement(information, gradient, n, &information_kept, &gradient_kept);
+  SchurComplement(lin.information, lin.gradient, n, &information_kept, &gradient_kept);
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd r0;
   // The old prior goes with the oldest state (it depends on it).
@@ -490,16 +614,15 @@ void WindowSmoother::MarginalizeOldest() {
   blocks.push_back(next.x);
   x0.head(n) = Eigen::Map<const Eigen::VectorXd>(next.x, n);
   is_angle[kTruckYaw] = true;
-  int offset = n;
-  for (double* g : globals) {
-    const int size = problem_->ParameterBlockSize(g);
-    sizes.push_back(size);
-    blocks.push_back(g);
-    x0.segment(offset, size) = Eigen::Map<const Eigen::VectorXd>(g, size);
-    offset += size;
+  for (const SystemLayout::Global& g : lin.globals) {
+    sizes.push_back(g.size);
+    blocks.push_back(const_cast<double*>(g.block));
+    x0.segment(n + g.offset, g.size) = Eigen::Map<const Eigen::VectorXd>(g.block, g.size);
   }
   prior_id_ = problem_->AddResidualBlock(
-      new MarginalizationPriorFactor(sizes, x0, is_angle, jacobian, r0), nullptr, blocks);
+      Linearized(new MarginalizationPriorFactor(sizes, x0, is_angle, jacobian, r0)), nullptr,
+      blocks);
+  // The new prior has no linearisation yet: it is evaluated by the next solve.
 }
 
 void WindowSmoother::RemoveOldest() {
@@ -512,61 +635,114 @@ void WindowSmoother::RemoveOldest() {
 }
 
 bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const {
+  return state_size() == kTruckStateSize ? NewestCovarianceOfSize<kTruckStateSize>(covariance)
+                                         : NewestCovarianceOfSize<kUnicycleStateSize>(covariance);
+}
+
+template <int N>
+bool WindowSmoother::NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const {
   // Eliminates s_0, s_1, ... in order on the banded system [s_k, s_k+1, globals]:
-  // O(N) small dense steps (docs/formulation.md, "Covariance of the newest pose").
-  const int n = state_size();
-  const std::vector<double*> globals = GlobalBlocks();
-  int num_global = 0;
-  for (double* g : globals) num_global += problem_->ParameterBlockSize(g);
-  Eigen::MatrixXd carry = Eigen::MatrixXd::Zero(n + num_global, n + num_global);
+  // O(N) small dense steps (docs/formulation.md, "Covariance of the newest pose"),
+  // from the linearisation of the last solve. N: the state size (3 truck, 5
+  // unicycle), so that the per-state blocks have fixed sizes; the process factor
+  // has N residuals and the blocks (s_k, s_k+1[, actuator]).
+  using MatrixN = Eigen::Matrix<double, N, N>;
+  using StateJacobian = Eigen::Map<const Eigen::Matrix<double, N, N, Eigen::RowMajor>>;
+  using ActuatorJacobian =
+      Eigen::Map<const Eigen::Matrix<double, N, kActuatorParamSize, Eigen::RowMajor>>;
+  using ObservationStateJacobian = Eigen::Map<const Eigen::Matrix<double, 2, N, Eigen::RowMajor>>;
+  using ObservationLayoutJacobian = Eigen::Map<const Eigen::Matrix<double, 2, 2, Eigen::RowMajor>>;
+  Linearization& lin = *linearization_;
+  const int g = lin.num_global;
+  const int a = lin.actuator_offset;
+  // The information of s_k (h_ss), of s_k with the globals (state_global) and
+  // of the globals (global_global), with everything before s_k eliminated.
+  MatrixN h_ss = MatrixN::Zero();
+  lin.state_global.setZero(N, g);
+  lin.global_global.setZero(g, g);
   {
-    DenseLayout global_layout;
-    for (double* g : globals) global_layout.Add(g, problem_->ParameterBlockSize(g));
-    Eigen::MatrixXd global_information = Eigen::MatrixXd::Zero(num_global, num_global);
+    // The global factors, and below the prior of s_0, through the generic
+    // dense accumulation over [s_0, globals] (once per tick).
+    const SystemLayout layout = lin.Layout(nullptr, nullptr, N);
+    lin.information.setZero(N + g, N + g);
     for (ceres::ResidualBlockId id : global_factor_ids_) {
-      AccumulateResidualBlock(*problem_, id, global_layout, &global_information, nullptr, &scratch_,
-                              &scratch_blocks_);
+      AccumulateResidualBlock(*problem_, id, layout, !lin.current, &lin.information, nullptr,
+                              &lin.blocks);
     }
-    carry.bottomRightCorner(num_global, num_global) = global_information;
+    if (prior_id_ != nullptr) {
+      AccumulateResidualBlock(*problem_, prior_id_, lin.Layout(states_.front()->x, nullptr, N),
+                              !lin.current, &lin.information, nullptr, &lin.blocks);
+    }
+    h_ss = lin.information.topLeftCorner<N, N>();
+    lin.state_global = lin.information.topRightCorner(N, g);
+    lin.global_global = lin.information.bottomRightCorner(g, g);
   }
   const int count = static_cast<int>(states_.size());
   for (int k = 0; k < count; ++k) {
     const State& state = *states_[k];
-    const bool last = k == count - 1;
-    DenseLayout layout;
-    layout.Add(state.x, n);
-    if (!last) layout.Add(states_[k + 1]->x, n);
-    for (double* g : globals) layout.Add(g, problem_->ParameterBlockSize(g));
-    const int dim = layout.dim();
-    Eigen::MatrixXd information = Eigen::MatrixXd::Zero(dim, dim);
-    // The carried marginal information over [s_k, globals].
-    const int g0 = last ? n : 2 * n;
-    information.topLeftCorner(n, n) += carry.topLeftCorner(n, n);
-    information.block(0, g0, n, num_global) += carry.topRightCorner(n, num_global);
-    information.block(g0, 0, num_global, n) += carry.bottomLeftCorner(num_global, n);
-    information.bottomRightCorner(num_global, num_global) +=
-        carry.bottomRightCorner(num_global, num_global);
-    if (k == 0 && prior_id_ != nullptr) {
-      AccumulateResidualBlock(*problem_, prior_id_, layout, &information, nullptr, &scratch_, &scratch_blocks_);
+    for (size_t j = 0; j < state.observation_ids.size(); ++j) {
+      const ceres::ResidualBlockId id = state.observation_ids[j];
+      const LinearizedFactor& factor = lin.Linearized(*problem_, id);
+      const ceres::LossFunction* loss = problem_->GetLossFunctionForResidualBlock(id);
+      double weight2 = 1.0;  // IRLS weight squared (AccumulateResidualBlock)
+      if (loss != nullptr) {
+        double rho[3];
+        loss->Evaluate(Eigen::Map<const Eigen::Vector2d>(factor.residuals()).squaredNorm(), rho);
+        weight2 = std::max(rho[1], 0.0);
+      }
+      const ObservationStateJacobian j_s(factor.jacobian(0));
+      const ObservationLayoutJacobian j_l(factor.jacobian(1));
+      const int l = lin.globals[state.observed_markers[j]].offset;
+      h_ss.noalias() += weight2 * j_s.transpose() * j_s;
+      lin.state_global.template middleCols<2>(l).noalias() += weight2 * j_s.transpose() * j_l;
+      lin.global_global.template block<2, 2>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
     }
-    for (ceres::ResidualBlockId id : state.observation_ids) {
-      AccumulateResidualBlock(*problem_, id, layout, &information, nullptr, &scratch_, &scratch_blocks_);
+    if (k == count - 1) break;
+    // The process factor to s_k+1.
+    const LinearizedFactor& process = lin.Linearized(*problem_, state.process_to_next);
+    const StateJacobian j_k(process.jacobian(0));
+    const StateJacobian j_k1(process.jacobian(1));
+    h_ss.noalias() += j_k.transpose() * j_k;
+    const MatrixN h_s_next = j_k.transpose() * j_k1;
+    MatrixN h_next = j_k1.transpose() * j_k1;
+    lin.next_state_global.setZero(N, g);
+    if (a >= 0) {
+      const ActuatorJacobian j_a(process.jacobian(2));
+      lin.state_global.template middleCols<kActuatorParamSize>(a).noalias() +=
+          j_k.transpose() * j_a;
+      lin.next_state_global.template middleCols<kActuatorParamSize>(a).noalias() =
+          j_k1.transpose() * j_a;
+      lin.global_global.template block<kActuatorParamSize, kActuatorParamSize>(a, a).noalias() +=
+          j_a.transpose() * j_a;
     }
-    if (last) {
-      if (!information.allFinite()) return false;
-      const Eigen::MatrixXd full = InverseSpd(information);
-      *covariance = full.topLeftCorner(n, n);
-      return covariance->allFinite() && covariance->diagonal().minCoeff() > 0.0;
+    // Eliminate s_k: with K = H_ss^-1 [H_s,next, H_s,globals],
+    //   H_next        -= H_s,next^T K_next,   H_next,globals -= H_s,next^T K_globals,
+    //   H_globals     -= H_s,globals^T K_globals.
+    const Eigen::LLT<MatrixN> llt(h_ss);
+    MatrixN h_ss_inverse;
+    if (llt.info() == Eigen::Success) {
+      h_ss_inverse = llt.solve(MatrixN::Identity());
+    } else {
+      h_ss_inverse = SymmetricPseudoInverse(h_ss);
     }
-    AccumulateResidualBlock(*problem_, state.process_to_next, layout, &information, nullptr, &scratch_, &scratch_blocks_);
-    // Eliminate s_k: carry = H_rr - H_rk H_kk^-1 H_kr over [s_k+1, globals].
-    const int r = dim - n;
-    const Eigen::MatrixXd h_kk_inverse = InverseSpd(information.topLeftCorner(n, n));
-    const Eigen::MatrixXd gain = information.bottomLeftCorner(r, n).lazyProduct(h_kk_inverse);
-    carry = information.bottomRightCorner(r, r);
-    carry.noalias() -= gain.lazyProduct(information.topRightCorner(n, r));
+    const MatrixN gain_next = h_ss_inverse * h_s_next;
+    lin.gain_global.noalias() = h_ss_inverse * lin.state_global;
+    h_next.noalias() -= h_s_next.transpose() * gain_next;
+    lin.next_state_global.noalias() -= h_s_next.transpose() * lin.gain_global;
+    lin.global_global.noalias() -= lin.state_global.transpose().lazyProduct(lin.gain_global);
+    h_ss = h_next;
+    lin.state_global.swap(lin.next_state_global);
   }
-  return false;
+  // The newest state: invert the system over [s_newest, globals].
+  Eigen::MatrixXd& information = lin.information;
+  information.topLeftCorner<N, N>() = h_ss;
+  information.topRightCorner(N, g) = lin.state_global;
+  information.bottomLeftCorner(g, N) = lin.state_global.transpose();
+  information.bottomRightCorner(g, g) = lin.global_global;
+  if (!information.allFinite()) return false;
+  const Eigen::MatrixXd full = InverseSpd(information);
+  *covariance = full.topLeftCorner<N, N>();
+  return covariance->allFinite() && covariance->diagonal().minCoeff() > 0.0;
 }
 
 bool WindowSmoother::NewestCovarianceByCeres(Eigen::MatrixXd* covariance) const {
@@ -691,9 +867,12 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   solver_options.minimizer_progress_to_stdout = false;
   solver_options.logging_type = ceres::SILENT;
   solver_options.num_threads = 1;
+  solver_options.jacobi_scaling = false;
   solver_options.function_tolerance = 1e-9;
   solver_options.gradient_tolerance = 1e-12;
   solver_options.parameter_tolerance = 1e-10;
+  ConvergedStepCallback converged(options_.converged_step_norm);
+  if (options_.converged_step_norm > 0.0) solver_options.callbacks.push_back(&converged);
   ceres::Solver::Summary solver_summary;
   const Clock::time_point solve_start = Clock::now();
   ceres::Solve(solver_options, problem_.get(), &solver_summary);
@@ -707,6 +886,8 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   summary.final_cost = solver_summary.final_cost;
   summary.window_states = static_cast<int>(states_.size());
   const bool usable = solver_summary.IsSolutionUsable();
+  // A usable solve leaves every factor's copy at the solution (LinearizedFactor).
+  linearization_->current = usable;
   if (!usable) {
     // Keep the warm start (previous solution plus prediction) for the next tick.
     size_t index = 0;
@@ -729,6 +910,12 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
       e.pose_covariance = covariance.topLeftCorner<3, 3>();
       e.covariance_valid = true;
       summary.covariance_ok = true;
+      // The whole unicycle state, for the two-filter smoother.
+      if (state_size() == kUnicycleStateSize && covariance.rows() >= kUnicycleStateSize) {
+        const double* x = overrun ? newest.predicted : newest.x;
+        e.motion = Eigen::Vector2d(x[kUniV], x[kUniW]);
+        e.state_covariance = covariance.topLeftCorner<kUnicycleStateSize, kUnicycleStateSize>();
+      }
     }
     summary.covariance_ms = MsSince(covariance_start);
   }

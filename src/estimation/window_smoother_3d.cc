@@ -10,6 +10,7 @@
 
 #include "cost_functions/marginalization_prior.h"
 #include "cost_functions/spatial_marginalization_prior.h"
+#include "cost_functions/spatial_marker_distance_factor.h"
 #include "cost_functions/spatial_marker_observation_factor.h"
 #include "cost_functions/spatial_process_factor.h"
 #include "cost_functions/whitening.h"
@@ -144,6 +145,8 @@ bool WindowSmoother3dOptions::IsValid(std::string* error) const {
       {"init_angular_velocity_stddev_radps", init_angular_velocity_stddev_radps},
       {"reanchor_distance_m", reanchor_distance_m},
       {"lost_timeout_s", lost_timeout_s},
+      {"distance_stddev_m", distance_stddev_m},
+      {"layout_gauge_stddev_m", layout_gauge_stddev_m},
   };
   for (const auto& [name, value] : positives) {
     if (!Positive(value)) {
@@ -194,6 +197,10 @@ std::unique_ptr<WindowSmoother3d> WindowSmoother3d::Create(const WindowSmoother3
              std::to_string(body.num_markers());
     return nullptr;
   }
+  if (options.refine_layout && !SpatialLayoutGaugeFactor::CanHold(body.markers_body_m())) {
+    *error = "window 3d: refine_layout needs a layout whose markers are not collinear";
+    return nullptr;
+  }
   return std::unique_ptr<WindowSmoother3d>(new WindowSmoother3d(options, body));
 }
 
@@ -213,6 +220,43 @@ WindowSmoother3d::WindowSmoother3d(const WindowSmoother3dOptions& options, const
       loss_ = std::make_unique<ceres::CauchyLoss>(scale);
     }
   }
+  if (options_.refine_layout) AddLayoutBlocks();
+}
+
+void WindowSmoother3d::AddLayoutBlocks() {
+  const int m = body_.num_markers();
+  layout_m_ = body_.markers_body_m();  // sized once: the blocks are never reallocated
+  for (int i = 0; i < m; ++i) problem_->AddParameterBlock(layout_m_[i].data(), 3);
+  if (options_.use_distance_factors) {
+    for (int i = 0; i < m; ++i) {
+      for (int j = i + 1; j < m; ++j) {
+        global_factor_ids_.push_back(problem_->AddResidualBlock(
+            SpatialMarkerDistanceFactor::Create(body_.distance_m(i, j), options_.distance_stddev_m),
+            nullptr, layout_m_[i].data(), layout_m_[j].data()));
+      }
+    }
+  }
+  global_factor_ids_.push_back(problem_->AddResidualBlock(
+      SpatialLayoutGaugeFactor::Create(body_.markers_body_m(), options_.layout_gauge_stddev_m), nullptr,
+      GlobalBlocks()));
+}
+
+std::vector<double*> WindowSmoother3d::GlobalBlocks() const {
+  std::vector<double*> blocks;
+  for (const Eigen::Vector3d& l : layout_m_) blocks.push_back(const_cast<double*>(l.data()));
+  return blocks;
+}
+
+Eigen::Vector3d WindowSmoother3d::layout_body_m(int marker) const {
+  return options_.refine_layout ? layout_m_.at(marker) : body_.marker_body_m(marker);
+}
+
+RigidBody WindowSmoother3d::layout() const {
+  if (!options_.refine_layout) return body_;
+  RigidBody body;
+  std::string error;
+  CHECK(RigidBody::FromLayout(body_.labels(), layout_m_, &body, &error)) << error;
+  return body;
 }
 
 WindowSmoother3d::~WindowSmoother3d() {
@@ -260,7 +304,8 @@ void WindowSmoother3d::AddState(double time_s, const Frame* frame) {
   double fit_rms_m = 0.0;
   std::string error;
   const bool fitted = frame != nullptr && frame->NumSeen() >= 3 &&
-                      FitSpatialPose(body_, *frame, &fit_p, &fit_q, &fit_rms_m, &error);
+                      FitSpatialPose(options_.refine_layout ? layout() : body_, *frame, &fit_p, &fit_q,
+                                     &fit_rms_m, &error);
   if (states_.empty()) {
     CHECK(fitted) << error;
     SpatialState s;
@@ -298,9 +343,15 @@ void WindowSmoother3d::AddState(double time_s, const Frame* frame) {
     for (int i = 0; i < body_.num_markers(); ++i) {
       const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
       if (!seen || !seen->allFinite()) continue;
-      state->observation_ids.push_back(problem_->AddResidualBlock(
-          SpatialMarkerObservationFactor::Create(*seen, body_.marker_body_m(i), sqrt_information),
-          loss_.get(), state->p, state->q));
+      if (options_.refine_layout) {
+        state->observation_ids.push_back(problem_->AddResidualBlock(
+            SpatialMarkerLayoutObservationFactor::Create(*seen, sqrt_information), loss_.get(), state->p,
+            state->q, layout_m_[i].data()));
+      } else {
+        state->observation_ids.push_back(problem_->AddResidualBlock(
+            SpatialMarkerObservationFactor::Create(*seen, body_.marker_body_m(i), sqrt_information),
+            loss_.get(), state->p, state->q));
+      }
     }
   }
   states_.push_back(std::move(state));
@@ -311,9 +362,11 @@ void WindowSmoother3d::MarginalizeOldest() {
   CHECK_GE(states_.size(), 2u);
   State& oldest = *states_[0];
   State& next = *states_[1];
+  const std::vector<double*> globals = GlobalBlocks();
   TangentLayout layout;
   for (double* block : oldest.Blocks()) layout.Add(block, 3);
   for (double* block : next.Blocks()) layout.Add(block, 3);
+  for (double* block : globals) layout.Add(block, 3);
   const int dim = layout.dim();
   Eigen::MatrixXd information = Eigen::MatrixXd::Zero(dim, dim);
   Eigen::VectorXd gradient = Eigen::VectorXd::Zero(dim);
@@ -332,8 +385,8 @@ void WindowSmoother3d::MarginalizeOldest() {
   Eigen::VectorXd r0;
   if (!FactorQuadraticCost(information_kept, gradient_kept, &jacobian, &r0)) return;
   using Kind = SpatialMarginalizationPrior::BlockKind;
-  const std::vector<Kind> kinds = {Kind::kEuclidean3, Kind::kQuaternion, Kind::kEuclidean3,
-                                   Kind::kEuclidean3};
+  std::vector<Kind> kinds = {Kind::kEuclidean3, Kind::kQuaternion, Kind::kEuclidean3,
+                             Kind::kEuclidean3};
   std::vector<Eigen::Vector4d> x0(4, Eigen::Vector4d::Zero());
   for (int i = 0; i < 3; ++i) {
     x0[0][i] = next.p[i];
@@ -341,8 +394,14 @@ void WindowSmoother3d::MarginalizeOldest() {
     x0[3][i] = next.w[i];
   }
   x0[1] = Eigen::Map<const Eigen::Vector4d>(next.q);
+  std::vector<double*> blocks = next.Blocks();
+  for (double* block : globals) {  // the layout blocks, with refine_layout
+    kinds.push_back(Kind::kEuclidean3);
+    x0.push_back(Eigen::Vector4d(block[0], block[1], block[2], 0.0));
+    blocks.push_back(block);
+  }
   prior_id_ = problem_->AddResidualBlock(
-      SpatialMarginalizationPrior::Create(kinds, x0, jacobian, r0), nullptr, next.Blocks());
+      SpatialMarginalizationPrior::Create(kinds, x0, jacobian, r0), nullptr, blocks);
 }
 
 void WindowSmoother3d::RemoveOldest() {
@@ -354,10 +413,22 @@ void WindowSmoother3d::RemoveOldest() {
 }
 
 bool WindowSmoother3d::ComputeNewestTangentCovariance(Eigen::MatrixXd* covariance) const {
-  // Eliminates s_0, s_1, ... in order on the block-tridiagonal system: O(N)
-  // dense 24 x 24 steps (docs/formulation_3d.md).
+  // Eliminates s_0, s_1, ... in order on the block-tridiagonal system with the
+  // layout border [s_k, s_k+1, l]: O(N) dense (24 + 3M)-square steps
+  // (docs/formulation_3d.md).
   const int n = kTangentStateSize;
-  Eigen::MatrixXd carry = Eigen::MatrixXd::Zero(n, n);
+  const std::vector<double*> globals = GlobalBlocks();
+  const int num_global = 3 * static_cast<int>(globals.size());
+  Eigen::MatrixXd carry = Eigen::MatrixXd::Zero(n + num_global, n + num_global);
+  if (num_global > 0) {
+    TangentLayout global_layout;
+    for (double* block : globals) global_layout.Add(block, 3);
+    Eigen::MatrixXd global_information = Eigen::MatrixXd::Zero(num_global, num_global);
+    for (ceres::ResidualBlockId id : global_factor_ids_) {
+      AccumulateTangent(*problem_, id, global_layout, &global_information, nullptr);
+    }
+    carry.bottomRightCorner(num_global, num_global) = global_information;
+  }
   const int count = static_cast<int>(states_.size());
   for (int k = 0; k < count; ++k) {
     State& state = *states_[k];
@@ -367,8 +438,15 @@ bool WindowSmoother3d::ComputeNewestTangentCovariance(Eigen::MatrixXd* covarianc
     if (!last) {
       for (double* block : states_[k + 1]->Blocks()) layout.Add(block, 3);
     }
-    Eigen::MatrixXd information = Eigen::MatrixXd::Zero(layout.dim(), layout.dim());
-    information.topLeftCorner(n, n) = carry;
+    for (double* block : globals) layout.Add(block, 3);
+    const int dim = layout.dim();
+    Eigen::MatrixXd information = Eigen::MatrixXd::Zero(dim, dim);
+    // The carried marginal information over [s_k, l].
+    const int g0 = last ? n : 2 * n;
+    information.topLeftCorner(n, n) = carry.topLeftCorner(n, n);
+    information.block(0, g0, n, num_global) = carry.topRightCorner(n, num_global);
+    information.block(g0, 0, num_global, n) = carry.bottomLeftCorner(num_global, n);
+    information.bottomRightCorner(num_global, num_global) = carry.bottomRightCorner(num_global, num_global);
     if (k == 0 && prior_id_ != nullptr) {
       AccumulateTangent(*problem_, prior_id_, layout, &information, nullptr);
     }
@@ -377,13 +455,15 @@ bool WindowSmoother3d::ComputeNewestTangentCovariance(Eigen::MatrixXd* covarianc
     }
     if (last) {
       if (!information.allFinite()) return false;
-      *covariance = InverseSpd(information);
+      *covariance = InverseSpd(information).topLeftCorner(n, n);
       return covariance->allFinite() && covariance->diagonal().minCoeff() > 0.0;
     }
     AccumulateTangent(*problem_, state.process_to_next, layout, &information, nullptr);
+    // Eliminate s_k: carry = H_rr - H_rk H_kk^-1 H_kr over [s_k+1, l].
+    const int r = dim - n;
     const Eigen::MatrixXd h_kk_inverse = InverseSpd(information.topLeftCorner(n, n));
-    const Eigen::MatrixXd h_rk = information.bottomLeftCorner(n, n);
-    carry = information.bottomRightCorner(n, n) - h_rk * h_kk_inverse * h_rk.transpose();
+    const Eigen::MatrixXd h_rk = information.bottomLeftCorner(r, n);
+    carry = information.bottomRightCorner(r, r) - h_rk * h_kk_inverse * h_rk.transpose();
   }
   return false;
 }
@@ -423,7 +503,7 @@ Estimate WindowSmoother3d::MakeEstimate(const State& state, const SpatialState& 
   e.marker_source.assign(m, MarkerSource::kPredicted);
   int used = 0;
   for (int i = 0; i < m; ++i) {
-    const Eigen::Vector3d predicted = R * body_.marker_body_m(i) + x.position_world_m;
+    const Eigen::Vector3d predicted = R * layout_body_m(i) + x.position_world_m;
     e.marker_world_m[i] = predicted;
     if (frame == nullptr || !frame->marker_world_m[i]) continue;
     const Eigen::Vector3d& seen = *frame->marker_world_m[i];
@@ -488,6 +568,7 @@ Estimate WindowSmoother3d::Update(const std::vector<Frame>& frames, double tick_
   std::vector<SpatialState> saved;
   saved.reserve(states_.size());
   for (const auto& s : states_) saved.push_back(s->Get());
+  const std::vector<Eigen::Vector3d> saved_layout = layout_m_;
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.max_num_iterations = options_.max_iterations;
@@ -510,6 +591,7 @@ Estimate WindowSmoother3d::Update(const std::vector<Frame>& frames, double tick_
   const bool usable = solver_summary.IsSolutionUsable();
   if (!usable) {
     for (size_t i = 0; i < states_.size(); ++i) states_[i]->Set(saved[i]);
+    std::copy(saved_layout.begin(), saved_layout.end(), layout_m_.begin());
   }
   const bool overrun = !usable || MsSince(start) > options_.max_solve_ms;
   summary.solved = !overrun;
@@ -525,6 +607,15 @@ Estimate WindowSmoother3d::Update(const std::vector<Frame>& frames, double tick_
       e.pose_covariance = PoseCovarianceFromQuaternionTangent(tangent, newest.Get().q_world_body);
       e.covariance_valid = true;
       summary.covariance_ok = true;
+      // The whole state (for the two-filter smoother): the rotation rows mapped
+      // to the body-frame error as above, the velocities as they are.
+      if (covariance.rows() >= 12) {
+        Eigen::Matrix<double, 12, 12> T = Eigen::Matrix<double, 12, 12>::Identity();
+        T.block<3, 3>(3, 3) = 2.0 * newest.Get().q_world_body.toRotationMatrix().transpose();
+        e.state_covariance = T * covariance.topLeftCorner<12, 12>() * T.transpose();
+        e.motion.resize(6);
+        e.motion << e.velocity_world_mps, newest.Get().angular_velocity_body_radps;
+      }
     }
   }
   summary.tick_ms = MsSince(start);

@@ -743,6 +743,12 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     info->analog_rate_hz = analog_rate_hz;
     info->analog_samples_per_frame = static_cast<int>(analog_per_frame);
     info->num_parameters = static_cast<int>(parameters.parameters_.size());
+    info->data_offset_bytes = data_offset;
+    info->frame_bytes = frame_bytes;
+    info->point_word_bytes = static_cast<int>(word_bytes);
+    info->num_points = static_cast<int>(num_points);
+    info->num_frames = num_frames;
+    info->metres_per_unit = metres_per_unit;
   }
   *recording = std::move(out);
   return true;
@@ -876,6 +882,53 @@ bool ReadC3d(const std::string& path, Recording* recording, std::string* error) 
   std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) return Fail(path, "read error", error);
   return ReadC3dFromMemory(bytes.data(), bytes.size(), path, recording, nullptr, error);
+}
+
+bool EncodeC3dPoint(const C3dFileInfo& info, const Eigen::Vector3d& position_m, int residual_word,
+                    uint8_t* out, std::string* error) {
+  const std::string name = "C3D point record";
+  if (!position_m.allFinite()) return Fail(name, "the position is not finite", error);
+  if (!(info.metres_per_unit > 0.0) || (info.point_word_bytes != 2 && info.point_word_bytes != 4)) {
+    return Fail(name, "the file layout (units, word size) is not set", error);
+  }
+  if (residual_word < -32768 || residual_word > 32767) {
+    return Fail(name, "residual word " + std::to_string(residual_word) + " is not a 16-bit integer",
+                error);
+  }
+  const ByteOrder order(info.processor);
+  const Eigen::Vector3d units = position_m / info.metres_per_unit;
+  if (info.point_word_bytes == 2) {
+    const double scale = std::fabs(info.point_scale);
+    int counts[3];
+    for (int k = 0; k < 3; ++k) {
+      const double c = std::round(units[k] / scale);
+      if (!(c >= -32768.0 && c <= 32767.0)) {
+        return Fail(name, "coordinate " + std::to_string(units[k]) + " exceeds the int16 range "
+                              "of POINT:SCALE " + std::to_string(scale),
+                    error);
+      }
+      counts[k] = static_cast<int>(c);
+    }
+    if (counts[0] == 0 && counts[1] == 0 && counts[2] == 0) {
+      return Fail(name, "the position encodes as (0, 0, 0), read as not seen", error);
+    }
+    for (int k = 0; k < 3; ++k) order.PutI16(counts[k], out + 2 * k);
+    order.PutI16(residual_word, out + 6);
+    return true;
+  }
+  for (int k = 0; k < 3; ++k) {
+    const float value = static_cast<float>(units[k]);
+    if (!std::isfinite(value) || !order.PutF32(value, out + 4 * k)) {
+      return Fail(name, "coordinate " + std::to_string(units[k]) + " cannot be encoded for this "
+                            "processor type",
+                  error);
+    }
+  }
+  if (order.F32(out) == 0.0 && order.F32(out + 4) == 0.0 && order.F32(out + 8) == 0.0) {
+    return Fail(name, "the position encodes as (0, 0, 0), read as not seen", error);
+  }
+  order.PutF32(static_cast<float>(residual_word), out + 12);
+  return true;
 }
 
 bool WriteC3d(const Recording& recording, const std::string& path, const C3dWriteOptions& options,

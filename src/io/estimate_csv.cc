@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include <glog/logging.h>
@@ -44,11 +45,35 @@ EstimateCsvWriter::~EstimateCsvWriter() = default;
 
 bool EstimateCsvWriter::Open(const std::string& path, const std::string& body, const std::string& mode,
                              const std::vector<std::string>& labels, std::string* error) {
+  return Open(path, {EstimateCsvBody{body, labels}}, mode, error);
+}
+
+bool EstimateCsvWriter::Open(const std::string& path, const std::vector<EstimateCsvBody>& bodies,
+                             const std::string& mode, std::string* error) {
   CHECK(error != nullptr);
+  CHECK(!bodies.empty()) << "EstimateCsvWriter::Open without a body";
   path_ = path;
-  body_ = body;
   mode_ = mode;
-  num_markers_ = static_cast<int>(labels.size());
+  bodies_ = bodies;
+  first_marker_.clear();
+  num_markers_ = 0;
+  std::vector<std::string> labels;
+  std::set<std::string> names, unique_labels;
+  for (const EstimateCsvBody& body : bodies) {
+    if (!names.insert(body.name).second) {
+      *error = "estimate CSV '" + path + "': body '" + body.name + "' is given twice";
+      return false;
+    }
+    for (const std::string& label : body.labels) {
+      if (!unique_labels.insert(label).second) {
+        *error = "estimate CSV '" + path + "': marker '" + label + "' is in two bodies";
+        return false;
+      }
+    }
+    first_marker_.push_back(num_markers_);
+    num_markers_ += static_cast<int>(body.labels.size());
+    labels.insert(labels.end(), body.labels.begin(), body.labels.end());
+  }
   if (path == "-") {
     out_ = &std::cout;
   } else {
@@ -62,19 +87,23 @@ bool EstimateCsvWriter::Open(const std::string& path, const std::string& body, c
   return true;
 }
 
-bool EstimateCsvWriter::Write(const Estimate& e, std::string* error) {
+bool EstimateCsvWriter::Write(const Estimate& e, std::string* error) { return Write(0, e, error); }
+
+bool EstimateCsvWriter::Write(int body, const Estimate& e, std::string* error) {
   CHECK(out_ != nullptr) << "EstimateCsvWriter::Write before Open";
-  if (static_cast<int>(e.marker_world_m.size()) != num_markers_ ||
-      static_cast<int>(e.marker_source.size()) != num_markers_) {
-    *error = "estimate CSV '" + path_ + "': estimate at t=" + std::to_string(e.time_s) + " has " +
-             std::to_string(e.marker_world_m.size()) + " markers, the header " +
-             std::to_string(num_markers_);
+  CHECK(body >= 0 && body < static_cast<int>(bodies_.size())) << "no body " << body;
+  const int body_markers = static_cast<int>(bodies_[body].labels.size());
+  if (static_cast<int>(e.marker_world_m.size()) != body_markers ||
+      static_cast<int>(e.marker_source.size()) != body_markers) {
+    *error = "estimate CSV '" + path_ + "': estimate of body '" + bodies_[body].name + "' at t=" +
+             std::to_string(e.time_s) + " has " + std::to_string(e.marker_world_m.size()) +
+             " markers, the header " + std::to_string(body_markers);
     return false;
   }
   char buffer[256];
-  std::snprintf(buffer, sizeof(buffer), "%.6f,%s,%s,%s,%.6f,%.6f,%.6f,%.6f,%.1f", e.time_s, body_.c_str(),
-                mode_.c_str(), ToString(e.status), e.position_world_m.x(), e.position_world_m.y(),
-                e.position_world_m.z(), e.yaw_rad, e.solve_us);
+  std::snprintf(buffer, sizeof(buffer), "%.6f,%s,%s,%s,%.6f,%.6f,%.6f,%.6f,%.1f", e.time_s,
+                bodies_[body].name.c_str(), mode_.c_str(), ToString(e.status), e.position_world_m.x(),
+                e.position_world_m.y(), e.position_world_m.z(), e.yaw_rad, e.solve_us);
   *out_ << buffer;
   const Eigen::Quaterniond& q = e.q_world_body;
   std::snprintf(buffer, sizeof(buffer), ",%.9f,%.9f,%.9f,%.9f", q.w(), q.x(), q.y(), q.z());
@@ -92,13 +121,18 @@ bool EstimateCsvWriter::Write(const Estimate& e, std::string* error) {
   } else {
     *out_ << ",,,,,,";
   }
+  const int first = first_marker_[body];
   for (int i = 0; i < num_markers_; ++i) {
-    const Eigen::Vector3d& m = e.marker_world_m[i];
+    if (i < first || i >= first + body_markers) {
+      *out_ << ",,,,";  // a marker of another body
+      continue;
+    }
+    const Eigen::Vector3d& m = e.marker_world_m[i - first];
+    const char* source = ToString(e.marker_source[i - first]);
     if (m.allFinite()) {
-      std::snprintf(buffer, sizeof(buffer), ",%.6f,%.6f,%.6f,%s", m.x(), m.y(), m.z(),
-                    ToString(e.marker_source[i]));
+      std::snprintf(buffer, sizeof(buffer), ",%.6f,%.6f,%.6f,%s", m.x(), m.y(), m.z(), source);
     } else {
-      std::snprintf(buffer, sizeof(buffer), ",,,,%s", ToString(e.marker_source[i]));
+      std::snprintf(buffer, sizeof(buffer), ",,,,%s", source);
     }
     *out_ << buffer;
   }
@@ -210,9 +244,12 @@ bool ReadEstimateCsv(const std::string& path, std::vector<std::string>* labels,
       Eigen::Vector3d p;
       if (!number(base, &p.x()) || !number(base + 1, &p.y()) || !number(base + 2, &p.z())) return false;
       const std::string& source = cells[base + 3];
-      if (source != "measured" && source != "predicted") {
+      // Empty: a marker of another body (files of several bodies), no position.
+      const bool other_body = source.empty() && p.array().isNaN().all();
+      if (source != "measured" && source != "predicted" && !other_body) {
         *error = path + ":" + std::to_string(line_number) + ": column " + std::to_string(base + 4) +
-                 " ('" + header[base + 3] + "') is '" + source + "', expected measured or predicted";
+                 " ('" + header[base + 3] + "') is '" + source + "', expected measured or predicted" +
+                 (source.empty() ? " (empty only for another body's marker, with empty x, y, z)" : "");
         return false;
       }
       row.marker_world_m.push_back(p);

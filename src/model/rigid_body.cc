@@ -78,6 +78,237 @@ std::string Describe(const std::vector<std::string>& labels) {
   return out.str();
 }
 
+// The markers seen in frame f, in label order.
+std::vector<int> SeenMarkers(const Recording& recording, int f) {
+  std::vector<int> seen;
+  for (int m = 0; m < recording.num_markers(); ++m) {
+    if (recording.IsSeen(f, m)) seen.push_back(m);
+  }
+  return seen;
+}
+
+// Rows `markers` of `points`.
+Eigen::MatrixXd Rows(const Eigen::MatrixXd& points, const std::vector<int>& markers) {
+  Eigen::MatrixXd rows(markers.size(), points.cols());
+  for (size_t k = 0; k < markers.size(); ++k) rows.row(k) = points.row(markers[k]);
+  return rows;
+}
+
+// The seen markers of frame f (rows, in `seen` order), first `dims` coordinates.
+Eigen::MatrixXd SeenPoints(const Recording& recording, int f, const std::vector<int>& seen, int dims) {
+  Eigen::MatrixXd points(seen.size(), dims);
+  for (size_t k = 0; k < seen.size(); ++k) {
+    points.row(k) = recording.Position(f, seen[k]).head(dims).transpose();
+  }
+  return points;
+}
+
+std::vector<int> Union(const std::vector<int>& a, const std::vector<int>& b) {
+  std::vector<int> u;
+  std::set_union(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(u));
+  return u;
+}
+
+int SharedCount(const std::vector<int>& a, const std::vector<int>& b) {
+  std::vector<int> shared;
+  std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(shared));
+  return static_cast<int>(shared.size());
+}
+
+// Partial path of RigidBody::Calibrate (see the header): the layout (n x dims,
+// centred) from the frames `usable` (each with >= dims markers seen). False
+// with *error naming the markers when the frames do not fix the layout.
+bool CalibrateFromPartialFrames(const Recording& recording, const RigidBodyCalibrationOptions& options,
+                                const std::vector<int>& usable, Eigen::MatrixXd* layout_out,
+                                std::string* error) {
+  const int n = recording.num_markers();
+  const int dims = options.planar ? 2 : 3;
+  const std::vector<std::string>& labels = recording.labels();
+  std::vector<std::vector<int>> seen(usable.size());
+  std::vector<int> seen_count(n, 0);
+  for (size_t k = 0; k < usable.size(); ++k) {
+    seen[k] = SeenMarkers(recording, usable[k]);
+    for (int m : seen[k]) ++seen_count[m];
+  }
+  for (int m = 0; m < n; ++m) {
+    if (seen_count[m] == 0) {
+      *error = "rigid body calibration: marker '" + labels[m] + "' is never seen in a frame with at least " +
+               std::to_string(dims) + " markers seen; its place in the layout is unknown";
+      return false;
+    }
+  }
+  // Which markers the frames fix relative to each other: groups of markers seen
+  // together, merged when they share >= dims markers (enough to carry the pose
+  // from one to the other, mirror image included).
+  std::vector<std::vector<int>> groups;
+  for (const std::vector<int>& s : seen) {
+    if (std::find(groups.begin(), groups.end(), s) == groups.end()) groups.push_back(s);
+  }
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (size_t a = 0; a < groups.size() && !merged; ++a) {
+      for (size_t b = a + 1; b < groups.size() && !merged; ++b) {
+        if (SharedCount(groups[a], groups[b]) < dims) continue;
+        groups[a] = Union(groups[a], groups[b]);
+        groups.erase(groups.begin() + static_cast<std::ptrdiff_t>(b));
+        merged = true;
+      }
+    }
+  }
+  std::stable_sort(groups.begin(), groups.end(),
+            [](const std::vector<int>& a, const std::vector<int>& b) { return a.size() > b.size(); });
+  // Pairs seen together, and their median distance.
+  Eigen::MatrixXd distance = Eigen::MatrixXd::Zero(n, n);
+  Eigen::MatrixXi together = Eigen::MatrixXi::Zero(n, n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < i; ++j) {
+      std::vector<double> d;
+      for (size_t k = 0; k < usable.size(); ++k) {
+        if (!std::binary_search(seen[k].begin(), seen[k].end(), i) ||
+            !std::binary_search(seen[k].begin(), seen[k].end(), j)) {
+          continue;
+        }
+        d.push_back((recording.Position(usable[k], i).head(dims) -
+                     recording.Position(usable[k], j).head(dims)).norm());
+      }
+      together(i, j) = together(j, i) = static_cast<int>(d.size());
+      if (!d.empty()) distance(i, j) = distance(j, i) = Median(std::move(d));
+    }
+  }
+  if (static_cast<int>(groups.front().size()) < n) {
+    const std::vector<int>& fixed = groups.front();
+    int outside = -1, inside = -1;
+    for (int m = 0; m < n && outside < 0; ++m) {
+      if (!std::binary_search(fixed.begin(), fixed.end(), m)) outside = m;
+    }
+    for (int m : fixed) {  // prefer a pair never seen together for the message
+      if (inside < 0 && together(m, outside) == 0) inside = m;
+    }
+    std::ostringstream out;
+    out << "rigid body calibration: too few frames have every marker seen and the partially seen "
+           "frames do not fix the layout: ";
+    if (inside >= 0) {
+      out << "markers '" << labels[std::min(inside, outside)] << "' and '"
+          << labels[std::max(inside, outside)]
+          << "' are never seen together, and no chain of frames sharing " << dims
+          << " or more markers links them";
+    } else {
+      out << "marker '" << labels[outside] << "' is never seen together with " << dims
+          << " or more of the markers around '" << labels[fixed.front()]
+          << "' in one frame, so its side (the layout's mirror image) is not fixed";
+    }
+    *error = out.str();
+    return false;
+  }
+  bool all_pairs = true;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < i; ++j) all_pairs = all_pairs && together(i, j) > 0;
+  }
+  // Start: MDS on the median distances (mirror chosen by the frames that see
+  // more than dims markers), or, when some pair is never seen together, the
+  // layout built by chaining frames: place the markers of one frame, then
+  // bring each frame that shares >= dims placed markers into the body frame by
+  // the rigid fit of those and place its new markers.
+  Eigen::MatrixXd layout = Eigen::MatrixXd::Zero(n, dims);
+  if (all_pairs) {
+    layout = ClassicalMds(distance, dims);
+    Eigen::MatrixXd mirrored = layout;
+    mirrored.col(dims - 1) *= -1.0;
+    std::vector<double> plain_rms, mirrored_rms;
+    for (size_t k = 0; k < usable.size(); ++k) {
+      if (static_cast<int>(seen[k].size()) <= dims) continue;
+      const Eigen::MatrixXd points = SeenPoints(recording, usable[k], seen[k], dims);
+      plain_rms.push_back(AlignedRms(Rows(layout, seen[k]), points));
+      mirrored_rms.push_back(AlignedRms(Rows(mirrored, seen[k]), points));
+    }
+    if (!plain_rms.empty() && Median(mirrored_rms) < Median(plain_rms)) layout = mirrored;
+  } else {
+    std::vector<bool> placed(n, false);
+    size_t first = 0;
+    for (size_t k = 1; k < usable.size(); ++k) {
+      if (seen[k].size() > seen[first].size()) first = k;
+    }
+    const Eigen::MatrixXd first_points = SeenPoints(recording, usable[first], seen[first], dims);
+    for (size_t r = 0; r < seen[first].size(); ++r) {
+      layout.row(seen[first][r]) = first_points.row(r);
+      placed[seen[first][r]] = true;
+    }
+    for (bool grew = true; grew;) {
+      grew = false;
+      for (size_t k = 0; k < usable.size(); ++k) {
+        std::vector<int> known, unknown;
+        for (int m : seen[k]) (placed[m] ? known : unknown).push_back(m);
+        if (unknown.empty() || static_cast<int>(known.size()) < dims) continue;
+        Eigen::MatrixXd R;
+        Eigen::VectorXd t;
+        Kabsch(SeenPoints(recording, usable[k], known, dims), Rows(layout, known), &R, &t);  // world -> body
+        const Eigen::MatrixXd points = SeenPoints(recording, usable[k], unknown, dims);
+        for (size_t r = 0; r < unknown.size(); ++r) {
+          layout.row(unknown[r]) = (R * points.row(r).transpose() + t).transpose();
+          placed[unknown[r]] = true;
+        }
+        grew = true;
+      }
+    }
+    // The groups above can link two sets through markers that no single frame
+    // shares with the placed ones; the chained start does not cover that case.
+    for (int m = 0; m < n; ++m) {
+      if (placed[m]) continue;
+      *error = "rigid body calibration: marker '" + labels[m] +
+               "' is linked to the others only through groups of frames, never by one frame that "
+               "sees it with " + std::to_string(dims) +
+               " already placed markers; a start layout cannot be built (some pairs are never "
+               "seen together)";
+      return false;
+    }
+  }
+  layout = layout.rowwise() - layout.colwise().mean();
+  // Alternating refinement: the pose of each frame from its seen markers, then
+  // each marker as the mean of R^T (p - t) over the frames that see it, without
+  // the frames whose fit residual exceeds outlier_residual_m.
+  for (int iteration = 0; iteration < options.partial_refinement_iterations; ++iteration) {
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, dims);
+    Eigen::VectorXi count = Eigen::VectorXi::Zero(n);
+    int kept = 0;
+    for (size_t k = 0; k < usable.size(); ++k) {
+      const Eigen::MatrixXd points = SeenPoints(recording, usable[k], seen[k], dims);
+      const Eigen::MatrixXd model = Rows(layout, seen[k]);
+      Eigen::MatrixXd R;
+      Eigen::VectorXd t;
+      Kabsch(points, model, &R, &t);  // world -> body
+      const Eigen::MatrixXd in_body = (points * R.transpose()).rowwise() + t.transpose();
+      const double rms = std::sqrt((in_body - model).squaredNorm() / seen[k].size());
+      if (rms > options.outlier_residual_m) continue;
+      for (size_t r = 0; r < seen[k].size(); ++r) {
+        sum.row(seen[k][r]) += in_body.row(r);
+        ++count(seen[k][r]);
+      }
+      ++kept;
+    }
+    if (kept < options.min_partial_frames) {
+      *error = "rigid body calibration: only " + std::to_string(kept) +
+               " partially seen frames fit the layout within " +
+               std::to_string(options.outlier_residual_m) + " m, need " +
+               std::to_string(options.min_partial_frames) + " (the markers are not rigid?)";
+      return false;
+    }
+    for (int m = 0; m < n; ++m) {
+      if (count(m) == 0) {
+        *error = "rigid body calibration: no frame that sees marker '" + labels[m] + "' fits the layout within " +
+                 std::to_string(options.outlier_residual_m) + " m";
+        return false;
+      }
+    }
+    Eigen::MatrixXd next = sum.array().colwise() / count.cast<double>().array();
+    next = next.rowwise() - next.colwise().mean();
+    const double moved_m = (next - layout).rowwise().norm().maxCoeff();
+    layout = next;
+    if (moved_m < options.partial_tolerance_m) break;
+  }
+  *layout_out = layout;
+  return true;
+}
+
 }  // namespace
 
 bool RigidBody::FromLayout(std::vector<std::string> labels, std::vector<Eigen::Vector3d> marker_body_m,
@@ -169,6 +400,68 @@ bool RigidBody::FromDistances(std::vector<std::string> labels, const Eigen::Matr
   return true;
 }
 
+namespace {
+
+// The tail of both calibration paths: the layout (n x dims) as a RigidBody,
+// planar heights as the median z over height_frames, and (planar) +x turned to
+// the direction of travel seen over heading_frames.
+bool FinishCalibration(const Recording& recording, const RigidBodyCalibrationOptions& options,
+                       const Eigen::MatrixXd& layout, const std::vector<int>& height_frames,
+                       const std::vector<int>& heading_frames, RigidBody* body, std::string* error) {
+  const int n = recording.num_markers();
+  const int dims = options.planar ? 2 : 3;
+  std::vector<Eigen::Vector3d> marker_body(n, Eigen::Vector3d::Zero());
+  for (int m = 0; m < n; ++m) {
+    marker_body[m].head(dims) = layout.row(m).transpose();
+    if (options.planar) {
+      std::vector<double> z;
+      for (int f : height_frames) {
+        if (recording.IsSeen(f, m)) z.push_back(recording.Position(f, m).z());
+      }
+      marker_body[m].z() = Median(std::move(z));
+    }
+  }
+  RigidBody made;
+  if (!RigidBody::FromLayout(recording.labels(), std::move(marker_body), &made, error)) return false;
+  if (options.planar && options.align_x_with_motion) {
+    // Direction of travel of the body point in the body frame, from displacements
+    // of at least min_travel_for_heading_m between the calibration frames.
+    double sum_cos = 0.0, sum_sin = 0.0;
+    int samples = 0;
+    bool have_anchor = false;
+    PlanarPose anchor;
+    std::string fit_error;
+    for (int f : heading_frames) {
+      PlanarPose pose;
+      const Frame frame = recording.FrameAt(f);
+      if (!FitPlanarPose(made, frame, &pose, &fit_error)) continue;
+      if (PlanarFitRmsM(made, frame, pose) > options.outlier_residual_m) continue;  // mislabelled
+      if (!have_anchor) {
+        anchor = pose;
+        have_anchor = true;
+        continue;
+      }
+      const double dx = pose.x_m - anchor.x_m, dy = pose.y_m - anchor.y_m;
+      if (std::hypot(dx, dy) < options.min_travel_for_heading_m) continue;
+      const double mid_yaw = anchor.yaw_rad + 0.5 * std::remainder(pose.yaw_rad - anchor.yaw_rad,
+                                                                   2.0 * kPi);
+      const double angle_body = std::atan2(dy, dx) - mid_yaw;
+      sum_cos += std::cos(angle_body);
+      sum_sin += std::sin(angle_body);
+      ++samples;
+      anchor = pose;
+    }
+    constexpr double kMinConsistency = 0.5;  // length of the mean unit vector
+    if (samples >= 2 && std::hypot(sum_cos, sum_sin) > kMinConsistency * samples) {
+      made = made.RotatedAboutZ(-std::atan2(sum_sin, sum_cos));
+    }
+  }
+  *body = made;
+  return true;
+}
+
+}  // namespace
+
 bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibrationOptions& options,
                           RigidBody* body, std::string* error) {
   CHECK(body != nullptr && error != nullptr);
@@ -184,23 +477,46 @@ bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibration
     for (int m = 0; m < n && all; ++m) all = recording.IsSeen(f, m);
     if (all) complete.push_back(f);
   }
-  if (static_cast<int>(complete.size()) < options.min_complete_frames) {
-    *error = "rigid body calibration: only " + std::to_string(complete.size()) + " of " +
-             std::to_string(recording.num_frames()) +
-             " frames have every marker seen; need at least " +
-             std::to_string(options.min_complete_frames);
-    return false;
+  const int dims = options.planar ? 2 : 3;
+  const bool partial = static_cast<int>(complete.size()) < options.min_complete_frames;
+  // The frames the layout is computed from: the complete ones, or on the
+  // partial path those with at least dims markers seen.
+  std::vector<int> candidates = complete;
+  if (partial) {
+    const std::string complete_text = "only " + std::to_string(complete.size()) + " of " +
+                                      std::to_string(recording.num_frames()) +
+                                      " frames have every marker seen; need at least " +
+                                      std::to_string(options.min_complete_frames);
+    if (!options.allow_partial_frames) {
+      *error = "rigid body calibration: " + complete_text;
+      return false;
+    }
+    candidates.clear();
+    for (int f = 0; f < recording.num_frames(); ++f) {
+      if (static_cast<int>(SeenMarkers(recording, f).size()) >= dims) candidates.push_back(f);
+    }
+    if (static_cast<int>(candidates.size()) < options.min_partial_frames) {
+      *error = "rigid body calibration: " + complete_text + ", and only " +
+               std::to_string(candidates.size()) + " frames have at least " + std::to_string(dims) +
+               " markers seen; need at least " + std::to_string(options.min_partial_frames) +
+               " for a calibration from partially seen frames";
+      return false;
+    }
   }
-  std::vector<int> used = complete;
+  std::vector<int> used = candidates;
   if (options.max_complete_frames > 0 &&
       static_cast<int>(used.size()) > options.max_complete_frames) {
     used.clear();
-    const double step = static_cast<double>(complete.size()) / options.max_complete_frames;
+    const double step = static_cast<double>(candidates.size()) / options.max_complete_frames;
     for (int i = 0; i < options.max_complete_frames; ++i) {
-      used.push_back(complete[static_cast<size_t>(i * step)]);
+      used.push_back(candidates[static_cast<size_t>(i * step)]);
     }
   }
-  const int dims = options.planar ? 2 : 3;
+  if (partial) {
+    Eigen::MatrixXd layout;
+    if (!CalibrateFromPartialFrames(recording, options, used, &layout, error)) return false;
+    return FinishCalibration(recording, options, layout, used, used, body, error);
+  }
   auto frame_points = [&](int f) {
     Eigen::MatrixXd points(n, dims);
     for (int m = 0; m < n; ++m) points.row(m) = recording.Position(f, m).head(dims).transpose();
@@ -255,52 +571,7 @@ bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibration
     layout = sum / kept;
     layout = layout.rowwise() - layout.colwise().mean();
   }
-  std::vector<Eigen::Vector3d> marker_body(n, Eigen::Vector3d::Zero());
-  for (int m = 0; m < n; ++m) {
-    marker_body[m].head(dims) = layout.row(m).transpose();
-    if (options.planar) {
-      std::vector<double> z;
-      for (int f : used) z.push_back(recording.Position(f, m).z());
-      marker_body[m].z() = Median(std::move(z));
-    }
-  }
-  RigidBody made;
-  if (!FromLayout(recording.labels(), std::move(marker_body), &made, error)) return false;
-  if (options.planar && options.align_x_with_motion) {
-    // Direction of travel of the body point in the body frame, from displacements
-    // of at least min_travel_for_heading_m between complete frames.
-    double sum_cos = 0.0, sum_sin = 0.0;
-    int samples = 0;
-    bool have_anchor = false;
-    PlanarPose anchor;
-    std::string fit_error;
-    for (int f : complete) {
-      PlanarPose pose;
-      const Frame frame = recording.FrameAt(f);
-      if (!FitPlanarPose(made, frame, &pose, &fit_error)) continue;
-      if (PlanarFitRmsM(made, frame, pose) > options.outlier_residual_m) continue;  // mislabelled
-      if (!have_anchor) {
-        anchor = pose;
-        have_anchor = true;
-        continue;
-      }
-      const double dx = pose.x_m - anchor.x_m, dy = pose.y_m - anchor.y_m;
-      if (std::hypot(dx, dy) < options.min_travel_for_heading_m) continue;
-      const double mid_yaw = anchor.yaw_rad + 0.5 * std::remainder(pose.yaw_rad - anchor.yaw_rad,
-                                                                   2.0 * kPi);
-      const double angle_body = std::atan2(dy, dx) - mid_yaw;
-      sum_cos += std::cos(angle_body);
-      sum_sin += std::sin(angle_body);
-      ++samples;
-      anchor = pose;
-    }
-    constexpr double kMinConsistency = 0.5;  // length of the mean unit vector
-    if (samples >= 2 && std::hypot(sum_cos, sum_sin) > kMinConsistency * samples) {
-      made = made.RotatedAboutZ(-std::atan2(sum_sin, sum_cos));
-    }
-  }
-  *body = made;
-  return true;
+  return FinishCalibration(recording, options, layout, used, complete, body, error);
 }
 
 double RigidBody::BodyAngleRad(int i, int j) const {

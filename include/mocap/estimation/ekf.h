@@ -19,6 +19,10 @@
 //   FitPlanarPose); tracking when a marker was fused; predicted when none; lost
 //   when none for longer than lost_timeout_s (the prediction continues; the next
 //   frame with >= 2 markers re-initialises).
+// - Speed: the tick allocates nothing on the heap for its matrices: the hot path
+//   uses Eigen types bounded by the largest state (5; stack storage), and the
+//   markers of a frame are fused one after the other (see UpdateWithFrame), which
+//   equals the batch update over all of them.
 #pragma once
 
 #include <memory>
@@ -61,6 +65,14 @@ struct EkfOptions {
 
 class EkfEstimator : public Estimator {
  public:
+  // Fixed-capacity (stack) types of the hot path: at most the unicycle's 5 states.
+  static constexpr int kMaxStateSize = kUnicycleStateSize;
+  using StateVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxStateSize, 1>;
+  using StateMatrix =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxStateSize, kMaxStateSize>;
+  using MarkerJacobian = Eigen::Matrix<double, 2, Eigen::Dynamic, 0, 2, kMaxStateSize>;
+  using GainMatrix = Eigen::Matrix<double, Eigen::Dynamic, 2, 0, kMaxStateSize, 2>;
+
   // Checks the options (and that a truck model has nonzero gains); nullptr with *error.
   static std::unique_ptr<EkfEstimator> Create(const EkfOptions& options, const RigidBody& body,
                                               std::string* error);
@@ -74,9 +86,13 @@ class EkfEstimator : public Estimator {
   // process noise Q of the step. Truck: the commands in effect at time_s minus the delays.
   void PredictStep(const Eigen::VectorXd& x, double time_s, double dt_s, Eigen::VectorXd* next,
                    Eigen::MatrixXd* F, Eigen::MatrixXd* Q) const;
+  // The same on the fixed-capacity types (no heap allocation; x has state_size() entries).
+  void PredictStep(const double* x, double time_s, double dt_s, StateVector* next, StateMatrix* F,
+                   StateMatrix* Q) const;
   // Predicted world position (x, y) of `marker` and its Jacobian (2 x state).
   void ObserveMarker(const Eigen::VectorXd& x, int marker, Eigen::Vector2d* z,
                      Eigen::MatrixXd* H) const;
+  void ObserveMarker(const double* x, int marker, Eigen::Vector2d* z, MarkerJacobian* H) const;
   void AddControls(double time_s, const Controls& controls) { controls_.Add(time_s, controls); }
 
   const Eigen::VectorXd& state() const { return x_; }
@@ -90,14 +106,20 @@ class EkfEstimator : public Estimator {
   void PredictTo(double time_s);
   // Fuses the frame's gated markers; fills used[i] and returns how many were rejected.
   int UpdateWithFrame(const Frame& frame, std::vector<bool>* used, int* seen);
+  // Marks the markers seen in `frame` as used (after an initialisation from it).
+  void MarkSeenAsUsed(const Frame& frame);
   Estimate MakeEstimate(double time_s, const Frame* frame, const std::vector<bool>& used) const;
 
   EkfOptions options_;
   RigidBody body_;
   ControlHistory controls_;
   bool initialized_ = false;
+  // Sized once (state_size()); the tick assigns them without reallocating.
   Eigen::VectorXd x_;
   Eigen::MatrixXd P_;
+  // Per-tick work lists, reused (no allocation once grown).
+  std::vector<bool> used_;
+  std::vector<int> accepted_;
   double state_time_s_ = 0.0;
   double last_fused_time_s_ = 0.0;
   int consecutive_rejected_ticks_ = 0;

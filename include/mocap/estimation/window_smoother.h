@@ -17,7 +17,9 @@
 // Levenberg-Marquardt iterations within max_solve_ms. When the solve fails or the
 // tick overruns its budget, the estimate is the prediction, flagged kOverrun, and
 // counted. The covariance of the newest pose comes from an O(N) block
-// elimination of the window's Gauss-Newton system (no ceres::Covariance).
+// elimination of the window's Gauss-Newton system (no ceres::Covariance), built
+// from the Jacobians Ceres already evaluated at the solution (every factor keeps
+// a copy of its last linearisation), as is the marginalization of the next tick.
 #pragma once
 
 #include <deque>
@@ -51,6 +53,13 @@ struct WindowSmootherOptions {
   // between iterations, so both bound a tick).
   double max_solve_ms = 5.0;
   int max_iterations = 4;
+  // A solve also ends after an iteration whose step (2-norm over all the
+  // window's parameters, in their units: m, rad, layout m, actuator units) is
+  // at most this. From the warm start the iterations converge quadratically:
+  // the next step is about 0.1..0.5 x the square of this one (about 1e-5 for a
+  // step of 0.01), far below the marker noise, so further linear solves only
+  // confirm the convergence. 0: Ceres' own tolerances only.
+  double converged_step_norm = 0.01;
 
   // Marker position noise, standard deviation per axis, m.
   double marker_noise_stddev_m = 0.001;
@@ -143,6 +152,7 @@ class WindowSmoother : public Estimator {
 
  private:
   struct State;
+  struct Linearization;  // the global blocks' layout and the reused work matrices
   WindowSmoother(const WindowSmootherOptions& options, const RigidBody& body);
 
   int state_size() const;
@@ -152,6 +162,8 @@ class WindowSmoother : public Estimator {
   void RemoveOldest();
   void AddInitialPrior(State* state);
   bool ComputeNewestCovariance(Eigen::MatrixXd* covariance) const;
+  template <int N>  // the state size
+  bool NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const;
   Estimate MakeEstimate(const State& state, const double* pose, const Frame* frame,
                         bool overrun);
   std::vector<double*> GlobalBlocks() const;
@@ -170,8 +182,7 @@ class WindowSmoother : public Estimator {
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, actuator prior
 
   // Reused buffers of the linearisation (marginalization and covariance).
-  mutable std::vector<double> scratch_;
-  mutable std::vector<double*> scratch_blocks_;
+  std::unique_ptr<Linearization> linearization_;
 
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;

@@ -6,12 +6,14 @@
 // Parameter blocks per tick k: p_k [3] (position_world_m), q_k [4]
 // (q_world_body, Eigen order x, y, z, w, ceres::EigenQuaternionManifold), v_k [3]
 // (velocity_world_mps), w_k [3] (angular_velocity_body_radps). The body-frame
-// layout is held fixed at the calibration (no layout blocks: the spatial
-// rigid fit of the calibration is already a least-squares layout; see the
-// formulation for why). Factors: spatial process factors between consecutive
-// ticks (spatial_process_factor.h), marker observations with a robust loss
-// (spatial_marker_observation_factor.h), and the prior of the states that left
-// the window (spatial_marginalization_prior.h; the initial prior on the first).
+// layout is held fixed at the calibration by default; with refine_layout it is
+// one persistent block l_i [3] per marker, refined online, anchored by the
+// inter-marker distance factors and held in its frame by a 6-dof gauge
+// (spatial_marker_distance_factor.h). Factors: spatial process factors between
+// consecutive ticks (spatial_process_factor.h), marker observations with a
+// robust loss (spatial_marker_observation_factor.h), and the prior of the
+// states that left the window (spatial_marginalization_prior.h; the initial
+// prior on the first; with refine_layout it also carries the layout).
 //
 // Real time as in the planar window: one state per tick warm-started from the
 // prediction (re-anchored at the rigid fit when >= 3 markers reappear far from
@@ -69,7 +71,19 @@ struct WindowSmoother3dOptions {
   // No marker used for longer than this: status kLost, s.
   double lost_timeout_s = 5.0;
 
+  // Online layout refinement: the layout as parameter blocks (see the header
+  // comment and docs/formulation_3d.md). Off by default: on the simulated tests
+  // a layout calibrated from thousands of frames gains nothing from it (see the
+  // formulation for the measured numbers), while a layout calibrated from the
+  // first frames only (LayoutBootstrapEstimator) does.
+  bool refine_layout = false;
+  // Standard deviation of the calibrated inter-marker distances, m.
+  double distance_stddev_m = 0.0005;
+  // Gauge of the layout (centroid and net rotation held to the calibration), m.
+  double layout_gauge_stddev_m = 1e-5;
+
   // Ablations (all on in normal use).
+  bool use_distance_factors = true;  // with refine_layout only
   bool use_prior = true;  // marginalization prior when a state leaves
   bool use_robust_loss = true;
   bool compute_covariance = true;
@@ -79,7 +93,8 @@ struct WindowSmoother3dOptions {
 
 class WindowSmoother3d : public Estimator {
  public:
-  // Checks the options and that the body has >= 3 markers; nullptr with *error.
+  // Checks the options and that the body has >= 3 markers (not collinear with
+  // refine_layout); nullptr with *error.
   static std::unique_ptr<WindowSmoother3d> Create(const WindowSmoother3dOptions& options,
                                                   const RigidBody& body, std::string* error);
   ~WindowSmoother3d() override;
@@ -92,6 +107,10 @@ class WindowSmoother3d : public Estimator {
   int num_states() const { return static_cast<int>(states_.size()); }
   bool initialized() const { return !states_.empty(); }
   SpatialState newest_state() const;
+  // The layout in use (refined when refine_layout), marker i in the body frame, m.
+  Eigen::Vector3d layout_body_m(int marker) const;
+  // The same as a RigidBody (labels of the body given to Create).
+  RigidBody layout() const;
 
   // Covariance of the newest pose (6 x 6, position m and body-frame rotation
   // rad) by ceres::Covariance over the whole window (slow; for the tests of the
@@ -102,6 +121,10 @@ class WindowSmoother3d : public Estimator {
   struct State;
   WindowSmoother3d(const WindowSmoother3dOptions& options, const RigidBody& body);
 
+  // The blocks every window system carries besides the states: the layout
+  // blocks with refine_layout, else none.
+  std::vector<double*> GlobalBlocks() const;
+  void AddLayoutBlocks();
   void AddState(double time_s, const Frame* frame);
   void AddInitialPrior(State* state);
   void MarginalizeOldest();
@@ -119,6 +142,10 @@ class WindowSmoother3d : public Estimator {
   std::unique_ptr<ceres::LossFunction> loss_;
   std::deque<std::unique_ptr<State>> states_;
   ceres::ResidualBlockId prior_id_ = nullptr;
+  // refine_layout: one block per marker (never reallocated), and the distance
+  // and gauge factors on them.
+  std::vector<Eigen::Vector3d> layout_m_;
+  std::vector<ceres::ResidualBlockId> global_factor_ids_;
 
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;

@@ -55,6 +55,15 @@ struct C3dFileInfo {
   double analog_rate_hz = 0.0;    // ANALOG:RATE
   int analog_samples_per_frame = 0;
   int num_parameters = 0;         // parameter records read
+  // Layout of the data section (what src/io/c3d_gap_fill.cc patches in place):
+  // frame f starts at data_offset_bytes + f * frame_bytes with POINT:USED point
+  // records of 4 words (x, y, z, camera mask/residual), then the analog samples.
+  uint64_t data_offset_bytes = 0;  // file offset of frame 0: (POINT:DATA_START - 1) * 512
+  uint64_t frame_bytes = 0;        // points and analog samples of one frame
+  int point_word_bytes = 0;        // 4 (float storage) or 2 (int16 storage)
+  int num_points = 0;              // POINT:USED
+  int64_t num_frames = 0;          // frames read
+  double metres_per_unit = 0.0;    // POINT:UNITS in metres (1e-3 for mm)
 };
 
 // Reads a C3D file into a Recording (positions converted to metres; a sample is
@@ -68,6 +77,15 @@ bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name
 // The same, also filling *info (may be null).
 bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name,
                        Recording* recording, C3dFileInfo* info, std::string* error);
+
+// Encodes one point record as the file described by `info` stores it: x, y, z
+// (position_m in metres, converted to POINT:UNITS) and the camera-mask/residual
+// word, in the file's processor format, as floats or as int16 counts of
+// POINT:SCALE. Writes 4 * info.point_word_bytes bytes to *out. False with *error
+// when the position is not finite or does not fit (int16 range, VAX F range),
+// or when it encodes as x = y = z = 0 (which readers take as not seen).
+bool EncodeC3dPoint(const C3dFileInfo& info, const Eigen::Vector3d& position_m, int residual_word,
+                    uint8_t* out, std::string* error);
 
 // Writes a Recording as C3D (float data, POINT:SCALE negative, not-seen markers
 // with residual -1). The file appears atomically: it is written to a temporary

@@ -6,6 +6,11 @@
 // Covariance entries: the planar pose covariance over (x_m, y_m, yaw_rad), in
 // m^2, m*rad and rad^2 (empty when the estimate has none); spatial bodies fill
 // only cov_xx, cov_xy, cov_yy (their rotation covariance is not in these columns).
+//
+// Several bodies in one file: the marker columns of every body, body after body
+// in the order given to Open; each row is one body's estimate (its name in
+// `body`) and leaves the four cells of every other body's markers empty
+// (x, y, z and source). A row's own markers always have a source.
 #pragma once
 
 #include <memory>
@@ -23,6 +28,12 @@ std::vector<std::string> EstimateCsvColumns(const std::vector<std::string>& labe
 
 // Streams rows to a file (temporary file, committed by Close: the file appears
 // whole or not at all) or to stdout for path "-".
+// One body of an estimate CSV: its name (the `body` column) and marker labels.
+struct EstimateCsvBody {
+  std::string name;
+  std::vector<std::string> labels;
+};
+
 class EstimateCsvWriter {
  public:
   EstimateCsvWriter() = default;
@@ -30,15 +41,22 @@ class EstimateCsvWriter {
   // Writes the header. body: the body name column; mode: "ekf", "window".
   bool Open(const std::string& path, const std::string& body, const std::string& mode,
             const std::vector<std::string>& labels, std::string* error);
+  // Several bodies (at least one; names unique, labels unique across bodies).
+  bool Open(const std::string& path, const std::vector<EstimateCsvBody>& bodies,
+            const std::string& mode, std::string* error);
+  // A row of body 0.
   bool Write(const Estimate& estimate, std::string* error);
+  // A row of body `body` (index into the bodies given to Open).
+  bool Write(int body, const Estimate& estimate, std::string* error);
   // Flushes and commits the file.
   bool Close(std::string* error);
 
  private:
   std::string path_;
-  std::string body_;
   std::string mode_;
-  int num_markers_ = 0;
+  std::vector<EstimateCsvBody> bodies_;
+  std::vector<int> first_marker_;  // per body: its first marker column group
+  int num_markers_ = 0;            // over all bodies
   std::unique_ptr<AtomicFileWriter> file_;
   std::ostream* out_ = nullptr;
 };
@@ -50,6 +68,8 @@ struct EstimateCsvRow {
   double x_m = 0.0, y_m = 0.0, z_m = 0.0, yaw_rad = 0.0, solve_us = 0.0;
   double qw = 1.0, qx = 0.0, qy = 0.0, qz = 0.0;
   std::vector<double> covariance;  // 6 upper-triangle entries, or empty
+  // One per marker column of the file; "" (and NaN) for the markers of other
+  // bodies in a file of several bodies.
   std::vector<Eigen::Vector3d> marker_world_m;
   std::vector<std::string> marker_source;
 };

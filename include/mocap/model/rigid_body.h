@@ -31,10 +31,23 @@ struct PlanarPose {
 struct RigidBodyCalibrationOptions {
   // Planar layout from x, y (heights kept as the median z); false: full 3D layout.
   bool planar = true;
-  // Frames with every marker seen that are needed; fewer is an error.
+  // Frames with every marker seen that are needed for the complete-frame path.
+  // With fewer, the layout is calibrated from the partially seen frames when
+  // allow_partial_frames (else it is an error).
   int min_complete_frames = 10;
-  // At most this many complete frames are used (evenly subsampled).
+  // At most this many complete (or, on the partial path, usable) frames are
+  // used (evenly subsampled).
   int max_complete_frames = 3000;
+  // Partial path: frames with at least 3 (3D) or 2 (planar) markers seen.
+  bool allow_partial_frames = true;
+  // Usable partial frames needed (and kept after the outlier rejection).
+  int min_partial_frames = 10;
+  // Alternating refinement of the partial path (pose of each frame from its seen
+  // markers, then each marker as the mean of R^T (p - t) over its frames): at
+  // most this many iterations, stopping when no marker moves more than
+  // partial_tolerance_m.
+  int partial_refinement_iterations = 100;
+  double partial_tolerance_m = 1e-8;
   // Generalized Procrustes refinement iterations after the median-distance MDS start.
   int refinement_iterations = 5;
   // Frames whose RMS fit residual exceeds this after the first pass are dropped
@@ -63,6 +76,16 @@ class RigidBody {
   // label order) where all markers are seen: median inter-marker distances, MDS,
   // the reflection chosen by the data, then Procrustes refinement without the
   // outlier frames. Origin at the centroid.
+  // When fewer than min_complete_frames frames have every marker seen (and
+  // allow_partial_frames), the frames where at least 3 (3D) or 2 (planar)
+  // markers are seen are used instead: median distances over the frames where
+  // both markers of a pair are seen, an MDS start (or, when some pair is never
+  // seen together, a start built by chaining frames that share enough markers),
+  // then alternating refinement with the same outlier rejection. It fails with
+  // an error naming the markers when a marker is never seen in such a frame, or
+  // when the frames do not fix the layout (two groups of markers that no frame
+  // links by >= 3 (3D) or >= 2 (planar) shared markers, e.g. a pair never seen
+  // together whose relative position nothing else fixes).
   static bool Calibrate(const Recording& body_recording, const RigidBodyCalibrationOptions& options,
                         RigidBody* body, std::string* error);
 
