@@ -1,4 +1,5 @@
-// Rigid-body layout factors on the marker layout blocks marker_body_i [2]
+// Rigid-body layout factors on the marker layout blocks marker_body_i [2] (the
+// distance factor also in 3D: MarkerDistanceFactorOf<3>, blocks [3])
 // (x_m, y_m of marker i in the body frame; one block per marker).
 //
 // MarkerDistanceFactor: the known (measured or calibrated) distance d_ij
@@ -33,20 +34,22 @@
 
 namespace mocap {
 
-class MarkerDistanceFactor {
+// The distance factor for layouts of kDim (2: planar, 3: spatial) coordinates.
+template <int kDim>
+class MarkerDistanceFactorOf {
  public:
   static constexpr double kCoincidentM = 1e-12;
 
-  MarkerDistanceFactor(double distance_m, double stddev_m)
+  MarkerDistanceFactorOf(double distance_m, double stddev_m)
       : distance_m_(distance_m), stddev_m_(stddev_m) {}
 
   template <typename T>
   bool operator()(const T* const marker_body_i, const T* const marker_body_j,
                   T* residual) const {
     using std::sqrt;
-    const T dx = marker_body_i[0] - marker_body_j[0];
-    const T dy = marker_body_i[1] - marker_body_j[1];
-    const T squared = dx * dx + dy * dy;
+    const Eigen::Map<const Eigen::Matrix<T, kDim, 1>> li(marker_body_i);
+    const Eigen::Map<const Eigen::Matrix<T, kDim, 1>> lj(marker_body_j);
+    const T squared = (li - lj).squaredNorm();
     if (ScalarPart(squared) < kCoincidentM * kCoincidentM) {
       residual[0] = T(-distance_m_ / stddev_m_);  // zero Jacobian: a subgradient
       return true;
@@ -57,17 +60,20 @@ class MarkerDistanceFactor {
 
   static ceres::CostFunction* Create(double distance_m, double stddev_m) {
     CHECK_GT(stddev_m, 0.0);
-    return new ceres::AutoDiffCostFunction<MarkerDistanceFactor,
+    return new ceres::AutoDiffCostFunction<MarkerDistanceFactorOf,
                                            1 /* distance error, whitened */,
-                                           2 /* marker i in body frame (x m, y m) */,
-                                           2 /* marker j in body frame (x m, y m) */>(
-        new MarkerDistanceFactor(distance_m, stddev_m));
+                                           kDim /* marker i in body frame, m */,
+                                           kDim /* marker j in body frame, m */>(
+        new MarkerDistanceFactorOf(distance_m, stddev_m));
   }
 
  private:
   const double distance_m_;
   const double stddev_m_;
 };
+
+using MarkerDistanceFactor = MarkerDistanceFactorOf<2>;         // planar: marker_body_i [2]
+using SpatialMarkerDistanceFactor = MarkerDistanceFactorOf<3>;  // spatial: marker_body_i [3]
 
 class LayoutGaugeFactor {
  public:

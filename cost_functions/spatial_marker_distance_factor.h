@@ -2,11 +2,9 @@
 // (x, y, z of marker i in the body frame, m; one block per marker). Used when
 // WindowSmoother3dOptions::refine_layout is on (docs/formulation_3d.md).
 //
-// SpatialMarkerDistanceFactor: the calibrated distance d_ij between markers i and j,
+// SpatialMarkerDistanceFactor (marker_distance_factor.h, the planar factor in 3D):
 //   r = ( |marker_body_i - marker_body_j| - d_ij ) / stddev_m        (1 residual)
-// parameter blocks (marker_body_i [3], marker_body_j [3]). Where the two
-// coincide (|.| < 1e-12 m) the residual is -d_ij / stddev_m with a zero
-// Jacobian (a subgradient), so Evaluate stays finite.
+// parameter blocks (marker_body_i [3], marker_body_j [3]).
 //
 // SpatialLayoutGaugeFactor: observations and distances do not change when the
 // body frame moves rigidly inside the constellation (l_i -> R l_i + t, the
@@ -30,44 +28,10 @@
 #include <Eigen/Dense>
 #include <glog/logging.h>
 
+#include "cost_functions/marker_distance_factor.h"  // SpatialMarkerDistanceFactor
 #include "cost_functions/whitening.h"
 
 namespace mocap {
-
-class SpatialMarkerDistanceFactor {
- public:
-  static constexpr double kCoincidentM = 1e-12;
-
-  SpatialMarkerDistanceFactor(double distance_m, double stddev_m)
-      : distance_m_(distance_m), stddev_m_(stddev_m) {}
-
-  template <typename T>
-  bool operator()(const T* const marker_body_i, const T* const marker_body_j, T* residual) const {
-    using std::sqrt;
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> li(marker_body_i);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> lj(marker_body_j);
-    const T squared = (li - lj).squaredNorm();
-    if (ScalarPart(squared) < kCoincidentM * kCoincidentM) {
-      residual[0] = T(-distance_m_ / stddev_m_);  // zero Jacobian: a subgradient
-      return true;
-    }
-    residual[0] = (sqrt(squared) - T(distance_m_)) / T(stddev_m_);
-    return true;
-  }
-
-  static ceres::CostFunction* Create(double distance_m, double stddev_m) {
-    CHECK_GT(stddev_m, 0.0);
-    return new ceres::AutoDiffCostFunction<SpatialMarkerDistanceFactor,
-                                           1 /* distance error, whitened */,
-                                           3 /* marker i in body frame (x, y, z m) */,
-                                           3 /* marker j in body frame (x, y, z m) */>(
-        new SpatialMarkerDistanceFactor(distance_m, stddev_m));
-  }
-
- private:
-  const double distance_m_;
-  const double stddev_m_;
-};
 
 class SpatialLayoutGaugeFactor {
  public:

@@ -164,8 +164,12 @@ class MultiBodyToolTest : public ::testing::Test {
     ASSERT_TRUE(mocap::WriteC3d(extended, extended_, mocap::C3dWriteOptions(), &error)) << error;
   }
 
+  // The window's tick budget is wall time: under a sanitizer or on a loaded
+  // machine the default 5 ms overruns and returns predictions. A budget of 1 s
+  // lets the iteration count bound the ticks, so the results do not depend on
+  // the machine (as in mocap_evaluate).
   std::string Spatial(const std::string& mode) const {
-    return Estimator() + " --model=constant_velocity_3d --mode=" + mode +
+    return Estimator() + " --model=constant_velocity_3d --mode=" + mode + " --max_solve_ms=1000" +
            " --marker_noise_m=" + std::to_string(mocap::testing_util::kNoiseStddevM);
   }
 
@@ -322,7 +326,9 @@ TEST_F(MultiBodyToolTest, SmoothedGapFillIsMoreAccurateThanCausal) {
               0)
         << log;
     EXPECT_NE(log.find("body 'A': 160 of 160 missing samples filled"), std::string::npos) << log;
-    if (smooth) EXPECT_NE(log.find("mode ekf_smoothed"), std::string::npos) << log;
+    if (smooth) {
+      EXPECT_NE(log.find("mode ekf_smoothed"), std::string::npos) << log;
+    }
     mocap::Recording filled;
     ASSERT_TRUE(mocap::ReadC3d(output, &filled, &error)) << error;
     for (int f = 0; f < original.num_frames(); ++f) {
