@@ -64,6 +64,75 @@ bool SpdInverse(const Eigen::MatrixXd& a, Eigen::MatrixXd* inverse) {
   return inverse->allFinite();
 }
 
+// The backward estimator's estimate in forward time: its velocities change sign,
+// with the covariance between them and the pose.
+Estimate InForwardTime(const Estimate& backward, int pose_size, int motion_size) {
+  Estimate e = backward;
+  e.velocity_world_mps = -backward.velocity_world_mps;
+  if (HasFullState(backward, pose_size, motion_size)) {
+    e.motion = -backward.motion;
+    e.state_covariance.bottomLeftCorner(motion_size, pose_size) *= -1.0;
+    e.state_covariance.topRightCorner(pose_size, motion_size) *= -1.0;
+  }
+  return e;
+}
+
+// Information-weighted fusion of f and b (both in forward time, both with a pose)
+// on the tangent space at f, over the whole state when `full`, else the pose.
+// False when a covariance cannot be inverted.
+bool FuseByInformation(const Estimate& f, const Estimate& b, bool full, int size, int motion_size,
+                       bool spatial, Estimate* e) {
+  const Eigen::MatrixXd& covariance_f = full ? f.state_covariance : f.pose_covariance;
+  const Eigen::MatrixXd& covariance_b = full ? b.state_covariance : b.pose_covariance;
+  Eigen::MatrixXd info_f, info_b, covariance;
+  if (!SpdInverse(covariance_f, &info_f) || !SpdInverse(covariance_b, &info_b) ||
+      !SpdInverse(info_f + info_b, &covariance)) {
+    return false;
+  }
+  Eigen::VectorXd d(covariance.rows());
+  d.head(size) = PoseDifference(f, b, spatial);
+  if (full) d.tail(motion_size) = b.motion - f.motion;
+  const Eigen::VectorXd step = covariance * info_b * d;
+  *e = f;
+  ApplyPoseStep(step.head(size), spatial, e);
+  e->pose_covariance = covariance.topLeftCorner(size, size);
+  e->covariance_valid = true;
+  if (full) {
+    e->motion = f.motion + step.tail(motion_size);
+    e->state_covariance = covariance;
+    e->velocity_world_mps =
+        spatial ? Eigen::Vector3d(e->motion.head<3>())
+                : Eigen::Vector3d(e->motion(0) * std::cos(e->yaw_rad), e->motion(0) * std::sin(e->yaw_rad), 0.0);
+  } else {
+    e->motion.resize(0);
+    e->state_covariance.resize(0, 0);
+  }
+  return true;
+}
+
+// Both estimates have a pose: the whole state fused where both report it, else
+// the poses; with one usable covariance that side as it is; with none the midpoint.
+Estimate FusePoses(const Estimate& f, const Estimate& b, int size, int motion_size, bool spatial) {
+  Estimate e;
+  const bool full = HasFullState(f, size, motion_size) && HasFullState(b, size, motion_size);
+  const bool poses = UsableCovariance(f, size) && UsableCovariance(b, size);
+  if (!(full && FuseByInformation(f, b, true, size, motion_size, spatial, &e)) &&
+      !(poses && FuseByInformation(f, b, false, size, motion_size, spatial, &e))) {
+    if (UsableCovariance(b, size) && !UsableCovariance(f, size)) {
+      e = b;
+    } else {
+      e = f;
+      if (!UsableCovariance(f, size)) {
+        ApplyPoseStep(0.5 * PoseDifference(f, b, spatial), spatial, &e);  // the midpoint
+        e.covariance_valid = false;
+      }
+    }
+  }
+  const bool lost = f.status == EstimateStatus::kLost && b.status == EstimateStatus::kLost;
+  e.status = lost ? EstimateStatus::kLost : EstimateStatus::kPredicted;
+  return e;
+}
+
 }  // namespace
 
 Recording TimeReversed(const Recording& recording) {
@@ -88,78 +157,22 @@ Estimate FuseForwardBackward(const Estimate& forward, const Estimate& backward, 
                              bool spatial, const Frame& frame) {
   const int m = body.num_markers();
   CHECK_EQ(static_cast<int>(frame.marker_world_m.size()), m);
-  if (!HasPose(forward) && !HasPose(backward)) {
-    Estimate e = forward;
-    e.time_s = frame.time_s;
-    e.solve_us = forward.solve_us + backward.solve_us;
-    SetMarkersSeenOnly(&frame, m, &e);
-    return e;
-  }
   const int size = spatial ? 6 : 3;
-  Estimate e = HasPose(forward) ? forward : backward;
   const int motion_size = spatial ? 6 : 2;
-  if (!HasPose(forward)) {
-    // The backward estimate alone: its velocities are of the reversed motion.
-    e.velocity_world_mps = -backward.velocity_world_mps;
-    if (HasFullState(backward, size, motion_size)) {
-      e.motion = -backward.motion;
-      e.state_covariance.bottomLeftCorner(motion_size, size) *= -1.0;
-      e.state_covariance.topRightCorner(size, motion_size) *= -1.0;
-    }
+  const Estimate b = InForwardTime(backward, size, motion_size);
+  Estimate e;
+  if (!HasPose(forward) && !HasPose(b)) {
+    e = forward;
+    SetMarkersSeenOnly(&frame, m, &e);
+  } else if (!HasPose(forward) || !HasPose(b)) {
+    e = HasPose(forward) ? forward : b;
+  } else {
+    e = FusePoses(forward, b, size, motion_size, spatial);
   }
   e.time_s = frame.time_s;
   e.solve_us = forward.solve_us + backward.solve_us;
   e.markers_rejected = forward.markers_rejected + backward.markers_rejected;
-  Eigen::MatrixXd info_f, info_b, covariance;
-  if (HasPose(forward) && HasPose(backward) && HasFullState(forward, size, motion_size) &&
-      HasFullState(backward, size, motion_size) && SpdInverse(forward.state_covariance, &info_f) &&
-      SpdInverse(backward.state_covariance, &info_b)) {
-    // The whole state: the backward estimator's velocities are those of the reversed
-    // motion, so its motion and their covariance rows and columns change sign.
-    Eigen::VectorXd sign = Eigen::VectorXd::Ones(size + motion_size);
-    sign.tail(motion_size).setConstant(-1.0);
-    info_b = sign.asDiagonal() * info_b * sign.asDiagonal();
-    Eigen::VectorXd d(size + motion_size);
-    d.head(size) = PoseDifference(forward, backward, spatial);
-    d.tail(motion_size) = -backward.motion - forward.motion;
-    if (SpdInverse(info_f + info_b, &covariance)) {
-      const Eigen::VectorXd step = covariance * info_b * d;
-      ApplyPoseStep(step.head(size), spatial, &e);
-      e.motion = forward.motion + step.tail(motion_size);
-      e.state_covariance = covariance;
-      e.pose_covariance = covariance.topLeftCorner(size, size);
-      e.covariance_valid = true;
-      e.velocity_world_mps =
-          spatial ? Eigen::Vector3d(e.motion.head<3>())
-                  : Eigen::Vector3d(e.motion(0) * std::cos(e.yaw_rad), e.motion(0) * std::sin(e.yaw_rad), 0.0);
-      const bool lost = forward.status == EstimateStatus::kLost && backward.status == EstimateStatus::kLost;
-      e.status = lost ? EstimateStatus::kLost : EstimateStatus::kPredicted;
-    }
-  } else if (HasPose(forward) && HasPose(backward)) {
-    // Poses only (an estimator without the motion covariance).
-    e.motion.resize(0);
-    e.state_covariance.resize(0, 0);
-    const Eigen::VectorXd d = PoseDifference(forward, backward, spatial);
-    if (UsableCovariance(forward, size) && UsableCovariance(backward, size) &&
-        SpdInverse(forward.pose_covariance, &info_f) && SpdInverse(backward.pose_covariance, &info_b) &&
-        SpdInverse(info_f + info_b, &covariance)) {
-      ApplyPoseStep(covariance * info_b * d, spatial, &e);
-      e.pose_covariance = covariance;
-      e.covariance_valid = true;
-    } else if (UsableCovariance(backward, size) && !UsableCovariance(forward, size)) {
-      e = backward;
-      e.velocity_world_mps = -backward.velocity_world_mps;
-      e.time_s = frame.time_s;
-      e.solve_us = forward.solve_us + backward.solve_us;
-    } else if (!UsableCovariance(forward, size)) {
-      ApplyPoseStep(0.5 * d, spatial, &e);  // neither has a covariance: the midpoint
-      e.covariance_valid = false;
-    }
-    // Velocity: the forward one (the backward estimator's is of the reversed motion).
-    e.velocity_world_mps = forward.velocity_world_mps;
-    const bool lost = forward.status == EstimateStatus::kLost && backward.status == EstimateStatus::kLost;
-    e.status = lost ? EstimateStatus::kLost : EstimateStatus::kPredicted;
-  }
+  if (!HasPose(e)) return e;
   // Markers: the fused pose for every marker, the frame's own for the seen ones.
   const Eigen::Matrix3d R = e.q_world_body.toRotationMatrix();
   e.marker_world_m.assign(m, Eigen::Vector3d::Zero());

@@ -652,6 +652,9 @@ int main(int argc, char** argv) {
     return RunLive(input, run.name, run.body.labels(), run.recording.planar, run.estimator.get());
   }
 
+  // The mode as the output names it: the estimator's, marked when smoothed.
+  const std::string mode_name = runs.front().active()->name() + (FLAGS_smooth ? "_smoothed" : "");
+
   // Offline: every body through the whole recording.
   mocap::OfflineRunOptions run_options;
   run_options.rate_hz = config.rate_hz;
@@ -709,7 +712,6 @@ int main(int argc, char** argv) {
     std::vector<mocap::EstimateCsvBody> columns;
     for (const BodyRun& run : runs) columns.push_back({run.name, run.recording.labels()});
     mocap::EstimateCsvWriter writer;
-    const std::string mode_name = runs.front().active()->name() + (FLAGS_smooth ? "_smoothed" : "");
     if (!writer.Open(FLAGS_output, columns, mode_name, &error)) {
       return Fail(kExitFailure, error);
     }
@@ -732,11 +734,11 @@ int main(int argc, char** argv) {
   if (runs.size() == 1) {
     std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %s\n",
                  input.c_str(), runs[0].name.c_str(), runs[0].recording.num_markers(),
-                 (runs[0].active()->name() + (FLAGS_smooth ? "_smoothed" : "")).c_str(), FLAGS_model.c_str(), ticks_text);
+                 mode_name.c_str(), FLAGS_model.c_str(), ticks_text);
     PrintBodySummary(summary, runs[0], "");
   } else {
     std::fprintf(summary, "mocap_estimator: %s, %zu bodies, mode %s, model %s, %s\n", input.c_str(),
-                 runs.size(), (runs[0].active()->name() + (FLAGS_smooth ? "_smoothed" : "")).c_str(), FLAGS_model.c_str(), ticks_text);
+                 runs.size(), mode_name.c_str(), FLAGS_model.c_str(), ticks_text);
     for (const BodyRun& run : runs) {
       std::fprintf(summary, "body '%s' (%d markers):\n", run.name.c_str(), run.recording.num_markers());
       PrintBodySummary(summary, run, "  ");
