@@ -291,6 +291,40 @@ TEST(C3dWriterTest, RejectsBadOptionsAndLeavesNoFile) {
   EXPECT_NE(error.find("/nonexistent/dir/out.c3d"), std::string::npos) << error;
 }
 
+// A VAX F float stops at (1 - 2^-24) * 2^127, about 1.70e38, below the IEEE
+// single's 3.40e38: a coordinate between the two is writable on Intel and MIPS
+// and refused on DEC with the range error (a fuzzer-made DEC file with int16
+// data and a huge POINT:SCALE read such coordinates and failed to write back).
+TEST(C3dWriterTest, DecRefusesCoordinatesBeyondTheVaxRange) {
+  const double vax_max = std::ldexp(1.0 - std::ldexp(1.0, -24), 127);
+  Recording beyond({"M"}, 100.0);
+  beyond.AddFrame(0.0);
+  beyond.SetPosition(0, 0, Eigen::Vector3d(2e38 * 1e-3, 1e-3, 0.0));  // 2e38 mm
+  std::string error;
+  C3dWriteOptions options;
+  options.processor = C3dProcessor::kDec;
+  const std::string path = TempPath("beyond_vax.c3d");
+  EXPECT_FALSE(WriteC3d(beyond, path, options, &error));
+  EXPECT_NE(error.find("exceeds the range of a C3D float"), std::string::npos) << error;
+  EXPECT_FALSE(std::ifstream(path).good());
+  for (C3dProcessor ieee : {C3dProcessor::kIntel, C3dProcessor::kMips}) {
+    options.processor = ieee;
+    const Recording out = RoundTrip(beyond, options, "beyond_vax_ieee.c3d");
+    ASSERT_EQ(out.num_frames(), 1);
+    EXPECT_NEAR(out.Position(0, 0).x(), 2e35, 2e35 * 1e-7);
+  }
+
+  // The largest VAX value itself is written and read back exactly.
+  Recording at_limit({"M"}, 100.0);
+  at_limit.AddFrame(0.0);
+  at_limit.SetPosition(0, 0, Eigen::Vector3d(-vax_max * 1e-3, 1e-3, 0.0));
+  options.processor = C3dProcessor::kDec;
+  const Recording out = RoundTrip(at_limit, options, "at_vax_limit.c3d");
+  ASSERT_EQ(out.num_frames(), 1);
+  ASSERT_TRUE(out.IsSeen(0, 0));
+  EXPECT_NEAR(out.Position(0, 0).x() * 1e3, -vax_max, vax_max * 1e-12);
+}
+
 TEST(C3dWriterTest, OverwritesAtomically) {
   const std::string path = TempPath("overwrite.c3d");
   std::string error;

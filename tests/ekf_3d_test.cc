@@ -334,6 +334,57 @@ TEST(Ekf3dTest, FitSpatialPoseNeedsThreeMarkers) {
   EXPECT_NE(error.find("frame 3"), std::string::npos) << error;
 }
 
+// Markers on one line: FitSpatialPose refuses them (the roll about the line is
+// not determined); AlignSpatialPoseToSeenLine puts the line where it is seen
+// and keeps the predicted roll about it.
+TEST(Ekf3dTest, MarkersOnOneLineAlignTheLineAndKeepThePredictedRoll) {
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c", "off"},
+                                    {{-0.2, 0.0, 0.0}, {0.05, 0.0, 0.0}, {0.2, 0.0, 0.0},
+                                     {0.0, 0.25, 0.05}},
+                                    &body, &error))
+      << error;
+  const Eigen::Quaterniond q_true(Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, -0.5, 1.0).normalized()));
+  const Eigen::Vector3d p_true(0.4, -0.3, 1.2);
+  Frame frame;
+  frame.frame_index = 42;
+  for (int i = 0; i < 4; ++i) frame.marker_world_m.push_back(p_true + q_true * body.marker_body_m(i));
+  frame.marker_world_m[3].reset();
+  Eigen::Vector3d p;
+  Eigen::Quaterniond q;
+  double rms_m = 0.0;
+  EXPECT_FALSE(FitSpatialPose(body, frame, &p, &q, &rms_m, &error));
+  EXPECT_NE(error.find("frame 42"), std::string::npos) << error;
+  EXPECT_NE(error.find("collinear"), std::string::npos) << error;
+
+  // The prediction: rolled 0.3 rad about the line (body x) and tilted off it by
+  // 0.1 rad about an axis across the line (so that the smallest rotation back
+  // is exactly the tilt's inverse).
+  const Eigen::Quaterniond roll(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitX()));
+  const Eigen::Vector3d line_world = q_true * Eigen::Vector3d::UnitX();
+  const Eigen::Quaterniond tilt(
+      Eigen::AngleAxisd(0.1, line_world.cross(Eigen::Vector3d::UnitZ()).normalized()));
+  const Eigen::Quaterniond q_predicted = tilt * q_true * roll;
+  ASSERT_TRUE(AlignSpatialPoseToSeenLine(body, frame, q_predicted, &p, &q, &rms_m, &error)) << error;
+  EXPECT_LT(rms_m, 1e-12);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT((p + q * body.marker_body_m(i) - *frame.marker_world_m[i]).norm(), 1e-12) << i;
+  }
+  // The line direction is the true one; the roll about it is the predicted 0.3 rad.
+  EXPECT_LT((q * Eigen::Vector3d::UnitX() - q_true * Eigen::Vector3d::UnitX()).norm(), 1e-12);
+  const Eigen::AngleAxisd relative(q_true.inverse() * q);
+  EXPECT_NEAR(relative.angle(), 0.3, 1e-9);
+  EXPECT_NEAR(std::abs(relative.axis().x()), 1.0, 1e-9);
+  // Two seen markers are a line too; one is not.
+  frame.marker_world_m[1].reset();
+  EXPECT_TRUE(AlignSpatialPoseToSeenLine(body, frame, q_predicted, &p, &q, &rms_m, &error)) << error;
+  EXPECT_LT(rms_m, 1e-12);
+  frame.marker_world_m[2].reset();
+  EXPECT_FALSE(AlignSpatialPoseToSeenLine(body, frame, q_predicted, &p, &q, &rms_m, &error));
+  EXPECT_NE(error.find("frame 42"), std::string::npos) << error;
+}
+
 TEST(RigidBodySimulator3dTest, ValidatesOptionsAndIsSeeded) {
   RigidBodySimulator3dOptions options;
   std::string error;

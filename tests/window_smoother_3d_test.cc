@@ -1,6 +1,8 @@
 #include "mocap/estimation/window_smoother_3d.h"
 
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -438,6 +440,93 @@ TEST(WindowSmoother3dTest, RefinementOnAnExactLayoutStaysAsAccurate) {
   RecordProperty("hidden_rmse_held_mm", std::to_string(1e3 * held));
   EXPECT_LT(refined, 1.1 * held) << "refined " << refined << " held " << held;
   EXPECT_LT(testing_util::DistanceRmsErrorM(refining->layout(), sim.body), 0.0002);
+}
+
+// Three of the four markers on one line, to 0.3 mm (like the edge markers of
+// Vicon.c3d's `boite`), the fourth hidden for 0.5 s while the body rolls about that line.
+// The rigid fit of the three is refused (its roll would be arbitrary), so
+// neither estimator re-anchors on it: both carry the roll with the angular
+// velocity and the hidden marker stays within millimetres. Before the refusal
+// the window re-anchored on the fit's arbitrary roll and its hidden marker
+// jumped by tens to hundreds of millimetres from frame to frame.
+TEST(WindowSmoother3dTest, CollinearSeenMarkersDoNotReanchorTheRoll) {
+  const std::vector<Eigen::Vector3d> layout = {
+      {-0.15, -0.075, 0.0}, {0.0, -0.0747, 0.0002}, {0.15, -0.075, 0.0}, {0.0, 0.225, 0.0}};
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c", "off"}, layout, &body, &error)) << error;
+  const double rate_hz = 100.0;
+  const int frames = 170;
+  const int hidden_first = 100, hidden_end = 150;
+  const Eigen::Vector3d velocity_mps(0.3, 0.1, 0.0);
+  const Eigen::Vector3d angular_velocity_body_radps(0.8, 0.0, 0.2);  // mostly the roll
+  std::mt19937 rng(17);
+  std::normal_distribution<double> noise(0.0, 0.0005);
+  std::vector<Frame> input;
+  std::vector<Eigen::Vector3d> hidden_truth(frames);
+  for (int f = 0; f < frames; ++f) {
+    const double t = f / rate_hz;
+    const Eigen::Quaterniond q(Eigen::AngleAxisd((angular_velocity_body_radps * t).norm(),
+                                                 angular_velocity_body_radps.normalized()));
+    const Eigen::Vector3d p = Eigen::Vector3d(0.0, 0.0, 1.0) + velocity_mps * t;
+    Frame frame;
+    frame.frame_index = f;
+    frame.time_s = t;
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d truth = p + q * layout[i];
+      if (i == 3) hidden_truth[f] = truth;
+      if (i == 3 && f >= hidden_first && f < hidden_end) {
+        frame.marker_world_m.push_back(std::nullopt);
+      } else {
+        frame.marker_world_m.push_back(truth + Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+      }
+    }
+    input.push_back(frame);
+  }
+
+  // The fit of the three seen markers is refused and says why.
+  Eigen::Vector3d p_fit;
+  Eigen::Quaterniond q_fit;
+  EXPECT_FALSE(FitSpatialPose(body, input[hidden_first], &p_fit, &q_fit, nullptr, &error));
+  EXPECT_NE(error.find("frame 100"), std::string::npos) << error;
+  EXPECT_NE(error.find("collinear"), std::string::npos) << error;
+  EXPECT_TRUE(FitSpatialPose(body, input[0], &p_fit, &q_fit, nullptr, &error)) << error;
+
+  // The motion has constant velocities: a lower acceleration noise than the
+  // defaults (2, for hand-held and human motion), with which the roll rate,
+  // seen by no marker during the gap, wanders by ~1.4 rad/s in 0.5 s.
+  ConstantVelocity3dOptions model;
+  model.linear_acceleration_noise_mps2_sqrt_s = 0.5;
+  model.angular_acceleration_noise_radps2_sqrt_s = 0.5;
+  Ekf3dOptions ekf_options;
+  ekf_options.marker_noise_stddev_m = 0.0005;
+  ekf_options.model = model;
+  std::unique_ptr<Estimator> ekf = Ekf3dEstimator::Create(ekf_options, body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  WindowSmoother3dOptions window_options = TestOptions();
+  window_options.model = model;
+  std::unique_ptr<Estimator> window = WindowSmoother3d::Create(window_options, body, &error);
+  ASSERT_NE(window, nullptr) << error;
+  for (Estimator* estimator : {ekf.get(), window.get()}) {
+    double worst_m = 0.0, largest_jump_m = 0.0;
+    Eigen::Vector3d previous_error = Eigen::Vector3d::Zero();
+    for (int f = 0; f < frames; ++f) {
+      const Estimate e = estimator->Update({input[f]}, input[f].time_s);
+      if (f < hidden_first || f >= hidden_end) continue;
+      ASSERT_EQ(e.marker_source[3], MarkerSource::kPredicted) << "frame " << f;
+      const Eigen::Vector3d err = e.marker_world_m[3] - hidden_truth[f];
+      worst_m = std::max(worst_m, err.norm());
+      if (f > hidden_first) largest_jump_m = std::max(largest_jump_m, (err - previous_error).norm());
+      previous_error = err;
+    }
+    const std::string name = estimator == ekf.get() ? "ekf" : "window";
+    // Over the 0.5 s the roll rate's uncertainty grows by 0.5 * sqrt(0.5) = 0.35
+    // rad/s, the roll's by about 0.1 rad: ~30 mm at the hidden marker's 0.3 m.
+    EXPECT_LT(worst_m, 0.04) << name;
+    // Measured: 3.9 mm (ekf) and 3.0 mm (window) from frame to frame; the window
+    // re-anchored on the fit moved 14 mm.
+    EXPECT_LT(largest_jump_m, 0.006) << name;
+  }
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include <Eigen/Dense>
@@ -17,21 +18,48 @@ constexpr double kMinStepS = 1e-9;
 
 bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
 
+// The layout points and seen positions of the markers seen in a frame.
+void SeenMarkerPoints(const RigidBody& body, const Frame& frame,
+                      std::vector<Eigen::Vector3d>* body_points,
+                      std::vector<Eigen::Vector3d>* world_points) {
+  for (int i = 0; i < body.num_markers() && i < static_cast<int>(frame.marker_world_m.size());
+       ++i) {
+    const std::optional<Eigen::Vector3d>& seen = frame.marker_world_m[i];
+    if (!seen || !seen->allFinite()) continue;
+    body_points->push_back(body.marker_body_m(i));
+    world_points->push_back(*seen);
+  }
+}
+
 }  // namespace
 
 bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* position_world_m,
                     Eigen::Quaterniond* q_world_body, double* rms_residual_m, std::string* error) {
   std::vector<Eigen::Vector3d> body_points, world_points;
-  for (int i = 0; i < body.num_markers() && i < static_cast<int>(frame.marker_world_m.size());
-       ++i) {
-    const std::optional<Eigen::Vector3d>& seen = frame.marker_world_m[i];
-    if (!seen || !seen->allFinite()) continue;
-    body_points.push_back(body.marker_body_m(i));
-    world_points.push_back(*seen);
-  }
+  SeenMarkerPoints(body, frame, &body_points, &world_points);
   if (body_points.size() < 3) {
     *error = "frame " + std::to_string(frame.frame_index) + ": " +
              std::to_string(body_points.size()) + " markers seen, a spatial pose needs 3";
+    return false;
+  }
+  // RMS distance of the body points from their principal line: the square
+  // root of the two smaller eigenvalues' sum of their scatter matrix.
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& b : body_points) centroid += b;
+  centroid /= static_cast<double>(body_points.size());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& b : body_points) scatter += (b - centroid) * (b - centroid).transpose();
+  scatter /= static_cast<double>(body_points.size());
+  const Eigen::Vector3d eigenvalues = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(
+                                          scatter, Eigen::EigenvaluesOnly).eigenvalues();  // increasing
+  const double off_line_rms_m = std::sqrt(std::max(0.0, eigenvalues(0) + eigenvalues(1)));
+  if (!(off_line_rms_m >= kMinOffLineRmsForSpatialFitM)) {
+    char detail[160];
+    std::snprintf(detail, sizeof(detail),
+                  "the %zu markers seen are nearly collinear (%.1f mm RMS from their line, "
+                  "%.0f mm needed): the rotation about their line is not determined",
+                  body_points.size(), 1e3 * off_line_rms_m, 1e3 * kMinOffLineRmsForSpatialFitM);
+    *error = "frame " + std::to_string(frame.frame_index) + ": " + detail;
     return false;
   }
   RigidFitResult fit;
@@ -42,6 +70,61 @@ bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* 
   *position_world_m = fit.T_world_body.translation();
   *q_world_body = Eigen::Quaterniond(fit.T_world_body.rotation()).normalized();
   if (rms_residual_m != nullptr) *rms_residual_m = fit.rms_residual_m;
+  return true;
+}
+
+bool AlignSpatialPoseToSeenLine(const RigidBody& body, const Frame& frame,
+                                const Eigen::Quaterniond& predicted_q_world_body,
+                                Eigen::Vector3d* position_world_m, Eigen::Quaterniond* q_world_body,
+                                double* rms_residual_m, std::string* error,
+                                Eigen::Vector3d* line_direction_body) {
+  std::vector<Eigen::Vector3d> body_points, world_points;
+  SeenMarkerPoints(body, frame, &body_points, &world_points);
+  const std::string where = "frame " + std::to_string(frame.frame_index) + ": ";
+  if (body_points.size() < 2) {
+    *error = where + std::to_string(body_points.size()) + " markers seen, a line needs 2";
+    return false;
+  }
+  const double n = static_cast<double>(body_points.size());
+  Eigen::Vector3d body_centroid = Eigen::Vector3d::Zero(), world_centroid = Eigen::Vector3d::Zero();
+  for (size_t k = 0; k < body_points.size(); ++k) {
+    body_centroid += body_points[k] / n;
+    world_centroid += world_points[k] / n;
+  }
+  // The principal directions of the two point sets (largest scatter).
+  Eigen::Matrix3d body_scatter = Eigen::Matrix3d::Zero(), world_scatter = Eigen::Matrix3d::Zero();
+  for (size_t k = 0; k < body_points.size(); ++k) {
+    body_scatter += (body_points[k] - body_centroid) * (body_points[k] - body_centroid).transpose();
+    world_scatter +=
+        (world_points[k] - world_centroid) * (world_points[k] - world_centroid).transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> body_eigen(body_scatter);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> world_eigen(world_scatter);
+  if (!(body_eigen.eigenvalues()(2) > 1e-12)) {
+    *error = where + "the seen markers' layout points coincide";
+    return false;
+  }
+  const Eigen::Vector3d body_direction = body_eigen.eigenvectors().col(2);
+  if (line_direction_body != nullptr) *line_direction_body = body_direction;
+  Eigen::Vector3d world_direction = world_eigen.eigenvectors().col(2);
+  // The same order of the markers along both lines.
+  double order = 0.0;
+  for (size_t k = 0; k < body_points.size(); ++k) {
+    order += (body_points[k] - body_centroid).dot(body_direction) *
+             (world_points[k] - world_centroid).dot(world_direction);
+  }
+  if (order < 0.0) world_direction = -world_direction;
+  const Eigen::Quaterniond turn =
+      Eigen::Quaterniond::FromTwoVectors(predicted_q_world_body * body_direction, world_direction);
+  *q_world_body = (turn * predicted_q_world_body).normalized();
+  *position_world_m = world_centroid - *q_world_body * body_centroid;
+  if (rms_residual_m != nullptr) {
+    double sum_sq = 0.0;
+    for (size_t k = 0; k < body_points.size(); ++k) {
+      sum_sq += (*position_world_m + *q_world_body * body_points[k] - world_points[k]).squaredNorm();
+    }
+    *rms_residual_m = std::sqrt(sum_sq / n);
+  }
   return true;
 }
 
@@ -154,27 +237,24 @@ bool Ekf3dEstimator::TryReanchorFewMarkers(const Frame& frame) {
   for (int i = 0; i < body_.num_markers(); ++i) {
     if (frame.marker_world_m[i] && frame.marker_world_m[i]->allFinite()) seen.push_back(i);
   }
-  if (seen.empty() || seen.size() > 2) return false;
+  if (seen.empty()) return false;
   Eigen::Quaterniond q = x_.q_world_body;
   Eigen::Vector3d p;
   Eigen::Matrix3d rotation_covariance = P_.block<3, 3>(kErrRotation, kErrRotation);
   const double init_rotation_variance = options_.init_rotation_stddev_rad * options_.init_rotation_stddev_rad;
-  if (seen.size() == 2) {
-    const int i = seen[0], j = seen[1];
-    const Eigen::Vector3d body_pair = body_.marker_body_m(j) - body_.marker_body_m(i);
-    const Eigen::Vector3d world_pair = *frame.marker_world_m[j] - *frame.marker_world_m[i];
-    // Two markers that are not this pair of the layout (a mislabel): no re-anchor.
-    if (!(std::abs(world_pair.norm() - body_pair.norm()) < 2.0 * options_.reanchor_fit_rms_m) ||
-        body_pair.norm() < 1e-6) {
+  if (seen.size() >= 2) {
+    // Two markers, or more on one line: the smallest rotation that turns the
+    // predicted line onto the seen one; the rotation about the line stays the
+    // prediction's, with its variance. Markers that do not fit their layout
+    // points (a mislabel; for a pair, a distance off by 2 reanchor_fit_rms_m): no
+    // re-anchor.
+    double rms_m = 0.0;
+    Eigen::Vector3d axis;
+    std::string error;
+    if (!AlignSpatialPoseToSeenLine(body_, frame, x_.q_world_body, &p, &q, &rms_m, &error, &axis) ||
+        !(rms_m < options_.reanchor_fit_rms_m)) {
       return false;
     }
-    // The smallest rotation that turns the predicted pair onto the seen one; the
-    // rotation about the pair stays the prediction's, with its variance.
-    const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(q * body_pair, world_pair);
-    q = (turn * q).normalized();
-    p = 0.5 * (*frame.marker_world_m[i] + *frame.marker_world_m[j]) -
-        q * (0.5 * (body_.marker_body_m(i) + body_.marker_body_m(j)));
-    const Eigen::Vector3d axis = body_pair.normalized();
     const double about_axis = std::max(axis.dot(rotation_covariance * axis), init_rotation_variance);
     rotation_covariance = init_rotation_variance * Eigen::Matrix3d::Identity() +
                           (about_axis - init_rotation_variance) * axis * axis.transpose();
@@ -344,14 +424,12 @@ Estimate Ekf3dEstimator::Update(const std::vector<Frame>& frames, double tick_ti
     if (any_used) {
       last_fused_time_s_ = frame->time_s;
       consecutive_rejected_ticks_ = 0;
-    } else if (seen >= 3 && rejected == seen) {
-      if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks &&
-          TryInitialize(*frame)) {
-        mark_seen_used(*frame);
-      }
     } else if (seen >= 1 && rejected == seen) {
-      if (++consecutive_rejected_ticks_ >= options_.reinit_after_rejected_ticks &&
-          TryReanchorFewMarkers(*frame)) {
+      if (++consecutive_rejected_ticks_ < options_.reinit_after_rejected_ticks) continue;
+      if (seen >= 3 && TryInitialize(*frame)) {
+        mark_seen_used(*frame);
+      } else if (TryReanchorFewMarkers(*frame)) {
+        // One or two markers, or three or more on one line (TryInitialize refuses those).
         consecutive_rejected_ticks_ = 0;
         const int rejected_again = UpdateWithFrame(*frame, &used, &seen);
         rejected_this_tick += rejected_again - rejected;

@@ -862,6 +862,14 @@ void WriteSplitStrings(int group_id, const std::string& name,
   } while (begin < strings.size());
 }
 
+// The largest magnitude a C3D float holds on a processor: the IEEE single's
+// FLT_MAX on Intel and MIPS; on DEC the VAX F float, whose exponent stops at
+// 2^127, so its largest value is (1 - 2^-24) * 2^127 (about 1.70e38).
+double LargestC3dFloat(C3dProcessor processor) {
+  if (processor == C3dProcessor::kDec) return std::ldexp(1.0 - std::ldexp(1.0, -24), 127);
+  return static_cast<double>(std::numeric_limits<float>::max());
+}
+
 }  // namespace
 
 bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name,
@@ -943,7 +951,7 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
   }
   const double rate_hz = recording.rate_hz();
   if (!std::isfinite(rate_hz) || rate_hz <= 0.0 ||
-      rate_hz > std::numeric_limits<float>::max()) {
+      rate_hz > LargestC3dFloat(options.processor)) {
     return Fail(path, "the recording's rate " + std::to_string(rate_hz) + " Hz is not valid", error);
   }
   const int num_points = recording.num_markers();
@@ -975,12 +983,13 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
     }
   }
   // Largest magnitude accepted as a float (values within rounding of FLT_MAX become FLT_MAX).
-  const double float_limit = static_cast<double>(std::numeric_limits<float>::max()) * (1.0 + 1e-7);
+  const double largest_float = LargestC3dFloat(options.processor);
+  const double float_limit = largest_float * (1.0 + 1e-7);
   if (max_abs_units > float_limit) {
     return Fail(path, "a coordinate exceeds the range of a C3D float", error);
   }
   double scale = options.scale;
-  if (!(scale >= 0.0) || scale > std::numeric_limits<float>::max()) {
+  if (!(scale >= 0.0) || scale > largest_float) {
     return Fail(path, "C3dWriteOptions::scale must be a finite float >= 0", error);
   }
   if (scale == 0.0) scale = max_abs_units / 32000.0;
@@ -1103,8 +1112,7 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
       } else {
         for (int k = 0; k < 3; ++k) {
           const double clamped =
-              std::max(-static_cast<double>(std::numeric_limits<float>::max()),
-                       std::min(static_cast<double>(std::numeric_limits<float>::max()), units[k]));
+              std::max(-largest_float, std::min(largest_float, units[k]));
           if (!order.PutF32(static_cast<float>(clamped), point + 4 * k)) {
             return Fail(path, "frame " + std::to_string(f) + ", marker '" + recording.labels()[m] +
                                   "': coordinate cannot be encoded for this processor type",

@@ -16,16 +16,17 @@
 //   them gets no information and its variance grows with the angular process
 //   noise; with one marker only the position is corrected. Missing (or
 //   rejected) markers are predicted from the pose.
-// - Status: uninitialized until a frame with >= 3 markers seen (initialised by
-//   FitRigidTransform); tracking when a marker was fused; predicted when none;
-//   lost after lost_timeout_s without (the prediction continues and the next
-//   frame with >= 3 markers re-initialises). After reinit_after_rejected_ticks
-//   consecutive ticks in which >= 3 markers were seen and all were rejected,
-//   the filter re-initialises from them. When only some fail the gate but all
-//   the seen markers fit the layout (reanchor_fit_rms_m), the pose is
-//   re-anchored at their rigid fit (counted in total_reanchors()). With one or
-//   two markers seen and all rejected for reinit_after_rejected_ticks frames, the
-//   pose is moved onto them as far as they determine it (TryReanchorFewMarkers).
+// - Status: uninitialized until a frame with >= 3 markers seen that are not on
+//   one line (initialised by FitSpatialPose); tracking when a marker was fused;
+//   predicted when none; lost after lost_timeout_s without (the prediction
+//   continues and the next such frame re-initialises). After
+//   reinit_after_rejected_ticks consecutive ticks in which >= 3 markers were
+//   seen and all were rejected, the filter re-initialises from them. When only
+//   some fail the gate but all the seen markers fit the layout
+//   (reanchor_fit_rms_m), the pose is re-anchored at their rigid fit (counted in
+//   total_reanchors()). With one or two markers seen, or three or more on one
+//   line, and all rejected for reinit_after_rejected_ticks frames, the pose is
+//   moved onto them as far as they determine it (TryReanchorFewMarkers).
 #pragma once
 
 #include <memory>
@@ -96,12 +97,13 @@ class Ekf3dEstimator : public Estimator {
   // Resets the pose (p, q) to the rigid fit of the frame's seen markers when it
   // fits better than reanchor_fit_rms_m; keeps the velocities. False otherwise.
   bool TryReanchor(const Frame& frame);
-  // One or two markers seen and rejected for reinit_after_rejected_ticks frames:
-  // the pose is moved onto them (two: the smallest rotation that aligns the
-  // predicted marker pair with the seen one, the rotation about the pair kept with
-  // its variance; one: the position only) and the velocities' uncertainty reset
-  // to the initial one. False when two seen markers are not as far apart as in
-  // the layout (within 2 reanchor_fit_rms_m).
+  // One or two markers seen, or three or more on one line, and rejected for
+  // reinit_after_rejected_ticks frames: the pose is moved onto them (two or more:
+  // AlignSpatialPoseToSeenLine, the rotation about the line kept with its
+  // variance; one: the position only) and the velocities' uncertainty reset to
+  // the initial one. False when the seen markers do not fit their layout points
+  // within reanchor_fit_rms_m RMS (two: their distance within 2
+  // reanchor_fit_rms_m of the layout's).
   bool TryReanchorFewMarkers(const Frame& frame);
   void PredictTo(double time_s);
   // Fuses the frame's gated markers; fills used[i], *seen; returns the rejected count.
@@ -121,9 +123,34 @@ class Ekf3dEstimator : public Estimator {
   bool lost_ = false;
 };
 
-// Pose of the body from the seen markers of a frame (>= 3): the closed-form
-// least-squares rigid fit. False with *error when fewer are seen or the fit fails.
+// The seen markers of a frame determine the rotation about their line only
+// when their body points stand off it: the RMS distance of the points from
+// their principal line must be at least this. With 1 mm marker noise and three
+// markers, 5 mm of lever still gives the roll to about 0.1 rad; a box's markers
+// along one edge (0.1-2 mm off their line in Vicon.c3d's `boite`) do not, and
+// their fit's roll is arbitrary.
+constexpr double kMinOffLineRmsForSpatialFitM = 0.005;
+
+// Pose of the body from the seen markers of a frame (>= 3, not collinear): the
+// closed-form least-squares rigid fit. False with *error when fewer are seen,
+// when their body points are within kMinOffLineRmsForSpatialFitM of a line
+// (the rotation about it is not determined), or when the fit fails.
 bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* position_world_m,
                     Eigen::Quaterniond* q_world_body, double* rms_residual_m, std::string* error);
+
+// For seen markers that FitSpatialPose refuses because they lie on one line
+// (two, or more nearly collinear; at least two): the pose nearest a predicted
+// orientation that puts the layout's line of those markers onto the seen line. The
+// smallest rotation turns the predicted line direction onto the seen one (the
+// rotation about the line stays the prediction's), and the translation puts the
+// markers' body centroid on their seen centroid. *rms_residual_m: RMS distance
+// of the seen markers from their posed layout points; *line_direction_body
+// (optional): the unit direction of their line in the body frame. False with
+// *error when fewer than two markers are seen or their body points coincide.
+bool AlignSpatialPoseToSeenLine(const RigidBody& body, const Frame& frame,
+                                const Eigen::Quaterniond& predicted_q_world_body,
+                                Eigen::Vector3d* position_world_m, Eigen::Quaterniond* q_world_body,
+                                double* rms_residual_m, std::string* error,
+                                Eigen::Vector3d* line_direction_body = nullptr);
 
 }  // namespace mocap
