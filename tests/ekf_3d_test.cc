@@ -315,6 +315,43 @@ TEST(Ekf3dTest, TwoRejectedMarkersReanchorThePose) {
   EXPECT_EQ(other->total_reanchors(), 0);
 }
 
+// Three markers on one line, all rejected after a jerk: no rigid fit (its roll
+// would be arbitrary), but they are re-anchored on as a line, the predicted
+// roll kept; the jerk turns about z, across the line, so the line determines it.
+TEST(Ekf3dTest, RejectedMarkersOnOneLineReanchorAsALine) {
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c", "off"},
+                                    {Eigen::Vector3d(-0.1, -0.02, 0), Eigen::Vector3d(0.0, -0.02, 0),
+                                     Eigen::Vector3d(0.1, -0.02, 0), Eigen::Vector3d(0, 0.06, 0)},
+                                    &body, &error));
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
+  ASSERT_NE(ekf, nullptr) << error;
+  const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
+  const Eigen::Vector3d p_after(0.05, -0.02, 0.01);
+  auto frame_at = [&](int f, bool after) {
+    Frame frame;
+    frame.frame_index = f;
+    frame.time_s = 0.01 * f;
+    frame.marker_world_m.resize(4);
+    for (int i = 0; i < 4; ++i) {
+      if (after && i == 3) continue;
+      frame.marker_world_m[i] = after ? Eigen::Vector3d(q_after * body.marker_body_m(i) + p_after)
+                                      : body.marker_body_m(i);
+    }
+    return frame;
+  };
+  for (int f = 0; f < 100; ++f) ekf->Update({frame_at(f, false)}, 0.01 * f);
+  ASSERT_EQ(ekf->total_reanchors(), 0);
+  Estimate e;
+  for (int f = 100; f < 120; ++f) e = ekf->Update({frame_at(f, true)}, 0.01 * f);
+  EXPECT_GE(ekf->total_reanchors(), 1);
+  EXPECT_EQ(e.status, EstimateStatus::kTracking);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(e.marker_source[i], MarkerSource::kMeasured);
+  const Eigen::Vector3d hidden_truth = q_after * body.marker_body_m(3) + p_after;
+  EXPECT_LT((e.marker_world_m[3] - hidden_truth).norm(), 0.01);
+}
+
 TEST(Ekf3dTest, FitSpatialPoseNeedsThreeMarkers) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.duration_s = 0.1;
