@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -264,10 +265,46 @@ TEST(Ekf3dTest, GatesAnOutlierAndReportsLost) {
   EXPECT_GT(estimates[280].pose_covariance(0, 0), 100.0 * estimates[140].pose_covariance(0, 0));
 }
 
-// A 3-marker body tracked at rest, then displaced by 5 cm and rotated by 0.3 rad
-// at once (a fast jerk between two frames), with one marker hidden from then on.
-// The gate rejects both seen markers; after reinit_after_rejected_ticks frames
+// A body tracked at rest for 1 s, then turned by 0.3 rad about z and displaced
+// by 5 cm at once (a fast jerk between two frames), with its last marker hidden
+// from then on, for 0.2 s. `after_jerk` may change the frames after the jerk.
+// The gate rejects every seen marker; after reinit_after_rejected_ticks frames
 // the pose is moved onto them (TryReanchorFewMarkers) and tracking resumes.
+struct JerkRun {
+  Estimate last;
+  int reanchors = 0;
+  Eigen::Vector3d hidden_truth;
+};
+
+JerkRun RunJerk(const RigidBody& body, const std::function<void(Frame*)>& after_jerk = nullptr) {
+  std::string error;
+  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
+  EXPECT_NE(ekf, nullptr) << error;
+  const int n = body.num_markers();
+  const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
+  const Eigen::Vector3d p_after(0.05, -0.02, 0.01);
+  auto frame_at = [&](int f, bool after) {
+    Frame frame;
+    frame.frame_index = f;
+    frame.time_s = 0.01 * f;
+    frame.marker_world_m.resize(n);
+    for (int i = 0; i < n; ++i) {
+      if (after && i == n - 1) continue;
+      frame.marker_world_m[i] = after ? Eigen::Vector3d(q_after * body.marker_body_m(i) + p_after)
+                                      : body.marker_body_m(i);
+    }
+    if (after && after_jerk) after_jerk(&frame);
+    return frame;
+  };
+  for (int f = 0; f < 100; ++f) ekf->Update({frame_at(f, false)}, 0.01 * f);
+  EXPECT_EQ(ekf->total_reanchors(), 0);
+  JerkRun run;
+  for (int f = 100; f < 120; ++f) run.last = ekf->Update({frame_at(f, true)}, 0.01 * f);
+  run.reanchors = ekf->total_reanchors();
+  run.hidden_truth = q_after * body.marker_body_m(n - 1) + p_after;
+  return run;
+}
+
 TEST(Ekf3dTest, TwoRejectedMarkersReanchorThePose) {
   RigidBody body;
   std::string error;
@@ -275,48 +312,22 @@ TEST(Ekf3dTest, TwoRejectedMarkersReanchorThePose) {
                                     {Eigen::Vector3d(0.08, 0, 0), Eigen::Vector3d(-0.04, 0.06, 0),
                                      Eigen::Vector3d(-0.04, -0.05, 0.02)},
                                     &body, &error));
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
-  ASSERT_NE(ekf, nullptr) << error;
-  // The jerk: a turn about z and a translation, both determined by the two
-  // markers that stay seen.
-  const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
-  const Eigen::Vector3d p_after(0.05, -0.02, 0.01);
-  auto frame_at = [&](int f, bool after) {
-    Frame frame;
-    frame.frame_index = f;
-    frame.time_s = 0.01 * f;
-    frame.marker_world_m.resize(3);
-    for (int i = 0; i < 3; ++i) {
-      if (after && i == 2) continue;
-      frame.marker_world_m[i] = after ? Eigen::Vector3d(q_after * body.marker_body_m(i) + p_after)
-                                      : body.marker_body_m(i);
-    }
-    return frame;
-  };
-  for (int f = 0; f < 100; ++f) ekf->Update({frame_at(f, false)}, 0.01 * f);
-  ASSERT_EQ(ekf->total_reanchors(), 0);
-  Estimate e;
-  for (int f = 100; f < 120; ++f) e = ekf->Update({frame_at(f, true)}, 0.01 * f);
-  EXPECT_GE(ekf->total_reanchors(), 1);
-  EXPECT_EQ(e.status, EstimateStatus::kTracking);
-  for (int i = 0; i < 2; ++i) EXPECT_EQ(e.marker_source[i], MarkerSource::kMeasured);
+  const JerkRun run = RunJerk(body);
+  EXPECT_GE(run.reanchors, 1);
+  EXPECT_EQ(run.last.status, EstimateStatus::kTracking);
+  for (int i = 0; i < 2; ++i) EXPECT_EQ(run.last.marker_source[i], MarkerSource::kMeasured);
   // The hidden marker follows: the jerk is a rotation the pair determines
   // (about z, not about the pair's line) and a translation.
-  const Eigen::Vector3d hidden_truth = q_after * body.marker_body_m(2) + p_after;
-  EXPECT_LT((e.marker_world_m[2] - hidden_truth).norm(), 0.01);
+  EXPECT_LT((run.last.marker_world_m[2] - run.hidden_truth).norm(), 0.01);
   // Two markers at the wrong distance (a mislabel) are not re-anchored on.
-  auto other = Ekf3dEstimator::Create(TestOptions(), body, &error);
-  for (int f = 0; f < 100; ++f) other->Update({frame_at(f, false)}, 0.01 * f);
-  for (int f = 100; f < 120; ++f) {
-    Frame frame = frame_at(f, true);
-    frame.marker_world_m[1] = *frame.marker_world_m[1] + Eigen::Vector3d(0.05, 0.0, 0.0);
-    other->Update({frame}, 0.01 * f);
-  }
-  EXPECT_EQ(other->total_reanchors(), 0);
+  const JerkRun mislabelled = RunJerk(body, [](Frame* frame) {
+    frame->marker_world_m[1] = *frame->marker_world_m[1] + Eigen::Vector3d(0.05, 0.0, 0.0);
+  });
+  EXPECT_EQ(mislabelled.reanchors, 0);
 }
 
-// Three markers on one line, all rejected after a jerk: no rigid fit (its roll
-// would be arbitrary), but they are re-anchored on as a line, the predicted
+// Three markers on one line, all rejected after the jerk: no rigid fit (its
+// roll would be arbitrary), but they are re-anchored on as a line, the predicted
 // roll kept; the jerk turns about z, across the line, so the line determines it.
 TEST(Ekf3dTest, RejectedMarkersOnOneLineReanchorAsALine) {
   RigidBody body;
@@ -325,31 +336,11 @@ TEST(Ekf3dTest, RejectedMarkersOnOneLineReanchorAsALine) {
                                     {Eigen::Vector3d(-0.1, -0.02, 0), Eigen::Vector3d(0.0, -0.02, 0),
                                      Eigen::Vector3d(0.1, -0.02, 0), Eigen::Vector3d(0, 0.06, 0)},
                                     &body, &error));
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
-  ASSERT_NE(ekf, nullptr) << error;
-  const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
-  const Eigen::Vector3d p_after(0.05, -0.02, 0.01);
-  auto frame_at = [&](int f, bool after) {
-    Frame frame;
-    frame.frame_index = f;
-    frame.time_s = 0.01 * f;
-    frame.marker_world_m.resize(4);
-    for (int i = 0; i < 4; ++i) {
-      if (after && i == 3) continue;
-      frame.marker_world_m[i] = after ? Eigen::Vector3d(q_after * body.marker_body_m(i) + p_after)
-                                      : body.marker_body_m(i);
-    }
-    return frame;
-  };
-  for (int f = 0; f < 100; ++f) ekf->Update({frame_at(f, false)}, 0.01 * f);
-  ASSERT_EQ(ekf->total_reanchors(), 0);
-  Estimate e;
-  for (int f = 100; f < 120; ++f) e = ekf->Update({frame_at(f, true)}, 0.01 * f);
-  EXPECT_GE(ekf->total_reanchors(), 1);
-  EXPECT_EQ(e.status, EstimateStatus::kTracking);
-  for (int i = 0; i < 3; ++i) EXPECT_EQ(e.marker_source[i], MarkerSource::kMeasured);
-  const Eigen::Vector3d hidden_truth = q_after * body.marker_body_m(3) + p_after;
-  EXPECT_LT((e.marker_world_m[3] - hidden_truth).norm(), 0.01);
+  const JerkRun run = RunJerk(body);
+  EXPECT_GE(run.reanchors, 1);
+  EXPECT_EQ(run.last.status, EstimateStatus::kTracking);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(run.last.marker_source[i], MarkerSource::kMeasured);
+  EXPECT_LT((run.last.marker_world_m[3] - run.hidden_truth).norm(), 0.01);
 }
 
 TEST(Ekf3dTest, FitSpatialPoseNeedsThreeMarkers) {
