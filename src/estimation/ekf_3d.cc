@@ -31,6 +31,27 @@ void SeenMarkerPoints(const RigidBody& body, const Frame& frame,
   }
 }
 
+// Centroid and scatter (mean outer product about the centroid) of points.
+struct PointScatter {
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+};
+
+PointScatter ScatterOf(const std::vector<Eigen::Vector3d>& points) {
+  PointScatter s;
+  for (const Eigen::Vector3d& p : points) s.centroid += p;
+  s.centroid /= static_cast<double>(points.size());
+  for (const Eigen::Vector3d& p : points) {
+    s.scatter += (p - s.centroid) * (p - s.centroid).transpose();
+  }
+  s.scatter /= static_cast<double>(points.size());
+  return s;
+}
+
+std::string FramePrefix(const Frame& frame) {
+  return "frame " + std::to_string(frame.frame_index) + ": ";
+}
+
 }  // namespace
 
 bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* position_world_m,
@@ -38,20 +59,16 @@ bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* 
   std::vector<Eigen::Vector3d> body_points, world_points;
   SeenMarkerPoints(body, frame, &body_points, &world_points);
   if (body_points.size() < 3) {
-    *error = "frame " + std::to_string(frame.frame_index) + ": " +
-             std::to_string(body_points.size()) + " markers seen, a spatial pose needs 3";
+    *error = FramePrefix(frame) + std::to_string(body_points.size()) +
+             " markers seen, a spatial pose needs 3";
     return false;
   }
   // RMS distance of the body points from their principal line: the square
   // root of the two smaller eigenvalues' sum of their scatter matrix.
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& b : body_points) centroid += b;
-  centroid /= static_cast<double>(body_points.size());
-  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-  for (const Eigen::Vector3d& b : body_points) scatter += (b - centroid) * (b - centroid).transpose();
-  scatter /= static_cast<double>(body_points.size());
-  const Eigen::Vector3d eigenvalues = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(
-                                          scatter, Eigen::EigenvaluesOnly).eigenvalues();  // increasing
+  const Eigen::Vector3d eigenvalues =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(ScatterOf(body_points).scatter,
+                                                     Eigen::EigenvaluesOnly)
+          .eigenvalues();  // increasing
   const double off_line_rms_m = std::sqrt(std::max(0.0, eigenvalues(0) + eigenvalues(1)));
   if (!(off_line_rms_m >= kMinOffLineRmsForSpatialFitM)) {
     char detail[160];
@@ -59,12 +76,12 @@ bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* 
                   "the %zu markers seen are nearly collinear (%.1f mm RMS from their line, "
                   "%.0f mm needed): the rotation about their line is not determined",
                   body_points.size(), 1e3 * off_line_rms_m, 1e3 * kMinOffLineRmsForSpatialFitM);
-    *error = "frame " + std::to_string(frame.frame_index) + ": " + detail;
+    *error = FramePrefix(frame) + detail;
     return false;
   }
   RigidFitResult fit;
   if (!FitRigidTransform(body_points, world_points, {}, &fit)) {
-    *error = "frame " + std::to_string(frame.frame_index) + ": the rigid fit failed";
+    *error = FramePrefix(frame) + "the rigid fit failed";
     return false;
   }
   *position_world_m = fit.T_world_body.translation();
@@ -80,30 +97,22 @@ bool AlignSpatialPoseToSeenLine(const RigidBody& body, const Frame& frame,
                                 Eigen::Vector3d* line_direction_body) {
   std::vector<Eigen::Vector3d> body_points, world_points;
   SeenMarkerPoints(body, frame, &body_points, &world_points);
-  const std::string where = "frame " + std::to_string(frame.frame_index) + ": ";
   if (body_points.size() < 2) {
-    *error = where + std::to_string(body_points.size()) + " markers seen, a line needs 2";
+    *error = FramePrefix(frame) + std::to_string(body_points.size()) +
+             " markers seen, a line needs 2";
     return false;
   }
-  const double n = static_cast<double>(body_points.size());
-  Eigen::Vector3d body_centroid = Eigen::Vector3d::Zero(), world_centroid = Eigen::Vector3d::Zero();
-  for (size_t k = 0; k < body_points.size(); ++k) {
-    body_centroid += body_points[k] / n;
-    world_centroid += world_points[k] / n;
-  }
+  const PointScatter body_scatter = ScatterOf(body_points);
+  const PointScatter world_scatter = ScatterOf(world_points);
   // The principal directions of the two point sets (largest scatter).
-  Eigen::Matrix3d body_scatter = Eigen::Matrix3d::Zero(), world_scatter = Eigen::Matrix3d::Zero();
-  for (size_t k = 0; k < body_points.size(); ++k) {
-    body_scatter += (body_points[k] - body_centroid) * (body_points[k] - body_centroid).transpose();
-    world_scatter +=
-        (world_points[k] - world_centroid) * (world_points[k] - world_centroid).transpose();
-  }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> body_eigen(body_scatter);
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> world_eigen(world_scatter);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> body_eigen(body_scatter.scatter);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> world_eigen(world_scatter.scatter);
   if (!(body_eigen.eigenvalues()(2) > 1e-12)) {
-    *error = where + "the seen markers' layout points coincide";
+    *error = FramePrefix(frame) + "the seen markers' layout points coincide";
     return false;
   }
+  const Eigen::Vector3d& body_centroid = body_scatter.centroid;
+  const Eigen::Vector3d& world_centroid = world_scatter.centroid;
   const Eigen::Vector3d body_direction = body_eigen.eigenvectors().col(2);
   if (line_direction_body != nullptr) *line_direction_body = body_direction;
   Eigen::Vector3d world_direction = world_eigen.eigenvectors().col(2);
@@ -121,9 +130,10 @@ bool AlignSpatialPoseToSeenLine(const RigidBody& body, const Frame& frame,
   if (rms_residual_m != nullptr) {
     double sum_sq = 0.0;
     for (size_t k = 0; k < body_points.size(); ++k) {
-      sum_sq += (*position_world_m + *q_world_body * body_points[k] - world_points[k]).squaredNorm();
+      const Eigen::Vector3d posed = *position_world_m + *q_world_body * body_points[k];
+      sum_sq += (posed - world_points[k]).squaredNorm();
     }
-    *rms_residual_m = std::sqrt(sum_sq / n);
+    *rms_residual_m = std::sqrt(sum_sq / static_cast<double>(body_points.size()));
   }
   return true;
 }

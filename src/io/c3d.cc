@@ -924,9 +924,16 @@ bool EncodeC3dPoint(const C3dFileInfo& info, const Eigen::Vector3d& position_m, 
     order.PutI16(residual_word, out + 6);
     return true;
   }
+  const double largest_float = LargestC3dFloat(info.processor);
   for (int k = 0; k < 3; ++k) {
+    // Checked before the conversion: a double beyond the float range has no float value.
+    if (!(std::fabs(units[k]) <= largest_float)) {
+      return Fail(name, "coordinate " + std::to_string(units[k]) +
+                            " exceeds the range of a C3D float on this processor",
+                  error);
+    }
     const float value = static_cast<float>(units[k]);
-    if (!std::isfinite(value) || !order.PutF32(value, out + 4 * k)) {
+    if (!order.PutF32(value, out + 4 * k)) {
       return Fail(name, "coordinate " + std::to_string(units[k]) + " cannot be encoded for this "
                             "processor type",
                   error);
@@ -949,9 +956,9 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
       options.processor != C3dProcessor::kMips) {
     return Fail(path, "unknown processor type in C3dWriteOptions", error);
   }
+  const double largest_float = LargestC3dFloat(options.processor);
   const double rate_hz = recording.rate_hz();
-  if (!std::isfinite(rate_hz) || rate_hz <= 0.0 ||
-      rate_hz > LargestC3dFloat(options.processor)) {
+  if (!std::isfinite(rate_hz) || rate_hz <= 0.0 || rate_hz > largest_float) {
     return Fail(path, "the recording's rate " + std::to_string(rate_hz) + " Hz is not valid", error);
   }
   const int num_points = recording.num_markers();
@@ -982,8 +989,8 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
           std::max(max_abs_units, recording.Position(f, m).cwiseAbs().maxCoeff() / metres_per_unit);
     }
   }
-  // Largest magnitude accepted as a float (values within rounding of FLT_MAX become FLT_MAX).
-  const double largest_float = LargestC3dFloat(options.processor);
+  // Largest magnitude accepted as a float (values within rounding of the
+  // processor's largest float are clamped to it).
   const double float_limit = largest_float * (1.0 + 1e-7);
   if (max_abs_units > float_limit) {
     return Fail(path, "a coordinate exceeds the range of a C3D float", error);
