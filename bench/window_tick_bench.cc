@@ -4,8 +4,9 @@
 //
 // Arguments: window (ticks in the window), markers, hidden (0 every marker
 // seen, 1 marker 1 hidden, 2 all hidden = prediction only, during the timed
-// ticks), model (0 truck, 1 unicycle: planar WindowSmoother on the simulated
-// truck, 3 markers; 2 cv3d: WindowSmoother3d on rigid_body_simulator_3d).
+// ticks), model (0 truck, 1 unicycle: WindowSmoother<TruckModel> or
+// <UnicycleModel> on the simulated truck, 3 markers; 2 cv3d:
+// WindowSmoother<ConstantVelocity3dModel> on rigid_body_simulator_3d).
 // The sequence, the occlusion and the estimator are built outside the timing
 // loop, and the window is filled (window + 10 ticks, all markers seen) before
 // timing starts; each timed iteration is one tick (manual timing), so the
@@ -26,7 +27,6 @@
 
 #include "bench_util.h"
 #include "mocap/estimation/window_smoother.h"
-#include "mocap/estimation/window_smoother_3d.h"
 
 namespace mocap {
 namespace bench {
@@ -38,9 +38,8 @@ constexpr int kWarmupExtraTicks = 10;
 constexpr int kSequenceTicks = kMaxWindowTicks + kWarmupExtraTicks + kTimedTicks + 5;
 
 const WindowTickSummary* Summary(const Estimator& estimator) {
-  if (const auto* w = dynamic_cast<const WindowSmoother*>(&estimator)) return &w->last_summary();
-  if (const auto* w = dynamic_cast<const WindowSmoother3d*>(&estimator)) return &w->last_summary();
-  return nullptr;
+  const auto* window = dynamic_cast<const WindowEstimator*>(&estimator);
+  return window != nullptr ? &window->last_summary() : nullptr;
 }
 
 void BM_WindowTick(benchmark::State& state) {

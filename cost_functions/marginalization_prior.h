@@ -3,12 +3,16 @@
 //
 //   r = r0 + J (x [-] x0)                         (rank(H) residuals)
 //
-// x is the concatenation of the kept parameter blocks (any number, dynamic
-// sizes, in the order given at construction), x0 the linearisation point
-// (their values when the prior was built) and [-] the blocks' manifold Minus:
-// elementwise difference, with the elements flagged as angles wrapped to
-// [-pi, pi) (the yaw of a planar state). Its Jacobian is J (the Minus
-// Jacobians are the identity for the planar state manifold).
+// x is the kept blocks: the state of the oldest remaining tick (a model's
+// state, mocap/model/state_model.h) and the persistent Euclidean blocks (the
+// layout, the model's parameters), in the order given at construction; x0 the
+// linearisation point (their values when the prior was built) and [-] the
+// state manifold's Minus (StateManifold<Model>: the planar yaw difference
+// wrapped, the spatial rotation Log(q0^-1 q) in the body frame), the plain
+// difference for the Euclidean blocks. J is over the tangent spaces; the
+// Jacobian with respect to the state's ambient parameters is J dMinus/dx
+// (the identity for the planar states). The initial prior of a first state is
+// the same cost with J = diag(1 / stddev) and r0 = 0 (Initial).
 //
 // Built from the Gauss-Newton system of the factors touching the leaving
 // state m, linearised at the current estimate (gradient b = J_f^T r_f,
@@ -27,6 +31,7 @@
 #include <Eigen/Eigenvalues>
 #include <glog/logging.h>
 
+#include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 
 namespace mocap {
@@ -86,63 +91,89 @@ inline bool FactorQuadraticCost(const Eigen::MatrixXd& information, const Eigen:
   return true;
 }
 
-class MarginalizationPriorFactor : public ceres::CostFunction {
+template <class Model>
+class MarginalizationPrior : public ceres::CostFunction {
  public:
-  // block_sizes: sizes of the kept parameter blocks in order; x0: their
-  // concatenated values at linearisation; is_angle: per element of x0, whether
-  // it is an angle (wrapped in x [-] x0); jacobian (rows x sum(block_sizes)), r0 (rows).
-  MarginalizationPriorFactor(const std::vector<int>& block_sizes, Eigen::VectorXd x0,
-                             std::vector<bool> is_angle, Eigen::MatrixXd jacobian,
-                             Eigen::VectorXd r0)
-      : x0_(std::move(x0)),
-        is_angle_(std::move(is_angle)),
-        jacobian_(std::move(jacobian)),
-        r0_(std::move(r0)) {
+  static constexpr int kState = Model::kStateSize;
+  static constexpr int kTangent = Model::kTangentSize;
+
+  // The blocks: the state x [kState] first (linearised at x0_state), then
+  // Euclidean blocks of extra_sizes (linearised at x0_extra, concatenated).
+  // jacobian: rows x (kTangent + sum(extra_sizes)); r0: rows.
+  MarginalizationPrior(const double* x0_state, const std::vector<int>& extra_sizes,
+                       Eigen::VectorXd x0_extra, Eigen::MatrixXd jacobian, Eigen::VectorXd r0)
+      : x0_extra_(std::move(x0_extra)), jacobian_(std::move(jacobian)), r0_(std::move(r0)) {
+    std::copy(x0_state, x0_state + kState, x0_state_);
+    mutable_parameter_block_sizes()->push_back(kState);
     int total = 0;
-    for (int size : block_sizes) {
+    for (int size : extra_sizes) {
       CHECK_GT(size, 0);
       mutable_parameter_block_sizes()->push_back(size);
-      offsets_.push_back(total);
+      extra_offsets_.push_back(total);
       total += size;
     }
-    CHECK_EQ(x0_.size(), total);
-    CHECK_EQ(static_cast<int>(is_angle_.size()), total);
-    CHECK_EQ(jacobian_.cols(), total);
+    CHECK_EQ(x0_extra_.size(), total);
+    CHECK_EQ(jacobian_.cols(), kTangent + total);
     CHECK_EQ(jacobian_.rows(), r0_.size());
     set_num_residuals(static_cast<int>(r0_.size()));
   }
 
+  // The prior of a first state alone: r = diag(1 / stddev) (x [-] x0).
+  static MarginalizationPrior* Initial(const double* x0_state,
+                                       const Eigen::Matrix<double, kTangent, 1>& stddev) {
+    return new MarginalizationPrior(x0_state, {}, Eigen::VectorXd(),
+                                    Eigen::MatrixXd(stddev.cwiseInverse().asDiagonal()),
+                                    Eigen::VectorXd::Zero(kTangent));
+  }
+
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    const int total = static_cast<int>(x0_.size());
-    Eigen::VectorXd delta(total);
+    const int total = static_cast<int>(x0_extra_.size());
+    const int rows = static_cast<int>(r0_.size());
+    Eigen::Matrix<double, kTangent, kState, Eigen::RowMajor> minus_jacobian;
+    Eigen::VectorXd delta(kTangent + total);
+    if constexpr (Model::kEuclideanChart) {
+      Model::Minus(parameters[0], x0_state_, delta.data());
+    } else {
+      StateManifold<Model>::MinusJacobianAt(parameters[0], x0_state_, minus_jacobian.data(),
+                                            delta.data());
+    }
     const std::vector<int32_t>& sizes = parameter_block_sizes();
-    for (size_t b = 0; b < sizes.size(); ++b) {
+    for (size_t b = 1; b < sizes.size(); ++b) {
+      const int offset = extra_offsets_[b - 1];
       for (int i = 0; i < sizes[b]; ++i) {
-        const int e = offsets_[b] + i;
-        const double d = parameters[b][i] - x0_[e];
-        delta[e] = is_angle_[e] ? WrapAngleDiff(d) : d;
+        delta[kTangent + offset + i] = parameters[b][i] - x0_extra_[offset + i];
       }
     }
-    Eigen::Map<Eigen::VectorXd>(residuals, r0_.size()) = r0_ + jacobian_ * delta;
-    if (jacobians != nullptr) {
-      for (size_t b = 0; b < sizes.size(); ++b) {
-        if (jacobians[b] == nullptr) continue;
-        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-            jacobians[b], r0_.size(), sizes[b]) = jacobian_.middleCols(offsets_[b], sizes[b]);
+    Eigen::Map<Eigen::VectorXd> residual_vector(residuals, rows);
+    residual_vector = r0_ + jacobian_ * delta;
+    if (jacobians == nullptr) return true;
+    using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    if (jacobians[0] != nullptr) {
+      Eigen::Map<RowMajor> j(jacobians[0], rows, kState);
+      if constexpr (Model::kEuclideanChart) {
+        j = jacobian_.leftCols(kTangent);
+      } else {
+        j = jacobian_.leftCols(kTangent) * minus_jacobian;
       }
+    }
+    for (size_t b = 1; b < sizes.size(); ++b) {
+      if (jacobians[b] == nullptr) continue;
+      Eigen::Map<RowMajor> jacobian_b(jacobians[b], rows, sizes[b]);
+      jacobian_b = jacobian_.middleCols(kTangent + extra_offsets_[b - 1], sizes[b]);
     }
     return true;
   }
 
-  const Eigen::VectorXd& x0() const { return x0_; }
+  const double* x0_state() const { return x0_state_; }
+  const Eigen::VectorXd& x0_extra() const { return x0_extra_; }
   const Eigen::MatrixXd& jacobian() const { return jacobian_; }
   const Eigen::VectorXd& r0() const { return r0_; }
 
  private:
-  std::vector<int> offsets_;
-  const Eigen::VectorXd x0_;
-  const std::vector<bool> is_angle_;
+  double x0_state_[kState];
+  std::vector<int> extra_offsets_;
+  const Eigen::VectorXd x0_extra_;
   const Eigen::MatrixXd jacobian_;
   const Eigen::VectorXd r0_;
 };

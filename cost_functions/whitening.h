@@ -15,6 +15,8 @@
 #include <Eigen/Core>
 #include <glog/logging.h>
 
+#include "mocap/core/math.h"
+
 namespace mocap {
 
 // S with S^T S == information. information must be symmetric positive
@@ -43,23 +45,6 @@ template <int N>
 Eigen::Matrix<double, N, N> SqrtInformationFromStddev(const Eigen::Matrix<double, N, 1>& stddev) {
   CHECK((stddev.array() > 0.0).all()) << "standard deviations must be positive";
   return stddev.cwiseInverse().asDiagonal();
-}
-
-// Scalar part of a double or a ceres::Jet (for branch decisions inside
-// templated residuals that must not change derivatives).
-inline double ScalarPart(double value) { return value; }
-template <typename JetT>
-double ScalarPart(const JetT& jet) {
-  return ScalarPart(jet.a);
-}
-
-// Wraps an angle difference to [-pi, pi) by subtracting a constant multiple of
-// 2 pi: the derivative stays exactly 1 (no atan2 on Jets).
-template <typename T>
-T WrapAngleDiff(const T& angle_rad) {
-  constexpr double kPi = 3.14159265358979323846;
-  const double turns = std::floor((ScalarPart(angle_rad) + kPi) / (2.0 * kPi));
-  return angle_rad - T(2.0 * kPi * turns);
 }
 
 }  // namespace mocap

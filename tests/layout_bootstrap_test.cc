@@ -10,7 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "layout_test_util.h"
-#include "mocap/estimation/window_smoother_3d.h"
+#include "mocap/estimation/window_smoother.h"
 #include "mocap/io/c3d.h"
 #include "mocap/model/rigid_fit.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
@@ -126,7 +126,7 @@ TEST(LayoutBootstrapTest, WindowRefinesAnEarlyLayout3d) {
   ASSERT_NE(bootstrap, nullptr) << error;
   const std::vector<Estimate> estimates = RunFrames(bootstrap.get(), sim.recording);
   ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
-  auto* window = dynamic_cast<WindowSmoother3d*>(bootstrap->inner());
+  auto* window = dynamic_cast<SpatialWindowSmoother*>(bootstrap->inner());
   ASSERT_NE(window, nullptr);
   const double start_m = testing_util::DistanceRmsErrorM(bootstrap->initial_body(), sim.body);
   const double end_m = testing_util::DistanceRmsErrorM(window->layout(), sim.body);

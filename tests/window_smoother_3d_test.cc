@@ -1,4 +1,4 @@
-#include "mocap/estimation/window_smoother_3d.h"
+#include "mocap/estimation/window_smoother.h"
 
 #include <cmath>
 #include <memory>
@@ -11,7 +11,6 @@
 #include <gtest/gtest.h>
 
 #include "cost_functions/spatial_marker_distance_factor.h"
-#include "cost_functions/spatial_marker_observation_factor.h"
 #include "factor_test_util.h"
 #include "layout_test_util.h"
 #include "mocap/estimation/ekf_3d.h"
@@ -28,8 +27,8 @@ SimulatedBody3d Simulate(const RigidBodySimulator3dOptions& options) {
   return sim;
 }
 
-WindowSmoother3dOptions TestOptions() {
-  WindowSmoother3dOptions options;
+WindowSmootherOptions<ConstantVelocity3dModel> TestOptions() {
+  WindowSmootherOptions<ConstantVelocity3dModel> options;
   options.marker_noise_stddev_m = 0.0005;
   options.window_ticks = 10;
   options.max_solve_ms = 1000.0;  // tests check accuracy, not the machine's load
@@ -66,14 +65,14 @@ TEST(WindowSmoother3dTest, CreateValidatesOptionsAndBody) {
   sim_options.duration_s = 0.1;
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  EXPECT_NE(WindowSmoother3d::Create(TestOptions(), sim.body, &error), nullptr) << error;
-  WindowSmoother3dOptions options = TestOptions();
+  EXPECT_NE(SpatialWindowSmoother::Create(TestOptions(), sim.body, &error), nullptr) << error;
+  WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();
   options.window_ticks = 1;
-  EXPECT_EQ(WindowSmoother3d::Create(options, sim.body, &error), nullptr);
+  EXPECT_EQ(SpatialWindowSmoother::Create(options, sim.body, &error), nullptr);
   EXPECT_NE(error.find("window_ticks"), std::string::npos) << error;
   options = TestOptions();
   options.loss_scale_m = -1.0;
-  EXPECT_EQ(WindowSmoother3d::Create(options, sim.body, &error), nullptr);
+  EXPECT_EQ(SpatialWindowSmoother::Create(options, sim.body, &error), nullptr);
   EXPECT_NE(error.find("loss_scale_m"), std::string::npos) << error;
 }
 
@@ -85,7 +84,7 @@ TEST(WindowSmoother3dTest, TracksAndPredictsHiddenMarkers) {
   sim_options.occlusions = {{{0}, 0.5, 1.0}, {{1, 2}, 2.0, 0.5}, {{0, 1, 2, 3}, 3.0, 0.3}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto window = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+  auto window = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
   double position_sq = 0.0;
@@ -119,15 +118,17 @@ TEST(WindowSmoother3dTest, NewestCovarianceMatchesCeres) {
   const SimulatedBody3d sim = Simulate(sim_options);
   for (bool refine_layout : {false, true}) {
     SCOPED_TRACE(refine_layout ? "refine_layout" : "layout held");
-    WindowSmoother3dOptions options = TestOptions();
+    WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();
     options.refine_layout = refine_layout;
     std::string error;
-    auto fresh = WindowSmoother3d::Create(options, sim.body, &error);
+    auto fresh = SpatialWindowSmoother::Create(options, sim.body, &error);
     ASSERT_NE(fresh, nullptr) << error;
     const std::vector<Estimate> estimates = RunEstimator(fresh.get(), sim, 70);
     ASSERT_TRUE(estimates.back().covariance_valid);
-    Eigen::Matrix<double, 6, 6> by_ceres;
-    ASSERT_TRUE(fresh->NewestPoseCovarianceByCeres(&by_ceres));
+    SpatialWindowSmoother::TangentMatrix by_ceres_state;
+    ASSERT_TRUE(fresh->NewestCovarianceByCeres(&by_ceres_state));
+    // The window's tangent is the Estimate's (body-frame rotation): no conversion.
+    const Eigen::Matrix<double, 6, 6> by_ceres = by_ceres_state.topLeftCorner<6, 6>();
     const Eigen::Matrix<double, 6, 6> ours = estimates.back().pose_covariance;
     const double scale = by_ceres.cwiseAbs().maxCoeff();
     EXPECT_LT((ours - by_ceres).cwiseAbs().maxCoeff() / scale, 1e-6) << "ours\n"
@@ -146,9 +147,9 @@ TEST(WindowSmoother3dTest, OverrunReturnsThePredictionAndIsCounted) {
   sim_options.duration_s = 0.3;
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  WindowSmoother3dOptions options = TestOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();
   options.max_solve_ms = 1e-6;
-  auto window = WindowSmoother3d::Create(options, sim.body, &error);
+  auto window = SpatialWindowSmoother::Create(options, sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
   for (size_t f = 1; f < estimates.size(); ++f) {
@@ -173,7 +174,7 @@ TEST(WindowSmoother3dTest, AtLeastAsGoodAsTheEkfOnAGap) {
     sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.4}, {{2, 3}, 1.5, 0.4}};
     const SimulatedBody3d sim = Simulate(sim_options);
     std::string error;
-    auto window = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+    auto window = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
     ASSERT_NE(window, nullptr) << error;
     Ekf3dOptions ekf_options;
     ekf_options.marker_noise_stddev_m = 0.0005;
@@ -207,10 +208,10 @@ TEST(WindowSmoother3dTest, RobustToAReflection) {
   }
   std::string error;
   // Cauchy: a 5 cm reflection has almost no pull (Huber's is bounded but linear).
-  WindowSmoother3dOptions options = TestOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();
   options.loss_type = RobustLossType::kCauchy;
   options.loss_scale_m = 0.002;
-  auto window = WindowSmoother3d::Create(options, sim.body, &error);
+  auto window = SpatialWindowSmoother::Create(options, sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
   for (int f = 100; f < 103; ++f) {
@@ -229,7 +230,7 @@ TEST(WindowSmoother3dTest, StationaryAndFullyOccludedBody) {
   sim_options.occlusions = {{{0, 1, 2, 3}, 1.0, 0.5}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto window = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+  auto window = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(window, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(window.get(), sim);
   // At rest the position converges below the marker noise, and the pose error
@@ -240,7 +241,7 @@ TEST(WindowSmoother3dTest, StationaryAndFullyOccludedBody) {
       QuaternionLog(Eigen::Quaterniond(estimates[99].q_world_body.conjugate() *
                                        sim.truth[99].state.q_world_body));
   EXPECT_LT(pose_error.dot(estimates[99].pose_covariance.ldlt().solve(pose_error)), 22.46);
-  EXPECT_LT(window->newest_state().velocity_world_mps.norm(), 1.0);
+  EXPECT_LT(ConstantVelocity3dModel::ToSpatialState(window->newest_state().data()).velocity_world_mps.norm(), 1.0);
   // Fully occluded: predicted, and the covariance grows through the gap.
   EXPECT_EQ(estimates[120].status, EstimateStatus::kPredicted);
   EXPECT_EQ(estimates[149].status, EstimateStatus::kPredicted);
@@ -262,11 +263,11 @@ TEST(WindowSmoother3dTest, PriorCarriesInformationOutOfTheWindow) {
   sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.2}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  WindowSmoother3dOptions with = TestOptions();
-  WindowSmoother3dOptions without = TestOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> with = TestOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> without = TestOptions();
   without.use_prior = false;
-  auto a = WindowSmoother3d::Create(with, sim.body, &error);
-  auto b = WindowSmoother3d::Create(without, sim.body, &error);
+  auto a = SpatialWindowSmoother::Create(with, sim.body, &error);
+  auto b = SpatialWindowSmoother::Create(without, sim.body, &error);
   ASSERT_NE(a, nullptr);
   ASSERT_NE(b, nullptr);
   const std::vector<Estimate> ea = RunEstimator(a.get(), sim);
@@ -332,31 +333,8 @@ TEST(SpatialLayoutFactorsTest, GaugeMeasuresTheRigidMotionOfTheLayout) {
   for (int i = 0; i < 6; ++i) EXPECT_NEAR(z.residuals[i], 0.0, 1e-9) << i;
 }
 
-TEST(SpatialLayoutFactorsTest, LayoutObservationEqualsTheFixedLayoutFactor) {
-  const Eigen::Vector3d p(0.3, -0.2, 1.1), z(0.35, -0.1, 1.2), b(0.05, 0.08, -0.01);
-  const Eigen::Quaterniond q =
-      Eigen::Quaterniond(Eigen::AngleAxisd(3.1, Eigen::Vector3d(0.2, 0.9, -0.3).normalized()));
-  const Eigen::Matrix3d S = Eigen::Matrix3d::Identity() / 0.0005;
-  std::unique_ptr<ceres::CostFunction> fixed(SpatialMarkerObservationFactor::Create(z, b, S));
-  std::unique_ptr<ceres::CostFunction> free(SpatialMarkerLayoutObservationFactor::Create(z, S));
-  const testing_util::Evaluation ef = testing_util::EvaluateNanFilled(*fixed, {p.data(), q.coeffs().data()});
-  const testing_util::Evaluation el =
-      testing_util::EvaluateNanFilled(*free, {p.data(), q.coeffs().data(), b.data()});
-  ASSERT_TRUE(ef.ok && el.ok);
-  ASSERT_TRUE(el.AllFinite());
-  for (int i = 0; i < 3; ++i) EXPECT_NEAR(el.residuals[i], ef.residuals[i], 1e-9);
-  // d r / d b = S R.
-  const Eigen::Matrix3d expected = S * q.toRotationMatrix();
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(el.J(2, r, c, 3), expected(r, c), 1e-6);
-  }
-  ceres::EigenQuaternionManifold manifold;
-  EXPECT_TRUE(testing_util::GradientsMatch(*free, {nullptr, &manifold, nullptr},
-                                           {p.data(), q.coeffs().data(), b.data()}));
-}
-
-WindowSmoother3dOptions RefiningOptions() {
-  WindowSmoother3dOptions options = TestOptions();
+WindowSmootherOptions<ConstantVelocity3dModel> RefiningOptions() {
+  WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();
   options.refine_layout = true;
   return options;
 }
@@ -365,13 +343,13 @@ TEST(WindowSmoother3dTest, CreateRejectsACollinearLayoutForRefinement) {
   RigidBody line;
   std::string error;
   ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"}, {{-0.1, 0, 0}, {0, 0, 0}, {0.1, 0, 0}}, &line, &error));
-  EXPECT_EQ(WindowSmoother3d::Create(RefiningOptions(), line, &error), nullptr);
+  EXPECT_EQ(SpatialWindowSmoother::Create(RefiningOptions(), line, &error), nullptr);
   EXPECT_NE(error.find("collinear"), std::string::npos) << error;
-  WindowSmoother3dOptions options = RefiningOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> options = RefiningOptions();
   options.distance_stddev_m = 0.0;
   RigidBodySimulator3dOptions sim_options;
   sim_options.duration_s = 0.1;
-  EXPECT_EQ(WindowSmoother3d::Create(options, Simulate(sim_options).body, &error), nullptr);
+  EXPECT_EQ(SpatialWindowSmoother::Create(options, Simulate(sim_options).body, &error), nullptr);
   EXPECT_NE(error.find("distance_stddev_m"), std::string::npos) << error;
 }
 
@@ -392,10 +370,10 @@ TEST(WindowSmoother3dTest, RefinementReducesTheLayoutError) {
   std::string error;
   ASSERT_TRUE(RigidBody::FromLayout(sim.body.labels(), perturbed, &start, &error)) << error;
   const double start_error_m = testing_util::DistanceRmsErrorM(start, sim.body);
-  WindowSmoother3dOptions refine = RefiningOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> refine = RefiningOptions();
   refine.distance_stddev_m = 0.002;  // the start is this uncertain
-  auto refining = WindowSmoother3d::Create(refine, start, &error);
-  auto holding = WindowSmoother3d::Create(TestOptions(), start, &error);
+  auto refining = SpatialWindowSmoother::Create(refine, start, &error);
+  auto holding = SpatialWindowSmoother::Create(TestOptions(), start, &error);
   ASSERT_NE(refining, nullptr) << error;
   ASSERT_NE(holding, nullptr) << error;
   const std::vector<Estimate> er = RunEstimator(refining.get(), sim);
@@ -428,8 +406,8 @@ TEST(WindowSmoother3dTest, RefinementOnAnExactLayoutStaysAsAccurate) {
   sim_options.occlusions = {{{0}, 0.5, 1.0}, {{1, 2}, 2.0, 0.5}, {{0, 1, 2, 3}, 3.0, 0.3}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto refining = WindowSmoother3d::Create(RefiningOptions(), sim.body, &error);
-  auto holding = WindowSmoother3d::Create(TestOptions(), sim.body, &error);
+  auto refining = SpatialWindowSmoother::Create(RefiningOptions(), sim.body, &error);
+  auto holding = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(refining, nullptr) << error;
   const std::vector<Estimate> er = RunEstimator(refining.get(), sim);
   const std::vector<Estimate> eh = RunEstimator(holding.get(), sim);
@@ -503,9 +481,9 @@ TEST(WindowSmoother3dTest, CollinearSeenMarkersDoNotReanchorTheRoll) {
   ekf_options.model = model;
   std::unique_ptr<Estimator> ekf = Ekf3dEstimator::Create(ekf_options, body, &error);
   ASSERT_NE(ekf, nullptr) << error;
-  WindowSmoother3dOptions window_options = TestOptions();
+  WindowSmootherOptions<ConstantVelocity3dModel> window_options = TestOptions();
   window_options.model = model;
-  std::unique_ptr<Estimator> window = WindowSmoother3d::Create(window_options, body, &error);
+  std::unique_ptr<Estimator> window = SpatialWindowSmoother::Create(window_options, body, &error);
   ASSERT_NE(window, nullptr) << error;
   for (Estimator* estimator : {ekf.get(), window.get()}) {
     double worst_m = 0.0, largest_jump_m = 0.0;

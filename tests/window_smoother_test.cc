@@ -34,10 +34,9 @@ const TruckActuatorModel& FittedActuator() {
   return model;
 }
 
-PlanarModelOptions TruckModel() {
-  PlanarModelOptions model;
-  model.kind = ProcessModelKind::kTruck;
-  model.truck.actuator = FittedActuator();
+TruckModelOptions FittedTruck() {
+  TruckModelOptions model;
+  model.actuator = FittedActuator();
   return model;
 }
 
@@ -81,17 +80,25 @@ TruckSimulation SimulateCase(int case_number, uint64_t seed) {
   return sim;
 }
 
-WindowSmootherOptions DefaultWindowOptions() {
-  WindowSmootherOptions options;
-  options.model = TruckModel();
+WindowSmootherOptions<TruckModel> TruckWindowOptions() {
+  WindowSmootherOptions<TruckModel> options;
+  options.model = FittedTruck();
   // Offline accuracy runs: the budget must not make the results machine dependent.
   options.max_solve_ms = 1000.0;
   return options;
 }
 
-CaseErrors RunWindow(const TruckSimulation& sim, const WindowSmootherOptions& options) {
+WindowSmootherOptions<UnicycleModel> UnicycleWindowOptions() {
+  WindowSmootherOptions<UnicycleModel> options;
+  options.max_solve_ms = 1000.0;
+  return options;
+}
+
+template <class Model>
+CaseErrors RunWindow(const TruckSimulation& sim, const WindowSmootherOptions<Model>& options) {
   std::string error;
-  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+  std::unique_ptr<WindowSmoother<Model>> window =
+      WindowSmoother<Model>::Create(options, sim.body, &error);
   CHECK(window) << error;
   std::vector<Estimate> estimates;
   CHECK(RunOffline(sim.markers, OfflineRunOptions(), window.get(), &estimates, &error)) << error;
@@ -100,7 +107,8 @@ CaseErrors RunWindow(const TruckSimulation& sim, const WindowSmootherOptions& op
 
 CaseErrors RunEkf(const TruckSimulation& sim) {
   EkfOptions options;
-  options.model = TruckModel();
+  options.model.kind = ProcessModelKind::kTruck;
+  options.model.truck = FittedTruck();
   std::string error;
   std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, sim.body, &error);
   CHECK(ekf) << error;
@@ -117,14 +125,15 @@ void InjectMislabel(TruckSimulation* sim, int first, int last) {
 }
 
 struct WindowRun {
-  std::unique_ptr<WindowSmoother> window;
+  std::unique_ptr<TruckWindowSmoother> window;
   std::vector<Estimate> estimates;
 };
 
-WindowRun RunWindowFull(const TruckSimulation& sim, const WindowSmootherOptions& options) {
+WindowRun RunWindowFull(const TruckSimulation& sim,
+                        const WindowSmootherOptions<TruckModel>& options) {
   std::string error;
   WindowRun run;
-  run.window = WindowSmoother::Create(options, sim.body, &error);
+  run.window = TruckWindowSmoother::Create(options, sim.body, &error);
   CHECK(run.window) << error;
   CHECK(RunOffline(sim.markers, OfflineRunOptions(), run.window.get(), &run.estimates, &error))
       << error;
@@ -132,7 +141,7 @@ WindowRun RunWindowFull(const TruckSimulation& sim, const WindowSmootherOptions&
 }
 
 // Mean distance of the refined layout from the true one, m.
-double LayoutErrorM(const WindowSmoother& window, const RigidBody& truth) {
+double LayoutErrorM(const TruckWindowSmoother& window, const RigidBody& truth) {
   double sum = 0.0;
   for (int i = 0; i < truth.num_markers(); ++i) {
     sum += (window.layout_body_m(i) - truth.marker_body_m(i).head<2>()).norm();
@@ -144,7 +153,7 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
   std::vector<CaseErrors> window(8), ekf(8);
   for (int c = 1; c <= 7; ++c) {
     const TruckSimulation sim = SimulateCase(c, kSeed);
-    window[c] = RunWindow(sim, DefaultWindowOptions());
+    window[c] = RunWindow(sim, TruckWindowOptions());
     ekf[c] = RunEkf(sim);
     std::printf("case %d: window %.3f mm %.5f rad (predicted markers %.3f mm) | ekf %.3f mm %.5f rad "
                 "(predicted markers %.3f mm)\n",
@@ -164,12 +173,12 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
 
 TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
   const TruckSimulation sim = SimulateCase(4, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   const CaseErrors full = RunWindow(sim, options);
   options.use_prior = false;
   const CaseErrors no_prior = RunWindow(sim, options);
-  options = DefaultWindowOptions();
-  options.estimate_actuator = false;
+  options = TruckWindowOptions();
+  options.model.actuator_prior.estimate = false;
   const CaseErrors fixed_actuator = RunWindow(sim, options);
   std::printf("case 4: full %.3f mm, no prior %.3f mm, fixed actuator %.3f mm\n",
               1e3 * full.mean_position_error_m, 1e3 * no_prior.mean_position_error_m,
@@ -181,13 +190,13 @@ TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
 TEST(WindowSmootherTest, AblationRobustLossAgainstMislabelledMarker) {
   TruckSimulation sim = SimulateCase(1, kSeed);
   InjectMislabel(&sim, 1500, 1600);  // 10 ticks in which "M1" reports M2
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   const CaseErrors huber = RunWindow(sim, options);
   options.loss_type = RobustLossType::kCauchy;
   const CaseErrors cauchy = RunWindow(sim, options);
   options.use_robust_loss = false;
   const CaseErrors plain = RunWindow(sim, options);
-  const CaseErrors clean = RunWindow(SimulateCase(1, kSeed), DefaultWindowOptions());
+  const CaseErrors clean = RunWindow(SimulateCase(1, kSeed), TruckWindowOptions());
   std::printf("mislabel: huber %.3f mm, cauchy %.3f mm, no robust loss %.3f mm (clean %.3f mm)\n",
               1e3 * huber.mean_position_error_m, 1e3 * cauchy.mean_position_error_m,
               1e3 * plain.mean_position_error_m, 1e3 * clean.mean_position_error_m);
@@ -201,7 +210,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
   // the window (case 3, 100 ticks, window 50): inside the window only the
   // distance factors (and the gauge) hold the hidden marker's layout.
   const TruckSimulation sim = SimulateCase(3, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.window_ticks = 50;
   options.use_prior = false;
   WindowRun run = RunWindowFull(sim, options);
@@ -212,7 +221,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
   const CaseErrors without = Errors(sim, run.estimates);
   const double without_layout_m = LayoutErrorM(*run.window, sim.body);
   // And with the prior (normal use): the observations dominate the layout.
-  options = DefaultWindowOptions();
+  options = TruckWindowOptions();
   run = RunWindowFull(sim, options);
   const CaseErrors full = Errors(sim, run.estimates);
   const double full_layout_m = LayoutErrorM(*run.window, sim.body);
@@ -239,7 +248,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
 // 50). The window then holds only predicted states, tied to the past by the prior.
 TEST(WindowSmootherTest, BodyUnseenForLongerThanTheWindow) {
   const TruckSimulation sim = SimulateCase(4, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.window_ticks = 50;
   const std::vector<Estimate> estimates = RunWindowFull(sim, options).estimates;
   // Ticks 100..249 are hidden (tick k at t0 + k / 10 Hz).
@@ -284,7 +293,7 @@ TEST(WindowSmootherTest, StationaryBody) {
   const PlanarPose start = sim.T_world_body.front();
   const PlanarPose end = sim.T_world_body.back();
   ASSERT_LT(std::hypot(end.x_m - start.x_m, end.y_m - start.y_m), 0.01) << "the truth must stand still";
-  const std::vector<Estimate> estimates = RunWindowFull(sim, DefaultWindowOptions()).estimates;
+  const std::vector<Estimate> estimates = RunWindowFull(sim, TruckWindowOptions()).estimates;
   const CaseErrors errors = Errors(sim, estimates);
   std::printf("stationary: mean error %.3f mm\n", 1e3 * errors.mean_position_error_m);
   EXPECT_LT(errors.mean_position_error_m, 0.005);
@@ -302,10 +311,10 @@ TEST(WindowSmootherTest, StationaryBody) {
 TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
   const TruckSimulation sim = SimulateCase(4, kSeed);
   for (int window_ticks : {2, 30}) {
-    WindowSmootherOptions options = DefaultWindowOptions();
+    WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
     options.window_ticks = window_ticks;
     std::string error;
-    std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+    std::unique_ptr<TruckWindowSmoother> window = TruckWindowSmoother::Create(options, sim.body, &error);
     ASSERT_TRUE(window) << error;
     std::vector<double> tick_time_s;
     const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
@@ -316,7 +325,7 @@ TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
       const Estimate e = window->Update(frames, tick_time_s[k]);
       ASSERT_TRUE(e.covariance_valid) << "tick " << k;
       if (k % 10 == 5 || k > 100) {
-        Eigen::MatrixXd by_ceres;
+        TruckWindowSmoother::TangentMatrix by_ceres;
         ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
         const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
         EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
@@ -334,10 +343,10 @@ TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
 
 TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
   const TruckSimulation sim = SimulateCase(1, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.max_solve_ms = 1e-6;  // nothing fits
   std::string error;
-  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+  std::unique_ptr<TruckWindowSmoother> window = TruckWindowSmoother::Create(options, sim.body, &error);
   ASSERT_TRUE(window) << error;
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
@@ -345,7 +354,8 @@ TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
   for (int k = 0; k < 30; ++k) {
     std::vector<Frame> frames;
     for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
-    const Eigen::VectorXd before = k > 0 ? window->newest_state() : Eigen::VectorXd();
+    Eigen::VectorXd before;
+    if (k > 0) before = window->newest_state();
     const Estimate e = window->Update(frames, tick_time_s[k]);
     if (k == 0) continue;
     ASSERT_EQ(e.status, EstimateStatus::kOverrun) << "tick " << k;
@@ -363,7 +373,7 @@ TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
 
 TEST(WindowSmootherTest, EveryMarkerIsReportedWithItsSource) {
   const TruckSimulation sim = SimulateCase(2, kSeed);  // M1 hidden ticks 100..149
-  const std::vector<Estimate> estimates = RunWindowFull(sim, DefaultWindowOptions()).estimates;
+  const std::vector<Estimate> estimates = RunWindowFull(sim, TruckWindowOptions()).estimates;
   ASSERT_GT(estimates.size(), 160u);
   EXPECT_EQ(estimates[50].marker_source, (std::vector<MarkerSource>(3, MarkerSource::kMeasured)));
   const Estimate& hidden = estimates[120];
@@ -376,8 +386,7 @@ TEST(WindowSmootherTest, EveryMarkerIsReportedWithItsSource) {
 
 TEST(WindowSmootherTest, UnicycleModelTracks) {
   const TruckSimulation sim = SimulateCase(5, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
-  options.model.kind = ProcessModelKind::kUnicycle;
+  WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
   const CaseErrors errors = RunWindow(sim, options);
   EkfOptions ekf_options;
   ekf_options.model.kind = ProcessModelKind::kUnicycle;
@@ -404,10 +413,10 @@ TEST(WindowSmootherTest, UnicycleModelTracks) {
 TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
   for (int case_number : {4, 6}) {
     const TruckSimulation sim = SimulateCase(case_number, kSeed);
-    WindowSmootherOptions converged = DefaultWindowOptions();
+    WindowSmootherOptions<TruckModel> converged = TruckWindowOptions();
     converged.converged_step_norm = 0.0;
     converged.max_iterations = 20;
-    const WindowRun early = RunWindowFull(sim, DefaultWindowOptions());
+    const WindowRun early = RunWindowFull(sim, TruckWindowOptions());
     const WindowRun full = RunWindowFull(sim, converged);
     ASSERT_EQ(early.estimates.size(), full.estimates.size());
     double max_position_m = 0.0, max_yaw_rad = 0.0, max_covariance = 0.0;
@@ -443,11 +452,11 @@ TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
 // for the unicycle's 5-entry states too, with markers seen and hidden (case 5).
 TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
   const TruckSimulation sim = SimulateCase(5, kSeed);
-  WindowSmootherOptions options = DefaultWindowOptions();
-  options.model.kind = ProcessModelKind::kUnicycle;
+  WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
   options.window_ticks = 20;
   std::string error;
-  std::unique_ptr<WindowSmoother> window = WindowSmoother::Create(options, sim.body, &error);
+  std::unique_ptr<UnicycleWindowSmoother> window =
+      UnicycleWindowSmoother::Create(options, sim.body, &error);
   ASSERT_TRUE(window) << error;
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
@@ -458,9 +467,8 @@ TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
     const Estimate e = window->Update(frames, tick_time_s[k]);
     if (k % 7 != 3) continue;
     ASSERT_TRUE(e.covariance_valid) << "tick " << k;
-    Eigen::MatrixXd by_ceres;
+    UnicycleWindowSmoother::TangentMatrix by_ceres;
     ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
-    ASSERT_EQ(by_ceres.rows(), 5);
     const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
     EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm()) << "tick " << k;
     ++compared;
@@ -470,10 +478,10 @@ TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
 
 TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
   std::string error;
-  WindowSmootherOptions options = DefaultWindowOptions();
+  WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   EXPECT_TRUE(options.IsValid(&error)) << error;
   {
-    WindowSmootherOptions bad = options;
+    WindowSmootherOptions<TruckModel> bad = options;
     bad.converged_step_norm = -1.0;
     EXPECT_FALSE(bad.IsValid(&error));
     EXPECT_NE(error.find("converged_step_norm"), std::string::npos) << error;
@@ -481,22 +489,22 @@ TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
   options.window_ticks = 1;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("window_ticks"), std::string::npos) << error;
-  options = DefaultWindowOptions();
+  options = TruckWindowOptions();
   options.loss_scale_m = 0.0;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("loss_scale_m"), std::string::npos) << error;
-  options = DefaultWindowOptions();
+  options = TruckWindowOptions();
   options.max_solve_ms = std::nan("");
-  EXPECT_FALSE(WindowSmoother::Create(options, SimulatedTruckBody(), &error));
+  EXPECT_FALSE(TruckWindowSmoother::Create(options, SimulatedTruckBody(), &error));
   EXPECT_NE(error.find("max_solve_ms"), std::string::npos) << error;
-  options = DefaultWindowOptions();
-  options.model.truck.actuator = TruckActuatorModel();
-  EXPECT_FALSE(WindowSmoother::Create(options, SimulatedTruckBody(), &error));
+  options = TruckWindowOptions();
+  options.model.actuator = TruckActuatorModel();
+  EXPECT_FALSE(TruckWindowSmoother::Create(options, SimulatedTruckBody(), &error));
   EXPECT_NE(error.find("actuator"), std::string::npos) << error;
   RigidBody coincident;
   ASSERT_TRUE(RigidBody::FromLayout({"a", "b"}, {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0.1, 0, 0)},
                                     &coincident, &error));
-  EXPECT_FALSE(WindowSmoother::Create(DefaultWindowOptions(), coincident, &error));
+  EXPECT_FALSE(TruckWindowSmoother::Create(TruckWindowOptions(), coincident, &error));
   EXPECT_NE(error.find("coincide"), std::string::npos) << error;
   RobustLossType type;
   EXPECT_TRUE(ParseRobustLossType("cauchy", &type, &error));
@@ -514,10 +522,9 @@ namespace {
 
 TEST(WindowSmootherTest, UninitializedEstimateReportsEveryMarker) {
   std::string error;
-  WindowSmootherOptions options = DefaultWindowOptions();
-  options.model.kind = ProcessModelKind::kUnicycle;
-  std::unique_ptr<WindowSmoother> window =
-      WindowSmoother::Create(options, SimulatedTruckBody(), &error);
+  WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
+  std::unique_ptr<UnicycleWindowSmoother> window =
+      UnicycleWindowSmoother::Create(options, SimulatedTruckBody(), &error);
   ASSERT_TRUE(window != nullptr) << error;
   // No frame at all, then a frame with one marker: too little to start.
   Estimate e = window->Update({}, 0.1);

@@ -1,6 +1,8 @@
 #include "mocap/estimation/ekf.h"
 
 #include <chrono>
+
+#include "mocap/core/math.h"
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -16,14 +18,6 @@ namespace {
 // Prediction steps shorter than this are skipped (times are sums of floats).
 constexpr double kMinStepS = 1e-9;
 
-Eigen::Matrix2d Rotation2d(double yaw_rad) {
-  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
-  Eigen::Matrix2d R;
-  R << c, -s, s, c;
-  return R;
-}
-
-bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
 
 }  // namespace
 

@@ -11,23 +11,24 @@
 #include "cost_functions/marginalization_prior.h"
 #include "cost_functions/marker_distance_factor.h"
 #include "cost_functions/marker_observation_factor.h"
-#include "cost_functions/planar_pose_manifold.h"
-#include "cost_functions/planar_process_factors.h"
+#include "cost_functions/process_factor.h"
+#include "cost_functions/spatial_marker_distance_factor.h"
+#include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
+#include "mocap/core/math.h"
 
 namespace mocap {
 
 namespace {
 
 constexpr double kMinStepS = 1e-6;  // ticks closer than this add no state
-constexpr int kMaxStateSize = kUnicycleStateSize;
 
 using Clock = std::chrono::steady_clock;
 double MsSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
 }
 
-bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
+using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Every factor of the window is wrapped in a LinearizedFactor: it forwards to
 // the factor and keeps a copy of the residuals and Jacobians of its last
@@ -37,7 +38,9 @@ bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
 // copies are the linearisation at the solution: the newest-state covariance
 // and the next tick's marginalization reuse them instead of evaluating every
 // factor again. (After a failed solve the smoother restores the warm start and
-// marks the copies stale; they are then re-evaluated on use.)
+// marks the copies stale; they are then re-evaluated on use.) The Jacobians are
+// kept with respect to the ambient parameters, as Ceres asks for them; the
+// system below maps the state blocks to their tangent (StateTangent).
 class LinearizedFactor : public ceres::CostFunction {
  public:
   explicit LinearizedFactor(ceres::CostFunction* factor) : factor_(factor) {
@@ -85,9 +88,21 @@ class LinearizedFactor : public ceres::CostFunction {
 
 ceres::CostFunction* Linearized(ceres::CostFunction* factor) { return new LinearizedFactor(factor); }
 
-// Where the parameter blocks of a small dense Gauss-Newton system start: the
-// state s_k at 0, optionally s_k+1 at n, and the global blocks (layout,
-// actuator) from global_offset on.
+// The IRLS weight squared, rho'(|r|^2), of a residual block under its loss
+// (1 without one): a robust loss enters the Gauss-Newton system with its
+// first-order weight.
+double LossWeight2(const ceres::LossFunction* loss, double squared_norm) {
+  if (loss == nullptr) return 1.0;
+  double rho[3];
+  loss->Evaluate(squared_norm, rho);
+  return std::max(rho[1], 0.0);
+}
+
+// Where the parameter blocks of a small dense Gauss-Newton system start, in
+// tangent coordinates: the state s_k at 0, optionally s_k+1 at n, and the
+// global blocks (layout, model parameters) from global_offset on. States
+// carry their PlusJacobian (ambient x tangent, row-major) unless the chart is
+// Euclidean.
 struct SystemLayout {
   struct Global {
     const double* block;
@@ -96,7 +111,9 @@ struct SystemLayout {
   };
   const double* state = nullptr;
   const double* next_state = nullptr;
-  int state_size = 0;
+  const RowMajorMatrix* state_plus_jacobian = nullptr;
+  const RowMajorMatrix* next_plus_jacobian = nullptr;
+  int state_size = 0;  // tangent
   int global_offset = 0;
   const std::vector<Global>* globals = nullptr;
 
@@ -104,10 +121,17 @@ struct SystemLayout {
     if (globals->empty()) return global_offset;
     return global_offset + globals->back().offset + globals->back().size;
   }
-  // Offset of `block`, or -1 when it is not in the system.
-  int Offset(const double* block) const {
-    if (block == state) return 0;
-    if (block == next_state) return state_size;
+  // Offset of `block` and its PlusJacobian (nullptr: identity), or -1.
+  int Offset(const double* block, const RowMajorMatrix** plus_jacobian) const {
+    *plus_jacobian = nullptr;
+    if (block == state) {
+      *plus_jacobian = state_plus_jacobian;
+      return 0;
+    }
+    if (block == next_state) {
+      *plus_jacobian = next_plus_jacobian;
+      return state_size;
+    }
     for (const Global& g : *globals) {
       if (g.block == block) return global_offset + g.offset;
     }
@@ -117,56 +141,51 @@ struct SystemLayout {
 
 // Adds J^T J (and J^T r when gradient != nullptr) of one residual block to the
 // dense system, from the block's linearisation (re-evaluated first when
-// `relinearize`). A robust loss enters with its first-order (IRLS) weight
-// sqrt(rho'(|r|^2)). Constant parameter blocks are skipped; every other block
-// must be in the layout. blocks is reused between calls.
+// `relinearize`), in tangent coordinates. Constant parameter blocks are
+// skipped; every other block must be in the layout.
 void AccumulateResidualBlock(const ceres::Problem& problem, ceres::ResidualBlockId id,
                              const SystemLayout& layout, bool relinearize,
                              Eigen::MatrixXd* information, Eigen::VectorXd* gradient,
                              std::vector<double*>* blocks) {
   const auto* factor =
       static_cast<const LinearizedFactor*>(problem.GetCostFunctionForResidualBlock(id));
-  const ceres::LossFunction* loss = problem.GetLossFunctionForResidualBlock(id);
   problem.GetParameterBlocksForResidualBlock(id, blocks);
   if (relinearize) CHECK(factor->Relinearize(blocks->data())) << "a window factor failed to evaluate";
   const int num_blocks = static_cast<int>(blocks->size());
   const int num_residuals = factor->num_residuals();
   const std::vector<int32_t>& sizes = factor->parameter_block_sizes();
-  using RowMajorMap =
-      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>;
   const Eigen::Map<const Eigen::VectorXd> r(factor->residuals(), num_residuals);
   // The IRLS weight enters both Jacobians of every product: weight^2 once.
-  double weight2 = 1.0;
-  if (loss != nullptr) {
-    double rho[3];
-    loss->Evaluate(r.squaredNorm(), rho);
-    weight2 = std::max(rho[1], 0.0);
-  }
+  const double weight2 = LossWeight2(problem.GetLossFunctionForResidualBlock(id), r.squaredNorm());
   constexpr int kMaxBlocks = 16;
   CHECK_LE(num_blocks, kMaxBlocks);
   int offsets[kMaxBlocks];
+  RowMajorMatrix tangent[kMaxBlocks];
   for (int b = 0; b < num_blocks; ++b) {
-    offsets[b] = layout.Offset((*blocks)[b]);
+    const RowMajorMatrix* plus_jacobian = nullptr;
+    offsets[b] = layout.Offset((*blocks)[b], &plus_jacobian);
     if (offsets[b] < 0) {
       CHECK(problem.IsParameterBlockConstant((*blocks)[b]))
           << "residual block reaches a parameter block outside the system";
+      continue;
     }
+    const Eigen::Map<const RowMajorMatrix> ambient(factor->jacobian(b), num_residuals, sizes[b]);
+    tangent[b] = plus_jacobian == nullptr ? RowMajorMatrix(ambient) : ambient * *plus_jacobian;
   }
-  // Tiny blocks: coefficient-wise (lazy) products, no GEMM set-up, no temporaries.
   for (int a = 0; a < num_blocks; ++a) {
     if (offsets[a] < 0) continue;
-    const RowMajorMap ja(factor->jacobian(a), num_residuals, sizes[a]);
+    const RowMajorMatrix& ja = tangent[a];
     if (gradient != nullptr) {
-      gradient->segment(offsets[a], sizes[a]).noalias() += weight2 * ja.transpose().lazyProduct(r);
+      gradient->segment(offsets[a], ja.cols()).noalias() += weight2 * ja.transpose() * r;
     }
     for (int b = a; b < num_blocks; ++b) {
       if (offsets[b] < 0) continue;
-      const RowMajorMap jb(factor->jacobian(b), num_residuals, sizes[b]);
-      auto target = information->block(offsets[a], offsets[b], sizes[a], sizes[b]);
-      target.noalias() += weight2 * ja.transpose().lazyProduct(jb);
+      const RowMajorMatrix& jb = tangent[b];
+      information->block(offsets[a], offsets[b], ja.cols(), jb.cols()).noalias() +=
+          weight2 * ja.transpose() * jb;
       if (b != a) {
-        information->block(offsets[b], offsets[a], sizes[b], sizes[a]).noalias() +=
-            weight2 * jb.transpose().lazyProduct(ja);
+        information->block(offsets[b], offsets[a], jb.cols(), ja.cols()).noalias() +=
+            weight2 * jb.transpose() * ja;
       }
     }
   }
@@ -174,18 +193,19 @@ void AccumulateResidualBlock(const ceres::Problem& problem, ceres::ResidualBlock
 
 // Inverse of a small symmetric positive (semi-)definite block: Cholesky, or the
 // pseudo-inverse when it is singular.
-Eigen::MatrixXd InverseSpd(const Eigen::MatrixXd& matrix) {
-  const Eigen::LLT<Eigen::MatrixXd> llt(matrix);
+template <typename Matrix>
+Matrix InverseSpd(const Matrix& matrix) {
+  const Eigen::LLT<Matrix> llt(matrix);
   if (llt.info() == Eigen::Success) {
-    return llt.solve(Eigen::MatrixXd::Identity(matrix.rows(), matrix.cols()));
+    return llt.solve(Matrix::Identity(matrix.rows(), matrix.cols()));
   }
   return SymmetricPseudoInverse(matrix);
 }
 
 // Ends a solve after a successful iteration whose step norm is at most
-// max_step_norm (WindowSmootherOptions::converged_step_norm). Ceres' own
-// function tolerance would need one or two more linear solves that only
-// confirm the convergence.
+// max_step_norm (WindowOptions::converged_step_norm). Ceres' own function
+// tolerance would need one or two more linear solves that only confirm the
+// convergence.
 class ConvergedStepCallback : public ceres::IterationCallback {
  public:
   explicit ConvergedStepCallback(double max_step_norm) : max_step_norm_(max_step_norm) {}
@@ -200,6 +220,18 @@ class ConvergedStepCallback : public ceres::IterationCallback {
  private:
   const double max_step_norm_;
 };
+
+// The layout gauge of either dimension (marker_distance_factor.h for planar
+// layouts, spatial_marker_distance_factor.h for spatial ones).
+template <int kDim>
+ceres::CostFunction* CreateLayoutGauge(const std::vector<Eigen::Matrix<double, kDim, 1>>& layout,
+                                       double stddev_m) {
+  if constexpr (kDim == 2) {
+    return LayoutGaugeFactor::Create(layout, stddev_m);
+  } else {
+    return SpatialLayoutGaugeFactor::Create(layout, stddev_m);
+  }
+}
 
 }  // namespace
 
@@ -224,7 +256,29 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
   return false;
 }
 
-bool WindowSmootherOptions::IsValid(std::string* error) const {
+template <>
+WindowOptions DefaultWindowOptions<TruckModel>() {
+  return WindowOptions();
+}
+template <>
+WindowOptions DefaultWindowOptions<UnicycleModel>() {
+  return WindowOptions();
+}
+template <>
+WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
+  WindowOptions options;
+  options.window_ticks = 20;
+  options.max_solve_ms = 10.0;
+  options.refine_layout = false;
+  options.init.position_m = 0.002;
+  options.init.rotation_rad = 0.02;
+  options.init.velocity_mps = 1.0;
+  options.init.angular_velocity_radps = 3.0;
+  options.reanchor_distance_m = 0.02;
+  return options;
+}
+
+bool WindowOptions::IsValid(std::string* error) const {
   if (window_ticks < 2) {
     *error = "window_ticks must be >= 2, got " + std::to_string(window_ticks);
     return false;
@@ -233,28 +287,17 @@ bool WindowSmootherOptions::IsValid(std::string* error) const {
     *error = "converged_step_norm must be >= 0, got " + std::to_string(converged_step_norm);
     return false;
   }
-  if (!Positive(max_solve_ms)) {
-    *error = "max_solve_ms must be > 0 ms, got " + std::to_string(max_solve_ms);
-    return false;
-  }
   if (max_iterations < 1) {
     *error = "max_iterations must be >= 1, got " + std::to_string(max_iterations);
     return false;
   }
   const std::pair<const char*, double> positives[] = {
+      {"max_solve_ms", max_solve_ms},
       {"marker_noise_stddev_m", marker_noise_stddev_m},
       {"loss_scale_m", loss_scale_m},
       {"outlier_gate_m", outlier_gate_m},
       {"distance_stddev_m", distance_stddev_m},
       {"layout_gauge_stddev_m", layout_gauge_stddev_m},
-      {"throttle_gain_stddev", throttle_gain_stddev},
-      {"throttle_offset_stddev_mps", throttle_offset_stddev_mps},
-      {"steering_gain_stddev", steering_gain_stddev},
-      {"steering_offset_stddev_radps", steering_offset_stddev_radps},
-      {"init_position_stddev_m", init_position_stddev_m},
-      {"init_yaw_stddev_rad", init_yaw_stddev_rad},
-      {"init_speed_stddev_mps", init_speed_stddev_mps},
-      {"init_yaw_rate_stddev_radps", init_yaw_rate_stddev_radps},
       {"reanchor_distance_m", reanchor_distance_m},
       {"lost_timeout_s", lost_timeout_s},
   };
@@ -264,13 +307,14 @@ bool WindowSmootherOptions::IsValid(std::string* error) const {
       return false;
     }
   }
-  return model.IsValid(error);
+  return init.IsValid(error);
 }
 
-struct WindowSmoother::State {
+template <class Model>
+struct WindowSmoother<Model>::State {
   double time_s = 0.0;
-  double x[kMaxStateSize] = {0.0, 0.0, 0.0, 0.0, 0.0};
-  double predicted[kMaxStateSize] = {0.0, 0.0, 0.0, 0.0, 0.0};  // the warm start
+  double x[kStateSize] = {};
+  double predicted[kStateSize] = {};  // the warm start
   std::vector<ceres::ResidualBlockId> observation_ids;
   std::vector<int> observed_markers;
   ceres::ResidualBlockId process_to_next = nullptr;
@@ -278,26 +322,30 @@ struct WindowSmoother::State {
   Frame frame;
 };
 
-struct WindowSmoother::Linearization {
-  // The global blocks (layout, then the actuator when estimated) and their
-  // offsets within the globals of a dense system.
-  std::vector<SystemLayout::Global> globals;
+template <class Model>
+struct WindowSmoother<Model>::Linearization {
+  // The global blocks in the system (the refined layout, then the estimated
+  // model parameters) and their offsets within the globals of a dense system;
+  // layout_offset[i] is marker i's (-1 when the layout is held constant).
+  std::vector<typename SystemLayout::Global> globals;
+  std::vector<int> layout_offset;
   int num_global = 0;
+  int param_offset = -1;  // of the model parameters within the globals (-1: not estimated)
   // False when the factors' copies may not be the linearisation at the current
   // values (after a failed solve): they are then evaluated again on use.
   bool current = false;
-  int actuator_offset = -1;  // of the actuator within the globals (-1: not estimated)
   // Work matrices of the marginalization and the covariance, reused (no
   // allocation once sized): a dense system, and the state-globals and
   // globals-globals blocks of the covariance's elimination.
   Eigen::MatrixXd information;
   Eigen::VectorXd gradient;
-  Eigen::MatrixXd state_global, carry_state_global, next_state_global, gain_global, global_global;
+  Eigen::MatrixXd state_global, next_state_global, gain_global, global_global;
   std::vector<double*> blocks;
+  // PlusJacobians of the states, when the chart is not Euclidean.
+  RowMajorMatrix plus_jacobian, next_plus_jacobian;
 
   // The factor of `id` with its linearisation at the current values.
-  const LinearizedFactor& Linearized(const ceres::Problem& problem,
-                                     ceres::ResidualBlockId id) {
+  const LinearizedFactor& Linearized(const ceres::Problem& problem, ceres::ResidualBlockId id) {
     const auto* factor =
         static_cast<const LinearizedFactor*>(problem.GetCostFunctionForResidualBlock(id));
     if (!current) {
@@ -307,55 +355,70 @@ struct WindowSmoother::Linearization {
     return *factor;
   }
 
-  SystemLayout Layout(const double* state, const double* next_state, int state_size) const {
+  SystemLayout Layout(const double* state, const double* next_state) const {
     SystemLayout layout;
     layout.state = state;
     layout.next_state = next_state;
-    layout.state_size = state_size;
-    layout.global_offset = next_state != nullptr ? 2 * state_size : state_size;
+    layout.state_size = kTangentSize;
+    layout.global_offset = next_state != nullptr ? 2 * kTangentSize : kTangentSize;
     layout.globals = &globals;
+    if constexpr (!Model::kEuclideanChart) {
+      layout.state_plus_jacobian = &plus_jacobian;
+      layout.next_plus_jacobian = &next_plus_jacobian;
+    }
     return layout;
   }
 };
 
-std::unique_ptr<WindowSmoother> WindowSmoother::Create(const WindowSmootherOptions& options,
-                                                       const RigidBody& body, std::string* error) {
+template <class Model>
+std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Options& options,
+                                                                     const RigidBody& body,
+                                                                     std::string* error) {
   CHECK(error != nullptr);
   if (!options.IsValid(error)) return nullptr;
-  if (body.num_markers() < 2) {
-    *error = "the window smoother needs a body with at least 2 markers, got " +
+  if (body.num_markers() < Model::kMinMarkersForFit) {
+    *error = std::string("the window smoother (") + Model::kName + ") needs a body with at least " +
+             std::to_string(Model::kMinMarkersForFit) + " markers, got " +
              std::to_string(body.num_markers());
     return nullptr;
   }
   for (int i = 0; i < body.num_markers(); ++i) {
     for (int j = i + 1; j < body.num_markers(); ++j) {
-      if ((body.marker_body_m(i) - body.marker_body_m(j)).head<2>().norm() < 1e-6) {
+      if ((body.marker_body_m(i) - body.marker_body_m(j)).template head<kMarkerDim>().norm() <
+          1e-6) {
         *error = "markers '" + body.labels()[i] + "' and '" + body.labels()[j] +
                  "' coincide in the body layout";
         return nullptr;
       }
     }
   }
-  if (options.model.kind == ProcessModelKind::kTruck) {
-    const TruckActuatorModel& a = options.model.truck.actuator;
-    if (a.throttle_gain_mps_per_unit == 0.0 && a.throttle_offset_mps == 0.0 &&
-        a.steering_gain_radps_per_unit == 0.0 && a.steering_offset_radps == 0.0) {
-      *error = "window: the truck model needs its actuator models (h, m, k, n are all 0; fit them "
-               "first)";
+  if constexpr (kMarkerDim == 3) {
+    if (options.refine_layout && !SpatialLayoutGaugeFactor::CanHold(body.markers_body_m())) {
+      *error = "window: refine_layout needs a layout whose markers are not collinear";
+      return nullptr;
+    }
+  }
+  if constexpr (kParamSize > 0) {
+    ParamVector params;
+    Model::InitialParams(options.model, params.data());
+    if (params.isZero(0.0)) {
+      *error = std::string("window: the ") + Model::kName +
+               " model needs its parameters (all zero: fit the actuator models first)";
       return nullptr;
     }
   }
   return std::unique_ptr<WindowSmoother>(new WindowSmoother(options, body));
 }
 
-WindowSmoother::WindowSmoother(const WindowSmootherOptions& options, const RigidBody& body)
+template <class Model>
+WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& body)
     : options_(options), body_(body) {
   ceres::Problem::Options problem_options;
   problem_options.enable_fast_removal = true;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_ = std::make_unique<ceres::Problem>(problem_options);
-  state_manifold_ = std::make_unique<PlanarStateManifold>(state_size());
+  state_manifold_ = std::make_unique<StateManifold<Model>>();
   const double scale = options_.loss_scale_m / options_.marker_noise_stddev_m;  // whitened units
   if (options_.use_robust_loss) {
     if (options_.loss_type == RobustLossType::kHuber) {
@@ -364,210 +427,174 @@ WindowSmoother::WindowSmoother(const WindowSmootherOptions& options, const Rigid
       loss_ = std::make_unique<ceres::CauchyLoss>(scale);
     }
   }
+  AddLayoutAndParamBlocks();
+}
 
-  // The layout blocks, the distance factors and the gauge.
+template <class Model>
+void WindowSmoother<Model>::AddLayoutAndParamBlocks() {
+  // The layout blocks, with the distance factors and the gauge when refined.
   const int m = body_.num_markers();
-  layout_m_.resize(m);
-  std::vector<Eigen::Vector2d> layout0(m);
+  layout_m_.resize(m);  // sized once: the blocks are never reallocated
   for (int i = 0; i < m; ++i) {
-    layout0[i] = body_.marker_body_m(i).head<2>();
-    layout_m_[i] = layout0[i];
-    problem_->AddParameterBlock(layout_m_[i].data(), 2);
+    layout_m_[i] = body_.marker_body_m(i).template head<kMarkerDim>();
+    problem_->AddParameterBlock(layout_m_[i].data(), kMarkerDim);
+    if (!options_.refine_layout) problem_->SetParameterBlockConstant(layout_m_[i].data());
   }
-  if (options_.use_distance_factors) {
-    for (int i = 0; i < m; ++i) {
-      for (int j = i + 1; j < m; ++j) {
-        const double distance_m = (layout0[i] - layout0[j]).norm();
-        global_factor_ids_.push_back(problem_->AddResidualBlock(
-            Linearized(MarkerDistanceFactor::Create(distance_m, options_.distance_stddev_m)), nullptr,
-            layout_m_[i].data(), layout_m_[j].data()));
+  if (options_.refine_layout) {
+    const std::vector<MarkerVector> layout0 = layout_m_;
+    if (options_.use_distance_factors) {
+      for (int i = 0; i < m; ++i) {
+        for (int j = i + 1; j < m; ++j) {
+          const double distance_m = (layout0[i] - layout0[j]).norm();
+          global_factor_ids_.push_back(problem_->AddResidualBlock(
+              Linearized(MarkerDistanceFactorOf<kMarkerDim>::Create(distance_m,
+                                                                    options_.distance_stddev_m)),
+              nullptr, layout_m_[i].data(), layout_m_[j].data()));
+        }
       }
     }
+    std::vector<double*> layout_blocks;
+    for (int i = 0; i < m; ++i) layout_blocks.push_back(layout_m_[i].data());
+    global_factor_ids_.push_back(problem_->AddResidualBlock(
+        Linearized(CreateLayoutGauge<kMarkerDim>(layout0, options_.layout_gauge_stddev_m)),
+        nullptr, layout_blocks));
   }
-  std::vector<double*> layout_blocks;
-  for (int i = 0; i < m; ++i) layout_blocks.push_back(layout_m_[i].data());
-  global_factor_ids_.push_back(problem_->AddResidualBlock(
-      Linearized(LayoutGaugeFactor::Create(layout0, options_.layout_gauge_stddev_m)), nullptr,
-      layout_blocks));
 
-  // The actuator block (truck).
-  const TruckActuatorModel& a = options_.model.truck.actuator;
-  actuator_ << a.throttle_gain_mps_per_unit, a.throttle_offset_mps, a.steering_gain_radps_per_unit,
-      a.steering_offset_radps;
-  if (options_.model.kind == ProcessModelKind::kTruck) {
-    problem_->AddParameterBlock(actuator_.data(), kActuatorParamSize);
-    if (options_.estimate_actuator) {
-      const Eigen::Vector4d stddev(options_.throttle_gain_stddev, options_.throttle_offset_stddev_mps,
-                                   options_.steering_gain_stddev,
-                                   options_.steering_offset_stddev_radps);
+  // The model's parameter block (the truck's actuator model).
+  if constexpr (kParamSize > 0) {
+    Model::InitialParams(options_.model, params_.data());
+    problem_->AddParameterBlock(params_.data(), kParamSize);
+    if (Model::EstimateParams(options_.model)) {
       global_factor_ids_.push_back(problem_->AddResidualBlock(
-          Linearized(ActuatorPriorFactor::Create(actuator_, SqrtInformationFromStddev<4>(stddev))),
-          nullptr, actuator_.data()));
+          Linearized(ParameterPriorFactor<kParamSize>::Create(
+              params_, SqrtInformationFromStddev<kParamSize>(
+                           Model::ParamsPriorStddev(options_.model)))),
+          nullptr, params_.data()));
     } else {
-      problem_->SetParameterBlockConstant(actuator_.data());
+      problem_->SetParameterBlockConstant(params_.data());
     }
   }
+
   linearization_ = std::make_unique<Linearization>();
-  for (double* g : GlobalBlocks()) {
-    const int size = problem_->ParameterBlockSize(g);
-    if (g == actuator_.data()) linearization_->actuator_offset = linearization_->num_global;
-    linearization_->globals.push_back({g, linearization_->num_global, size});
-    linearization_->num_global += size;
+  Linearization& lin = *linearization_;
+  lin.layout_offset.assign(m, -1);
+  if (options_.refine_layout) {
+    for (int i = 0; i < m; ++i) {
+      lin.layout_offset[i] = lin.num_global;
+      lin.globals.push_back({layout_m_[i].data(), lin.num_global, kMarkerDim});
+      lin.num_global += kMarkerDim;
+    }
+  }
+  if constexpr (kParamSize > 0) {
+    if (Model::EstimateParams(options_.model)) {
+      lin.param_offset = lin.num_global;
+      lin.globals.push_back({params_.data(), lin.num_global, kParamSize});
+      lin.num_global += kParamSize;
+    }
   }
 }
 
-WindowSmoother::~WindowSmoother() {
+template <class Model>
+WindowSmoother<Model>::~WindowSmoother() {
   // The problem refers to the loss and the manifold (not owned): destroy it first.
   problem_.reset();
 }
 
-int WindowSmoother::state_size() const {
-  return options_.model.kind == ProcessModelKind::kTruck ? static_cast<int>(kTruckStateSize)
-                                                         : static_cast<int>(kUnicycleStateSize);
-}
-
-std::vector<double*> WindowSmoother::GlobalBlocks() const {
-  std::vector<double*> blocks;
-  for (const Eigen::Vector2d& l : layout_m_) blocks.push_back(const_cast<double*>(l.data()));
-  if (options_.model.kind == ProcessModelKind::kTruck && options_.estimate_actuator) {
-    blocks.push_back(const_cast<double*>(actuator_.data()));
-  }
-  return blocks;
-}
-
-Eigen::Vector2d WindowSmoother::layout_body_m(int marker) const { return layout_m_.at(marker); }
-
-TruckActuatorModel WindowSmoother::actuator() const {
-  TruckActuatorModel model = options_.model.truck.actuator;
-  model.throttle_gain_mps_per_unit = actuator_[kActThrottleGain];
-  model.throttle_offset_mps = actuator_[kActThrottleOffset];
-  model.steering_gain_radps_per_unit = actuator_[kActSteeringGain];
-  model.steering_offset_radps = actuator_[kActSteeringOffset];
-  return model;
-}
-
-Eigen::VectorXd WindowSmoother::newest_state() const {
+template <class Model>
+typename WindowSmoother<Model>::StateVector WindowSmoother<Model>::newest_state() const {
   CHECK(!states_.empty());
-  return Eigen::Map<const Eigen::VectorXd>(states_.back()->x, state_size());
+  return Eigen::Map<const StateVector>(states_.back()->x);
 }
 
-void WindowSmoother::PredictFrom(const State& from, double time_s, double* next) const {
-  const double dt_s = time_s - from.time_s;
-  if (options_.model.kind == ProcessModelKind::kTruck) {
-    const TruckModelOptions& truck = options_.model.truck;
-    const std::optional<Controls> u =
-        controls_.Delayed(from.time_s, truck.throttle_delay_s(), truck.steering_delay_s());
-    const Controls c = u.value_or(Controls{});
-    const double v = actuator_[kActThrottleGain] * c.u_throttle + actuator_[kActThrottleOffset];
-    const double w = actuator_[kActSteeringGain] * c.u_steering + actuator_[kActSteeringOffset];
-    PlanarKinematicsStep(from.x, v, w, dt_s, next);
-  } else {
-    UnicycleStep(from.x, dt_s, next);
-  }
-  next[kTruckYaw] = WrapAngleRad(next[kTruckYaw]);
+template <class Model>
+typename WindowSmoother<Model>::MarkerVector WindowSmoother<Model>::layout_body_m(
+    int marker) const {
+  return layout_m_.at(marker);
 }
 
-void WindowSmoother::AddInitialPrior(State* state) {
-  const int n = state_size();
-  Eigen::VectorXd stddev(n);
-  stddev.head<3>() << options_.init_position_stddev_m, options_.init_position_stddev_m,
-      options_.init_yaw_stddev_rad;
-  if (n == kUnicycleStateSize) {
-    stddev[kUniV] = options_.init_speed_stddev_mps;
-    stddev[kUniW] = options_.init_yaw_rate_stddev_radps;
-  }
-  std::vector<bool> is_angle(n, false);
-  is_angle[kTruckYaw] = true;
+template <class Model>
+RigidBody WindowSmoother<Model>::layout() const {
+  if (!options_.refine_layout) return body_;
+  std::vector<Eigen::Vector3d> points = body_.markers_body_m();
+  for (size_t i = 0; i < points.size(); ++i) points[i].template head<kMarkerDim>() = layout_m_[i];
+  RigidBody body;
+  std::string error;
+  CHECK(RigidBody::FromLayout(body_.labels(), points, &body, &error)) << error;
+  return body;
+}
+
+template <class Model>
+Eigen::Vector3d WindowSmoother<Model>::MarkerWorld(const double* x, int marker) const {
+  Eigen::Vector3d world = body_.marker_body_m(marker);  // planar: the height stays the body's
+  Model::MarkerWorld(x, layout_m_[marker].data(), world.data());
+  return world;
+}
+
+template <class Model>
+void WindowSmoother<Model>::AddInitialPrior(State* state) {
   prior_id_ = problem_->AddResidualBlock(
-      Linearized(new MarginalizationPriorFactor({n}, Eigen::Map<Eigen::VectorXd>(state->x, n),
-                                                is_angle, stddev.cwiseInverse().asDiagonal(),
-                                                Eigen::VectorXd::Zero(n))),
+      Linearized(MarginalizationPrior<Model>::Initial(state->x,
+                                                      Model::InitialStddev(options_.init))),
       nullptr, state->x);
 }
 
-void WindowSmoother::AddState(double time_s, const Frame* frame) {
-  const int n = state_size();
+template <class Model>
+void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
   auto state = std::make_unique<State>();
   state->time_s = time_s;
   if (frame != nullptr) {
     state->has_frame = true;
     state->frame = *frame;
   }
+  double fit[kStateSize];
+  double fit_rms_m = 0.0;
+  std::string error;
+  const bool fitted = frame != nullptr && frame->NumSeen() >= Model::kMinMarkersForFit &&
+                      Model::FitPose(layout(), *frame, fit, &fit_rms_m, &error);
   if (states_.empty()) {
-    PlanarPose pose;
-    std::string error;
-    CHECK(frame != nullptr && FitPlanarPose(body_, *frame, &pose, &error)) << error;
-    state->x[kTruckX] = pose.x_m;
-    state->x[kTruckY] = pose.y_m;
-    state->x[kTruckYaw] = pose.yaw_rad;
+    CHECK(fitted) << error;
+    std::copy(fit, fit + kStateSize, state->x);
   } else {
-    State& previous = *states_.back();
-    PredictFrom(previous, time_s, state->x);
+    const State& previous = *states_.back();
+    Model::Predict(previous.x, params_.data(),
+                   Model::InputAt(controls_, options_.model, previous.time_s),
+                   time_s - previous.time_s, state->x);
     // Markers back after the prediction drifted away: warm-start at their fit.
-    if (frame != nullptr && frame->NumSeen() >= 2) {
-      PlanarPose pose;
-      std::string error;
-      if (FitPlanarPose(body_, *frame, &pose, &error) &&
-          PlanarFitRmsM(body_, *frame, pose) < options_.outlier_gate_m) {
-        const double jump_m =
-            std::hypot(pose.x_m - state->x[kTruckX], pose.y_m - state->x[kTruckY]);
-        if (jump_m > options_.reanchor_distance_m) {
-          state->x[kTruckX] = pose.x_m;
-          state->x[kTruckY] = pose.y_m;
-          state->x[kTruckYaw] = pose.yaw_rad;
-        }
-      }
+    if (fitted && fit_rms_m < options_.outlier_gate_m &&
+        Model::PositionDistanceM(fit, state->x) > options_.reanchor_distance_m) {
+      Model::SetPose(fit, state->x);
     }
   }
-  std::copy(state->x, state->x + n, state->predicted);
-  problem_->AddParameterBlock(state->x, n, state_manifold_.get());
+  std::copy(state->x, state->x + kStateSize, state->predicted);
+  problem_->AddParameterBlock(state->x, kStateSize, state_manifold_.get());
 
   // Process factor from the previous state.
   if (!states_.empty()) {
     State& previous = *states_.back();
     const double dt_s = time_s - previous.time_s;
-    if (options_.model.kind == ProcessModelKind::kTruck) {
-      const TruckModelOptions& truck = options_.model.truck;
-      const Controls c =
-          controls_.Delayed(previous.time_s, truck.throttle_delay_s(), truck.steering_delay_s())
-              .value_or(Controls{});
-      const Eigen::Vector3d stddev(truck.speed_noise_m_per_sqrt_s * std::sqrt(dt_s),
-                                   truck.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s),
-                                   truck.yaw_rate_noise_rad_per_sqrt_s * std::sqrt(dt_s));
-      previous.process_to_next = problem_->AddResidualBlock(
-          Linearized(TruckProcessFactor::Create(c.u_throttle, c.u_steering, dt_s,
-                                                SqrtInformationFromStddev<3>(stddev))),
-          nullptr, previous.x, state->x, actuator_.data());
+    ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
+        Model::InputAt(controls_, options_.model, previous.time_s), dt_s,
+        Model::ProcessSqrtInformation(options_.model, dt_s)));
+    if constexpr (kParamSize > 0) {
+      previous.process_to_next =
+          problem_->AddResidualBlock(process, nullptr, previous.x, state->x, params_.data());
     } else {
-      const UnicycleModelOptions& uni = options_.model.unicycle;
-      // Diagonal approximation of the integrated random walks over dt: the
-      // heading and along-track errors of an acceleration noise q grow as
-      // q dt^1.5 / sqrt(3); the lateral slip as a white noise.
-      const double integrated = std::pow(dt_s, 1.5) / std::sqrt(3.0);
-      Eigen::Matrix<double, 5, 1> stddev;
-      stddev << std::hypot(uni.linear_acceleration_noise_mps2_sqrt_s * integrated,
-                           uni.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s)),
-          uni.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s),
-          uni.angular_acceleration_noise_radps2_sqrt_s * integrated,
-          uni.linear_acceleration_noise_mps2_sqrt_s * std::sqrt(dt_s),
-          uni.angular_acceleration_noise_radps2_sqrt_s * std::sqrt(dt_s);
-      previous.process_to_next = problem_->AddResidualBlock(
-          Linearized(UnicycleProcessFactor::Create(dt_s, SqrtInformationFromStddev<5>(stddev))),
-          nullptr, previous.x, state->x);
+      previous.process_to_next = problem_->AddResidualBlock(process, nullptr, previous.x, state->x);
     }
   }
 
   // Observation factors for the markers seen.
   if (frame != nullptr) {
-    const Eigen::Matrix2d sqrt_information =
-        Eigen::Matrix2d::Identity() / options_.marker_noise_stddev_m;
+    const typename MarkerObservationFactor<Model>::SqrtInformation sqrt_information =
+        MarkerObservationFactor<Model>::SqrtInformation::Identity() /
+        options_.marker_noise_stddev_m;
     for (int i = 0; i < body_.num_markers(); ++i) {
       const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
       if (!seen || !seen->allFinite()) continue;
       state->observation_ids.push_back(problem_->AddResidualBlock(
-          Linearized(MarkerObservationFactor::Create(seen->head<2>(), sqrt_information, n)),
-          loss_.get(),
-          state->x, layout_m_[i].data()));
+          Linearized(MarkerObservationFactor<Model>::Create(seen->template head<kMarkerDim>(),
+                                                            sqrt_information)),
+          loss_.get(), state->x, layout_m_[i].data()));
       state->observed_markers.push_back(i);
     }
   }
@@ -575,13 +602,20 @@ void WindowSmoother::AddState(double time_s, const Frame* frame) {
   if (states_.size() == 1) AddInitialPrior(states_.back().get());
 }
 
-void WindowSmoother::MarginalizeOldest() {
+template <class Model>
+void WindowSmoother<Model>::MarginalizeOldest() {
   CHECK_GE(states_.size(), 2u);
   State& oldest = *states_[0];
   State& next = *states_[1];
-  const int n = state_size();
+  const int n = kTangentSize;
   Linearization& lin = *linearization_;
-  const SystemLayout layout = lin.Layout(oldest.x, next.x, n);
+  if constexpr (!Model::kEuclideanChart) {
+    lin.plus_jacobian.resize(kStateSize, kTangentSize);
+    lin.next_plus_jacobian.resize(kStateSize, kTangentSize);
+    state_manifold_->PlusJacobian(oldest.x, lin.plus_jacobian.data());
+    state_manifold_->PlusJacobian(next.x, lin.next_plus_jacobian.data());
+  }
+  const SystemLayout layout = lin.Layout(oldest.x, next.x);
   const int dim = layout.dim();
   lin.information.setZero(dim, dim);
   lin.gradient.setZero(dim);
@@ -601,31 +635,26 @@ void WindowSmoother::MarginalizeOldest() {
   Eigen::MatrixXd information_kept;
   Eigen::VectorXd gradient_kept;
   SchurComplement(lin.information, lin.gradient, n, &information_kept, &gradient_kept);
+  RemoveOldest();  // the old prior goes with the oldest state
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd r0;
-  // The old prior goes with the oldest state (it depends on it).
-  RemoveOldest();
   if (!FactorQuadraticCost(information_kept, gradient_kept, &jacobian, &r0)) return;
-  std::vector<int> sizes;
-  std::vector<double*> blocks;
-  Eigen::VectorXd x0(dim - n);
-  std::vector<bool> is_angle(dim - n, false);
-  sizes.push_back(n);
-  blocks.push_back(next.x);
-  x0.head(n) = Eigen::Map<const Eigen::VectorXd>(next.x, n);
-  is_angle[kTruckYaw] = true;
-  for (const SystemLayout::Global& g : lin.globals) {
-    sizes.push_back(g.size);
+  std::vector<int> extra_sizes;
+  std::vector<double*> blocks = {next.x};
+  Eigen::VectorXd x0_extra(lin.num_global);
+  for (const typename SystemLayout::Global& g : lin.globals) {
+    extra_sizes.push_back(g.size);
     blocks.push_back(const_cast<double*>(g.block));
-    x0.segment(n + g.offset, g.size) = Eigen::Map<const Eigen::VectorXd>(g.block, g.size);
+    x0_extra.segment(g.offset, g.size) = Eigen::Map<const Eigen::VectorXd>(g.block, g.size);
   }
   prior_id_ = problem_->AddResidualBlock(
-      Linearized(new MarginalizationPriorFactor(sizes, x0, is_angle, jacobian, r0)), nullptr,
-      blocks);
+      Linearized(new MarginalizationPrior<Model>(next.x, extra_sizes, x0_extra, jacobian, r0)),
+      nullptr, blocks);
   // The new prior has no linearisation yet: it is evaluated by the next solve.
 }
 
-void WindowSmoother::RemoveOldest() {
+template <class Model>
+void WindowSmoother<Model>::RemoveOldest() {
   CHECK(!states_.empty());
   // Removing the block removes its observations, its process factor and the
   // prior that depends on it.
@@ -634,46 +663,58 @@ void WindowSmoother::RemoveOldest() {
   states_.pop_front();
 }
 
-bool WindowSmoother::ComputeNewestCovariance(Eigen::MatrixXd* covariance) const {
-  return state_size() == kTruckStateSize ? NewestCovarianceOfSize<kTruckStateSize>(covariance)
-                                         : NewestCovarianceOfSize<kUnicycleStateSize>(covariance);
-}
-
-template <int N>
-bool WindowSmoother::NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const {
+template <class Model>
+bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) const {
   // Eliminates s_0, s_1, ... in order on the banded system [s_k, s_k+1, globals]:
   // O(N) small dense steps (docs/formulation.md, "Covariance of the newest pose"),
-  // from the linearisation of the last solve. N: the state size (3 truck, 5
-  // unicycle), so that the per-state blocks have fixed sizes; the process factor
-  // has N residuals and the blocks (s_k, s_k+1[, actuator]).
+  // from the linearisation of the last solve, in the states' tangent
+  // coordinates (N = kTangentSize, fixed-size per-state blocks).
+  constexpr int N = kTangentSize;
+  constexpr int D = kMarkerDim;
+  constexpr int P = kParamSize > 0 ? kParamSize : 1;  // (unused when 0)
   using MatrixN = Eigen::Matrix<double, N, N>;
-  using StateJacobian = Eigen::Map<const Eigen::Matrix<double, N, N, Eigen::RowMajor>>;
-  using ActuatorJacobian =
-      Eigen::Map<const Eigen::Matrix<double, N, kActuatorParamSize, Eigen::RowMajor>>;
-  using ObservationStateJacobian = Eigen::Map<const Eigen::Matrix<double, 2, N, Eigen::RowMajor>>;
-  using ObservationLayoutJacobian = Eigen::Map<const Eigen::Matrix<double, 2, 2, Eigen::RowMajor>>;
+  using PlusJacobian = Eigen::Matrix<double, kStateSize, N, Eigen::RowMajor>;
+  using ProcessJacobian = Eigen::Map<const Eigen::Matrix<double, N, kStateSize, Eigen::RowMajor>>;
+  using ParamJacobian = Eigen::Map<const Eigen::Matrix<double, N, P, Eigen::RowMajor>>;
+  using ObservationStateJacobian =
+      Eigen::Map<const Eigen::Matrix<double, D, kStateSize, Eigen::RowMajor>>;
+  using ObservationLayoutJacobian = Eigen::Map<const Eigen::Matrix<double, D, D, Eigen::RowMajor>>;
   Linearization& lin = *linearization_;
   const int g = lin.num_global;
-  const int a = lin.actuator_offset;
+  const int a = lin.param_offset;
+  // The tangent Jacobians of a state: J_ambient * PlusJacobian(x) (identity
+  // for Euclidean charts).
+  auto plus_jacobian_of = [this](const double* x) {
+    PlusJacobian jacobian;
+    if constexpr (Model::kEuclideanChart) {
+      jacobian.setIdentity();
+    } else {
+      state_manifold_->PlusJacobian(x, jacobian.data());
+    }
+    return jacobian;
+  };
   // The information of s_k (h_ss), of s_k with the globals (state_global) and
   // of the globals (global_global), with everything before s_k eliminated.
   MatrixN h_ss = MatrixN::Zero();
   lin.state_global.setZero(N, g);
   lin.global_global.setZero(g, g);
+  PlusJacobian plus_k = plus_jacobian_of(states_.front()->x);
   {
     // The global factors, and below the prior of s_0, through the generic
     // dense accumulation over [s_0, globals] (once per tick).
-    const SystemLayout layout = lin.Layout(nullptr, nullptr, N);
+    if constexpr (!Model::kEuclideanChart) lin.plus_jacobian = plus_k;
+    SystemLayout layout = lin.Layout(nullptr, nullptr);
     lin.information.setZero(N + g, N + g);
     for (ceres::ResidualBlockId id : global_factor_ids_) {
       AccumulateResidualBlock(*problem_, id, layout, !lin.current, &lin.information, nullptr,
                               &lin.blocks);
     }
     if (prior_id_ != nullptr) {
-      AccumulateResidualBlock(*problem_, prior_id_, lin.Layout(states_.front()->x, nullptr, N),
-                              !lin.current, &lin.information, nullptr, &lin.blocks);
+      layout.state = states_.front()->x;
+      AccumulateResidualBlock(*problem_, prior_id_, layout, !lin.current, &lin.information,
+                              nullptr, &lin.blocks);
     }
-    h_ss = lin.information.topLeftCorner<N, N>();
+    h_ss = lin.information.template topLeftCorner<N, N>();
     lin.state_global = lin.information.topRightCorner(N, g);
     lin.global_global = lin.information.bottomRightCorner(g, g);
   }
@@ -683,48 +724,40 @@ bool WindowSmoother::NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const {
     for (size_t j = 0; j < state.observation_ids.size(); ++j) {
       const ceres::ResidualBlockId id = state.observation_ids[j];
       const LinearizedFactor& factor = lin.Linearized(*problem_, id);
-      const ceres::LossFunction* loss = problem_->GetLossFunctionForResidualBlock(id);
-      double weight2 = 1.0;  // IRLS weight squared (AccumulateResidualBlock)
-      if (loss != nullptr) {
-        double rho[3];
-        loss->Evaluate(Eigen::Map<const Eigen::Vector2d>(factor.residuals()).squaredNorm(), rho);
-        weight2 = std::max(rho[1], 0.0);
-      }
-      const ObservationStateJacobian j_s(factor.jacobian(0));
-      const ObservationLayoutJacobian j_l(factor.jacobian(1));
-      const int l = lin.globals[state.observed_markers[j]].offset;
+      const double weight2 =
+          LossWeight2(problem_->GetLossFunctionForResidualBlock(id),
+                      Eigen::Map<const Eigen::Matrix<double, D, 1>>(factor.residuals()).squaredNorm());
+      const Eigen::Matrix<double, D, N> j_s =
+          ObservationStateJacobian(factor.jacobian(0)) * plus_k;
       h_ss.noalias() += weight2 * j_s.transpose() * j_s;
-      lin.state_global.template middleCols<2>(l).noalias() += weight2 * j_s.transpose() * j_l;
-      lin.global_global.template block<2, 2>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
+      const int l = lin.layout_offset[state.observed_markers[j]];
+      if (l < 0) continue;  // the layout is held constant
+      const ObservationLayoutJacobian j_l(factor.jacobian(1));
+      lin.state_global.template middleCols<D>(l).noalias() += weight2 * j_s.transpose() * j_l;
+      lin.global_global.template block<D, D>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
     }
     if (k == count - 1) break;
     // The process factor to s_k+1.
+    const PlusJacobian plus_k1 = plus_jacobian_of(states_[k + 1]->x);
     const LinearizedFactor& process = lin.Linearized(*problem_, state.process_to_next);
-    const StateJacobian j_k(process.jacobian(0));
-    const StateJacobian j_k1(process.jacobian(1));
+    const MatrixN j_k = ProcessJacobian(process.jacobian(0)) * plus_k;
+    const MatrixN j_k1 = ProcessJacobian(process.jacobian(1)) * plus_k1;
     h_ss.noalias() += j_k.transpose() * j_k;
     const MatrixN h_s_next = j_k.transpose() * j_k1;
     MatrixN h_next = j_k1.transpose() * j_k1;
     lin.next_state_global.setZero(N, g);
-    if (a >= 0) {
-      const ActuatorJacobian j_a(process.jacobian(2));
-      lin.state_global.template middleCols<kActuatorParamSize>(a).noalias() +=
-          j_k.transpose() * j_a;
-      lin.next_state_global.template middleCols<kActuatorParamSize>(a).noalias() =
-          j_k1.transpose() * j_a;
-      lin.global_global.template block<kActuatorParamSize, kActuatorParamSize>(a, a).noalias() +=
-          j_a.transpose() * j_a;
+    if constexpr (kParamSize > 0) {
+      if (a >= 0) {
+        const ParamJacobian j_a(process.jacobian(2));
+        lin.state_global.template middleCols<P>(a).noalias() += j_k.transpose() * j_a;
+        lin.next_state_global.template middleCols<P>(a).noalias() = j_k1.transpose() * j_a;
+        lin.global_global.template block<P, P>(a, a).noalias() += j_a.transpose() * j_a;
+      }
     }
     // Eliminate s_k: with K = H_ss^-1 [H_s,next, H_s,globals],
     //   H_next        -= H_s,next^T K_next,   H_next,globals -= H_s,next^T K_globals,
     //   H_globals     -= H_s,globals^T K_globals.
-    const Eigen::LLT<MatrixN> llt(h_ss);
-    MatrixN h_ss_inverse;
-    if (llt.info() == Eigen::Success) {
-      h_ss_inverse = llt.solve(MatrixN::Identity());
-    } else {
-      h_ss_inverse = SymmetricPseudoInverse(h_ss);
-    }
+    const MatrixN h_ss_inverse = InverseSpd(h_ss);
     const MatrixN gain_next = h_ss_inverse * h_s_next;
     lin.gain_global.noalias() = h_ss_inverse * lin.state_global;
     h_next.noalias() -= h_s_next.transpose() * gain_next;
@@ -732,20 +765,22 @@ bool WindowSmoother::NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const {
     lin.global_global.noalias() -= lin.state_global.transpose().lazyProduct(lin.gain_global);
     h_ss = h_next;
     lin.state_global.swap(lin.next_state_global);
+    plus_k = plus_k1;
   }
   // The newest state: invert the system over [s_newest, globals].
   Eigen::MatrixXd& information = lin.information;
-  information.topLeftCorner<N, N>() = h_ss;
+  information.resize(N + g, N + g);
+  information.template topLeftCorner<N, N>() = h_ss;
   information.topRightCorner(N, g) = lin.state_global;
   information.bottomLeftCorner(g, N) = lin.state_global.transpose();
   information.bottomRightCorner(g, g) = lin.global_global;
   if (!information.allFinite()) return false;
-  const Eigen::MatrixXd full = InverseSpd(information);
-  *covariance = full.topLeftCorner<N, N>();
+  *covariance = InverseSpd(information).template topLeftCorner<N, N>();
   return covariance->allFinite() && covariance->diagonal().minCoeff() > 0.0;
 }
 
-bool WindowSmoother::NewestCovarianceByCeres(Eigen::MatrixXd* covariance) const {
+template <class Model>
+bool WindowSmoother<Model>::NewestCovarianceByCeres(TangentMatrix* covariance) const {
   if (states_.empty()) return false;
   ceres::Covariance::Options options;
   options.algorithm_type = ceres::DENSE_SVD;
@@ -753,45 +788,33 @@ bool WindowSmoother::NewestCovarianceByCeres(Eigen::MatrixXd* covariance) const 
   const double* newest = states_.back()->x;
   const std::vector<std::pair<const double*, const double*>> blocks = {{newest, newest}};
   if (!ceres_covariance.Compute(blocks, problem_.get())) return false;
-  const int n = state_size();
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> block(n, n);
-  if (!ceres_covariance.GetCovarianceBlock(newest, newest, block.data())) return false;
+  Eigen::Matrix<double, kTangentSize, kTangentSize, Eigen::RowMajor> block;
+  if (!ceres_covariance.GetCovarianceBlockInTangentSpace(newest, newest, block.data())) {
+    return false;
+  }
   *covariance = block;
   return true;
 }
 
-Estimate WindowSmoother::MakeEstimate(const State& state, const double* x, const Frame* frame,
-                                      bool overrun) {
+template <class Model>
+Estimate WindowSmoother<Model>::MakeEstimate(const State& state, const double* x,
+                                             const Frame* frame, bool overrun) {
   Estimate e;
   e.time_s = state.time_s;
+  Model::FillPose(x, params_.data(), Model::InputAt(controls_, options_.model, state.time_s),
+                  &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
   const int m = body_.num_markers();
-  const double yaw = x[kTruckYaw];
-  e.position_world_m = Eigen::Vector3d(x[kTruckX], x[kTruckY], 0.0);
-  e.yaw_rad = WrapAngleRad(yaw);
-  e.q_world_body = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
-  double speed_mps = 0.0;
-  if (options_.model.kind == ProcessModelKind::kUnicycle) {
-    speed_mps = x[kUniV];
-  } else {
-    const TruckModelOptions& truck = options_.model.truck;
-    const std::optional<Controls> u =
-        controls_.Delayed(state.time_s, truck.throttle_delay_s(), truck.steering_delay_s());
-    if (u) speed_mps = actuator_[kActThrottleGain] * u->u_throttle + actuator_[kActThrottleOffset];
-  }
-  e.velocity_world_mps = Eigen::Vector3d(speed_mps * std::cos(yaw), speed_mps * std::sin(yaw), 0.0);
-
-  const Eigen::Rotation2Dd rotation(yaw);
-  const Eigen::Vector2d position(x[kTruckX], x[kTruckY]);
   e.marker_world_m.resize(m);
   e.marker_source.assign(m, MarkerSource::kPredicted);
   int used = 0;
   for (int i = 0; i < m; ++i) {
-    const Eigen::Vector2d predicted = rotation * layout_m_[i] + position;
-    e.marker_world_m[i] = Eigen::Vector3d(predicted.x(), predicted.y(), body_.marker_body_m(i).z());
+    const Eigen::Vector3d predicted = MarkerWorld(x, i);
+    e.marker_world_m[i] = predicted;
     if (frame == nullptr || !frame->marker_world_m[i]) continue;
     const Eigen::Vector3d& seen = *frame->marker_world_m[i];
     if (!seen.allFinite()) continue;
-    if ((seen.head<2>() - predicted).norm() > options_.outlier_gate_m) {
+    if ((seen.head<kMarkerDim>() - predicted.head<kMarkerDim>()).norm() >
+        options_.outlier_gate_m) {
       ++e.markers_rejected;
       continue;
     }
@@ -808,7 +831,8 @@ Estimate WindowSmoother::MakeEstimate(const State& state, const double* x, const
   return e;
 }
 
-Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_time_s) {
+template <class Model>
+Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double tick_time_s) {
   const Clock::time_point start = Clock::now();
   const int m = body_.num_markers();
   for (const Frame& frame : frames) {
@@ -822,13 +846,14 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   summary.overruns_so_far = total_overruns_;
 
   if (states_.empty()) {
-    PlanarPose pose;
+    double fit[kStateSize];
     std::string error;
-    if (frame == nullptr || frame->NumSeen() < 2 || !FitPlanarPose(body_, *frame, &pose, &error)) {
+    if (frame == nullptr || frame->NumSeen() < Model::kMinMarkersForFit ||
+        !Model::FitPose(layout(), *frame, fit, nullptr, &error)) {
       Estimate e;
       e.time_s = time_s;
       e.status = EstimateStatus::kUninitialized;
-      SetMarkersSeenOnly(frame, body_.num_markers(), &e);
+      SetMarkersSeenOnly(frame, m, &e);
       e.solve_us = 1e3 * MsSince(start);
       last_summary_ = summary;
       return e;
@@ -845,19 +870,16 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
       }
     }
   }
-  if (options_.model.kind == ProcessModelKind::kTruck) {
-    const TruckModelOptions& truck = options_.model.truck;
-    controls_.DropBefore(states_.back()->time_s -
-                         std::max(truck.throttle_delay_s(), truck.steering_delay_s()) - 1e-3);
-  }
+  controls_.DropBefore(states_.back()->time_s - Model::ControlHorizonS(options_.model) - 1e-3);
   State& newest = *states_.back();
   const Frame* newest_frame = newest.has_frame ? &newest.frame : nullptr;
 
   // Solve within the budget, warm-started at the previous solution plus the prediction.
-  const int n = state_size();
   std::vector<double> saved;
-  saved.reserve(states_.size() * n);
-  for (const auto& s : states_) saved.insert(saved.end(), s->x, s->x + n);
+  saved.reserve(states_.size() * kStateSize + layout_m_.size() * kMarkerDim);
+  for (const auto& s : states_) saved.insert(saved.end(), s->x, s->x + kStateSize);
+  for (const MarkerVector& l : layout_m_) saved.insert(saved.end(), l.data(), l.data() + kMarkerDim);
+  const ParamVector saved_params = params_;
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
@@ -892,9 +914,14 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
     // Keep the warm start (previous solution plus prediction) for the next tick.
     size_t index = 0;
     for (const auto& s : states_) {
-      std::copy(saved.begin() + index, saved.begin() + index + n, s->x);
-      index += n;
+      std::copy(saved.begin() + index, saved.begin() + index + kStateSize, s->x);
+      index += kStateSize;
     }
+    for (MarkerVector& l : layout_m_) {
+      std::copy(saved.begin() + index, saved.begin() + index + kMarkerDim, l.data());
+      index += kMarkerDim;
+    }
+    params_ = saved_params;
   }
   const bool overrun = !usable || MsSince(start) > options_.max_solve_ms;
   summary.solved = !overrun;
@@ -902,19 +929,21 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   if (overrun) ++total_overruns_;
   summary.overruns_so_far = total_overruns_;
 
-  Estimate e = MakeEstimate(newest, overrun ? newest.predicted : newest.x, newest_frame, overrun);
+  const double* x = overrun ? newest.predicted : newest.x;
+  Estimate e = MakeEstimate(newest, x, newest_frame, overrun);
   if (options_.compute_covariance) {
     const Clock::time_point covariance_start = Clock::now();
-    Eigen::MatrixXd covariance;
+    TangentMatrix covariance;
     if (ComputeNewestCovariance(&covariance)) {
-      e.pose_covariance = covariance.topLeftCorner<3, 3>();
+      constexpr int kPose = Model::kPoseTangentSize;
+      e.pose_covariance = covariance.template topLeftCorner<kPose, kPose>();
       e.covariance_valid = true;
       summary.covariance_ok = true;
-      // The whole unicycle state, for the two-filter smoother.
-      if (state_size() == kUnicycleStateSize && covariance.rows() >= kUnicycleStateSize) {
-        const double* x = overrun ? newest.predicted : newest.x;
-        e.motion = Eigen::Vector2d(x[kUniV], x[kUniW]);
-        e.state_covariance = covariance.topLeftCorner<kUnicycleStateSize, kUnicycleStateSize>();
+      // The whole state with its motion part, for the two-filter smoother.
+      if constexpr (kTangentSize > kPose) {
+        constexpr int kMotion = kTangentSize - kPose;
+        e.motion = Eigen::Map<const Eigen::Matrix<double, kMotion, 1>>(x + kStateSize - kMotion);
+        e.state_covariance = covariance;
       }
     }
     summary.covariance_ms = MsSince(covariance_start);
@@ -924,5 +953,9 @@ Estimate WindowSmoother::Update(const std::vector<Frame>& frames, double tick_ti
   last_summary_ = summary;
   return e;
 }
+
+template class WindowSmoother<TruckModel>;
+template class WindowSmoother<UnicycleModel>;
+template class WindowSmoother<ConstantVelocity3dModel>;
 
 }  // namespace mocap

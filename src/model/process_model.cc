@@ -1,5 +1,9 @@
 #include "mocap/model/process_model.h"
 
+#include <utility>
+
+#include "mocap/core/math.h"
+
 #include <cmath>
 
 namespace mocap {
@@ -50,6 +54,19 @@ bool TruckModelOptions::IsValid(std::string* error) const {
   if (!(delay_tick_rate_hz > 0.0) || !std::isfinite(delay_tick_rate_hz)) {
     *error = "truck model: delay_tick_rate_hz must be > 0";
     return false;
+  }
+  const std::pair<const char*, double> prior_stddevs[] = {
+      {"throttle_gain_stddev", actuator_prior.throttle_gain_stddev},
+      {"throttle_offset_stddev_mps", actuator_prior.throttle_offset_stddev_mps},
+      {"steering_gain_stddev", actuator_prior.steering_gain_stddev},
+      {"steering_offset_stddev_radps", actuator_prior.steering_offset_stddev_radps},
+  };
+  for (const auto& [name, value] : prior_stddevs) {
+    if (!Positive(value)) {
+      *error = std::string("truck actuator prior: ") + name + " must be > 0, got " +
+               std::to_string(value);
+      return false;
+    }
   }
   return CheckNonNegative(speed_noise_m_per_sqrt_s, "truck speed_noise_m_per_sqrt_s", error) &&
          CheckNonNegative(yaw_rate_noise_rad_per_sqrt_s, "truck yaw_rate_noise_rad_per_sqrt_s",

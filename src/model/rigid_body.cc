@@ -1,6 +1,8 @@
 #include "mocap/model/rigid_body.h"
 
 #include <algorithm>
+
+#include "mocap/core/math.h"
 #include <cmath>
 #include <sstream>
 #include <utility>
@@ -11,14 +13,6 @@
 namespace mocap {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
-Eigen::Matrix2d Rotation2d(double yaw_rad) {
-  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
-  Eigen::Matrix2d R;
-  R << c, -s, s, c;
-  return R;
-}
 
 double Median(std::vector<double> values) {
   CHECK(!values.empty());

@@ -1,6 +1,8 @@
 #include "mocap/sim/truck_simulator.h"
 
 #include <algorithm>
+
+#include "mocap/core/math.h"
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -14,7 +16,6 @@
 namespace mocap {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Integration substeps per capture frame (1 kHz at 100 Hz capture).
 constexpr int kSubstepsPerFrame = 10;
 

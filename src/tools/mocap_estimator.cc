@@ -83,8 +83,9 @@ DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h
 DEFINE_int32(throttle_delay_ticks, 4, "truck: throttle transport delay, 10 Hz ticks");
 DEFINE_int32(steering_delay_ticks, 2, "truck: steering transport delay, 10 Hz ticks");
 DEFINE_double(marker_noise_m, 0.001, "marker noise, standard deviation per axis, m");
-DEFINE_double(gate_chi2, 13.8, "gate: squared Mahalanobis distance of a marker (2 dof) above "
-              "which it is rejected");
+DEFINE_double(gate_chi2, 13.8, "ekf: gate, the squared Mahalanobis distance of a marker above "
+              "which it is rejected (planar: 2 dof, default 13.8; spatial: 3 dof, default 16.27 "
+              "unless given); refused with --mode=window");
 DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused marker, s");
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
@@ -504,13 +505,20 @@ int main(int argc, char** argv) {
     return Fail(kExitUsage, "--smooth gives one estimate per frame: leave --rate_hz out (or 0)");
   }
   config.marker_noise_stddev_m = FLAGS_marker_noise_m;
-  config.ekf.gate_chi2 = FLAGS_gate_chi2;
-  config.ekf.lost_timeout_s = FLAGS_lost_timeout_s;
+  // --gate_chi2 and --lost_timeout_s reach every model (the factory copies them);
+  // an unset gate keeps each EKF's own (2 dof planar, 3 dof spatial).
+  if (!gflags::GetCommandLineFlagInfoOrDie("gate_chi2").is_default) {
+    if (FLAGS_mode == "window") {
+      return Fail(kExitUsage, "--gate_chi2 is the EKF's gate (--mode=ekf); the window rejects "
+                              "markers by its residual and robust loss");
+    }
+    config.gate_chi2 = FLAGS_gate_chi2;
+  }
+  config.lost_timeout_s = FLAGS_lost_timeout_s;
   config.window.window_ticks = FLAGS_window;
   config.window.max_solve_ms = FLAGS_max_solve_ms;
   config.window.max_iterations = FLAGS_max_iterations;
   config.window.loss_scale_m = FLAGS_loss_scale_m;
-  config.window.lost_timeout_s = FLAGS_lost_timeout_s;
   if (!mocap::ParseRobustLossType(FLAGS_loss, &config.window.loss_type, &error)) {
     return Fail(kExitUsage, "--loss: " + error);
   }

@@ -1,15 +1,16 @@
-// Builds an estimator from a configuration: the one place where --mode is
-// switched on.
+// Builds an estimator from a configuration: the one place where --mode and
+// --model are switched on.
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/ekf_3d.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/window_smoother.h"
-#include "mocap/estimation/window_smoother_3d.h"
+#include "mocap/model/constant_velocity_3d.h"
 #include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
 
@@ -17,16 +18,27 @@ namespace mocap {
 
 struct EstimatorConfig {
   std::string mode = "ekf";  // "ekf" (the paper's baseline) or "window"
-  PlanarModelOptions model;  // truck | unicycle and their noise; copied into each mode's options
+  PlanarModelOptions model;  // truck | unicycle and their noise
   double rate_hz = 10.0;     // tick rate; 0 = every frame
+
+  // Options that apply to every mode and model; CreateEstimator copies them
+  // into each estimator's own options (the fields of the same name there are
+  // overwritten).
   double marker_noise_stddev_m = 0.001;
-  EkfOptions ekf;            // ekf.model and ekf.marker_noise_stddev_m are overwritten from above
-  WindowSmootherOptions window;  // likewise window.model and window.marker_noise_stddev_m
+  // No marker used for longer than this: status lost, s.
+  double lost_timeout_s = 5.0;
+  // The EKF's per-marker chi-square gate (2 dof planar, 3 dof spatial); unset:
+  // each EKF's default (the 0.999 quantile of its dof). The window has no
+  // chi-square gate: a value with mode "window" is refused.
+  std::optional<double> gate_chi2;
+
+  EkfOptions ekf;
+  WindowOptions window = DefaultWindowOptions<TruckModel>();  // planar models
   // --model=constant_velocity_3d: the spatial estimators (the planar `model` is then unused).
   bool spatial = false;
   ConstantVelocity3dOptions model_3d;
-  Ekf3dOptions ekf_3d;                // model and marker_noise_stddev_m overwritten from above
-  WindowSmoother3dOptions window_3d;  // likewise
+  Ekf3dOptions ekf_3d;
+  WindowOptions window_3d = DefaultWindowOptions<ConstantVelocity3dModel>();
 
   bool IsValid(std::string* error) const;
 };

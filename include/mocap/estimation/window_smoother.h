@@ -1,25 +1,32 @@
-// The fixed-lag sliding-window smoother (--mode=window): a factor graph over the
-// states of the last window_ticks ticks, solved with Ceres at every tick.
-// The formulation (states, factors, gauge, marginalization, covariance, real-time
-// policy) is written down with its math in docs/formulation.md.
+// The fixed-lag sliding-window smoother (--mode=window), written once for every
+// state model (mocap/model/state_model.h: TruckModel, UnicycleModel,
+// ConstantVelocity3dModel): a factor graph over the states of the last
+// window_ticks ticks, solved with Ceres at every tick. The formulation (states,
+// factors, gauge, marginalization, covariance, real-time policy) is written down
+// with its math in docs/formulation.md (planar) and docs/formulation_3d.md.
 //
-// Parameter blocks: one planar state per tick (truck: x_m, y_m, yaw_rad;
-// unicycle: + v_mps, w_radps), the body-frame layout (one 2-vector per marker,
-// refined online) and, for the truck, the actuator model (h, m, k, n) refined
-// online. Factors: process (planar_process_factors.h), marker observations with
-// a robust loss (marker_observation_factor.h), inter-marker distances and the
-// layout gauge (marker_distance_factor.h), the actuator prior, and the
+// Parameter blocks: one state per tick (the model's kStateSize parameters on
+// its StateManifold), the body-frame layout (one kMarkerDim block per marker;
+// refined online with refine_layout, else held constant at the calibration)
+// and the model's persistent parameters (the truck's actuator model h, m, k, n,
+// refined online with a prior at the fitted values). Factors: the model's
+// process factor between consecutive states (process_factor.h), marker
+// observations with a robust loss (marker_observation_factor.h), inter-marker
+// distances and the layout gauge (marker_distance_factor.h,
+// spatial_marker_distance_factor.h), the parameter prior, and the
 // marginalization prior of the states that left the window
 // (marginalization_prior.h).
 //
-// Real time: each tick adds one state (warm-started from the prediction), slides
-// the window (marginalizing the oldest state) and runs at most max_iterations
-// Levenberg-Marquardt iterations within max_solve_ms. When the solve fails or the
-// tick overruns its budget, the estimate is the prediction, flagged kOverrun, and
-// counted. The covariance of the newest pose comes from an O(N) block
-// elimination of the window's Gauss-Newton system (no ceres::Covariance), built
-// from the Jacobians Ceres already evaluated at the solution (every factor keeps
-// a copy of its last linearisation), as is the marginalization of the next tick.
+// Real time: each tick adds one state (warm-started from the prediction, or at
+// the pose fit when the markers reappear far from it), slides the window
+// (marginalizing the oldest state) and runs at most max_iterations
+// Levenberg-Marquardt iterations within max_solve_ms, ending early once a step
+// is below converged_step_norm. When the solve fails or the tick overruns its
+// budget, the estimate is the prediction, flagged kOverrun, and counted. The
+// covariance of the newest state comes from an O(N) block elimination of the
+// window's Gauss-Newton system (no ceres::Covariance), built from the Jacobians
+// Ceres already evaluated at the solution (every factor keeps a copy of its
+// last linearisation), as is the marginalization of the next tick.
 #pragma once
 
 #include <deque>
@@ -33,9 +40,12 @@
 #include <Eigen/Core>
 
 #include "mocap/estimation/estimator.h"
+#include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
-#include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
+#include "mocap/model/state_model.h"
+#include "mocap/model/truck_model.h"
+#include "mocap/model/unicycle_model.h"
 
 namespace mocap {
 
@@ -43,9 +53,10 @@ enum class RobustLossType { kHuber, kCauchy };
 const char* ToString(RobustLossType type);
 bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::string* error);
 
-struct WindowSmootherOptions {
-  PlanarModelOptions model;
-
+// The options every model's window shares. The defaults are the planar
+// models'; WindowSmootherOptions<ConstantVelocity3dModel> starts from the
+// spatial defaults (DefaultWindowOptions).
+struct WindowOptions {
   // Window length in ticks (states kept in the problem).
   int window_ticks = 100;
   // Budget of a whole tick (sliding, solve and covariance), ms, and the
@@ -54,11 +65,12 @@ struct WindowSmootherOptions {
   double max_solve_ms = 5.0;
   int max_iterations = 4;
   // A solve also ends after an iteration whose step (2-norm over all the
-  // window's parameters, in their units: m, rad, layout m, actuator units) is
-  // at most this. From the warm start the iterations converge quadratically:
-  // the next step is about 0.1..0.5 x the square of this one (about 1e-5 for a
-  // step of 0.01), far below the marker noise, so further linear solves only
-  // confirm the convergence. 0: Ceres' own tolerances only.
+  // window's parameters in their tangent units: m, rad, m/s, layout m,
+  // actuator units) is at most this. From the warm start the iterations
+  // converge quadratically: the next step is about 0.1..0.5 x the square of
+  // this one (about 1e-5 for a step of 0.01), far below the marker noise, so
+  // further linear solves only confirm the convergence. 0: Ceres' own
+  // tolerances only.
   double converged_step_norm = 0.01;
 
   // Marker position noise, standard deviation per axis, m.
@@ -70,39 +82,53 @@ struct WindowSmootherOptions {
   // rejected (markers_rejected) and its position as predicted, m.
   double outlier_gate_m = 0.02;
 
+  // The layout as parameter blocks refined online, anchored by the
+  // inter-marker distance factors and held in its frame by the gauge; false
+  // holds it at the calibration.
+  bool refine_layout = true;
   // Standard deviation of the known inter-marker distances (calibration), m.
   double distance_stddev_m = 0.0005;
   // Gauge of the layout (centroid and rotation held to the calibrated layout), m.
   double layout_gauge_stddev_m = 1e-5;
 
-  // Truck: the actuator model (h, m, k, n) is a parameter block refined online,
-  // with a prior at the fitted model of these standard deviations (units of
-  // h: m/s per command unit; m: m/s; k: rad/s per unit; n: rad/s).
-  bool estimate_actuator = true;
-  double throttle_gain_stddev = 0.002;
-  double throttle_offset_stddev_mps = 0.1;
-  double steering_gain_stddev = 0.002;
-  double steering_offset_stddev_radps = 0.1;
-
-  // Prior of the first state (initialised from a pose fit).
-  double init_position_stddev_m = 0.003;
-  double init_yaw_stddev_rad = 0.03;
-  double init_speed_stddev_mps = 0.5;       // unicycle
-  double init_yaw_rate_stddev_radps = 0.5;  // unicycle
-  // When >= 2 markers reappear and their pose fit is farther than this from the
-  // prediction, the new state is warm-started at the fit instead, m.
+  // Prior of the first state (initialised from a pose fit, at rest).
+  InitialUncertainty init;
+  // When enough markers reappear and their pose fit is farther than this from
+  // the prediction, the new state is warm-started at the fit instead, m.
   double reanchor_distance_m = 0.05;
   // No marker used for longer than this: status kLost, s.
   double lost_timeout_s = 5.0;
 
   // Ablations (all on in normal use).
-  bool use_distance_factors = true;
-  bool use_prior = true;          // marginalization prior when a state leaves
+  bool use_distance_factors = true;  // with refine_layout
+  bool use_prior = true;             // marginalization prior when a state leaves
   bool use_robust_loss = true;
-
   bool compute_covariance = true;
 
   bool IsValid(std::string* error) const;
+};
+
+// The defaults of a model's window: the planar ones above for the planar
+// models; for spatial bodies a window of 20 ticks, a 10 ms budget, a tighter
+// initial position and rotation, looser initial velocities, re-anchoring at
+// 2 cm and the layout held at its calibration (a layout calibrated from
+// thousands of frames gains nothing from refinement; docs/formulation_3d.md).
+template <class Model>
+WindowOptions DefaultWindowOptions();
+template <>
+WindowOptions DefaultWindowOptions<TruckModel>();
+template <>
+WindowOptions DefaultWindowOptions<UnicycleModel>();
+template <>
+WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>();
+
+template <class Model>
+struct WindowSmootherOptions : WindowOptions {
+  WindowSmootherOptions() : WindowOptions(DefaultWindowOptions<Model>()) {}
+  typename Model::Options model;
+  bool IsValid(std::string* error) const {
+    return WindowOptions::IsValid(error) && model.IsValid(error);
+  }
 };
 
 // The solver outcome of one tick.
@@ -124,51 +150,76 @@ struct WindowTickSummary {
   double final_cost = 0.0;
 };
 
-class WindowSmoother : public Estimator {
+// What every model's window reports besides its estimates (for benchmarks,
+// summaries and tests that do not care about the model).
+class WindowEstimator : public Estimator {
  public:
-  // Checks the options (and that a truck model has an actuator model, not all
-  // four of h, m, k, n zero); nullptr with *error.
-  static std::unique_ptr<WindowSmoother> Create(const WindowSmootherOptions& options,
-                                                const RigidBody& body, std::string* error);
+  virtual const WindowTickSummary& last_summary() const = 0;
+  virtual int total_overruns() const = 0;
+  virtual int num_states() const = 0;
+  virtual bool initialized() const = 0;
+  // The layout in use (refined with refine_layout), as a RigidBody.
+  virtual RigidBody layout() const = 0;
+};
+
+template <class Model>
+class WindowSmoother : public WindowEstimator {
+ public:
+  using Options = WindowSmootherOptions<Model>;
+  static constexpr int kStateSize = Model::kStateSize;
+  static constexpr int kTangentSize = Model::kTangentSize;
+  static constexpr int kMarkerDim = Model::kMarkerDim;
+  static constexpr int kParamSize = Model::kParamSize;
+  using StateVector = Eigen::Matrix<double, kStateSize, 1>;
+  using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
+  using MarkerVector = Eigen::Matrix<double, kMarkerDim, 1>;
+  using ParamVector = Eigen::Matrix<double, kParamSize, 1>;
+
+  // Checks the options and the body (enough markers, no coincident ones, a
+  // non-collinear layout to refine in 3D, a truck actuator model that is not
+  // all zeros); nullptr with *error.
+  static std::unique_ptr<WindowSmoother> Create(const Options& options, const RigidBody& body,
+                                                std::string* error);
   ~WindowSmoother() override;
 
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
   std::string name() const override { return "window"; }
 
-  const WindowTickSummary& last_summary() const { return last_summary_; }
-  int total_overruns() const { return total_overruns_; }
-  int num_states() const { return static_cast<int>(states_.size()); }
-  bool initialized() const { return !states_.empty(); }
-  // The refined layout, marker i in the body frame (x, y), m.
-  Eigen::Vector2d layout_body_m(int marker) const;
-  // The refined actuator model (truck).
-  TruckActuatorModel actuator() const;
-  // The newest state (3 or 5 entries).
-  Eigen::VectorXd newest_state() const;
+  const WindowTickSummary& last_summary() const override { return last_summary_; }
+  int total_overruns() const override { return total_overruns_; }
+  int num_states() const override { return static_cast<int>(states_.size()); }
+  bool initialized() const override { return !states_.empty(); }
+  // The newest state (the model's parameters).
+  StateVector newest_state() const;
+  // The layout in use (refined with refine_layout), marker i in the body frame, m.
+  MarkerVector layout_body_m(int marker) const;
+  // The same as a RigidBody (labels of the body given to Create; planar layouts
+  // keep the calibrated heights).
+  RigidBody layout() const override;
+  // The model's persistent parameters (the truck's h, m, k, n).
+  ParamVector params() const { return params_; }
 
-  // Covariance of the newest state by ceres::Covariance over the whole window
-  // (slow; for tests of the O(N) elimination). False when Ceres fails.
-  bool NewestCovarianceByCeres(Eigen::MatrixXd* covariance) const;
+  // Covariance of the newest state in the model's tangent by ceres::Covariance
+  // over the whole window (slow; for tests of the O(N) elimination). False
+  // when Ceres fails.
+  bool NewestCovarianceByCeres(TangentMatrix* covariance) const;
 
  private:
   struct State;
   struct Linearization;  // the global blocks' layout and the reused work matrices
-  WindowSmoother(const WindowSmootherOptions& options, const RigidBody& body);
+  WindowSmoother(const Options& options, const RigidBody& body);
 
-  int state_size() const;
+  void AddLayoutAndParamBlocks();
   void AddState(double time_s, const Frame* frame);
-  void PredictFrom(const State& from, double time_s, double* next) const;
+  void AddInitialPrior(State* state);
   void MarginalizeOldest();
   void RemoveOldest();
-  void AddInitialPrior(State* state);
-  bool ComputeNewestCovariance(Eigen::MatrixXd* covariance) const;
-  template <int N>  // the state size
-  bool NewestCovarianceOfSize(Eigen::MatrixXd* covariance) const;
-  Estimate MakeEstimate(const State& state, const double* pose, const Frame* frame,
-                        bool overrun);
-  std::vector<double*> GlobalBlocks() const;
+  bool ComputeNewestCovariance(TangentMatrix* covariance) const;
+  Estimate MakeEstimate(const State& state, const double* x, const Frame* frame, bool overrun);
+  // Marker i in the world for state x: the model's map, planar heights from the body.
+  Eigen::Vector3d MarkerWorld(const double* x, int marker) const;
 
-  WindowSmootherOptions options_;
+  Options options_;
   RigidBody body_;
   ControlHistory controls_;
 
@@ -176,10 +227,10 @@ class WindowSmoother : public Estimator {
   std::unique_ptr<ceres::Manifold> state_manifold_;
   std::unique_ptr<ceres::LossFunction> loss_;
   std::deque<std::unique_ptr<State>> states_;
-  std::vector<Eigen::Vector2d> layout_m_;  // parameter blocks, never reallocated
-  Eigen::Vector4d actuator_;               // parameter block (truck)
+  std::vector<MarkerVector> layout_m_;  // parameter blocks, never reallocated
+  ParamVector params_;                  // parameter block (kParamSize > 0)
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
-  std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, actuator prior
+  std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, parameter prior
 
   // Reused buffers of the linearisation (marginalization and covariance).
   std::unique_ptr<Linearization> linearization_;
@@ -188,5 +239,13 @@ class WindowSmoother : public Estimator {
   int total_overruns_ = 0;
   WindowTickSummary last_summary_;
 };
+
+using TruckWindowSmoother = WindowSmoother<TruckModel>;
+using UnicycleWindowSmoother = WindowSmoother<UnicycleModel>;
+using SpatialWindowSmoother = WindowSmoother<ConstantVelocity3dModel>;
+
+extern template class WindowSmoother<TruckModel>;
+extern template class WindowSmoother<UnicycleModel>;
+extern template class WindowSmoother<ConstantVelocity3dModel>;
 
 }  // namespace mocap

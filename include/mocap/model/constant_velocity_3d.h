@@ -1,5 +1,6 @@
 // The `constant_velocity_3d` process model of a spatial rigid body, shared by
-// the error-state EKF (ekf_3d.h) and the window smoother (window_smoother_3d.h).
+// the error-state EKF (ekf_3d.h) and, through ConstantVelocity3dModel
+// (constant_velocity_3d_model.h), the window smoother (window_smoother.h).
 //
 // State (SpatialState): position_world_m p, orientation q_world_body q (a unit
 // quaternion, Eigen storage x, y, z, w), velocity_world_mps v (of the body
@@ -72,10 +73,14 @@ Eigen::Quaternion<T> QuaternionExp(const Eigen::Matrix<T, 3, 1>& rotation_vector
 }
 
 // Log: unit quaternion -> rotation vector (rad) of angle in [0, pi] (the
-// shorter of q and -q). Templated for Ceres Jets.
+// shorter of q and -q). Templated for Ceres Jets. q is first replaced by the
+// representative with w >= 0 (the same rotation): the zero-rotation branch of
+// ceres::QuaternionToAngleAxis assumes w = +1, so at q = -identity (a state
+// stored as -q) its Jet derivative would have the wrong sign.
 template <typename T>
 Eigen::Matrix<T, 3, 1> QuaternionLog(const Eigen::Quaternion<T>& q) {
-  const T q_wxyz[4] = {q.w(), q.x(), q.y(), q.z()};
+  const T sign = q.w() < T(0.0) ? T(-1.0) : T(1.0);
+  const T q_wxyz[4] = {sign * q.w(), sign * q.x(), sign * q.y(), sign * q.z()};
   Eigen::Matrix<T, 3, 1> rotation_vector_rad;
   ceres::QuaternionToAngleAxis(q_wxyz, rotation_vector_rad.data());
   return rotation_vector_rad;

@@ -15,6 +15,8 @@
 
 #include <cmath>
 
+#include "mocap/core/math.h"
+
 namespace mocap {
 
 // Index names of the planar state vectors.
@@ -64,7 +66,6 @@ void UnicycleStep(const T* state, double dt_s, T* next) {
 
 // Wraps an angle to (-pi, pi].
 inline double WrapAngleRad(double angle_rad) {
-  constexpr double kPi = 3.14159265358979323846;
   double wrapped = std::fmod(angle_rad + kPi, 2.0 * kPi);
   if (wrapped <= 0.0) wrapped += 2.0 * kPi;
   return wrapped - kPi;

@@ -15,9 +15,22 @@ const char* ToString(ProcessModelKind kind);
 // "truck" or "unicycle"; false with *error naming the accepted values otherwise.
 bool ParseProcessModelKind(const std::string& text, ProcessModelKind* kind, std::string* error);
 
+// The window's prior on the truck's actuator model (h, m, k, n), a parameter
+// block refined online at the fitted values with these standard deviations
+// (units of h: m/s per command unit; m: m/s; k: rad/s per unit; n: rad/s).
+// estimate = false holds the block constant (the paper's fixed model).
+struct ActuatorPriorOptions {
+  bool estimate = true;
+  double throttle_gain_stddev = 0.002;
+  double throttle_offset_stddev_mps = 0.1;
+  double steering_gain_stddev = 0.002;
+  double steering_offset_stddev_radps = 0.1;
+};
+
 struct TruckModelOptions {
   // The linear actuator models (h, m, k, n) and the transport delays in ticks.
   TruckActuatorModel actuator;
+  ActuatorPriorOptions actuator_prior;
   // Rate of the ticks the delays are counted in (the paper's 10 Hz controller),
   // so delay_s = delay_ticks / delay_tick_rate_hz whatever the estimator's rate.
   double delay_tick_rate_hz = 10.0;

@@ -1,0 +1,102 @@
+// Process factor of any state model (mocap/model/state_model.h) between the
+// window states of consecutive ticks k and k+1, dt_s = t_k+1 - t_k apart:
+//
+//   r = S Model::ProcessError(x_k, x_k+1, params; u, dt)      (kTangentSize residuals)
+//
+// where ProcessError is the model's process residual (truck_model.h,
+// unicycle_model.h, constant_velocity_3d_model.h state it with its frames), u
+// the step's exogenous input (the truck's delayed commands) and S the
+// square-root information of the step's process noise
+// (Model::ProcessSqrtInformation, built once per factor: it depends on dt).
+//
+// Parameter blocks, in this order: x_k [kStateSize], x_k+1 [kStateSize], and,
+// for a model with a persistent parameter block (kParamSize > 0, the truck's
+// actuator model h, m, k, n), params [kParamSize].
+#pragma once
+
+#include <ceres/autodiff_cost_function.h>
+#include <Eigen/Core>
+
+namespace mocap {
+
+template <class Model>
+class ProcessFactor {
+ public:
+  static constexpr int kResiduals = Model::kTangentSize;
+  using SqrtInformation = Eigen::Matrix<double, kResiduals, kResiduals>;
+  using StepInput = typename Model::StepInput;
+
+  ProcessFactor(const StepInput& input, double dt_s, const SqrtInformation& sqrt_information)
+      : input_(input), dt_s_(dt_s), sqrt_information_(sqrt_information) {}
+
+  template <typename T>
+  bool operator()(const T* const x_k, const T* const x_k1, T* residuals) const {
+    return Residuals(x_k, x_k1, static_cast<const T*>(nullptr), residuals);
+  }
+  template <typename T>
+  bool operator()(const T* const x_k, const T* const x_k1, const T* const params,
+                  T* residuals) const {
+    return Residuals(x_k, x_k1, params, residuals);
+  }
+
+  static ceres::CostFunction* Create(const StepInput& input, double dt_s,
+                                     const SqrtInformation& sqrt_information) {
+    auto* functor = new ProcessFactor(input, dt_s, sqrt_information);
+    if constexpr (Model::kParamSize == 0) {
+      return new ceres::AutoDiffCostFunction<ProcessFactor, kResiduals /* process error, whitened */,
+                                             Model::kStateSize /* x_k */,
+                                             Model::kStateSize /* x_k+1 */>(functor);
+    } else {
+      return new ceres::AutoDiffCostFunction<ProcessFactor, kResiduals /* process error, whitened */,
+                                             Model::kStateSize /* x_k */,
+                                             Model::kStateSize /* x_k+1 */,
+                                             Model::kParamSize /* model parameters */>(functor);
+    }
+  }
+
+ private:
+  template <typename T>
+  bool Residuals(const T* x_k, const T* x_k1, const T* params, T* residuals) const {
+    Eigen::Matrix<T, kResiduals, 1> error;
+    Model::ProcessError(x_k, x_k1, params, input_, dt_s_, error.data());
+    Eigen::Map<Eigen::Matrix<T, kResiduals, 1>> residual_vector(residuals);
+    residual_vector = sqrt_information_.template cast<T>() * error;
+    return true;
+  }
+
+  const StepInput input_;
+  const double dt_s_;
+  const SqrtInformation sqrt_information_;
+};
+
+// r = S (params - params_prior): keeps a model's persistent parameters (the
+// truck's online-refined actuator model) near their fitted values (the paper's
+// fixed model is the limit S -> infinity). One block params [kSize].
+template <int kSize>
+class ParameterPriorFactor {
+ public:
+  using Vector = Eigen::Matrix<double, kSize, 1>;
+  using SqrtInformation = Eigen::Matrix<double, kSize, kSize>;
+  ParameterPriorFactor(const Vector& prior, const SqrtInformation& sqrt_information)
+      : prior_(prior), sqrt_information_(sqrt_information) {}
+
+  template <typename T>
+  bool operator()(const T* const params, T* residuals) const {
+    const Eigen::Map<const Eigen::Matrix<T, kSize, 1>> value(params);
+    Eigen::Map<Eigen::Matrix<T, kSize, 1>> residual_vector(residuals);
+    residual_vector =
+        sqrt_information_.template cast<T>() * (value - prior_.template cast<T>());
+    return true;
+  }
+  static ceres::CostFunction* Create(const Vector& prior, const SqrtInformation& sqrt_information) {
+    return new ceres::AutoDiffCostFunction<ParameterPriorFactor, kSize /* error, whitened */,
+                                           kSize /* params */>(
+        new ParameterPriorFactor(prior, sqrt_information));
+  }
+
+ private:
+  const Vector prior_;
+  const SqrtInformation sqrt_information_;
+};
+
+}  // namespace mocap

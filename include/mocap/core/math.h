@@ -1,0 +1,40 @@
+// Small numeric helpers shared by every layer: one definition each.
+#pragma once
+
+#include <cmath>
+
+#include <Eigen/Core>
+
+namespace mocap {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// True for a finite value above zero (option checks: standard deviations, budgets).
+inline bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
+
+// The planar rotation by yaw_rad (counter-clockwise about z).
+inline Eigen::Matrix2d Rotation2d(double yaw_rad) {
+  const double c = std::cos(yaw_rad);
+  const double s = std::sin(yaw_rad);
+  Eigen::Matrix2d rotation;
+  rotation << c, -s, s, c;
+  return rotation;
+}
+
+// Scalar part of a double or a ceres::Jet (for branch decisions inside
+// templated residuals that must not change derivatives).
+inline double ScalarPart(double value) { return value; }
+template <typename JetT>
+double ScalarPart(const JetT& jet) {
+  return ScalarPart(jet.a);
+}
+
+// Wraps an angle difference to [-pi, pi) by subtracting a constant multiple of
+// 2 pi: the derivative stays exactly 1 (no atan2 on Jets).
+template <typename T>
+T WrapAngleDiff(const T& angle_rad) {
+  const double turns = std::floor((ScalarPart(angle_rad) + kPi) / (2.0 * kPi));
+  return angle_rad - T(2.0 * kPi * turns);
+}
+
+}  // namespace mocap
