@@ -11,9 +11,13 @@
 // Parameter blocks, in this order: x [kStateSize] the state of the tick,
 // l_i [kMarkerDim] marker i in the body frame, m (refined online, or held
 // constant at the calibration).
+//
+// Jacobians: automatic differentiation of the templated MarkerWorld, or the
+// model's MarkerWorldWithJacobians where it has them (kAnalyticJacobians).
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/sized_cost_function.h>
 #include <Eigen/Core>
 
 namespace mocap {
@@ -38,8 +42,14 @@ class MarkerObservationFactor {
     return true;
   }
 
+  // The model's own Jacobians where it has them (kAnalyticJacobians), else
+  // automatic differentiation of the functor.
   static ceres::CostFunction* Create(const Vector& marker_world_m,
-                                     const SqrtInformation& sqrt_information) {
+                                     const SqrtInformation& sqrt_information);
+
+  // Always automatic differentiation (the reference of the analytic Jacobians in the tests).
+  static ceres::CostFunction* CreateAutoDiff(const Vector& marker_world_m,
+                                             const SqrtInformation& sqrt_information) {
     return new ceres::AutoDiffCostFunction<MarkerObservationFactor,
                                            kDim /* marker error in world, m, whitened */,
                                            Model::kStateSize /* state of the tick */,
@@ -51,5 +61,58 @@ class MarkerObservationFactor {
   const Vector marker_world_m_;
   const SqrtInformation sqrt_information_;
 };
+
+// The same residual with the model's Jacobians (MarkerWorldWithJacobians).
+template <class Model>
+class AnalyticMarkerObservationFactor
+    : public ceres::SizedCostFunction<Model::kMarkerDim /* marker error in world, m, whitened */,
+                                      Model::kStateSize /* state of the tick */,
+                                      Model::kMarkerDim /* marker in body frame, m */> {
+ public:
+  static constexpr int kDim = Model::kMarkerDim;
+  static constexpr int kS = Model::kStateSize;
+  using Vector = Eigen::Matrix<double, kDim, 1>;
+  using SqrtInformation = Eigen::Matrix<double, kDim, kDim>;
+
+  AnalyticMarkerObservationFactor(const Vector& marker_world_m,
+                                  const SqrtInformation& sqrt_information)
+      : marker_world_m_(marker_world_m), sqrt_information_(sqrt_information) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    Vector predicted;
+    Eigen::Matrix<double, kDim, kS, Eigen::RowMajor> j_x;
+    Eigen::Matrix<double, kDim, kDim, Eigen::RowMajor> j_l;
+    const bool want_x = jacobians != nullptr && jacobians[0] != nullptr;
+    const bool want_l = jacobians != nullptr && jacobians[1] != nullptr;
+    Model::MarkerWorldWithJacobians(parameters[0], parameters[1], predicted.data(),
+                                    want_x ? j_x.data() : nullptr, want_l ? j_l.data() : nullptr);
+    Eigen::Map<Vector> residual_vector(residuals);
+    residual_vector.noalias() = sqrt_information_ * (predicted - marker_world_m_);
+    if (want_x) {
+      Eigen::Map<Eigen::Matrix<double, kDim, kS, Eigen::RowMajor>> jacobian(jacobians[0]);
+      jacobian.noalias() = sqrt_information_ * j_x;
+    }
+    if (want_l) {
+      Eigen::Map<Eigen::Matrix<double, kDim, kDim, Eigen::RowMajor>> jacobian(jacobians[1]);
+      jacobian.noalias() = sqrt_information_ * j_l;
+    }
+    return true;
+  }
+
+ private:
+  const Vector marker_world_m_;
+  const SqrtInformation sqrt_information_;
+};
+
+template <class Model>
+ceres::CostFunction* MarkerObservationFactor<Model>::Create(
+    const Vector& marker_world_m, const SqrtInformation& sqrt_information) {
+  if constexpr (Model::kAnalyticJacobians) {
+    return new AnalyticMarkerObservationFactor<Model>(marker_world_m, sqrt_information);
+  } else {
+    return CreateAutoDiff(marker_world_m, sqrt_information);
+  }
+}
 
 }  // namespace mocap

@@ -12,9 +12,14 @@
 // Parameter blocks, in this order: x_k [kStateSize], x_k+1 [kStateSize], and,
 // for a model with a persistent parameter block (kParamSize > 0, the truck's
 // actuator model h, m, k, n), params [kParamSize].
+//
+// Jacobians: automatic differentiation of the templated ProcessError, or the
+// model's ProcessErrorWithJacobians where it has them (kAnalyticJacobians: the
+// spatial model, whose 26-parameter residual made Jets the cost of a tick).
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/sized_cost_function.h>
 #include <Eigen/Core>
 
 namespace mocap {
@@ -39,8 +44,14 @@ class ProcessFactor {
     return Residuals(x_k, x_k1, params, residuals);
   }
 
+  // The model's own Jacobians where it has them (kAnalyticJacobians), else
+  // automatic differentiation of the functor.
   static ceres::CostFunction* Create(const StepInput& input, double dt_s,
-                                     const SqrtInformation& sqrt_information) {
+                                     const SqrtInformation& sqrt_information);
+
+  // Always automatic differentiation (the reference of the analytic Jacobians in the tests).
+  static ceres::CostFunction* CreateAutoDiff(const StepInput& input, double dt_s,
+                                             const SqrtInformation& sqrt_information) {
     auto* functor = new ProcessFactor(input, dt_s, sqrt_information);
     if constexpr (Model::kParamSize == 0) {
       return new ceres::AutoDiffCostFunction<ProcessFactor, kResiduals /* process error, whitened */,
@@ -68,6 +79,60 @@ class ProcessFactor {
   const double dt_s_;
   const SqrtInformation sqrt_information_;
 };
+
+// The same residual with the model's Jacobians (ProcessErrorWithJacobians):
+// J_b = S dError/dx_b. For models without parameters.
+template <class Model>
+class AnalyticProcessFactor
+    : public ceres::SizedCostFunction<Model::kTangentSize /* process error, whitened */,
+                                      Model::kStateSize /* x_k */, Model::kStateSize /* x_k+1 */> {
+ public:
+  static_assert(Model::kParamSize == 0, "analytic process Jacobians without model parameters");
+  static constexpr int kT = Model::kTangentSize;
+  static constexpr int kS = Model::kStateSize;
+  using SqrtInformation = Eigen::Matrix<double, kT, kT>;
+
+  AnalyticProcessFactor(const typename Model::StepInput& input, double dt_s,
+                        const SqrtInformation& sqrt_information)
+      : input_(input), dt_s_(dt_s), sqrt_information_(sqrt_information) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    Eigen::Matrix<double, kT, 1> error;
+    Eigen::Matrix<double, kT, kS, Eigen::RowMajor> j0, j1;
+    const bool want0 = jacobians != nullptr && jacobians[0] != nullptr;
+    const bool want1 = jacobians != nullptr && jacobians[1] != nullptr;
+    Model::ProcessErrorWithJacobians(parameters[0], parameters[1], input_, dt_s_, error.data(),
+                                     want0 ? j0.data() : nullptr, want1 ? j1.data() : nullptr);
+    Eigen::Map<Eigen::Matrix<double, kT, 1>> residual_vector(residuals);
+    residual_vector.noalias() = sqrt_information_ * error;
+    using Jacobian = Eigen::Map<Eigen::Matrix<double, kT, kS, Eigen::RowMajor>>;
+    if (want0) {
+      Jacobian jacobian(jacobians[0]);
+      jacobian.noalias() = sqrt_information_ * j0;
+    }
+    if (want1) {
+      Jacobian jacobian(jacobians[1]);
+      jacobian.noalias() = sqrt_information_ * j1;
+    }
+    return true;
+  }
+
+ private:
+  const typename Model::StepInput input_;
+  const double dt_s_;
+  const SqrtInformation sqrt_information_;
+};
+
+template <class Model>
+ceres::CostFunction* ProcessFactor<Model>::Create(const StepInput& input, double dt_s,
+                                                  const SqrtInformation& sqrt_information) {
+  if constexpr (Model::kAnalyticJacobians) {
+    return new AnalyticProcessFactor<Model>(input, dt_s, sqrt_information);
+  } else {
+    return CreateAutoDiff(input, dt_s, sqrt_information);
+  }
+}
 
 // r = S (params - params_prior): keeps a model's persistent parameters (the
 // truck's online-refined actuator model) near their fitted values (the paper's

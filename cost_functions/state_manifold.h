@@ -5,7 +5,8 @@
 // Jacobians: a model whose chart is Euclidean (kEuclideanChart: the planar
 // states, whose only non-Euclidean entry is an angle wrapped by a constant
 // multiple of 2 pi) has identity Plus and Minus Jacobians; the others are
-// differentiated with Jets at delta = 0 (PlusJacobian) and y = x (MinusJacobian).
+// differentiated with Jets at delta = 0 (PlusJacobian, unless the model gives it:
+// kAnalyticJacobians) and y = x (MinusJacobian).
 #pragma once
 
 #include <algorithm>
@@ -37,6 +38,9 @@ class StateManifold : public ceres::Manifold {
   bool PlusJacobian(const double* x, double* jacobian) const override {
     if constexpr (Model::kEuclideanChart) {
       SetIdentity(jacobian);
+      return true;
+    } else if constexpr (Model::kAnalyticJacobians) {
+      Model::PlusJacobianAtZero(x, jacobian);
       return true;
     } else {
       using Jet = ceres::Jet<double, kTangent>;

@@ -198,6 +198,87 @@ TEST(WindowSmoother3dTest, AtLeastAsGoodAsTheEkfOnAGap) {
   EXPECT_LT(window_rmse, 0.03);
 }
 
+// The relative-decrease stop (converged_relative_decrease, the spatial
+// default) ends most solves after one linear solve. Where at least three
+// markers fix the pose in every state of the window, the poses must agree with a solve to Ceres' own
+// tolerances (up to 20 iterations) to a small fraction of the marker noise
+// (0.5 mm) once the window holds no gap. Through the gaps (one marker seen, then two) the cost is nearly
+// flat along the unseen rotations and no stopping rule reaches the full
+// solve's minimum there (the step-norm stop alone, measured, differs from it
+// by 26 mm and 0.39 rad at the worst frame, as this one does); there the
+// hidden markers must be as accurate as with the step-norm stop and with the
+// full solve.
+TEST(WindowSmoother3dTest, EarlyStopMatchesAFullyConvergedSolve) {
+  WindowSmootherOptions<ConstantVelocity3dModel> step_only = TestOptions();
+  step_only.converged_relative_decrease = 0.0;
+  WindowSmootherOptions<ConstantVelocity3dModel> converged = step_only;
+  converged.converged_step_norm = 0.0;
+  converged.max_iterations = 20;
+  const WindowSmootherOptions<ConstantVelocity3dModel> relative_decrease = TestOptions();
+  const WindowSmootherOptions<ConstantVelocity3dModel>* options[3] = {&relative_decrease,
+                                                                      &step_only, &converged};
+  double max_position_m = 0.0, max_rotation_rad = 0.0;
+  double hidden_sq[3] = {0.0, 0.0, 0.0}, iterations[3] = {0.0, 0.0, 0.0};
+  int hidden = 0, ticks = 0, compared = 0;
+  for (uint64_t seed : {21, 22, 23}) {
+    RigidBodySimulator3dOptions sim_options;
+    sim_options.seed = seed;
+    sim_options.num_markers = 4;
+    sim_options.duration_s = 2.0;
+    sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.4}, {{2, 3}, 1.5, 0.4}};
+    const SimulatedBody3d sim = Simulate(sim_options);
+    std::string error;
+    std::unique_ptr<SpatialWindowSmoother> windows[3];
+    for (int w = 0; w < 3; ++w) {
+      windows[w] = SpatialWindowSmoother::Create(*options[w], sim.body, &error);
+      ASSERT_NE(windows[w], nullptr) << error;
+    }
+    int frames_since_gap = 0;  // frames since the last one with fewer than 3 markers seen
+    for (int f = 0; f < sim.recording.num_frames(); ++f) {
+      const Frame frame = sim.recording.FrameAt(f);
+      frames_since_gap = frame.NumSeen() >= 3 ? frames_since_gap + 1 : 0;
+      Estimate e[3];
+      for (int w = 0; w < 3; ++w) e[w] = windows[w]->Update({frame}, frame.time_s);
+      ASSERT_EQ(e[0].status, e[2].status) << "frame " << f;
+      if (e[0].status == EstimateStatus::kUninitialized) continue;
+      ++ticks;
+      for (int w = 0; w < 3; ++w) iterations[w] += windows[w]->last_summary().iterations;
+      // The whole window (10 states) sees >= 3 markers: the pose is determined.
+      if (frames_since_gap >= relative_decrease.window_ticks) {
+        max_position_m =
+            std::max(max_position_m, (e[0].position_world_m - e[2].position_world_m).norm());
+        max_rotation_rad =
+            std::max(max_rotation_rad, e[0].q_world_body.angularDistance(e[2].q_world_body));
+        ++compared;
+      }
+      for (int i = 0; i < sim.body.num_markers(); ++i) {
+        if (sim.recording.IsSeen(f, i)) continue;
+        for (int w = 0; w < 3; ++w) {
+          hidden_sq[w] += (e[w].marker_world_m[i] - sim.truth[f].marker_world_m[i]).squaredNorm();
+        }
+        ++hidden;
+      }
+    }
+  }
+  ASSERT_GT(hidden, 100);
+  ASSERT_GT(compared, 250);
+  double rmse[3], per_tick[3];
+  for (int w = 0; w < 3; ++w) {
+    rmse[w] = std::sqrt(hidden_sq[w] / hidden);
+    per_tick[w] = iterations[w] / ticks;
+  }
+  std::printf("hidden rmse: relative-decrease stop %.3f mm (%.2f iterations/tick), step-norm stop "
+              "%.3f mm (%.2f), full %.3f mm (%.2f); seen >= 3: max %.2e m, %.2e rad\n",
+              1e3 * rmse[0], per_tick[0], 1e3 * rmse[1], per_tick[1], 1e3 * rmse[2], per_tick[2],
+              max_position_m, max_rotation_rad);
+  EXPECT_LT(per_tick[0], 1.2);
+  EXPECT_GT(per_tick[1], 1.5);  // the stop is what saves the second solve
+  EXPECT_LT(max_position_m, 1e-4);  // 20 % of the marker noise
+  EXPECT_LT(max_rotation_rad, 1e-3);
+  EXPECT_LE(rmse[0], 1.05 * rmse[1]);
+  EXPECT_LE(rmse[0], 1.05 * rmse[2]);
+}
+
 TEST(WindowSmoother3dTest, RobustToAReflection) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.seed = 5;
@@ -278,60 +359,7 @@ TEST(WindowSmoother3dTest, PriorCarriesInformationOutOfTheWindow) {
   EXPECT_GT(trace_without, 2.0 * trace_with);
 }
 
-// ---- Online layout refinement (refine_layout) ----
-
-TEST(SpatialLayoutFactorsTest, DistanceFactorValuesAndGradients) {
-  const Eigen::Vector3d a(0.1, -0.02, 0.03), b(-0.05, 0.04, 0.0);
-  std::unique_ptr<ceres::CostFunction> cost(SpatialMarkerDistanceFactor::Create(0.15, 0.001));
-  const testing_util::Evaluation e = testing_util::EvaluateNanFilled(*cost, {a.data(), b.data()});
-  ASSERT_TRUE(e.ok);
-  ASSERT_TRUE(e.AllFinite());
-  EXPECT_NEAR(e.residuals[0], ((a - b).norm() - 0.15) / 0.001, 1e-9);
-  EXPECT_TRUE(testing_util::GradientsMatch(*cost, {nullptr, nullptr}, {a.data(), b.data()}));
-  // Coincident markers: finite, a subgradient.
-  const testing_util::Evaluation c = testing_util::EvaluateNanFilled(*cost, {a.data(), a.data()});
-  ASSERT_TRUE(c.ok);
-  EXPECT_TRUE(c.AllFinite());
-  EXPECT_NEAR(c.residuals[0], -150.0, 1e-9);
-}
-
-TEST(SpatialLayoutFactorsTest, GaugeMeasuresTheRigidMotionOfTheLayout) {
-  const std::vector<Eigen::Vector3d> l0 = {
-      {0.1, 0.0, 0.01}, {-0.03, 0.08, -0.02}, {-0.04, -0.07, 0.0}, {0.01, 0.02, 0.06}};
-  EXPECT_TRUE(SpatialLayoutGaugeFactor::CanHold(l0));
-  EXPECT_FALSE(SpatialLayoutGaugeFactor::CanHold({{0, 0, 0}, {0.1, 0, 0}, {0.2, 0, 0}}));
-  constexpr double kStddevM = 1e-3;
-  std::unique_ptr<ceres::CostFunction> cost(SpatialLayoutGaugeFactor::Create(l0, kStddevM));
-  Eigen::Vector3d centroid0 = Eigen::Vector3d::Zero();
-  double rms0 = 0.0;
-  for (const Eigen::Vector3d& l : l0) centroid0 += l / 4.0;
-  for (const Eigen::Vector3d& l : l0) rms0 += (l - centroid0).squaredNorm() / 4.0;
-  rms0 = std::sqrt(rms0);
-  // Moved rigidly by a small rotation phi and a shift t: r = [t; rho0 phi] / stddev
-  // to first order (phi = 1e-4 rad: second-order terms ~1e-8 m).
-  const Eigen::Vector3d phi(1e-4, -2e-4, 0.5e-4), shift(0.002, -0.001, 0.0005);
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(phi.norm(), phi.normalized()).toRotationMatrix();
-  std::vector<Eigen::Vector3d> moved;
-  for (const Eigen::Vector3d& l : l0) moved.push_back(R * (l - centroid0) + centroid0 + shift);
-  std::vector<const double*> blocks;
-  for (const Eigen::Vector3d& l : moved) blocks.push_back(l.data());
-  const testing_util::Evaluation e = testing_util::EvaluateNanFilled(*cost, blocks);
-  ASSERT_TRUE(e.ok);
-  ASSERT_TRUE(e.AllFinite());
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_NEAR(e.residuals[i], shift(i) / kStddevM, 1e-9);
-    EXPECT_NEAR(e.residuals[3 + i], rms0 * phi(i) / kStddevM, 1e-4);
-  }
-  EXPECT_TRUE(testing_util::GradientsMatch(*cost, std::vector<const ceres::Manifold*>(4, nullptr), blocks));
-  // A change of shape with no net rotation (one marker pushed along its radius) leaves it at 0.
-  std::vector<Eigen::Vector3d> stretched = l0;
-  stretched[0] += 0.01 * (l0[0] - centroid0).normalized();
-  for (Eigen::Vector3d& l : stretched) l -= 0.01 * (l0[0] - centroid0).normalized() / 4.0;
-  std::vector<const double*> stretched_blocks;
-  for (const Eigen::Vector3d& l : stretched) stretched_blocks.push_back(l.data());
-  const testing_util::Evaluation z = testing_util::EvaluateNanFilled(*cost, stretched_blocks);
-  for (int i = 0; i < 6; ++i) EXPECT_NEAR(z.residuals[i], 0.0, 1e-9) << i;
-}
+// ---- Online layout refinement (refine_layout; the factors: spatial_factors_test) ----
 
 WindowSmootherOptions<ConstantVelocity3dModel> RefiningOptions() {
   WindowSmootherOptions<ConstantVelocity3dModel> options = TestOptions();

@@ -404,7 +404,8 @@ TEST(WindowSmootherTest, UnicycleModelTracks) {
 }
 
 // The solve stops after an iteration whose step is below converged_step_norm
-// (most ticks: one linear solve), an approximation of solving to Ceres' own
+// or whose cost decrease matched its linearisation's prediction
+// (converged_relative_decrease; most ticks: one linear solve), an approximation of solving to Ceres' own
 // tolerances (converged_step_norm = 0, up to 20 iterations). On a long total
 // occlusion (4) and on two markers hidden three times (6, where one marker
 // alone leaves the yaw weakly determined) the per-tick poses must agree to a
@@ -415,6 +416,7 @@ TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
     const TruckSimulation sim = SimulateCase(case_number, kSeed);
     WindowSmootherOptions<TruckModel> converged = TruckWindowOptions();
     converged.converged_step_norm = 0.0;
+    converged.converged_relative_decrease = 0.0;
     converged.max_iterations = 20;
     const WindowRun early = RunWindowFull(sim, TruckWindowOptions());
     const WindowRun full = RunWindowFull(sim, converged);
@@ -485,6 +487,10 @@ TEST(WindowSmootherTest, OptionsAndBodyAreValidated) {
     bad.converged_step_norm = -1.0;
     EXPECT_FALSE(bad.IsValid(&error));
     EXPECT_NE(error.find("converged_step_norm"), std::string::npos) << error;
+    bad = options;
+    bad.converged_relative_decrease = 1.5;
+    EXPECT_FALSE(bad.IsValid(&error));
+    EXPECT_NE(error.find("converged_relative_decrease"), std::string::npos) << error;
   }
   options.window_ticks = 1;
   EXPECT_FALSE(options.IsValid(&error));

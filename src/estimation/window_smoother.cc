@@ -202,16 +202,21 @@ Matrix InverseSpd(const Matrix& matrix) {
   return SymmetricPseudoInverse(matrix);
 }
 
-// Ends a solve after a successful iteration whose step norm is at most
-// max_step_norm (WindowOptions::converged_step_norm). Ceres' own function
-// tolerance would need one or two more linear solves that only confirm the
-// convergence.
+// Ends a solve after a successful iteration that shows the solve converged
+// (WindowOptions::converged_step_norm, converged_relative_decrease): its step
+// was at most max_step_norm, or its actual cost decrease was at least
+// min_relative_decrease of the decrease its linearisation predicted (then the
+// cost is quadratic where the step went, and the step, a Gauss-Newton step of
+// that quadratic, landed at its minimum). Ceres' own function tolerance would
+// need one or two more linear solves that only confirm the convergence.
 class ConvergedStepCallback : public ceres::IterationCallback {
  public:
-  explicit ConvergedStepCallback(double max_step_norm) : max_step_norm_(max_step_norm) {}
+  ConvergedStepCallback(double max_step_norm, double min_relative_decrease)
+      : max_step_norm_(max_step_norm), min_relative_decrease_(min_relative_decrease) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
-    if (summary.iteration > 0 && summary.step_is_successful &&
-        summary.step_norm <= max_step_norm_) {
+    if (summary.iteration == 0 || !summary.step_is_successful) return ceres::SOLVER_CONTINUE;
+    if (summary.step_norm <= max_step_norm_) return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    if (min_relative_decrease_ > 0.0 && summary.relative_decrease >= min_relative_decrease_) {
       return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
     }
     return ceres::SOLVER_CONTINUE;
@@ -219,6 +224,7 @@ class ConvergedStepCallback : public ceres::IterationCallback {
 
  private:
   const double max_step_norm_;
+  const double min_relative_decrease_;
 };
 
 // The layout gauge of either dimension (marker_distance_factor.h for planar
@@ -275,6 +281,7 @@ WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
   options.init.velocity_mps = 1.0;
   options.init.angular_velocity_radps = 3.0;
   options.reanchor_distance_m = 0.02;
+  options.converged_relative_decrease = 0.99;
   return options;
 }
 
@@ -285,6 +292,11 @@ bool WindowOptions::IsValid(std::string* error) const {
   }
   if (!std::isfinite(converged_step_norm) || converged_step_norm < 0.0) {
     *error = "converged_step_norm must be >= 0, got " + std::to_string(converged_step_norm);
+    return false;
+  }
+  if (!(converged_relative_decrease >= 0.0 && converged_relative_decrease <= 1.0)) {
+    *error = "converged_relative_decrease must be in [0, 1], got " +
+             std::to_string(converged_relative_decrease);
     return false;
   }
   if (max_iterations < 1) {
@@ -893,8 +905,11 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   solver_options.function_tolerance = 1e-9;
   solver_options.gradient_tolerance = 1e-12;
   solver_options.parameter_tolerance = 1e-10;
-  ConvergedStepCallback converged(options_.converged_step_norm);
-  if (options_.converged_step_norm > 0.0) solver_options.callbacks.push_back(&converged);
+  ConvergedStepCallback converged(options_.converged_step_norm,
+                                  options_.converged_relative_decrease);
+  if (options_.converged_step_norm > 0.0 || options_.converged_relative_decrease > 0.0) {
+    solver_options.callbacks.push_back(&converged);
+  }
   ceres::Solver::Summary solver_summary;
   const Clock::time_point solve_start = Clock::now();
   ceres::Solve(solver_options, problem_.get(), &solver_summary);

@@ -72,6 +72,18 @@ struct WindowOptions {
   // further linear solves only confirm the convergence. 0: Ceres' own
   // tolerances only.
   double converged_step_norm = 0.01;
+  // A solve also ends after an iteration whose actual cost decrease is at
+  // least this fraction of the decrease predicted by its linearisation (Ceres'
+  // relative_decrease): the cost was quadratic over the step, so the step
+  // reached the minimum up to the small curvature it measured. Unitless, so it
+  // also serves states whose steps mix units (the spatial velocities, whose
+  // per-tick corrections exceed converged_step_norm while the poses barely
+  // move). 0: off (the planar default: its steps are in few units, and with
+  // LM's damping the ratio stays near 1 also on steps cut short along weakly
+  // determined directions, measured on the planar distance ablation); 0.99
+  // for spatial bodies (DefaultWindowOptions; WindowSmoother3dTest
+  // .EarlyStopMatchesAFullyConvergedSolve checks it through a two-marker gap).
+  double converged_relative_decrease = 0.0;
 
   // Marker position noise, standard deviation per axis, m.
   double marker_noise_stddev_m = 0.001;
@@ -111,7 +123,8 @@ struct WindowOptions {
 // The defaults of a model's window: the planar ones above for the planar
 // models; for spatial bodies a window of 20 ticks, a 10 ms budget, a tighter
 // initial position and rotation, looser initial velocities, re-anchoring at
-// 2 cm and the layout held at its calibration (a layout calibrated from
+// 2 cm, the relative-decrease stop (converged_relative_decrease 0.99) and the
+// layout held at its calibration (a layout calibrated from
 // thousands of frames gains nothing from refinement; docs/formulation_3d.md).
 template <class Model>
 WindowOptions DefaultWindowOptions();

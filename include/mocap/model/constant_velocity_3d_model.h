@@ -24,6 +24,7 @@
 #include <cmath>
 #include <string>
 
+#include <ceres/jet.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -45,6 +46,9 @@ struct ConstantVelocity3dModel {
   static constexpr int kMinMarkersForFit = 3;
   static constexpr int kParamSize = 0;
   static constexpr bool kEuclideanChart = false;
+  // The factors of the spatial window call the Jacobians below: automatic
+  // differentiation of the 26-parameter process residual dominated the tick.
+  static constexpr bool kAnalyticJacobians = true;
   // Offsets into the state block.
   enum StateIndex : int { kP = 0, kQ = 3, kV = 7, kW = 10 };
   struct StepInput {};
@@ -147,6 +151,104 @@ struct ConstantVelocity3dModel {
     const Eigen::Matrix3d R = q_world_body->toRotationMatrix();
     *yaw_rad = std::atan2(R(1, 0), R(0, 0));
     *velocity_world_mps = Eigen::Map<const Eigen::Vector3d>(x + kV);
+  }
+
+  // ---- Jacobians (kAnalyticJacobians), with respect to the ambient parameters,
+  // row-major. Each equals the derivative of the templated function above
+  // (the factor tests check them against automatic and numeric differences).
+
+  // MarkerWorld and its Jacobians: J_x (3 x 13), J_l (3 x 3). With q = (v, w),
+  // R(q) l = l + 2 w (v x l) + 2 v x (v x l) (Eigen's quaternion rotation), so
+  //   d/dw = 2 v x l,  d/dv = -2 w [l]x + 2 ((v.l) I + v l^T - 2 l v^T),
+  //   d/dl = I + 2 w [v]x + 2 [v]x [v]x  (= R(q) for a unit q),  d/dp = I.
+  static void MarkerWorldWithJacobians(const double* x, const double* marker_body_m,
+                                       double* marker_world_m, double* jacobian_x,
+                                       double* jacobian_l) {
+    const Eigen::Map<const Eigen::Vector3d> p(x + kP);
+    const Eigen::Map<const Eigen::Vector3d> v(x + kQ);
+    const double w = x[kQ + 3];
+    const Eigen::Map<const Eigen::Vector3d> l(marker_body_m);
+    const Eigen::Vector3d v_cross_l = v.cross(l);
+    Eigen::Map<Eigen::Vector3d> world(marker_world_m);
+    world = l + 2.0 * w * v_cross_l + 2.0 * v.cross(v_cross_l) + p;
+    if (jacobian_x != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, 3, kStateSize, Eigen::RowMajor>> j(jacobian_x);
+      j.setZero();
+      j.block<3, 3>(0, kP).setIdentity();
+      j.block<3, 3>(0, kQ) = -2.0 * w * SkewSymmetric(Eigen::Vector3d(l)) +
+                             2.0 * (v.dot(l) * Eigen::Matrix3d::Identity() + v * l.transpose() -
+                                    2.0 * l * v.transpose());
+      j.block<3, 1>(0, kQ + 3) = 2.0 * v_cross_l;
+    }
+    if (jacobian_l != nullptr) {
+      const Eigen::Matrix3d v_hat = SkewSymmetric(Eigen::Vector3d(v));
+      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> j(jacobian_l);
+      j = Eigen::Matrix3d::Identity() + 2.0 * w * v_hat + 2.0 * v_hat * v_hat;
+    }
+  }
+
+  // ProcessError and its Jacobians J0, J1 (12 x 13 each). e_p, e_v, e_w are
+  // linear in the states (constant Jacobians -I, -dt I, I); e_theta depends on
+  // q0, w0 and q1 only and is differentiated with Jets over those 11 numbers.
+  static void ProcessErrorWithJacobians(const double* x0, const double* x1, const StepInput&,
+                                        double dt_s, double* error, double* jacobian_0,
+                                        double* jacobian_1) {
+    using Jet = ceres::Jet<double, 11>;  // q0 (4), w0 (3), q1 (4)
+    Eigen::Quaternion<Jet> q0, q1;
+    Eigen::Matrix<Jet, 3, 1> w0;
+    for (int i = 0; i < 4; ++i) {
+      q0.coeffs()[i] = Jet(x0[kQ + i], i);
+      q1.coeffs()[i] = Jet(x1[kQ + i], 7 + i);
+    }
+    for (int i = 0; i < 3; ++i) w0[i] = Jet(x0[kW + i], 4 + i);
+    const Eigen::Matrix<Jet, 3, 1> rotation_vector = w0 * Jet(dt_s);
+    const Eigen::Quaternion<Jet> predicted = q0 * QuaternionExp(rotation_vector);
+    const Eigen::Matrix<Jet, 3, 1> e_theta =
+        QuaternionLog(Eigen::Quaternion<Jet>(predicted.conjugate() * q1));
+    for (int a = 0; a < 3; ++a) {
+      error[kErrPosition + a] = x1[kP + a] - x0[kP + a] - x0[kV + a] * dt_s;
+      error[kErrRotation + a] = e_theta[a].a;
+      error[kErrVelocity + a] = x1[kV + a] - x0[kV + a];
+      error[kErrAngularVelocity + a] = x1[kW + a] - x0[kW + a];
+    }
+    using Jacobian = Eigen::Map<Eigen::Matrix<double, kTangentSize, kStateSize, Eigen::RowMajor>>;
+    if (jacobian_0 != nullptr) {
+      Jacobian j(jacobian_0);
+      j.setZero();
+      j.block<3, 3>(kErrPosition, kP) = -Eigen::Matrix3d::Identity();
+      j.block<3, 3>(kErrPosition, kV) = -dt_s * Eigen::Matrix3d::Identity();
+      j.block<3, 3>(kErrVelocity, kV) = -Eigen::Matrix3d::Identity();
+      j.block<3, 3>(kErrAngularVelocity, kW) = -Eigen::Matrix3d::Identity();
+      for (int a = 0; a < 3; ++a) {
+        for (int i = 0; i < 4; ++i) j(kErrRotation + a, kQ + i) = e_theta[a].v[i];
+        for (int i = 0; i < 3; ++i) j(kErrRotation + a, kW + i) = e_theta[a].v[4 + i];
+      }
+    }
+    if (jacobian_1 != nullptr) {
+      Jacobian j(jacobian_1);
+      j.setZero();
+      j.block<3, 3>(kErrPosition, kP).setIdentity();
+      j.block<3, 3>(kErrVelocity, kV).setIdentity();
+      j.block<3, 3>(kErrAngularVelocity, kW).setIdentity();
+      for (int a = 0; a < 3; ++a) {
+        for (int i = 0; i < 4; ++i) j(kErrRotation + a, kQ + i) = e_theta[a].v[7 + i];
+      }
+    }
+  }
+
+  // d Plus(x, delta) / d delta at delta = 0 (13 x 12): identity blocks for p,
+  // v, w; for q (x) Exp(dtheta) ~ q (x) (dtheta / 2, 1) the quaternion rows
+  //   d vec / d dtheta = (w I + [vec]x) / 2,   d w / d dtheta = -vec^T / 2.
+  static void PlusJacobianAtZero(const double* x, double* jacobian) {
+    Eigen::Map<Eigen::Matrix<double, kStateSize, kTangentSize, Eigen::RowMajor>> j(jacobian);
+    j.setZero();
+    j.block<3, 3>(kP, kErrPosition).setIdentity();
+    j.block<3, 3>(kV, kErrVelocity).setIdentity();
+    j.block<3, 3>(kW, kErrAngularVelocity).setIdentity();
+    const Eigen::Vector3d v(x[kQ], x[kQ + 1], x[kQ + 2]);
+    const double w = x[kQ + 3];
+    j.block<3, 3>(kQ, kErrRotation) = 0.5 * (w * Eigen::Matrix3d::Identity() + SkewSymmetric(v));
+    j.block<1, 3>(kQ + 3, kErrRotation) = -0.5 * v.transpose();
   }
 
   // The state as a SpatialState and back (the EKF's and the tests' type).

@@ -17,6 +17,11 @@
 //   Plus / Minus (templated)            the state manifold, one convention everywhere:
 //                                       Minus(Plus(x, d), x) == d
 //   kEuclideanChart                     true when their Jacobians are the identity
+//   kAnalyticJacobians                  true when the model also gives the Jacobians of
+//                                       MarkerWorld, ProcessError and Plus itself
+//                                       (MarkerWorldWithJacobians, ProcessErrorWithJacobians,
+//                                       PlusJacobianAtZero); the factors then use them
+//                                       instead of automatic differentiation
 //   MarkerWorld (templated)             marker in world from state and layout point
 //   StepInput, InputAt                  the exogenous inputs of a step (truck: the delayed
 //                                       commands), from the control history
@@ -67,6 +72,8 @@ struct PlanarModelBase {
   static constexpr int kMinMarkersForFit = 2;
   // Plus and Minus have identity Jacobians (StateManifold).
   static constexpr bool kEuclideanChart = true;
+  // The factors differentiate the planar residuals with Jets (cheap at these sizes).
+  static constexpr bool kAnalyticJacobians = false;
 
   template <typename T>
   static void Plus(const T* x, const T* delta, T* x_plus_delta) {
