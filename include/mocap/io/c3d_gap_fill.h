@@ -21,7 +21,7 @@
 #include <Eigen/Core>
 
 #include "mocap/core/recording.h"
-#include "mocap/estimation/estimator.h"
+#include "mocap/core/estimate.h"
 
 namespace mocap {
 

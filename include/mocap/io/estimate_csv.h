@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "mocap/estimation/estimator.h"
+#include "mocap/core/estimate.h"
 #include "mocap/io/atomic_file.h"
 
 namespace mocap {

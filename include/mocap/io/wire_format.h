@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "mocap/core/recording.h"
-#include "mocap/estimation/estimator.h"
+#include "mocap/core/estimate.h"
 
 namespace mocap {
 

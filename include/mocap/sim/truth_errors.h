@@ -4,7 +4,7 @@
 
 #include <vector>
 
-#include "mocap/estimation/estimator.h"
+#include "mocap/core/estimate.h"
 #include "mocap/sim/truck_simulator.h"
 
 namespace mocap {

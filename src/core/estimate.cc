@@ -1,4 +1,4 @@
-#include "mocap/estimation/estimator.h"
+#include "mocap/core/estimate.h"
 
 #include <limits>
 
