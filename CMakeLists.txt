@@ -41,7 +41,8 @@ file(GLOB MOCAP_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/src/model/*.cc
      ${CMAKE_CURRENT_SOURCE_DIR}/src/estimation/*.cc
      ${CMAKE_CURRENT_SOURCE_DIR}/src/sim/*.cc
-     ${CMAKE_CURRENT_SOURCE_DIR}/src/eval/*.cc)
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/eval/*.cc
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/app/*.cc)
 add_library(mocap ${MOCAP_SOURCES})
 target_include_directories(mocap PUBLIC
   ${CMAKE_CURRENT_SOURCE_DIR}/include

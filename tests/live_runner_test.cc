@@ -1,7 +1,7 @@
 // The live loop with a fake estimator and scripted sources. Timing on a loaded
 // machine is not exact, so the tests assert on counts and on the order of
 // statuses, with the scripts spaced far apart relative to the tick period.
-#include "mocap/estimation/live_runner.h"
+#include "mocap/app/live_runner.h"
 
 #include <algorithm>
 #include <atomic>

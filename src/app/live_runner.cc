@@ -1,4 +1,4 @@
-#include "mocap/estimation/live_runner.h"
+#include "mocap/app/live_runner.h"
 
 #include <algorithm>
 #include <chrono>

@@ -1,0 +1,82 @@
+// The tracking job of mocap_estimator: reads a capture (or listens live),
+// selects the bodies, calibrates each body's layout, fits the truck's actuator
+// models, runs one estimator per body (in parallel over a worker pool), writes
+// the estimate CSV or the gap-filled C3D, and prints the summary. The tool's
+// main only translates its flags into TrackingJobOptions and calls
+// RunTrackingJob; tests call it directly.
+#pragma once
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "mocap/app/body_selection.h"
+#include "mocap/app/live_runner.h"
+#include "mocap/core/estimate.h"
+#include "mocap/estimation/estimator_factory.h"
+#include "mocap/model/actuator_fit.h"
+
+namespace mocap {
+
+// Exit statuses of the tools: bad options (flags) and failed input or output.
+constexpr int kExitFailure = 1;
+constexpr int kExitUsage = 2;
+
+struct TrackingJobOptions {
+  // A capture file (.c3d or marker .csv), or live: udp://HOST:PORT or - (stdin).
+  std::string input;
+  // Estimate CSV, - (stdout), FILE.c3d (gap-filled copy of a C3D input), live
+  // also udp://HOST:PORT; empty: only the summary.
+  std::string output;
+  // Mode, model and their options; config.rate_hz is the tick rate (0 = every frame).
+  EstimatorConfig config;
+  std::string model_name;  // as given on the command line, for the summary
+  BodySelectionOptions selection;
+  // A capture to calibrate the layouts from; "online": learned while running;
+  // empty: the input.
+  std::string layout_from;
+  // Truck: the capture to fit the actuator models on (empty: the input), unless
+  // actuator_hmkn gives them as "h,m,k,n" (parsed with ParseActuatorHmkn).
+  std::string actuator_from;
+  std::string actuator_hmkn;
+  int throttle_delay_ticks = 4;
+  int steering_delay_ticks = 2;
+  bool smooth = false;  // the two-filter smoother over the whole capture
+  // Live only: the wall-clock tick rate (--rate_hz as given; config.rate_hz may
+  // differ only for outputs that live mode refuses), status lost after this long
+  // without a frame, and how often to print the statistics (0: only at exit).
+  double live_rate_hz = 10.0;
+  double lost_after_s = 1.0;
+  double stats_every_s = 0.0;
+  // Bodies estimated in parallel (>= 1); the output does not depend on it.
+  int threads = 1;
+  // Notes and warnings go to `log`; the summary to `summary`, or, when null, to
+  // stdout (stderr when the estimates go to stdout).
+  FILE* log = stderr;
+  FILE* summary = nullptr;
+};
+
+// What an offline job estimated: the bodies tracked (those skipped under
+// --bodies=all left out), in order, and each one's estimate of every tick.
+struct TrackingJobResult {
+  std::string mode_name;  // as the output names it (ekf, window, window_smoothed, ...)
+  std::vector<BodySelection> bodies;
+  std::vector<std::vector<Estimate>> estimates;
+};
+
+// Runs the job. Returns the exit status: 0 done, kExitFailure when the input
+// or the output fails, kExitUsage when the options do not fit the input; *error
+// says why (without the tool's name) when not 0. result may be null.
+int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result, std::string* error);
+
+// --actuator_hmkn: "h,m,k,n" (v = h u_throttle + m, w = k u_steering + n).
+bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::string* error);
+
+// True when the path ends in .c3d (any case).
+bool IsC3dPath(const std::string& path);
+
+// A dataset bundled in data/: ./data, ../data, then beside the executable (its
+// ../data and data); empty when not found.
+std::string FindBundledDataset(const char* argv0, const std::string& name);
+
+}  // namespace mocap

@@ -1,0 +1,461 @@
+#include "mocap/app/tracking_job.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <memory>
+
+#include "mocap/app/gap_fill.h"
+#include "mocap/app/live_job.h"
+#include "mocap/app/worker_pool.h"
+#include "mocap/estimation/layout_bootstrap.h"
+#include "mocap/estimation/offline_run.h"
+#include "mocap/estimation/two_filter_smoother.h"
+#include "mocap/io/estimate_csv.h"
+#include "mocap/io/recording_file.h"
+#include "mocap/io/udp.h"
+#include "mocap/model/rigid_body.h"
+
+namespace mocap {
+namespace {
+
+bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
+
+// One body of an offline run.
+struct BodyRun {
+  BodySelection selection;  // its name and its markers in the input recording
+  Recording recording;      // only its markers
+  RigidBody body;
+  EstimatorConfig config;
+  std::unique_ptr<Estimator> estimator;
+  // --layout_from=online: the estimator that learns the layout (estimator is then null).
+  std::unique_ptr<LayoutBootstrapEstimator> bootstrap;
+  Estimator* active() const { return bootstrap ? bootstrap.get() : estimator.get(); }
+  std::vector<Estimate> estimates;
+  // Set by the body's own task of the parallel run.
+  bool ran = false;
+  std::string run_error;
+};
+
+// The recordings a job reads besides the input.
+struct AuxiliaryCaptures {
+  Recording layout;
+  Recording actuator;
+};
+
+// Truck: the actuator models of a body, from actuator_hmkn or a fit on
+// actuator_from (already read into captures.actuator) or on the body's own frames.
+bool SetUpTruckActuator(const TrackingJobOptions& options, const BodyRun& run,
+                        const std::string& body_file, const AuxiliaryCaptures& captures,
+                        EstimatorConfig* config, int* exit_code, std::string* error) {
+  TruckActuatorModel& actuator = config->model.truck.actuator;
+  actuator.throttle_delay_ticks = options.throttle_delay_ticks;
+  actuator.steering_delay_ticks = options.steering_delay_ticks;
+  *exit_code = kExitUsage;
+  if (!run.recording.has_controls()) {
+    *error = body_file + ": --model=truck needs the controls u_throttle,u_steering in the input, "
+                         "which has none; use --model=unicycle";
+    return false;
+  }
+  if (!options.actuator_hmkn.empty()) return ParseActuatorHmkn(options.actuator_hmkn, &actuator, error);
+  *exit_code = kExitFailure;
+  Recording fit_recording;
+  if (!options.actuator_from.empty() &&
+      !SelectByLabels(captures.actuator, options.actuator_from, run.recording.labels(), &fit_recording,
+                      error)) {
+    return false;
+  }
+  const Recording& fit_source = options.actuator_from.empty() ? run.recording : fit_recording;
+  ActuatorFitOptions fit_options;
+  fit_options.throttle_delay_ticks = options.throttle_delay_ticks;
+  fit_options.steering_delay_ticks = options.steering_delay_ticks;
+  fit_options.allow_constant_command = true;
+  ActuatorFitResult fit;
+  if (!FitTruckActuatorModel(fit_source, run.body, fit_options, &fit, error)) {
+    *error = (options.actuator_from.empty() ? body_file : options.actuator_from) + ": " + *error +
+             " (or give --actuator_hmkn)";
+    return false;
+  }
+  actuator = fit.model;
+  if (!fit.throttle_gain_observable || !fit.steering_gain_observable) {
+    std::fprintf(options.log, "warning: %s is constant in the fit data: its gain is fixed at 0 and "
+                 "its offset is the mean rate (give --actuator_from=CALIBRATION_DRIVE or "
+                 "--actuator_hmkn to model other commands)\n",
+                 !fit.throttle_gain_observable ? "u_throttle" : "u_steering");
+  }
+  std::fprintf(options.log, "actuator fit: h=%.5g m=%.5g k=%.5g n=%.5g (%d samples)\n",
+               actuator.throttle_gain_mps_per_unit, actuator.throttle_offset_mps,
+               actuator.steering_gain_radps_per_unit, actuator.steering_offset_radps, fit.samples);
+  return true;
+}
+
+// The per-body lines of the summary: ticks, markers predicted, gate, solve time.
+void PrintBodySummary(FILE* summary, const BodyRun& run, const char* indent) {
+  const int num_markers = run.recording.num_markers();
+  std::vector<int> by_predicted(num_markers + 1, 0);
+  int rejected = 0, uninitialized = 0, lost = 0, overruns = 0;
+  std::vector<double> solve_us;
+  for (const Estimate& e : run.estimates) {
+    if (e.status == EstimateStatus::kUninitialized) {
+      ++uninitialized;
+    } else {
+      ++by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),
+                                MarkerSource::kPredicted)];
+    }
+    lost += e.status == EstimateStatus::kLost ? 1 : 0;
+    overruns += e.status == EstimateStatus::kOverrun ? 1 : 0;
+    rejected += e.markers_rejected;
+    solve_us.push_back(e.solve_us);
+  }
+  std::sort(solve_us.begin(), solve_us.end());
+  double mean_us = 0.0;
+  for (double us : solve_us) mean_us += us;
+  mean_us /= std::max<size_t>(1, solve_us.size());
+  const double p99_us = solve_us.empty() ? 0.0 : solve_us[std::min(solve_us.size() - 1,
+                                                                    static_cast<size_t>(0.99 * solve_us.size()))];
+  std::fprintf(summary, "%sticks: %zu (%d uninitialized, %d lost, %d over the --max_solve_ms budget)\n",
+               indent, run.estimates.size(), uninitialized, lost, overruns);
+  for (int k = 0; k <= num_markers; ++k) {
+    std::fprintf(summary, "%s  ticks with %d marker(s) predicted: %d\n", indent, k, by_predicted[k]);
+  }
+  std::fprintf(summary, "%smarkers rejected by the gate: %d\n", indent, rejected);
+  std::fprintf(summary, "%ssolve time per tick: mean %.1f us, p99 %.1f us\n", indent, mean_us, p99_us);
+}
+
+// The notes of --bodies=all on the labels it leaves out.
+void NoteLeftOutLabels(FILE* log, const std::vector<std::string>& left_out) {
+  if (left_out.empty()) return;
+  std::string names;
+  for (size_t i = 0; i < left_out.size() && i < 5; ++i) names += (i ? ", " : "") + left_out[i];
+  if (left_out.size() > 5) names += ", ...";
+  std::fprintf(log, "mocap_estimator: note: --bodies=all leaves out %zu label(s) without a "
+               "'BODY:' prefix (%s)\n", left_out.size(), names.c_str());
+}
+
+// Each selected body: its markers, layout, actuator models and estimator. A
+// body that cannot be calibrated is skipped (with a warning) under
+// --bodies=all, else an error.
+int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
+                const std::string& body_file, const std::vector<BodySelection>& selections,
+                const AuxiliaryCaptures& captures, std::vector<BodyRun>* runs, std::string* error) {
+  const EstimatorConfig& config = options.config;
+  const bool online_layout = options.layout_from == "online";
+  const bool truck = !config.spatial && config.model.kind == ProcessModelKind::kTruck;
+  for (const BodySelection& selection : selections) {
+    BodyRun run;
+    run.selection = selection;
+    run.recording = recording.SelectMarkers(selection.indices);
+    run.config = config;
+    if (online_layout) {
+      LayoutBootstrapOptions bootstrap;
+      bootstrap.config = config;
+      run.bootstrap = LayoutBootstrapEstimator::Create(bootstrap, run.recording.labels(), error);
+      if (run.bootstrap == nullptr) return kExitUsage;
+      runs->push_back(std::move(run));
+      continue;
+    }
+    Recording layout_recording;
+    if (!options.layout_from.empty() &&
+        !SelectByLabels(captures.layout, options.layout_from, run.recording.labels(), &layout_recording,
+                        error)) {
+      return kExitFailure;
+    }
+    const Recording& layout_source = options.layout_from.empty() ? run.recording : layout_recording;
+    RigidBodyCalibrationOptions calibration;
+    if (config.spatial) {
+      calibration.planar = false;
+      calibration.align_x_with_motion = false;
+    }
+    if (!RigidBody::Calibrate(layout_source, calibration, &run.body, error)) {
+      const std::string message = (options.layout_from.empty() ? body_file : options.layout_from) +
+                                  ": body '" + selection.name + "': " + *error;
+      if (options.selection.all()) {
+        std::fprintf(options.log, "mocap_estimator: warning: skipped (--bodies=all): %s\n", message.c_str());
+        continue;
+      }
+      *error = message;
+      return kExitFailure;
+    }
+    if (truck) {
+      int code = 0;
+      if (!SetUpTruckActuator(options, run, body_file, captures, &run.config, &code, error)) return code;
+    }
+    run.estimator = CreateEstimator(run.config, run.body, error);
+    if (!run.estimator) return kExitUsage;
+    runs->push_back(std::move(run));
+  }
+  if (runs->empty()) {
+    *error = body_file + ": no body could be calibrated";
+    return kExitFailure;
+  }
+  return 0;
+}
+
+// Every body through the whole recording, the bodies in parallel; the checks
+// and messages afterwards in body order, as if they had run one after another.
+int RunBodies(const TrackingJobOptions& options, size_t num_ticks, std::vector<BodyRun>* runs,
+              std::string* error) {
+  OfflineRunOptions run_options;
+  run_options.rate_hz = options.config.rate_hz;
+  ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
+    BodyRun& run = (*runs)[b];
+    run.ran = options.smooth
+                  ? SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error)
+                  : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
+  });
+  const bool truck = !options.config.spatial && options.config.model.kind == ProcessModelKind::kTruck;
+  for (const BodyRun& run : *runs) {
+    const std::string body = options.input + ": body '" + run.selection.name + "': ";
+    if (!run.ran) {
+      *error = body + run.run_error;
+      return options.smooth && truck ? kExitUsage : kExitFailure;
+    }
+    if (run.bootstrap && !run.bootstrap->calibrated()) {
+      *error = body + "--layout_from=online: no layout could be learned from the capture: " +
+               run.bootstrap->last_calibration_error();
+      return kExitFailure;
+    }
+    if (run.bootstrap) {
+      std::fprintf(options.log, "mocap_estimator: body '%s': layout learned online from %d frames, by %.3f s\n",
+                   run.selection.name.c_str(), run.bootstrap->calibration_frames(),
+                   run.bootstrap->calibration_time_s());
+    }
+    if (run.estimates.size() != num_ticks) {
+      *error = body + std::to_string(run.estimates.size()) + " estimates for " +
+               std::to_string(num_ticks) + " ticks";
+      return kExitFailure;
+    }
+  }
+  return 0;
+}
+
+// The estimate CSV: per tick one row per body, in body order.
+bool WriteEstimateCsv(const std::string& path, const std::string& mode_name,
+                      const std::vector<BodyRun>& runs, size_t num_ticks, std::string* error) {
+  std::vector<EstimateCsvBody> columns;
+  for (const BodyRun& run : runs) columns.push_back({run.selection.name, run.recording.labels()});
+  EstimateCsvWriter writer;
+  if (!writer.Open(path, columns, mode_name, error)) return false;
+  for (size_t k = 0; k < num_ticks; ++k) {
+    for (size_t b = 0; b < runs.size(); ++b) {
+      if (!writer.Write(static_cast<int>(b), runs[b].estimates[k], error)) return false;
+    }
+  }
+  return writer.Close(error);
+}
+
+void PrintSummary(const TrackingJobOptions& options, const std::string& mode_name,
+                  const std::vector<BodyRun>& runs, const GapFillSummary* gap_fill) {
+  FILE* summary = options.summary != nullptr ? options.summary
+                  : options.output == "-"    ? stderr
+                                             : stdout;
+  const double rate_hz = options.config.rate_hz;
+  char ticks_text[64];
+  if (rate_hz > 0.0) {
+    std::snprintf(ticks_text, sizeof(ticks_text), "%.4g Hz ticks", rate_hz);
+  } else {
+    std::snprintf(ticks_text, sizeof(ticks_text), "a tick per frame");
+  }
+  const char* input = options.input.c_str();
+  const char* model = options.model_name.c_str();
+  if (runs.size() == 1) {
+    std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %s\n", input,
+                 runs[0].selection.name.c_str(), runs[0].recording.num_markers(), mode_name.c_str(),
+                 model, ticks_text);
+    PrintBodySummary(summary, runs[0], "");
+  } else {
+    std::fprintf(summary, "mocap_estimator: %s, %zu bodies, mode %s, model %s, %s\n", input,
+                 runs.size(), mode_name.c_str(), model, ticks_text);
+    for (const BodyRun& run : runs) {
+      std::fprintf(summary, "body '%s' (%d markers):\n", run.selection.name.c_str(),
+                   run.recording.num_markers());
+      PrintBodySummary(summary, run, "  ");
+    }
+  }
+  if (gap_fill != nullptr) {
+    for (size_t b = 0; b < runs.size(); ++b) {
+      std::fprintf(summary, "body '%s': %d of %d missing samples filled\n", runs[b].selection.name.c_str(),
+                   gap_fill->filled_per_body[b], gap_fill->missing_per_body[b]);
+    }
+    std::fprintf(summary, "gap-filled C3D written to %s (%d samples filled, residual word %d)\n",
+                 options.output.c_str(), gap_fill->file.filled, kC3dFilledResidualWord);
+  } else if (!options.output.empty() && options.output != "-") {
+    std::fprintf(summary, "estimates written to %s\n", options.output.c_str());
+  }
+}
+
+}  // namespace
+
+bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::string* error) {
+  const std::vector<std::string> items = SplitCommaList(text);
+  double values[4];
+  if (items.size() != 4) {
+    *error = "--actuator_hmkn='" + text + "': expected four numbers h,m,k,n";
+    return false;
+  }
+  for (int i = 0; i < 4; ++i) {
+    char* end = nullptr;
+    values[i] = std::strtod(items[i].c_str(), &end);
+    if (*end != '\0' || !std::isfinite(values[i])) {
+      *error = "--actuator_hmkn: item " + std::to_string(i + 1) + " '" + items[i] + "' is not a number";
+      return false;
+    }
+  }
+  model->throttle_gain_mps_per_unit = values[0];
+  model->throttle_offset_mps = values[1];
+  model->steering_gain_radps_per_unit = values[2];
+  model->steering_offset_radps = values[3];
+  return true;
+}
+
+bool IsC3dPath(const std::string& path) {
+  if (path.size() < 4) return false;
+  std::string extension = path.substr(path.size() - 4);
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return extension == ".c3d";
+}
+
+std::string FindBundledDataset(const char* argv0, const std::string& name) {
+  std::vector<std::string> candidates = {"data/" + name, "../data/" + name};
+  std::string exe = argv0;
+  char buffer[4096];
+  const ssize_t length = ::readlink("/proc/self/exe", buffer, sizeof(buffer) - 1);
+  if (length > 0) exe.assign(buffer, static_cast<size_t>(length));
+  const size_t slash = exe.find_last_of('/');
+  if (slash != std::string::npos) {
+    const std::string dir = exe.substr(0, slash);
+    candidates.push_back(dir + "/../data/" + name);
+    candidates.push_back(dir + "/data/" + name);
+  }
+  for (const std::string& candidate : candidates) {
+    if (FileExists(candidate)) return candidate;
+  }
+  return "";
+}
+
+int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result, std::string* error) {
+  if (options.threads < 1) {
+    *error = "--threads=" + std::to_string(options.threads) +
+             ": must be >= 1 (the bodies estimated in parallel; default: the number of cores)";
+    return kExitUsage;
+  }
+  const std::string& input = options.input;
+  const bool to_c3d = IsC3dPath(options.output);
+  // Live mode: the body (labels, layout, actuator fit) comes from layout_from.
+  const bool live = input == "-" || IsUdpUrl(input);
+  if (to_c3d && (live || !IsC3dPath(input))) {
+    *error = "--output=" + options.output + " writes a gap-filled copy of a C3D file; --input=" + input +
+             " is not .c3d (mocap_convert turns a marker CSV into C3D)";
+    return kExitUsage;
+  }
+  const bool online_layout = options.layout_from == "online";
+  if (online_layout && (live || options.smooth)) {
+    *error = std::string("--layout_from=online learns the layout from the first frames of a ") +
+             "capture file: not with " + (live ? "live input (give --layout_from=CAPTURE)" : "--smooth");
+    return kExitUsage;
+  }
+  if (live && options.layout_from.empty()) {
+    *error = "--input=" + input + " (live) needs --layout_from=CAPTURE, a capture of the body that "
+             "gives its marker labels and layout";
+    return kExitUsage;
+  }
+  if (live && !(options.live_rate_hz > 0.0)) {
+    *error = "live mode needs --rate_hz > 0";
+    return kExitUsage;
+  }
+  if (live && options.smooth) {
+    *error = "--smooth needs the whole capture: offline input only";
+    return kExitUsage;
+  }
+  const std::string body_file = live ? options.layout_from : input;
+  Recording recording;
+  if (!ReadRecording(body_file, &recording, error)) return kExitFailure;
+  std::vector<BodySelection> selections;
+  std::vector<std::string> left_out;
+  const bool selected = SelectBodies(recording, body_file, options.selection, &selections, &left_out, error);
+  NoteLeftOutLabels(options.log, left_out);
+  if (!selected) return kExitUsage;
+  if (live && selections.size() != 1) {
+    *error = "live mode tracks one body; " + std::to_string(selections.size()) +
+             " are selected (several bodies: offline, from a file)";
+    return kExitUsage;
+  }
+  AuxiliaryCaptures captures;
+  if (!options.layout_from.empty() && !online_layout &&
+      !ReadRecording(options.layout_from, &captures.layout, error)) {
+    return kExitFailure;
+  }
+  const EstimatorConfig& config = options.config;
+  const bool truck = !config.spatial && config.model.kind == ProcessModelKind::kTruck;
+  if (truck && online_layout) {
+    *error = "--layout_from=online: the truck model's actuator fit needs the layout first; use "
+             "--model=unicycle or a layout capture";
+    return kExitUsage;
+  }
+  if (truck && options.actuator_hmkn.empty() && !options.actuator_from.empty() &&
+      !ReadRecording(options.actuator_from, &captures.actuator, error)) {
+    return kExitFailure;
+  }
+
+  std::vector<BodyRun> runs;
+  const int set_up = SetUpBodies(options, recording, body_file, selections, captures, &runs, error);
+  if (set_up != 0) return set_up;
+  if (live) {
+    BodyRun& run = runs.front();
+    LiveJobOptions live_options;
+    live_options.input = input;
+    live_options.output = options.output;
+    live_options.runner.rate_hz = options.live_rate_hz;
+    live_options.runner.lost_after_s = options.lost_after_s;
+    live_options.runner.stats_every_s = options.stats_every_s;
+    return RunLiveJob(live_options, run.selection.name, run.body.labels(), run.recording.planar,
+                      run.estimator.get(), error);
+  }
+
+  // The mode as the output names it: the estimator's, marked when smoothed.
+  const std::string mode_name = runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
+  std::vector<double> tick_time_s;
+  const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
+  const int ran = RunBodies(options, ticks.size(), &runs, error);
+  if (ran != 0) return ran;
+
+  GapFillSummary gap_fill;
+  if (to_c3d) {
+    std::vector<BodySelection> bodies;
+    std::vector<const std::vector<Estimate>*> estimates;
+    for (const BodyRun& run : runs) {
+      bodies.push_back(run.selection);
+      estimates.push_back(&run.estimates);
+    }
+    if (!WriteGapFilledCapture(input, recording, ticks, bodies, estimates, options.output, &gap_fill,
+                               error)) {
+      return kExitFailure;
+    }
+    if (gap_fill.file.not_representable > 0) {
+      std::fprintf(options.log, "mocap_estimator: warning: %d estimated sample(s) cannot be stored in %s "
+                   "(outside its int16/VAX range or at (0, 0, 0)) and stay missing (the per-body counts "
+                   "below include them)\n",
+                   gap_fill.file.not_representable, options.output.c_str());
+    }
+  } else if (!options.output.empty() &&
+             !WriteEstimateCsv(options.output, mode_name, runs, ticks.size(), error)) {
+    return kExitFailure;
+  }
+  PrintSummary(options, mode_name, runs, to_c3d ? &gap_fill : nullptr);
+  if (result != nullptr) {
+    result->mode_name = mode_name;
+    result->bodies.clear();
+    result->estimates.clear();
+    for (BodyRun& run : runs) {
+      result->bodies.push_back(run.selection);
+      result->estimates.push_back(std::move(run.estimates));
+    }
+  }
+  return 0;
+}
+
+}  // namespace mocap

@@ -1,0 +1,262 @@
+// The tracking job of mocap_estimator through the library (RunTrackingJob),
+// without spawning the tool: several bodies in parallel give the estimates and
+// the file of one thread; bad options and bodies get errors that name them.
+#include "mocap/app/tracking_job.h"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "mocap/estimation/offline_run.h"
+#include "mocap/io/marker_csv.h"
+#include "two_body_capture.h"
+
+namespace mocap {
+namespace {
+
+// The whole content of a FILE* written by the job (a tmpfile()).
+std::string ReadBack(FILE* file) {
+  std::fflush(file);
+  std::rewind(file);
+  std::string text;
+  char buffer[4096];
+  for (size_t n; (n = std::fread(buffer, 1, sizeof(buffer), file)) > 0;) text.append(buffer, n);
+  return text;
+}
+
+// The lines of an estimate CSV with the solve_us column (wall time, the one
+// cell that differs between two runs of the same job) taken out.
+std::vector<std::string> LinesWithoutSolveTime(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  int solve_column = -1;
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> cells;
+    std::stringstream row(line);
+    for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+    if (solve_column < 0) {
+      for (size_t c = 0; c < cells.size(); ++c) {
+        if (cells[c] == "solve_us") solve_column = static_cast<int>(c);
+      }
+      EXPECT_GE(solve_column, 0) << path << ": no solve_us column";
+    }
+    if (solve_column >= 0 && solve_column < static_cast<int>(cells.size())) {
+      cells.erase(cells.begin() + solve_column);
+    }
+    std::string joined;
+    for (const std::string& cell : cells) joined += cell + ',';
+    lines.push_back(joined);
+  }
+  return lines;
+}
+
+// Field by field, values within tolerance (0: bit for bit); solve_us (wall
+// time) is the only field left out.
+void ExpectSameEstimate(const Estimate& a, const Estimate& b, double tolerance, const std::string& where) {
+  auto near = [tolerance](const auto& x, const auto& y) {
+    return x.rows() == y.rows() && x.cols() == y.cols() &&
+           (tolerance == 0.0 ? x == y : ((x - y).array().abs() <= tolerance).all());
+  };
+  EXPECT_EQ(a.time_s, b.time_s) << where;
+  EXPECT_EQ(a.status, b.status) << where;
+  EXPECT_TRUE(near(a.position_world_m, b.position_world_m)) << where;
+  EXPECT_LE(std::abs(a.yaw_rad - b.yaw_rad), tolerance) << where;
+  EXPECT_TRUE(near(a.q_world_body.coeffs(), b.q_world_body.coeffs())) << where;
+  EXPECT_TRUE(near(a.velocity_world_mps, b.velocity_world_mps)) << where;
+  EXPECT_EQ(a.covariance_valid, b.covariance_valid) << where;
+  EXPECT_TRUE(near(a.pose_covariance, b.pose_covariance)) << where;
+  EXPECT_EQ(a.markers_rejected, b.markers_rejected) << where;
+  ASSERT_EQ(a.marker_world_m.size(), b.marker_world_m.size()) << where;
+  for (size_t m = 0; m < a.marker_world_m.size(); ++m) {
+    // NaN marks a marker without a position: equal when both are NaN.
+    EXPECT_TRUE(near(a.marker_world_m[m], b.marker_world_m[m]) ||
+                (a.marker_world_m[m].hasNaN() && b.marker_world_m[m].hasNaN()))
+        << where << " marker " << m;
+  }
+  EXPECT_EQ(a.marker_source, b.marker_source) << where;
+}
+
+// Two estimate CSV lines (solve_us taken out): the same text, cell by cell, or
+// numbers within tolerance.
+void ExpectSameLine(const std::string& a, const std::string& b, double tolerance, const std::string& where) {
+  if (a == b) return;
+  ASSERT_GT(tolerance, 0.0) << where << ":\n" << a << "\n" << b;
+  std::stringstream row_a(a), row_b(b);
+  std::string x, y;
+  for (int c = 0; std::getline(row_a, x, ','); ++c) {
+    ASSERT_TRUE(static_cast<bool>(std::getline(row_b, y, ','))) << where;
+    if (x == y) continue;
+    EXPECT_LE(std::abs(std::strtod(x.c_str(), nullptr) - std::strtod(y.c_str(), nullptr)), tolerance)
+        << where << " cell " << c << ": " << x << " vs " << y;
+  }
+}
+
+class TrackingJobTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/mocap_tracking_job_test_" + std::to_string(::getpid());
+    ASSERT_TRUE(std::system(("mkdir -p " + dir_).c_str()) == 0);
+    capture_ = testing_util::MakeTwoBodyCapture();
+    // The two bodies, a body C that is never seen (cannot be calibrated) and a
+    // label without a body prefix.
+    std::vector<std::string> labels = capture_.recording.labels();
+    labels.insert(labels.end(), {"C:M1", "C:M2", "C:M3", "loose"});
+    Recording extended(labels, capture_.recording.rate_hz());
+    for (int f = 0; f < capture_.recording.num_frames(); ++f) {
+      extended.AddFrame(capture_.recording.time_s(f));
+      for (int m = 0; m < capture_.recording.num_markers(); ++m) {
+        if (capture_.recording.IsSeen(f, m)) extended.SetPosition(f, m, capture_.recording.Position(f, m));
+      }
+      extended.SetPosition(f, static_cast<int>(labels.size()) - 1, Eigen::Vector3d(0.5, 0.5, 0.5));
+    }
+    input_ = dir_ + "/capture.csv";
+    std::string error;
+    ASSERT_TRUE(WriteMarkerCsv(extended, input_, &error)) << error;
+    log_ = std::tmpfile();
+    summary_ = std::tmpfile();
+    ASSERT_TRUE(log_ != nullptr && summary_ != nullptr);
+  }
+  void TearDown() override {
+    if (log_ != nullptr) std::fclose(log_);
+    if (summary_ != nullptr) std::fclose(summary_);
+  }
+
+  // Spatial bodies at 20 Hz ticks. The window's tick budget is wall time: a
+  // budget of 1 s lets the iteration count bound every tick, so the results do
+  // not depend on the machine's load (or on the other threads).
+  TrackingJobOptions Options(const std::string& mode) const {
+    TrackingJobOptions options;
+    options.input = input_;
+    options.model_name = "constant_velocity_3d";
+    options.config.mode = mode;
+    options.config.spatial = true;
+    options.config.rate_hz = 20.0;
+    options.config.marker_noise_stddev_m = testing_util::kNoiseStddevM;
+    options.config.window_3d.max_solve_ms = 1000.0;
+    options.selection.body_prefix = "A,B";
+    options.log = log_;
+    options.summary = summary_;
+    return options;
+  }
+
+  std::string dir_, input_;
+  testing_util::TwoBodyCapture capture_;
+  FILE* log_ = nullptr;
+  FILE* summary_ = nullptr;
+};
+
+// The EKF gives the same bits with 1 and 4 threads. The window's last bits
+// depend on the heap addresses of its parameter blocks (they differ by about
+// 1e-16 already between a body run alone and the same body run after another
+// one on one thread), so it is held to 1e-9 (m, rad, m/s; covariance m^2) with
+// the same statuses and marker sources.
+TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
+  for (const std::string mode : {"ekf", "window"}) {
+    const double tolerance = mode == "ekf" ? 0.0 : 1e-9;
+    TrackingJobResult results[2];
+    std::vector<std::string> files[2];
+    const int threads[2] = {1, 4};
+    for (int r = 0; r < 2; ++r) {
+      TrackingJobOptions options = Options(mode);
+      options.threads = threads[r];
+      options.output = dir_ + "/estimates_" + mode + "_" + std::to_string(threads[r]) + ".csv";
+      std::string error;
+      ASSERT_EQ(RunTrackingJob(options, &results[r], &error), 0) << error;
+      files[r] = LinesWithoutSolveTime(options.output);
+    }
+    std::vector<double> tick_time_s;
+    const size_t num_ticks = GroupFramesIntoTicks(capture_.recording, 20.0, &tick_time_s).size();
+    const TrackingJobResult& one = results[0];
+    const TrackingJobResult& four = results[1];
+    ASSERT_EQ(one.bodies.size(), 2u);
+    ASSERT_EQ(four.bodies.size(), 2u);
+    EXPECT_EQ(one.mode_name, mode);
+    for (int b = 0; b < 2; ++b) {
+      EXPECT_EQ(one.bodies[b].name, b == 0 ? "A" : "B");
+      EXPECT_EQ(four.bodies[b].name, one.bodies[b].name);
+      EXPECT_EQ(four.bodies[b].indices, one.bodies[b].indices);
+      // A tick every 50 ms; the bodies were tracked, not left uninitialized.
+      ASSERT_EQ(one.estimates[b].size(), num_ticks) << mode;
+      ASSERT_EQ(four.estimates[b].size(), one.estimates[b].size()) << mode;
+      int tracking = 0;
+      for (size_t k = 0; k < one.estimates[b].size(); ++k) {
+        tracking += one.estimates[b][k].status == EstimateStatus::kTracking ? 1 : 0;
+        ExpectSameEstimate(one.estimates[b][k], four.estimates[b][k], tolerance,
+                           mode + " body " + one.bodies[b].name + " tick " + std::to_string(k));
+      }
+      EXPECT_GT(tracking, static_cast<int>(num_ticks) - 5) << mode << " body " << b;
+    }
+    // The files: a header and a row per tick and body, in body order, the same
+    // but for the wall time of each tick.
+    ASSERT_EQ(files[0].size(), 1u + 2u * num_ticks) << mode;
+    ASSERT_EQ(files[1].size(), files[0].size()) << mode;
+    for (size_t line = 0; line < files[0].size(); ++line) {
+      ExpectSameLine(files[0][line], files[1][line], tolerance, mode + " line " + std::to_string(line + 1));
+    }
+  }
+  const std::string summary = ReadBack(summary_);
+  EXPECT_NE(summary.find(input_ + ", 2 bodies, mode window, model constant_velocity_3d, 20 Hz ticks"),
+            std::string::npos)
+      << summary;
+}
+
+TEST_F(TrackingJobTest, ThreadsBelowOneAreRefused) {
+  for (int threads : {0, -3}) {
+    TrackingJobOptions options = Options("ekf");
+    options.threads = threads;
+    std::string error;
+    EXPECT_EQ(RunTrackingJob(options, nullptr, &error), kExitUsage);
+    EXPECT_NE(error.find("--threads=" + std::to_string(threads) + ": must be >= 1"), std::string::npos)
+        << error;
+  }
+}
+
+TEST_F(TrackingJobTest, BodiesAllSkipsTheBodyThatCannotBeCalibratedAndNamesIt) {
+  TrackingJobOptions options = Options("ekf");
+  options.selection.body_prefix.clear();
+  options.selection.bodies = "all";
+  options.threads = 2;
+  TrackingJobResult result;
+  std::string error;
+  ASSERT_EQ(RunTrackingJob(options, &result, &error), 0) << error;
+  ASSERT_EQ(result.bodies.size(), 2u);
+  EXPECT_EQ(result.bodies[0].name, "A");
+  EXPECT_EQ(result.bodies[1].name, "B");
+  const std::string log = ReadBack(log_);
+  EXPECT_NE(log.find("note: --bodies=all leaves out 1 label(s) without a 'BODY:' prefix (loose)"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("warning: skipped (--bodies=all): " + input_ + ": body 'C'"), std::string::npos) << log;
+}
+
+TEST_F(TrackingJobTest, NamedBodyThatCannotBeCalibratedIsAnError) {
+  TrackingJobOptions options = Options("ekf");
+  options.selection.body_prefix = "A,C";
+  std::string error;
+  EXPECT_EQ(RunTrackingJob(options, nullptr, &error), kExitFailure);
+  EXPECT_NE(error.find(input_ + ": body 'C'"), std::string::npos) << error;
+
+  options.selection.body_prefix = "A,D";
+  EXPECT_EQ(RunTrackingJob(options, nullptr, &error), kExitUsage);
+  EXPECT_NE(error.find("'D:'"), std::string::npos) << error;
+}
+
+TEST_F(TrackingJobTest, LiveInputTracksOneBody) {
+  TrackingJobOptions options = Options("ekf");
+  options.input = "udp://127.0.0.1:9";
+  options.layout_from = input_;
+  std::string error;
+  EXPECT_EQ(RunTrackingJob(options, nullptr, &error), kExitUsage);
+  EXPECT_NE(error.find("live mode tracks one body; 2 are selected"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace mocap
