@@ -10,7 +10,7 @@ function(mocap_add_test test_source)
   target_compile_definitions(${test_name} PRIVATE
     MOCAP_SHARED_DATA_DIR="${MOCAP_SHARED_DATA_DIR}"
     MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    MOCAP_TOOLS_DIR="$<TARGET_FILE_DIR:mocap>")
+    MOCAP_TOOLS_DIR="$<TARGET_FILE_DIR:mocap_estimator>")
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60
                        WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()

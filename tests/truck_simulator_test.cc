@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "mocap/app/truth_csv.h"
+
 namespace mocap {
 namespace {
 

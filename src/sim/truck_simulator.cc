@@ -8,7 +8,6 @@
 
 #include <glog/logging.h>
 
-#include "mocap/io/atomic_file.h"
 #include "mocap/model/planar_kinematics.h"
 
 namespace mocap {
@@ -341,28 +340,6 @@ bool SimulateCalibrationDrive(uint64_t seed, double duration_s, TruckSimulation*
   options.path = DrivePath::kCalibration;
   options.duration_s = duration_s;
   return SimulateTruck(options, simulation, error);
-}
-
-bool WriteTruthCsv(const TruckSimulation& sim, const std::string& path, std::string* error) {
-  AtomicFileWriter file(path);
-  if (!file.Open(error)) return false;
-  std::ostream& out = file.stream();
-  out << "time_s,x_m,y_m,yaw_rad";
-  for (const std::string& label : sim.body.labels()) out << ',' << label << "_x_m," << label << "_y_m";
-  out << '\n';
-  char buffer[64];
-  for (int f = 0; f < sim.markers.num_frames(); ++f) {
-    const PlanarPose& p = sim.T_world_body[f];
-    std::snprintf(buffer, sizeof(buffer), "%.4f,%.6f,%.6f,%.6f", sim.markers.time_s(f), p.x_m, p.y_m,
-                  p.yaw_rad);
-    out << buffer;
-    for (const Eigen::Vector3d& m : sim.marker_world_true_m[f]) {
-      std::snprintf(buffer, sizeof(buffer), ",%.6f,%.6f", m.x(), m.y());
-      out << buffer;
-    }
-    out << '\n';
-  }
-  return file.Commit(error);
 }
 
 }  // namespace mocap

@@ -8,6 +8,7 @@
 
 #include "flag_check.h"
 
+#include "mocap/app/truth_csv.h"
 #include "mocap/io/marker_csv.h"
 #include "mocap/sim/truck_simulator.h"
 

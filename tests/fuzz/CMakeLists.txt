@@ -9,7 +9,9 @@ add_library(mocap_parsers STATIC
   ${PROJECT_SOURCE_DIR}/src/io/atomic_file.cc
   ${PROJECT_SOURCE_DIR}/src/io/c3d.cc
   ${PROJECT_SOURCE_DIR}/src/io/marker_csv.cc)
-target_include_directories(mocap_parsers PUBLIC ${PROJECT_SOURCE_DIR}/include)
+# Only the core and io include roots (CMakeLists.txt at the top): the parsers
+# cannot reach the estimation or any other layer.
+target_include_directories(mocap_parsers PUBLIC ${MOCAP_core_INCLUDE_ROOT} ${MOCAP_io_INCLUDE_ROOT})
 target_link_libraries(mocap_parsers PUBLIC Eigen3::Eigen glog::glog)
 target_compile_options(mocap_parsers PRIVATE -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
 

@@ -108,8 +108,4 @@ bool SimulateTruck(const TruckSimulatorOptions& options, TruckSimulation* simula
 bool SimulateCalibrationDrive(uint64_t seed, double duration_s, TruckSimulation* simulation,
                               std::string* error);
 
-// TRUTH.csv: time_s,x_m,y_m,yaw_rad then <label>_x_m,<label>_y_m per marker, one
-// row per frame. Written atomically.
-bool WriteTruthCsv(const TruckSimulation& simulation, const std::string& path, std::string* error);
-
 }  // namespace mocap
