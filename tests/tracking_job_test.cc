@@ -154,10 +154,10 @@ class TrackingJobTest : public ::testing::Test {
 };
 
 // The EKF gives the same bits with 1 and 4 threads. The window's last bits
-// depend on the heap addresses of its parameter blocks (they differ by about
-// 1e-16 already between a body run alone and the same body run after another
-// one on one thread), so it is held to 1e-9 (m, rad, m/s; covariance m^2) with
-// the same statuses and marker sources.
+// depend on what the process ran before (they differ as much between a body
+// run alone and the same body run after another one on one thread), so it is
+// held to 1e-9 (m, rad, m/s; covariance m^2) with the same statuses and marker
+// sources.
 TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
   for (const std::string mode : {"ekf", "window"}) {
     const double tolerance = mode == "ekf" ? 0.0 : 1e-9;

@@ -14,6 +14,7 @@
 #include "flag_check.h"
 
 #include "mocap/app/tracking_job.h"
+#include "mocap/app/worker_pool.h"
 
 DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-window smoother) "
               "or ekf (the paper's extended Kalman filter, the baseline)");
@@ -70,6 +71,9 @@ DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused 
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
             "each one, one estimate per frame; not with --model=truck or live input");
+DEFINE_int32(threads, mocap::DefaultThreadCount(), "several bodies (offline): how many are "
+             "estimated in parallel, >= 1 (default: the number of cores); the files are written in "
+             "body order as with one thread");
 
 namespace {
 
@@ -186,6 +190,7 @@ int main(int argc, char** argv) {
   job.live_rate_hz = FLAGS_rate_hz;
   job.lost_after_s = FLAGS_lost_after_s;
   job.stats_every_s = FLAGS_stats_every_s;
+  job.threads = FLAGS_threads;
   const int status = mocap::RunTrackingJob(job, /*result=*/nullptr, &error);
   return status == 0 ? 0 : Fail(status, error);
 }
