@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "mocap/app/body_selection.h"
-#include "mocap/app/live_runner.h"
 #include "mocap/core/estimate.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/model/actuator_fit.h"
