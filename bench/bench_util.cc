@@ -184,5 +184,19 @@ std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int
   return estimator;
 }
 
+void WindowSweep(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"window", "markers", "hidden", "model"});
+  for (int model : {kModelTruck, kModelUnicycle}) {
+    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
+      for (int window : {10, 20, 50, 100, 200}) b->Args({window, 3, hidden, model});
+    }
+  }
+  for (int markers : {4, 8}) {
+    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
+      for (int window : {10, 20, 50, 100, 200}) b->Args({window, markers, hidden, kModel3d});
+    }
+  }
+}
+
 }  // namespace bench
 }  // namespace mocap

@@ -78,5 +78,10 @@ std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int
 // (seed 2013, 120 s).
 TruckActuatorModel FittedTruckActuator();
 
+// The sweep of BM_WindowTick and its yardstick BM_NaiveRebuildTick (arguments
+// window, markers, hidden, model): planar models at 3 markers, cv3d at 4 and 8,
+// windows 10..200, each occlusion.
+void WindowSweep(benchmark::internal::Benchmark* b);
+
 }  // namespace bench
 }  // namespace mocap

@@ -432,23 +432,8 @@ void BM_NaiveRebuildTick(benchmark::State& state) {
   }
 }
 
-// The sweep of BM_WindowTick (window_tick_bench.cc, WindowSweep).
-void NaiveSweep(benchmark::internal::Benchmark* b) {
-  b->ArgNames({"window", "markers", "hidden", "model"});
-  for (int model : {kModelTruck, kModelUnicycle}) {
-    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
-      for (int window : {10, 20, 50, 100, 200}) b->Args({window, 3, hidden, model});
-    }
-  }
-  for (int markers : {4, 8}) {
-    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
-      for (int window : {10, 20, 50, 100, 200}) b->Args({window, markers, hidden, kModel3d});
-    }
-  }
-}
-
 BENCHMARK(BM_NaiveRebuildTick)
-    ->Apply(NaiveSweep)
+    ->Apply(WindowSweep)
     ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
     ->Iterations(kTimedTicks)
     ->UseManualTime()

@@ -91,20 +91,6 @@ void BM_WindowTick(benchmark::State& state) {
   state.SetLabel(std::string(ModelName(model)) + " " + HiddenName(hidden));
 }
 
-void WindowSweep(benchmark::internal::Benchmark* b) {
-  b->ArgNames({"window", "markers", "hidden", "model"});
-  for (int model : {kModelTruck, kModelUnicycle}) {
-    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
-      for (int window : {10, 20, 50, 100, 200}) b->Args({window, 3, hidden, model});
-    }
-  }
-  for (int markers : {4, 8}) {
-    for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) {
-      for (int window : {10, 20, 50, 100, 200}) b->Args({window, markers, hidden, kModel3d});
-    }
-  }
-}
-
 BENCHMARK(BM_WindowTick)
     ->Apply(WindowSweep)
     ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })

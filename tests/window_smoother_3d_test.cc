@@ -60,6 +60,17 @@ double HiddenRmseM(const std::vector<Estimate>& estimates, const SimulatedBody3d
   return *count > 0 ? std::sqrt(sq / *count) : 0.0;
 }
 
+// 4 markers, 2 s at 100 Hz: one marker seen for 0.4 s from 1.0 s, then two for
+// 0.4 s from 1.5 s.
+SimulatedBody3d SimulateGaps(uint64_t seed) {
+  RigidBodySimulator3dOptions sim_options;
+  sim_options.seed = seed;
+  sim_options.num_markers = 4;
+  sim_options.duration_s = 2.0;
+  sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.4}, {{2, 3}, 1.5, 0.4}};
+  return Simulate(sim_options);
+}
+
 TEST(WindowSmoother3dTest, CreateValidatesOptionsAndBody) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.duration_s = 0.1;
@@ -167,12 +178,7 @@ TEST(WindowSmoother3dTest, AtLeastAsGoodAsTheEkfOnAGap) {
   double window_sq = 0.0, ekf_sq = 0.0;
   int total = 0;
   for (uint64_t seed : {21, 22, 23}) {
-    RigidBodySimulator3dOptions sim_options;
-    sim_options.seed = seed;
-    sim_options.num_markers = 4;
-    sim_options.duration_s = 2.0;
-    sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.4}, {{2, 3}, 1.5, 0.4}};
-    const SimulatedBody3d sim = Simulate(sim_options);
+    const SimulatedBody3d sim = SimulateGaps(seed);
     std::string error;
     auto window = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
     ASSERT_NE(window, nullptr) << error;
@@ -221,12 +227,7 @@ TEST(WindowSmoother3dTest, EarlyStopMatchesAFullyConvergedSolve) {
   double hidden_sq[3] = {0.0, 0.0, 0.0}, iterations[3] = {0.0, 0.0, 0.0};
   int hidden = 0, ticks = 0, compared = 0;
   for (uint64_t seed : {21, 22, 23}) {
-    RigidBodySimulator3dOptions sim_options;
-    sim_options.seed = seed;
-    sim_options.num_markers = 4;
-    sim_options.duration_s = 2.0;
-    sim_options.occlusions = {{{1, 2, 3}, 1.0, 0.4}, {{2, 3}, 1.5, 0.4}};
-    const SimulatedBody3d sim = Simulate(sim_options);
+    const SimulatedBody3d sim = SimulateGaps(seed);
     std::string error;
     std::unique_ptr<SpatialWindowSmoother> windows[3];
     for (int w = 0; w < 3; ++w) {
