@@ -23,23 +23,20 @@ constexpr double kMinStepS = 1e-9;
 
 bool Ekf3dOptions::IsValid(std::string* error) const {
   if (!model.IsValid(error)) return false;
-  const std::pair<const char*, double> positives[] = {
-      {"marker_noise_stddev_m", marker_noise_stddev_m},
-      {"gate_chi2", gate_chi2},
-      {"reanchor_fit_rms_m", reanchor_fit_rms_m},
-      {"lost_timeout_s", lost_timeout_s},
-      {"max_prediction_step_s", max_prediction_step_s},
-      {"init_position_stddev_m", init_position_stddev_m},
-      {"init_rotation_stddev_rad", init_rotation_stddev_rad},
-      {"init_velocity_stddev_mps", init_velocity_stddev_mps},
-      {"init_angular_velocity_stddev_radps", init_angular_velocity_stddev_radps},
-  };
-  for (const auto& [name, value] : positives) {
-    if (!Positive(value)) {
-      *error = std::string("ekf 3d: ") + name + " must be > 0, got " + std::to_string(value);
-      return false;
-    }
-  }
+  const bool positive = CheckAllPositive(
+      {
+          {"marker_noise_stddev_m", marker_noise_stddev_m},
+          {"gate_chi2", gate_chi2},
+          {"reanchor_fit_rms_m", reanchor_fit_rms_m},
+          {"lost_timeout_s", lost_timeout_s},
+          {"max_prediction_step_s", max_prediction_step_s},
+          {"init_position_stddev_m", init_position_stddev_m},
+          {"init_rotation_stddev_rad", init_rotation_stddev_rad},
+          {"init_velocity_stddev_mps", init_velocity_stddev_mps},
+          {"init_angular_velocity_stddev_radps", init_angular_velocity_stddev_radps},
+      },
+      "ekf 3d: ", error);
+  if (!positive) return false;
   if (reinit_after_rejected_ticks < 1) {
     *error = "ekf 3d: reinit_after_rejected_ticks must be >= 1, got " +
              std::to_string(reinit_after_rejected_ticks);

@@ -303,22 +303,19 @@ bool WindowOptions::IsValid(std::string* error) const {
     *error = "max_iterations must be >= 1, got " + std::to_string(max_iterations);
     return false;
   }
-  const std::pair<const char*, double> positives[] = {
-      {"max_solve_ms", max_solve_ms},
-      {"marker_noise_stddev_m", marker_noise_stddev_m},
-      {"loss_scale_m", loss_scale_m},
-      {"outlier_gate_m", outlier_gate_m},
-      {"distance_stddev_m", distance_stddev_m},
-      {"layout_gauge_stddev_m", layout_gauge_stddev_m},
-      {"reanchor_distance_m", reanchor_distance_m},
-      {"lost_timeout_s", lost_timeout_s},
-  };
-  for (const auto& [name, value] : positives) {
-    if (!Positive(value)) {
-      *error = std::string(name) + " must be > 0, got " + std::to_string(value);
-      return false;
-    }
-  }
+  const bool positive = CheckAllPositive(
+      {
+          {"max_solve_ms", max_solve_ms},
+          {"marker_noise_stddev_m", marker_noise_stddev_m},
+          {"loss_scale_m", loss_scale_m},
+          {"outlier_gate_m", outlier_gate_m},
+          {"distance_stddev_m", distance_stddev_m},
+          {"layout_gauge_stddev_m", layout_gauge_stddev_m},
+          {"reanchor_distance_m", reanchor_distance_m},
+          {"lost_timeout_s", lost_timeout_s},
+      },
+      "", error);
+  if (!positive) return false;
   return init.IsValid(error);
 }
 

@@ -55,19 +55,15 @@ bool TruckModelOptions::IsValid(std::string* error) const {
     *error = "truck model: delay_tick_rate_hz must be > 0";
     return false;
   }
-  const std::pair<const char*, double> prior_stddevs[] = {
-      {"throttle_gain_stddev", actuator_prior.throttle_gain_stddev},
-      {"throttle_offset_stddev_mps", actuator_prior.throttle_offset_stddev_mps},
-      {"steering_gain_stddev", actuator_prior.steering_gain_stddev},
-      {"steering_offset_stddev_radps", actuator_prior.steering_offset_stddev_radps},
-  };
-  for (const auto& [name, value] : prior_stddevs) {
-    if (!Positive(value)) {
-      *error = std::string("truck actuator prior: ") + name + " must be > 0, got " +
-               std::to_string(value);
-      return false;
-    }
-  }
+  const bool positive = CheckAllPositive(
+      {
+          {"throttle_gain_stddev", actuator_prior.throttle_gain_stddev},
+          {"throttle_offset_stddev_mps", actuator_prior.throttle_offset_stddev_mps},
+          {"steering_gain_stddev", actuator_prior.steering_gain_stddev},
+          {"steering_offset_stddev_radps", actuator_prior.steering_offset_stddev_radps},
+      },
+      "truck actuator prior: ", error);
+  if (!positive) return false;
   return CheckNonNegative(speed_noise_m_per_sqrt_s, "truck speed_noise_m_per_sqrt_s", error) &&
          CheckNonNegative(yaw_rate_noise_rad_per_sqrt_s, "truck yaw_rate_noise_rad_per_sqrt_s",
                           error) &&

@@ -1,6 +1,8 @@
 #include "mocap/sim/rigid_body_simulator_3d.h"
 
 #include <cmath>
+
+#include "mocap/core/math.h"
 #include <random>
 
 #include <Eigen/Geometry>
@@ -9,11 +11,10 @@
 namespace mocap {
 namespace {
 
-constexpr double kTwoPi = 6.28318530717958647692;
+constexpr double kTwoPi = 2.0 * kPi;
 constexpr int kSinusoidsPerAxis = 3;
 constexpr int kSubSteps = 20;
 
-bool PositiveFinite(double value) { return std::isfinite(value) && value > 0.0; }
 
 struct Sinusoid {
   double amplitude = 0.0;
@@ -94,22 +95,19 @@ bool RigidBodySimulator3dOptions::IsValid(std::string* error) const {
     *error = "simulator 3d: num_markers must be in 3..8, got " + std::to_string(num_markers);
     return false;
   }
-  const std::pair<const char*, double> positives[] = {
-      {"rate_hz", rate_hz},
-      {"duration_s", duration_s},
-      {"marker_noise_stddev_m", marker_noise_stddev_m},
-      {"layout_radius_m", layout_radius_m},
-      {"position_min_frequency_hz", position_min_frequency_hz},
-      {"position_max_frequency_hz", position_max_frequency_hz},
-      {"angular_min_frequency_hz", angular_min_frequency_hz},
-      {"angular_max_frequency_hz", angular_max_frequency_hz},
-  };
-  for (const auto& [name, value] : positives) {
-    if (!PositiveFinite(value)) {
-      *error = std::string("simulator 3d: ") + name + " must be > 0, got " + std::to_string(value);
-      return false;
-    }
-  }
+  const bool positive = CheckAllPositive(
+      {
+          {"rate_hz", rate_hz},
+          {"duration_s", duration_s},
+          {"marker_noise_stddev_m", marker_noise_stddev_m},
+          {"layout_radius_m", layout_radius_m},
+          {"position_min_frequency_hz", position_min_frequency_hz},
+          {"position_max_frequency_hz", position_max_frequency_hz},
+          {"angular_min_frequency_hz", angular_min_frequency_hz},
+          {"angular_max_frequency_hz", angular_max_frequency_hz},
+      },
+      "simulator 3d: ", error);
+  if (!positive) return false;
   if (!(position_amplitude_m >= 0.0) || !(angular_velocity_amplitude_radps >= 0.0)) {
     *error = "simulator 3d: the motion amplitudes must be >= 0";
     return false;

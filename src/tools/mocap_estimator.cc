@@ -133,7 +133,7 @@ int main(int argc, char** argv) {
   config.marker_noise_stddev_m = FLAGS_marker_noise_m;
   // --gate_chi2 and --lost_timeout_s reach every model (the factory copies them);
   // an unset gate keeps each EKF's own (2 dof planar, 3 dof spatial).
-  if (!gflags::GetCommandLineFlagInfoOrDie("gate_chi2").is_default) {
+  if (FlagGiven("gate_chi2")) {
     if (FLAGS_mode == "window") {
       return Fail(mocap::kExitUsage, "--gate_chi2 is the EKF's gate (--mode=ekf); the window "
                                      "rejects markers by its residual and robust loss");
@@ -141,25 +141,24 @@ int main(int argc, char** argv) {
     config.gate_chi2 = FLAGS_gate_chi2;
   }
   config.lost_timeout_s = FLAGS_lost_timeout_s;
-  config.window.window_ticks = FLAGS_window;
-  config.window.max_solve_ms = FLAGS_max_solve_ms;
-  config.window.max_iterations = FLAGS_max_iterations;
-  config.window.loss_scale_m = FLAGS_loss_scale_m;
-  if (!mocap::ParseRobustLossType(FLAGS_loss, &config.window.loss_type, &error)) {
+  // The window flags over each model family's own defaults (the planar ones
+  // are the flags' defaults; spatial bodies keep theirs unless a flag is given).
+  mocap::RobustLossType loss_type;
+  if (!mocap::ParseRobustLossType(FLAGS_loss, &loss_type, &error)) {
     return Fail(mocap::kExitUsage, "--loss: " + error);
+  }
+  for (mocap::WindowOptions* window : {&config.window, &config.window_3d}) {
+    if (FlagGiven("window")) window->window_ticks = FLAGS_window;
+    if (FlagGiven("max_solve_ms")) window->max_solve_ms = FLAGS_max_solve_ms;
+    if (FlagGiven("max_iterations")) window->max_iterations = FLAGS_max_iterations;
+    window->loss_scale_m = FLAGS_loss_scale_m;
+    window->loss_type = loss_type;
   }
   if (FLAGS_mode != "ekf" && FLAGS_mode != "window") {
     return Fail(mocap::kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf or window");
   }
   config.spatial = FLAGS_model == "constant_velocity_3d";
-  if (config.spatial) {
-    // The spatial window keeps its own defaults unless the flags are given.
-    if (FlagGiven("window")) config.window_3d.window_ticks = FLAGS_window;
-    if (FlagGiven("max_solve_ms")) config.window_3d.max_solve_ms = FLAGS_max_solve_ms;
-    if (FlagGiven("max_iterations")) config.window_3d.max_iterations = FLAGS_max_iterations;
-    config.window_3d.loss_scale_m = FLAGS_loss_scale_m;
-    config.window_3d.loss_type = config.window.loss_type;
-  } else if (!mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
+  if (!config.spatial && !mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
     return Fail(mocap::kExitUsage, "--model: " + error + " (or constant_velocity_3d for spatial bodies)");
   }
   if (!std::isfinite(FLAGS_rate_hz) || FLAGS_rate_hz < 0.0) {

@@ -2,6 +2,9 @@
 #pragma once
 
 #include <cmath>
+#include <initializer_list>
+#include <string>
+#include <utility>
 
 #include <Eigen/Core>
 
@@ -11,6 +14,20 @@ constexpr double kPi = 3.14159265358979323846;
 
 // True for a finite value above zero (option checks: standard deviations, budgets).
 inline bool Positive(double value) { return std::isfinite(value) && value > 0.0; }
+
+// Checks that every named value is Positive; false with *error =
+// "<prefix><name> must be > 0, got <value>" for the first that is not (option
+// checks: one loop for every options struct).
+inline bool CheckAllPositive(std::initializer_list<std::pair<const char*, double>> named_values,
+                             const char* prefix, std::string* error) {
+  for (const auto& [name, value] : named_values) {
+    if (!Positive(value)) {
+      *error = std::string(prefix) + name + " must be > 0, got " + std::to_string(value);
+      return false;
+    }
+  }
+  return true;
+}
 
 // The planar rotation by yaw_rad (counter-clockwise about z).
 inline Eigen::Matrix2d Rotation2d(double yaw_rad) {
