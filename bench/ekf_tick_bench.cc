@@ -5,8 +5,8 @@
 //
 // Arguments: markers, hidden (0 every marker seen, 1 marker 1 hidden, 2 all
 // hidden = prediction only, during the timed ticks), model (0 truck, 1
-// unicycle: planar EkfEstimator on the simulated truck, 3 markers; 2 cv3d:
-// Ekf3dEstimator on rigid_body_simulator_3d, 4 or 8 markers). Inputs and the
+// unicycle: EkfEstimator<TruckModel|UnicycleModel> on the simulated truck, 3 markers; 2 cv3d:
+// EkfEstimator<ConstantVelocity3dModel> on rigid_body_simulator_3d, 4 or 8 markers). Inputs and the
 // estimator are built outside the timing loop; 20 ticks initialise the filter
 // before timing; each timed iteration is one tick (manual timing, which adds
 // the ~20-30 ns of two steady_clock reads). Counters: bench_util.h.

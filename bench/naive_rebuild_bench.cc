@@ -307,7 +307,7 @@ class NaiveRebuildSmoother {
         State& previous = states_[k - 1];
         ceres::CostFunction* process = ProcessFactor<Model>::Create(
             previous.input_to_next, previous.dt_to_next_s,
-            Model::ProcessSqrtInformation(options_.model, previous.dt_to_next_s));
+            ProcessSqrtInformation<Model>(options_.model, previous.dt_to_next_s));
         if constexpr (kParamSize > 0) {
           problem->AddResidualBlock(process, nullptr, previous.x, state.x, params_.data());
         } else {

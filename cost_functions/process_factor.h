@@ -7,7 +7,8 @@
 // unicycle_model.h, constant_velocity_3d_model.h state it with its frames), u
 // the step's exogenous input (the truck's delayed commands) and S the
 // square-root information of the step's process noise
-// (Model::ProcessSqrtInformation, built once per factor: it depends on dt).
+// (ProcessSqrtInformation<Model> of state_model.h, from the model's
+// ProcessCovariance; built once per factor: it depends on dt).
 //
 // Parameter blocks, in this order: x_k [kStateSize], x_k+1 [kStateSize], and,
 // for a model with a persistent parameter block (kParamSize > 0, the truck's

@@ -7,33 +7,73 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
+#include "mocap/core/math.h"
+#include "mocap/model/constant_velocity_3d_model.h"
+#include "mocap/model/tangent_linearization.h"
+
 namespace mocap {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using Cv = ConstantVelocity3dModel;
+using State = Eigen::Matrix<double, Cv::kStateSize, 1>;
 
-SpatialState GenericState() {
+State GenericState() {
   SpatialState s;
   s.position_world_m = Eigen::Vector3d(0.3, -1.2, 0.9);
   s.q_world_body = QuaternionExp(Eigen::Vector3d(0.4, -0.7, 1.1));
   s.velocity_world_mps = Eigen::Vector3d(0.5, 0.2, -0.3);
   s.angular_velocity_body_radps = Eigen::Vector3d(1.3, -0.4, 2.2);
-  return s;
+  return Cv::FromSpatialState(s);
 }
 
-// Numerical error-state Jacobian of the step: column j is
-// BoxMinus(f(BoxPlus(x, h e_j)), f(BoxPlus(x, -h e_j))) / (2 h).
-ErrorStateMatrix NumericTransition(const SpatialState& x, double dt_s) {
+State Predict(const State& x, double dt_s) {
+  State next;
+  Cv::Predict(x.data(), nullptr, {}, dt_s, next.data());
+  return next;
+}
+State Plus(const State& x, const ErrorStateVector& d) {
+  State out;
+  Cv::Plus(x.data(), d.data(), out.data());
+  return out;
+}
+ErrorStateVector Minus(const State& y, const State& x) {
+  ErrorStateVector d;
+  Cv::Minus(y.data(), x.data(), d.data());
+  return d;
+}
+Eigen::Quaterniond Rotation(const State& x) { return Cv::ToSpatialState(x.data()).q_world_body; }
+
+// Numerical tangent Jacobian of the step: column j is
+// (f(x [+] h e_j) [-] f(x) - f(x [+] -h e_j) [-] f(x)) / (2 h).
+ErrorStateMatrix NumericTransition(const State& x, double dt_s) {
   constexpr double h = 1e-6;
   ErrorStateMatrix F;
+  const State centre = Predict(x, dt_s);
   for (int j = 0; j < kErrorStateSize; ++j) {
     ErrorStateVector d = ErrorStateVector::Zero();
     d[j] = h;
-    const SpatialState plus = ConstantVelocity3dPredict(BoxPlus(x, d), dt_s);
-    const SpatialState minus = ConstantVelocity3dPredict(BoxPlus(x, -d), dt_s);
-    const SpatialState centre = ConstantVelocity3dPredict(x, dt_s);
-    F.col(j) = (BoxMinus(plus, centre) - BoxMinus(minus, centre)) / (2 * h);
+    F.col(j) = (Minus(Predict(Plus(x, d), dt_s), centre) - Minus(Predict(Plus(x, -d), dt_s), centre)) /
+               (2 * h);
   }
+  return F;
+}
+
+// The closed form of constant_velocity_3d.h: dtheta' = Exp(w dt)^T dtheta +
+// Jr(w dt) dt dw, dp' = dp + dt dv (the test's oracle of the filter's F).
+Eigen::Matrix3d RightJacobianSo3(const Eigen::Vector3d& phi_rad) {
+  const double angle = phi_rad.norm();
+  const Eigen::Matrix3d K = SkewSymmetric(phi_rad);
+  if (angle < 1e-6) return Eigen::Matrix3d::Identity() - 0.5 * K + K * K / 6.0;
+  const double a2 = angle * angle;
+  return Eigen::Matrix3d::Identity() - (1.0 - std::cos(angle)) / a2 * K +
+         (angle - std::sin(angle)) / (a2 * angle) * K * K;
+}
+ErrorStateMatrix ClosedFormTransition(const State& x, double dt_s) {
+  ErrorStateMatrix F = ErrorStateMatrix::Identity();
+  const Eigen::Vector3d phi = Cv::ToSpatialState(x.data()).angular_velocity_body_radps * dt_s;
+  F.block<3, 3>(kErrPosition, kErrVelocity) = dt_s * Eigen::Matrix3d::Identity();
+  F.block<3, 3>(kErrRotation, kErrRotation) = QuaternionExp(phi).toRotationMatrix().transpose();
+  F.block<3, 3>(kErrRotation, kErrAngularVelocity) = dt_s * RightJacobianSo3(phi);
   return F;
 }
 
@@ -42,7 +82,7 @@ TEST(ConstantVelocity3dTest, StepIsHandCheckable) {
   s.position_world_m = Eigen::Vector3d(1.0, 2.0, 3.0);
   s.velocity_world_mps = Eigen::Vector3d(0.5, -1.0, 2.0);
   s.angular_velocity_body_radps = Eigen::Vector3d(0.0, 0.0, 1.0);
-  const SpatialState next = ConstantVelocity3dPredict(s, 0.5);
+  const SpatialState next = Cv::ToSpatialState(Predict(Cv::FromSpatialState(s), 0.5).data());
   EXPECT_NEAR((next.position_world_m - Eigen::Vector3d(1.25, 1.5, 4.0)).norm(), 0.0, 1e-12);
   // Identity turned by w dt = 0.5 rad about z.
   const Eigen::Quaterniond expected(Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitZ()));
@@ -51,26 +91,50 @@ TEST(ConstantVelocity3dTest, StepIsHandCheckable) {
   EXPECT_EQ(next.angular_velocity_body_radps, s.angular_velocity_body_radps);
   // The angular velocity is in the body frame: q' = q Exp(w dt), not Exp(w dt) q.
   s.q_world_body = Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitX()));
-  const SpatialState turned = ConstantVelocity3dPredict(s, 0.5);
+  const SpatialState turned = Cv::ToSpatialState(Predict(Cv::FromSpatialState(s), 0.5).data());
   const Eigen::Quaterniond body_expected = s.q_world_body * expected;
   EXPECT_NEAR(turned.q_world_body.angularDistance(body_expected), 0.0, 1e-12);
   EXPECT_GT(turned.q_world_body.angularDistance(expected * s.q_world_body), 0.1);
 }
 
-TEST(ConstantVelocity3dTest, TransitionMatchesNumericDerivative) {
+// The filter's F, derived from the window's process residual
+// (TangentLinearization), against numeric differences of the step and against
+// the closed form; its Q is the model's process covariance (B = I in 3D).
+TEST(ConstantVelocity3dTest, FilterTransitionMatchesNumericAndClosedForm) {
   const double dt_s = 0.05;
-  SpatialState generic = GenericState();
-  SpatialState identity = generic;
-  identity.q_world_body = Eigen::Quaterniond::Identity();
-  SpatialState near_pi = generic;
-  near_pi.q_world_body = QuaternionExp(Eigen::Vector3d(0.0, 0.0, kPi - 1e-4));
-  SpatialState still = generic;
-  still.angular_velocity_body_radps.setZero();  // Exp at exactly zero
-  for (const SpatialState& x : {generic, identity, near_pi, still}) {
-    const ErrorStateMatrix analytic = ConstantVelocity3dTransition(x, dt_s);
+  const State generic = GenericState();
+  State identity = generic;
+  identity.segment<4>(Cv::kQ) = Eigen::Quaterniond::Identity().coeffs();
+  State near_pi = generic;
+  near_pi.segment<4>(Cv::kQ) = QuaternionExp(Eigen::Vector3d(0.0, 0.0, kPi - 1e-4)).coeffs();
+  State still = generic;
+  still.segment<3>(Cv::kW).setZero();  // Exp at exactly zero
+  const ConstantVelocity3dOptions options;
+  for (const State& x : {generic, identity, near_pi, still}) {
+    State next;
+    ErrorStateMatrix F, Q;
+    TangentLinearization<Cv>::Step(x.data(), nullptr, {}, options, dt_s, next.data(), &F, &Q);
     const ErrorStateMatrix numeric = NumericTransition(x, dt_s);
-    EXPECT_LT((analytic - numeric).cwiseAbs().maxCoeff(), 1e-7)
-        << "analytic\n" << analytic << "\nnumeric\n" << numeric;
+    EXPECT_LT((F - numeric).cwiseAbs().maxCoeff(), 1e-7) << "F\n" << F << "\nnumeric\n" << numeric;
+    EXPECT_LT((F - ClosedFormTransition(x, dt_s)).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT((Q - ConstantVelocity3dProcessNoise(options, dt_s)).cwiseAbs().maxCoeff(), 1e-15);
+    EXPECT_LT(Minus(next, Predict(x, dt_s)).norm(), 1e-15);
+  }
+}
+
+TEST(ConstantVelocity3dTest, RightJacobianOracleMatchesDefinition) {
+  for (const Eigen::Vector3d& phi : {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(1e-8, 0, 0),
+                                     Eigen::Vector3d(0.5, -1.0, 0.7), Eigen::Vector3d(0, 0, 3.0)}) {
+    const Eigen::Matrix3d Jr = RightJacobianSo3(phi);
+    for (int j = 0; j < 3; ++j) {
+      const double h = 1e-6;
+      const Eigen::Vector3d d = h * Eigen::Vector3d::Unit(j);
+      const Eigen::Vector3d column =
+          (QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi + d)))) -
+           QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi - d))))) /
+          (2 * h);
+      EXPECT_LT((Jr.col(j) - column).norm(), 1e-7) << "phi " << phi.transpose() << " col " << j;
+    }
   }
 }
 
@@ -105,8 +169,8 @@ TEST(ConstantVelocity3dTest, ProcessNoiseMatchesMonteCarlo) {
   const double h = dt / substeps;
   std::mt19937_64 engine(7);
   std::normal_distribution<double> normal(0.0, 1.0);
-  const SpatialState start = GenericState();
-  const SpatialState predicted = ConstantVelocity3dPredict(start, dt);
+  const SpatialState start = Cv::ToSpatialState(GenericState().data());
+  const State predicted = Predict(GenericState(), dt);
   ErrorStateMatrix sample = ErrorStateMatrix::Zero();
   for (int r = 0; r < runs; ++r) {
     SpatialState x = start;
@@ -122,7 +186,7 @@ TEST(ConstantVelocity3dTest, ProcessNoiseMatchesMonteCarlo) {
       x.velocity_world_mps += a * h;
       x.angular_velocity_body_radps += alpha * h;
     }
-    const ErrorStateVector e = BoxMinus(x, predicted);
+    const ErrorStateVector e = Minus(Cv::FromSpatialState(x), predicted);
     sample += e * e.transpose();
   }
   sample /= runs;
@@ -136,36 +200,19 @@ TEST(ConstantVelocity3dTest, ProcessNoiseMatchesMonteCarlo) {
   EXPECT_NEAR(sample(kErrPosition, kErrVelocity) / Q(kErrPosition, kErrVelocity), 1.0, 0.1);
 }
 
-TEST(ConstantVelocity3dTest, ExpLogAndBoxPlusRoundTrip) {
+TEST(ConstantVelocity3dTest, ExpLogAndPlusMinusRoundTrip) {
   for (const Eigen::Vector3d& phi :
        {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1e-9, -2e-9, 3e-9), Eigen::Vector3d(0.3, -0.2, 0.1),
         Eigen::Vector3d(0, kPi - 1e-6, 0), Eigen::Vector3d(Eigen::Vector3d(1.0, 1.0, 1.0).normalized() * 3.0)}) {
     EXPECT_LT((QuaternionLog(QuaternionExp(phi)) - phi).norm(), 1e-9) << phi.transpose();
   }
-  const SpatialState a = GenericState();
+  const State a = GenericState();
   ErrorStateVector d;
   d << 0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 1, 2, 3, -1, -2, -3;
-  EXPECT_LT((BoxMinus(BoxPlus(a, d), a) - d).norm(), 1e-12);
+  EXPECT_LT((Minus(Plus(a, d), a) - d).norm(), 1e-12);
   // The rotation error is in the body frame: q_b = q_a Exp(dtheta).
-  const SpatialState b = BoxPlus(a, d);
-  const Eigen::Quaterniond body_turn = a.q_world_body * QuaternionExp(Eigen::Vector3d(0.4, -0.5, 0.6));
-  EXPECT_NEAR(b.q_world_body.angularDistance(body_turn), 0.0, 1e-12);
-}
-
-TEST(ConstantVelocity3dTest, RightJacobianMatchesDefinition) {
-  for (const Eigen::Vector3d& phi : {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(1e-8, 0, 0),
-                                     Eigen::Vector3d(0.5, -1.0, 0.7), Eigen::Vector3d(0, 0, 3.0)}) {
-    const Eigen::Matrix3d Jr = RightJacobianSo3(phi);
-    for (int j = 0; j < 3; ++j) {
-      const double h = 1e-6;
-      const Eigen::Vector3d d = h * Eigen::Vector3d::Unit(j);
-      const Eigen::Vector3d column =
-          (QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi + d)))) -
-           QuaternionLog(Eigen::Quaterniond(QuaternionExp(phi).conjugate() * QuaternionExp(Eigen::Vector3d(phi - d))))) /
-          (2 * h);
-      EXPECT_LT((Jr.col(j) - column).norm(), 1e-7) << "phi " << phi.transpose() << " col " << j;
-    }
-  }
+  const Eigen::Quaterniond body_turn = Rotation(a) * QuaternionExp(Eigen::Vector3d(0.4, -0.5, 0.6));
+  EXPECT_NEAR(Rotation(Plus(a, d)).angularDistance(body_turn), 0.0, 1e-12);
 }
 
 TEST(ConstantVelocity3dTest, OptionsAreValidated) {

@@ -1,4 +1,4 @@
-#include "mocap/estimation/ekf_3d.h"
+#include "mocap/estimation/ekf.h"
 
 #include <algorithm>
 #include <cmath>
@@ -35,8 +35,8 @@ SimulatedBody3d Simulate(const RigidBodySimulator3dOptions& options) {
   return sim;
 }
 
-Ekf3dOptions TestOptions() {
-  Ekf3dOptions options;
+SpatialEkf::Options TestOptions() {
+  SpatialEkf::Options options;
   options.marker_noise_stddev_m = 0.0005;
   return options;
 }
@@ -56,18 +56,18 @@ TEST(Ekf3dTest, CreateValidatesOptionsAndBody) {
                                     {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0, 0.1, 0),
                                      Eigen::Vector3d(0, 0, 0.1)},
                                     &body, &error));
-  Ekf3dOptions options = TestOptions();
-  EXPECT_NE(Ekf3dEstimator::Create(options, body, &error), nullptr) << error;
+  SpatialEkf::Options options = TestOptions();
+  EXPECT_NE(SpatialEkf::Create(options, body, &error), nullptr) << error;
   options.gate_chi2 = -1.0;
-  EXPECT_EQ(Ekf3dEstimator::Create(options, body, &error), nullptr);
+  EXPECT_EQ(SpatialEkf::Create(options, body, &error), nullptr);
   EXPECT_NE(error.find("gate_chi2"), std::string::npos) << error;
   options = TestOptions();
   options.model.linear_acceleration_noise_mps2_sqrt_s = 0.0;
-  EXPECT_EQ(Ekf3dEstimator::Create(options, body, &error), nullptr);
+  EXPECT_EQ(SpatialEkf::Create(options, body, &error), nullptr);
   RigidBody two;
   ASSERT_TRUE(RigidBody::FromLayout({"a", "b"}, {Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(0, 0.1, 0)},
                                     &two, &error));
-  EXPECT_EQ(Ekf3dEstimator::Create(TestOptions(), two, &error), nullptr);
+  EXPECT_EQ(SpatialEkf::Create(TestOptions(), two, &error), nullptr);
   EXPECT_NE(error.find("3 markers"), std::string::npos) << error;
 }
 
@@ -77,7 +77,7 @@ TEST(Ekf3dTest, InitialisesOnlyFromThreeMarkers) {
   sim_options.occlusions = {{{2, 3}, 0.0, 0.1}};  // only 2 markers seen at first
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  auto ekf = SpatialEkf::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(ekf, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(ekf.get(), sim);
   EXPECT_EQ(estimates[0].status, EstimateStatus::kUninitialized);
@@ -96,7 +96,7 @@ TEST(Ekf3dTest, TracksAndPredictsHiddenMarkers) {
   sim_options.occlusions = {{{0}, 1.0, 2.0}, {{1, 2}, 3.5, 1.0}, {{0, 1, 2, 3}, 5.5, 0.3}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  auto ekf = SpatialEkf::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(ekf, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(ekf.get(), sim);
   double position_sq = 0.0, rotation_sq = 0.0;
@@ -156,7 +156,7 @@ TEST(Ekf3dTest, PoseNeesIsConsistent) {
     sim_options.occlusions = {{{0, 1}, 1.5, 0.25}, {{1, 2, 3}, 2.5, 0.15}};
     const SimulatedBody3d sim = Simulate(sim_options);
     std::string error;
-    auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+    auto ekf = SpatialEkf::Create(TestOptions(), sim.body, &error);
     ASSERT_NE(ekf, nullptr) << error;
     const std::vector<Estimate> estimates = RunEstimator(ekf.get(), sim);
     ASSERT_EQ(static_cast<int>(estimates.size()), kFrames);
@@ -198,7 +198,7 @@ TEST(Ekf3dTest, UnobservedRotationShowsInTheCovariance) {
   sim_options.occlusions = {{{2, 3}, 1.0, 1.0}, {{1, 2, 3}, 2.5, 1.0}};
   const SimulatedBody3d sim = Simulate(sim_options);
   std::string error;
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), sim.body, &error);
+  auto ekf = SpatialEkf::Create(TestOptions(), sim.body, &error);
   ASSERT_NE(ekf, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(ekf.get(), sim);
   const Eigen::Vector3d line_body =
@@ -250,9 +250,9 @@ TEST(Ekf3dTest, GatesAnOutlierAndReportsLost) {
   // A reflection 5 cm off marker 2 in frame 100.
   sim.recording.SetPosition(100, 2, sim.truth[100].marker_world_m[2] + Eigen::Vector3d(0.05, 0, 0));
   std::string error;
-  Ekf3dOptions options = TestOptions();
+  SpatialEkf::Options options = TestOptions();
   options.lost_timeout_s = 1.0;
-  auto ekf = Ekf3dEstimator::Create(options, sim.body, &error);
+  auto ekf = SpatialEkf::Create(options, sim.body, &error);
   ASSERT_NE(ekf, nullptr) << error;
   const std::vector<Estimate> estimates = RunEstimator(ekf.get(), sim);
   EXPECT_EQ(estimates[100].markers_rejected, 1);
@@ -278,7 +278,7 @@ struct JerkRun {
 
 JerkRun RunJerk(const RigidBody& body, const std::function<void(Frame*)>& after_jerk = nullptr) {
   std::string error;
-  auto ekf = Ekf3dEstimator::Create(TestOptions(), body, &error);
+  auto ekf = SpatialEkf::Create(TestOptions(), body, &error);
   EXPECT_NE(ekf, nullptr) << error;
   const int n = body.num_markers();
   const Eigen::Quaterniond q_after(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));

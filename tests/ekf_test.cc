@@ -2,11 +2,13 @@
 
 #include <cmath>
 #include <random>
+#include <type_traits>
 
 #include <Eigen/Dense>
 #include <glog/logging.h>
 #include <gtest/gtest.h>
 
+#include "mocap/core/math.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/model/actuator_fit.h"
 #include "mocap/sim/truck_simulator.h"
@@ -29,9 +31,9 @@ const TruckActuatorModel& FittedActuator() {
   return model;
 }
 
-EkfOptions TruckOptions() {
-  EkfOptions options;
-  options.model.truck.actuator = FittedActuator();
+TruckEkf::Options TruckOptions() {
+  TruckEkf::Options options;
+  options.model.actuator = FittedActuator();
   return options;
 }
 
@@ -40,20 +42,23 @@ struct SimRun {
   std::vector<Estimate> estimates;
 };
 
-SimRun Simulate(TruckSimulatorOptions sim_options, const EkfOptions& ekf_options,
-             void (*tamper)(Recording*) = nullptr) {
+template <class Model>
+SimRun Simulate(TruckSimulatorOptions sim_options, const EkfEstimatorOptions<Model>& ekf_options,
+                void (*tamper)(Recording*) = nullptr) {
   SimRun run;
   std::string error;
   EXPECT_TRUE(SimulateTruck(sim_options, &run.sim, &error)) << error;
   if (tamper != nullptr) tamper(&run.sim.markers);
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(ekf_options, run.sim.body, &error);
+  std::unique_ptr<EkfEstimator<Model>> ekf =
+      EkfEstimator<Model>::Create(ekf_options, run.sim.body, &error);
   EXPECT_TRUE(ekf != nullptr) << error;
   EXPECT_TRUE(RunOffline(run.sim.markers, OfflineRunOptions(), ekf.get(), &run.estimates, &error)) << error;
   return run;
 }
 
+template <class Model = TruckModel>
 SimRun SimulateCase(int case_number, DrivePath path = DrivePath::kCircle, uint64_t seed = 1,
-                 const EkfOptions& options = TruckOptions()) {
+                    const EkfEstimatorOptions<Model>& options = TruckOptions()) {
   TruckSimulatorOptions sim_options;
   sim_options.seed = seed;
   sim_options.path = path;
@@ -62,74 +67,105 @@ SimRun SimulateCase(int case_number, DrivePath path = DrivePath::kCircle, uint64
   return Simulate(sim_options, options);
 }
 
-std::unique_ptr<EkfEstimator> MakeEkf(ProcessModelKind kind) {
-  EkfOptions options = TruckOptions();
-  options.model.kind = kind;
+template <class Model>
+std::unique_ptr<EkfEstimator<Model>> MakeEkf() {
+  EkfEstimatorOptions<Model> options;
+  if constexpr (std::is_same_v<Model, TruckModel>) options.model.actuator = FittedActuator();
   std::string error;
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, SimulatedTruckBody(), &error);
+  std::unique_ptr<EkfEstimator<Model>> ekf =
+      EkfEstimator<Model>::Create(options, SimulatedTruckBody(), &error);
   CHECK(ekf != nullptr) << error;
   ekf->AddControls(0.0, Controls{80.0, 60.0});
   ekf->AddControls(0.5, Controls{83.0, 75.0});
   return ekf;
 }
 
-// Central differences of a vector function of the state.
-template <typename Function>
-Eigen::MatrixXd NumericJacobian(const Eigen::VectorXd& x, int rows, Function f) {
+// Central differences of a vector function of the planar state (the yaw
+// difference of the outputs wrapped when `wrap_yaw_row`).
+template <int kRows, int kSize, typename Function>
+Eigen::Matrix<double, kRows, kSize> NumericJacobian(const Eigen::Matrix<double, kSize, 1>& x,
+                                                    bool wrap_yaw_row, Function f) {
   constexpr double kStep = 1e-6;
-  Eigen::MatrixXd J(rows, x.size());
-  for (int c = 0; c < x.size(); ++c) {
-    Eigen::VectorXd plus = x, minus = x;
+  Eigen::Matrix<double, kRows, kSize> J;
+  for (int c = 0; c < kSize; ++c) {
+    Eigen::Matrix<double, kSize, 1> plus = x, minus = x;
     plus(c) += kStep;
     minus(c) -= kStep;
-    J.col(c) = (f(plus) - f(minus)) / (2.0 * kStep);
+    Eigen::Matrix<double, kRows, 1> difference = f(plus) - f(minus);
+    if (wrap_yaw_row) difference(kTruckYaw) = WrapAngleDiff(difference(kTruckYaw));
+    J.col(c) = difference / (2.0 * kStep);
   }
   return J;
 }
 
-TEST(EkfTest, ProcessAndObservationJacobiansMatchNumericDifferentiation) {
-  std::mt19937_64 rng(11);
+// F = d Predict / d x (the planar chart is Euclidean), H = d MarkerWorld / d x,
+// Q symmetric positive semi-definite, at random states.
+template <class Model>
+void CheckJacobians(std::mt19937_64* rng) {
+  using Ekf = EkfEstimator<Model>;
+  using State = typename Ekf::StateVector;
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
-  for (ProcessModelKind kind : {ProcessModelKind::kTruck, ProcessModelKind::kUnicycle}) {
-    const std::unique_ptr<EkfEstimator> ekf = MakeEkf(kind);
-    for (int trial = 0; trial < 20; ++trial) {
-      Eigen::VectorXd x(ekf->state_size());
-      for (int i = 0; i < x.size(); ++i) x(i) = 3.0 * uniform(rng);
-      const double time_s = 0.3 + 0.5 * (trial % 3);
-      const double dt_s = 0.1;
-      Eigen::VectorXd next;
-      Eigen::MatrixXd F, Q;
-      ekf->PredictStep(x, time_s, dt_s, &next, &F, &Q);
-      const Eigen::MatrixXd F_numeric = NumericJacobian(x, x.size(), [&](const Eigen::VectorXd& v) {
-        Eigen::VectorXd n;
-        Eigen::MatrixXd f, q;
-        ekf->PredictStep(v, time_s, dt_s, &n, &f, &q);
-        return n;
+  const std::unique_ptr<Ekf> ekf = MakeEkf<Model>();
+  for (int trial = 0; trial < 20; ++trial) {
+    State x;
+    for (int i = 0; i < x.size(); ++i) x(i) = 3.0 * uniform(*rng);
+    const double time_s = 0.3 + 0.5 * (trial % 3);
+    const double dt_s = 0.1;
+    State next;
+    typename Ekf::TangentMatrix F, Q;
+    ekf->PredictStep(x, time_s, dt_s, &next, &F, &Q);
+    const auto F_numeric = NumericJacobian<Ekf::kTangentSize>(x, true, [&](const State& v) {
+      State n;
+      typename Ekf::TangentMatrix f, q;
+      ekf->PredictStep(v, time_s, dt_s, &n, &f, &q);
+      return n;
+    });
+    EXPECT_LT((F - F_numeric).cwiseAbs().maxCoeff(), 1e-7) << Model::kName << "\n" << F << "\n" << F_numeric;
+    EXPECT_LT((Q - Q.transpose()).norm(), 1e-15);
+    EXPECT_GE(Eigen::SelfAdjointEigenSolver<typename Ekf::TangentMatrix>(Q).eigenvalues().minCoeff(), -1e-15);
+    for (int marker = 0; marker < 3; ++marker) {
+      Eigen::Vector2d z;
+      typename Ekf::MarkerJacobian H;
+      ekf->ObserveMarker(x, marker, &z, &H);
+      const auto H_numeric = NumericJacobian<2>(x, false, [&](const State& v) {
+        Eigen::Vector2d zz;
+        typename Ekf::MarkerJacobian hh;
+        ekf->ObserveMarker(v, marker, &zz, &hh);
+        return zz;
       });
-      EXPECT_LT((F - F_numeric).cwiseAbs().maxCoeff(), 1e-7) << ToString(kind) << "\n" << F << "\n" << F_numeric;
-      EXPECT_LT((Q - Q.transpose()).norm(), 1e-15);
-      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Q).eigenvalues().minCoeff(), -1e-15);
-      for (int marker = 0; marker < 3; ++marker) {
-        Eigen::Vector2d z;
-        Eigen::MatrixXd H;
-        ekf->ObserveMarker(x, marker, &z, &H);
-        const Eigen::MatrixXd H_numeric = NumericJacobian(x, 2, [&](const Eigen::VectorXd& v) {
-          Eigen::Vector2d zz;
-          Eigen::MatrixXd hh;
-          ekf->ObserveMarker(v, marker, &zz, &hh);
-          return Eigen::VectorXd(zz);
-        });
-        EXPECT_LT((H - H_numeric).cwiseAbs().maxCoeff(), 1e-8) << ToString(kind);
-      }
+      EXPECT_LT((H - H_numeric).cwiseAbs().maxCoeff(), 1e-8) << Model::kName;
     }
   }
 }
 
+TEST(EkfTest, ProcessAndObservationJacobiansMatchNumericDifferentiation) {
+  std::mt19937_64 rng(11);
+  CheckJacobians<TruckModel>(&rng);
+  CheckJacobians<UnicycleModel>(&rng);
+}
+
+// The filter's process noise is the window's (one definition): Q = B^-1 Sigma
+// B^-T with B = -diag(R(yaw)^T, 1) for the truck, i.e. the body-frame
+// along-track and lateral variances rotated into the world, the yaw variance as it is.
+TEST(EkfTest, ProcessNoiseIsTheModelsCovarianceInTheWorldFrame) {
+  const std::unique_ptr<TruckEkf> ekf = MakeEkf<TruckModel>();
+  TruckEkf::StateVector x(0.3, -0.2, 0.7), next;
+  TruckEkf::TangentMatrix F, Q;
+  ekf->PredictStep(x, 0.3, 0.05, &next, &F, &Q);
+  const TruckModelOptions options;
+  const Eigen::Matrix3d sigma = TruckModel::ProcessCovariance(options, 0.05);
+  const Eigen::Matrix2d R = Rotation2d(0.7);
+  const Eigen::Matrix2d expected_xy = R * sigma.topLeftCorner<2, 2>() * R.transpose();
+  EXPECT_LT((Q.topLeftCorner<2, 2>() - expected_xy).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_NEAR(Q(2, 2), sigma(2, 2), 1e-15);
+  EXPECT_LT((Q.block<2, 1>(0, 2).cwiseAbs().maxCoeff()), 1e-15);
+}
+
 TEST(EkfTest, TruckPredictionUsesTheDelayedCommands) {
-  const std::unique_ptr<EkfEstimator> ekf = MakeEkf(ProcessModelKind::kTruck);
+  const std::unique_ptr<TruckEkf> ekf = MakeEkf<TruckModel>();
   const TruckActuatorModel& a = FittedActuator();
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(3), next;
-  Eigen::MatrixXd F, Q;
+  TruckEkf::StateVector x = TruckEkf::StateVector::Zero(), next;
+  TruckEkf::TangentMatrix F, Q;
   // At 0.85 s the throttle in effect is the one sent at 0.45 s (80), the
   // steering the one sent at 0.65 s (75).
   ekf->PredictStep(x, 0.85, 0.1, &next, &F, &Q);
@@ -287,9 +323,9 @@ TEST(EkfTest, StatusThroughATotalOcclusion) {
 // prediction runs in between.
 TEST(EkfTest, SequentialMarkerUpdateEqualsTheBatchUpdate) {
   const RigidBody body = SimulatedTruckBody();
-  const EkfOptions options = TruckOptions();
+  const TruckEkf::Options options = TruckOptions();
   std::string error;
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, body, &error);
+  std::unique_ptr<TruckEkf> ekf = TruckEkf::Create(options, body, &error);
   ASSERT_TRUE(ekf != nullptr) << error;
   const PlanarPose truth{1.0, 2.0, 0.3};
   Frame first;
@@ -301,6 +337,7 @@ TEST(EkfTest, SequentialMarkerUpdateEqualsTheBatchUpdate) {
   ASSERT_TRUE(ekf->initialized());
   const Eigen::VectorXd x0 = ekf->state();
   const Eigen::MatrixXd P0 = ekf->covariance();
+  const TruckEkf::StateVector x0_fixed = ekf->state();
   // The same instant, markers displaced by a few mm (inside the gate).
   Frame second = first;
   second.frame_index = 1;
@@ -309,13 +346,13 @@ TEST(EkfTest, SequentialMarkerUpdateEqualsTheBatchUpdate) {
   for (int i = 0; i < body.num_markers(); ++i) *second.marker_world_m[i] += offsets_m[i % 3];
   ekf->Update({second}, 0.0);
 
-  const int n = ekf->state_size(), m = body.num_markers();
+  const int n = TruckEkf::kTangentSize, m = body.num_markers();
   Eigen::MatrixXd H(2 * m, n);
   Eigen::VectorXd innovation(2 * m);
   for (int i = 0; i < m; ++i) {
     Eigen::Vector2d z;
-    Eigen::MatrixXd H_i;
-    ekf->ObserveMarker(x0, i, &z, &H_i);
+    TruckEkf::MarkerJacobian H_i;
+    ekf->ObserveMarker(x0_fixed, i, &z, &H_i);
     H.middleRows(2 * i, 2) = H_i;
     innovation.segment<2>(2 * i) = second.marker_world_m[i]->head<2>() - z;
   }
@@ -338,7 +375,7 @@ TEST(EkfTest, UninitializedUntilTwoMarkersAreSeen) {
   recording.SetPosition(0, 0, Eigen::Vector3d(1.0, 2.0, 0.0));
   recording.SetControls(0, Controls{79.0, 55.0});
   std::string error;
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(TruckOptions(), SimulatedTruckBody(), &error);
+  std::unique_ptr<TruckEkf> ekf = TruckEkf::Create(TruckOptions(), SimulatedTruckBody(), &error);
   ASSERT_TRUE(ekf != nullptr) << error;
   Estimate e = ekf->Update({recording.FrameAt(0)}, 0.0);
   EXPECT_EQ(e.status, EstimateStatus::kUninitialized);
@@ -348,12 +385,11 @@ TEST(EkfTest, UninitializedUntilTwoMarkersAreSeen) {
 }
 
 TEST(EkfTest, UnicycleTracksWithoutControls) {
-  EkfOptions options;
-  options.model.kind = ProcessModelKind::kUnicycle;
-  const SimRun case1 = SimulateCase(1, DrivePath::kRandom, 3, options);
+  const UnicycleEkf::Options options;
+  const SimRun case1 = SimulateCase<UnicycleModel>(1, DrivePath::kRandom, 3, options);
   const PoseErrorStats s1 = ComputePoseErrors(case1.sim, case1.estimates);
   EXPECT_LT(s1.mean_abs_error_x_m + s1.mean_abs_error_y_m, 0.0015);
-  const SimRun case7 = SimulateCase(7, DrivePath::kRandom, 3, options);
+  const SimRun case7 = SimulateCase<UnicycleModel>(7, DrivePath::kRandom, 3, options);
   const PoseErrorStats s7 = ComputePoseErrors(case7.sim, case7.estimates);
   EXPECT_LT(s7.mean_abs_error_x_m + s7.mean_abs_error_y_m, 0.01);
   EXPECT_GT(s7.mean_abs_error_x_m + s7.mean_abs_error_y_m, s1.mean_abs_error_x_m + s1.mean_abs_error_y_m);
@@ -361,16 +397,16 @@ TEST(EkfTest, UnicycleTracksWithoutControls) {
 
 TEST(EkfTest, RejectsInvalidOptions) {
   std::string error;
-  EkfOptions options;  // truck with h = m = k = n = 0
-  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
-  EXPECT_NE(error.find("h, m, k, n"), std::string::npos) << error;
+  TruckEkf::Options options;  // truck with h = m = k = n = 0
+  EXPECT_EQ(TruckEkf::Create(options, SimulatedTruckBody(), &error), nullptr);
+  EXPECT_NE(error.find("fit the actuator models"), std::string::npos) << error;
   options = TruckOptions();
   options.gate_chi2 = -1.0;
-  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
+  EXPECT_EQ(TruckEkf::Create(options, SimulatedTruckBody(), &error), nullptr);
   EXPECT_NE(error.find("gate_chi2"), std::string::npos) << error;
   options = TruckOptions();
-  options.model.truck.speed_noise_m_per_sqrt_s = std::nan("");
-  EXPECT_EQ(EkfEstimator::Create(options, SimulatedTruckBody(), &error), nullptr);
+  options.model.speed_noise_m_per_sqrt_s = std::nan("");
+  EXPECT_EQ(TruckEkf::Create(options, SimulatedTruckBody(), &error), nullptr);
 }
 
 }  // namespace

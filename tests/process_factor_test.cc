@@ -95,7 +95,7 @@ TEST(TruckProcessFactorTest, ProcessSqrtInformationHandChecked) {
   options.lateral_noise_m_per_sqrt_s = 0.02;
   options.yaw_rate_noise_rad_per_sqrt_s = 0.1;
   // dt = 0.04 s: sqrt(dt) = 0.2, stddevs (0.01 m, 0.004 m, 0.02 rad).
-  const Eigen::Matrix3d S = TruckModel::ProcessSqrtInformation(options, 0.04);
+  const Eigen::Matrix3d S = ProcessSqrtInformation<TruckModel>(options, 0.04);
   EXPECT_NEAR(S(0, 0), 100.0, 1e-9);
   EXPECT_NEAR(S(1, 1), 250.0, 1e-9);
   EXPECT_NEAR(S(2, 2), 50.0, 1e-9);
@@ -139,7 +139,7 @@ TEST(TruckProcessFactorTest, GradientsIncludingYawWrapAndTinyDt) {
   options.speed_noise_m_per_sqrt_s = 0.01;
   options.lateral_noise_m_per_sqrt_s = 0.005;
   options.yaw_rate_noise_rad_per_sqrt_s = 0.1;
-  const Eigen::Matrix3d tiny_info = TruckModel::ProcessSqrtInformation(options, dt_s);
+  const Eigen::Matrix3d tiny_info = ProcessSqrtInformation<TruckModel>(options, dt_s);
   EXPECT_NEAR(tiny_info(2, 2), 1.0 / (0.1 * std::sqrt(dt_s)), 1e-6);
   std::unique_ptr<ceres::CostFunction> tiny(
       ProcessFactor<TruckModel>::Create(Controls{80.0, 60.0}, dt_s, tiny_info));
@@ -233,46 +233,54 @@ TEST(UnicycleProcessFactorTest, HandCheckedAndGradients) {
   EXPECT_NEAR(seam.residuals[2], (0.01 - 1e-5) / 0.02, 1e-9);
 }
 
-TEST(UnicycleProcessFactorTest, ProcessSqrtInformationHandChecked) {
+TEST(UnicycleProcessFactorTest, ProcessCovarianceHandCheckedAndWhitened) {
   UnicycleModelOptions options;
   options.linear_acceleration_noise_mps2_sqrt_s = 0.5;
   options.angular_acceleration_noise_radps2_sqrt_s = 1.0;
   options.lateral_noise_m_per_sqrt_s = 0.01;
-  // dt = 0.04 s: dt^1.5 / sqrt(3) = 0.008 / sqrt(3), sqrt(dt) = 0.2.
-  const double integrated = 0.008 / std::sqrt(3.0);
-  const double along = std::sqrt(0.25 * integrated * integrated + 0.002 * 0.002);
-  const Matrix5 S = UnicycleModel::ProcessSqrtInformation(options, 0.04);
-  EXPECT_NEAR(S(0, 0), 1.0 / along, 1e-9);
-  EXPECT_NEAR(S(1, 1), 1.0 / 0.002, 1e-9);
-  EXPECT_NEAR(S(2, 2), 1.0 / integrated, 1e-9);
-  EXPECT_NEAR(S(3, 3), 1.0 / 0.1, 1e-9);
-  EXPECT_NEAR(S(4, 4), 1.0 / 0.2, 1e-9);
-  EXPECT_EQ((S - Matrix5(S.diagonal().asDiagonal())).cwiseAbs().maxCoeff(), 0.0);
+  // dt = 0.04 s: q [dt^3/3, dt^2/2; dt^2/2, dt] with q = 0.25 (along, v) and
+  // q = 1 (yaw, w); lateral 1e-4 * 0.04.
+  const double dt_s = 0.04;
+  const Matrix5 sigma = UnicycleModel::ProcessCovariance(options, dt_s);
+  Matrix5 expected = Matrix5::Zero();
+  expected(0, 0) = 0.25 * 6.4e-5 / 3.0;
+  expected(0, kUniV) = expected(kUniV, 0) = 0.25 * 1.6e-3 / 2.0;
+  expected(kUniV, kUniV) = 0.25 * 0.04;
+  expected(1, 1) = 1e-4 * 0.04;
+  expected(kUniYaw, kUniYaw) = 6.4e-5 / 3.0;
+  expected(kUniYaw, kUniW) = expected(kUniW, kUniYaw) = 1.6e-3 / 2.0;
+  expected(kUniW, kUniW) = 0.04;
+  EXPECT_LT((sigma - expected).cwiseAbs().maxCoeff(), 1e-15);
+  // S^T S is the inverse covariance (a non-diagonal one: STYLE 4).
+  const Matrix5 S = ProcessSqrtInformation<UnicycleModel>(options, dt_s);
+  EXPECT_LT(((S.transpose() * S) * sigma - Matrix5::Identity()).cwiseAbs().maxCoeff(), 1e-9);
 }
 
 TEST(UnicycleProcessFactorTest, TinyDt) {
   const double dt_s = 1e-9;
   const UnicycleModelOptions options;
-  const Matrix5 S = UnicycleModel::ProcessSqrtInformation(options, dt_s);
+  const Matrix5 S = ProcessSqrtInformation<UnicycleModel>(options, dt_s);
   ASSERT_TRUE(S.allFinite());
   std::unique_ptr<ceres::CostFunction> cost(ProcessFactor<UnicycleModel>::Create({}, dt_s, S));
   const double same[5] = {0.5, -0.3, 0.2, 0.4, 0.5};
   const auto eval = EvaluateNanFilled(*cost, {same, same});
   ASSERT_TRUE(eval.ok);
   ASSERT_TRUE(eval.AllFinite());
-  // The state stands still: the along-track error is v dt cos(w dt / 2), the
-  // heading error w dt, both over their stddevs; the rates are unchanged.
-  const double along_stddev = std::hypot(
-      options.linear_acceleration_noise_mps2_sqrt_s * std::pow(dt_s, 1.5) / std::sqrt(3.0),
-      options.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s));
-  EXPECT_NEAR(eval.residuals[0], 0.4 * dt_s / along_stddev, 1e-9);
-  EXPECT_NEAR(eval.residuals[1], 0.0, 1e-9);
+  // The state stands still: the along-track error is v dt cos(w dt / 2) ~ v dt,
+  // the heading error w dt, the rates unchanged. With a zero rate error the
+  // squared whitened norm of an (integral, rate) pair is e^2 (Sigma^-1)_00 =
+  // 12 e^2 / (q dt^3), for the along-track and the heading pair alike.
+  const double qa = options.linear_acceleration_noise_mps2_sqrt_s *
+                    options.linear_acceleration_noise_mps2_sqrt_s;
+  const double qw = options.angular_acceleration_noise_radps2_sqrt_s *
+                    options.angular_acceleration_noise_radps2_sqrt_s;
+  const double dt3 = dt_s * dt_s * dt_s;
+  const double along_m = 0.4 * dt_s, yaw_rad = 0.5 * dt_s;
+  const double expected = 12.0 * along_m * along_m / (qa * dt3) + 12.0 * yaw_rad * yaw_rad / (qw * dt3);
+  const Eigen::Map<const Eigen::Matrix<double, 5, 1>> r(eval.residuals.data());
   // (yaw + w dt) - yaw loses ~1e-16 / 5e-10 of relative precision.
-  const double yaw_expected = 0.5 * dt_s / (options.angular_acceleration_noise_radps2_sqrt_s *
-                                            std::pow(dt_s, 1.5) / std::sqrt(3.0));
-  EXPECT_NEAR(eval.residuals[2], yaw_expected, 1e-6 * yaw_expected);
-  EXPECT_EQ(eval.residuals[3], 0.0);
-  EXPECT_EQ(eval.residuals[4], 0.0);
+  EXPECT_NEAR(r.squaredNorm(), expected, 1e-6 * expected);
+  EXPECT_NEAR(eval.residuals[1], 0.0, 1e-9);  // across: v dt sin(w dt / 2) / its stddev
   const StateManifold<UnicycleModel> manifold;
   EXPECT_TRUE(GradientsMatch(*cost, {&manifold, &manifold}, {same, same}));
 }
@@ -311,7 +319,7 @@ TYPED_TEST_SUITE(ProcessFactorAllModelsTest, AllModels);
 TYPED_TEST(ProcessFactorAllModelsTest, LayoutValuesAndGradients) {
   using Model = TypeParam;
   const double dt_s = 0.05;
-  const auto S = Model::ProcessSqrtInformation(typename Model::Options{}, dt_s);
+  const auto S = ProcessSqrtInformation<Model>(typename Model::Options{}, dt_s);
   ASSERT_TRUE(S.allFinite());
   std::unique_ptr<ceres::CostFunction> cost(
       ProcessFactor<Model>::Create(TestInput<Model>(), dt_s, S));

@@ -321,7 +321,7 @@ TEST(SpatialProcessFactorTest, GradientCheckAtSingularPoints) {
   const std::vector<const ceres::Manifold*> manifolds = {&manifold, &manifold};
   for (const double dt_s : {0.05, 1e-6}) {
     const ConstantVelocity3dOptions options;
-    const Matrix12 S = Cv::ProcessSqrtInformation(options, dt_s);
+    const Matrix12 S = ProcessSqrtInformation<Cv>(options, dt_s);
     ASSERT_TRUE(S.allFinite());
     std::unique_ptr<ceres::CostFunction> cost(ProcessFactor<Cv>::Create({}, dt_s, S));
     for (const Eigen::Quaterniond& q0 : TestRotations()) {
@@ -364,7 +364,7 @@ TEST(SpatialProcessFactorTest, TinyStepWhitensTheHandCheckedError) {
   options.linear_acceleration_noise_mps2_sqrt_s = 1.5;
   options.angular_acceleration_noise_radps2_sqrt_s = 4.0;
   for (const double dt_s : {1e-3, 1e-6}) {
-    const Matrix12 S = Cv::ProcessSqrtInformation(options, dt_s);
+    const Matrix12 S = ProcessSqrtInformation<Cv>(options, dt_s);
     std::unique_ptr<ceres::CostFunction> cost(ProcessFactor<Cv>::Create({}, dt_s, S));
     const Cv3dState x = GenericState(TestRotations()[2]);
     const auto e = EvaluateNanFilled(*cost, {x.data(), x.data()});
@@ -385,7 +385,7 @@ TEST(SpatialProcessFactorTest, SqrtInformationWhitensTheNonDiagonalNoise) {
   options.linear_acceleration_noise_mps2_sqrt_s = 1.5;
   options.angular_acceleration_noise_radps2_sqrt_s = 4.0;
   for (const double dt_s : {0.02, 1e-6}) {
-    const Matrix12 S = Cv::ProcessSqrtInformation(options, dt_s);
+    const Matrix12 S = ProcessSqrtInformation<Cv>(options, dt_s);
     ASSERT_TRUE(S.allFinite());
     const Matrix12 Q = HandProcessCovariance(1.5 * 1.5, 16.0, dt_s);
     EXPECT_GT(Q(kErrPosition, kErrVelocity), 0.0);  // really non-diagonal
@@ -520,7 +520,7 @@ testing_util::Evaluation EvaluateOneJacobian(const ceres::CostFunction& cost,
 
 TEST(SpatialAnalyticJacobiansTest, ProcessFactorEqualsAutoDiff) {
   for (const double dt_s : {0.05, 1e-6}) {
-    const Matrix12 S = Cv::ProcessSqrtInformation(ConstantVelocity3dOptions{}, dt_s);
+    const Matrix12 S = ProcessSqrtInformation<Cv>(ConstantVelocity3dOptions{}, dt_s);
     std::unique_ptr<ceres::CostFunction> analytic(ProcessFactor<Cv>::Create({}, dt_s, S));
     std::unique_ptr<ceres::CostFunction> autodiff(ProcessFactor<Cv>::CreateAutoDiff({}, dt_s, S));
     const double tolerance = 1e-14 * S.cwiseAbs().maxCoeff();

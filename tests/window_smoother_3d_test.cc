@@ -13,7 +13,7 @@
 #include "cost_functions/spatial_marker_distance_factor.h"
 #include "factor_test_util.h"
 #include "layout_test_util.h"
-#include "mocap/estimation/ekf_3d.h"
+#include "mocap/estimation/ekf.h"
 #include "mocap/model/rigid_fit.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 
@@ -182,9 +182,9 @@ TEST(WindowSmoother3dTest, AtLeastAsGoodAsTheEkfOnAGap) {
     std::string error;
     auto window = SpatialWindowSmoother::Create(TestOptions(), sim.body, &error);
     ASSERT_NE(window, nullptr) << error;
-    Ekf3dOptions ekf_options;
+    SpatialEkf::Options ekf_options;
     ekf_options.marker_noise_stddev_m = 0.0005;
-    auto ekf = Ekf3dEstimator::Create(ekf_options, sim.body, &error);
+    auto ekf = SpatialEkf::Create(ekf_options, sim.body, &error);
     ASSERT_NE(ekf, nullptr) << error;
     const std::vector<Estimate> w = RunEstimator(window.get(), sim);
     const std::vector<Estimate> e = RunEstimator(ekf.get(), sim);
@@ -505,10 +505,10 @@ TEST(WindowSmoother3dTest, CollinearSeenMarkersDoNotReanchorTheRoll) {
   ConstantVelocity3dOptions model;
   model.linear_acceleration_noise_mps2_sqrt_s = 0.5;
   model.angular_acceleration_noise_radps2_sqrt_s = 0.5;
-  Ekf3dOptions ekf_options;
+  SpatialEkf::Options ekf_options;
   ekf_options.marker_noise_stddev_m = 0.0005;
   ekf_options.model = model;
-  std::unique_ptr<Estimator> ekf = Ekf3dEstimator::Create(ekf_options, body, &error);
+  std::unique_ptr<Estimator> ekf = SpatialEkf::Create(ekf_options, body, &error);
   ASSERT_NE(ekf, nullptr) << error;
   WindowSmootherOptions<ConstantVelocity3dModel> window_options = TestOptions();
   window_options.model = model;

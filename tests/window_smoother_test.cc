@@ -106,11 +106,10 @@ CaseErrors RunWindow(const TruckSimulation& sim, const WindowSmootherOptions<Mod
 }
 
 CaseErrors RunEkf(const TruckSimulation& sim) {
-  EkfOptions options;
-  options.model.kind = ProcessModelKind::kTruck;
-  options.model.truck = FittedTruck();
+  TruckEkf::Options options;
+  options.model = FittedTruck();
   std::string error;
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(options, sim.body, &error);
+  std::unique_ptr<TruckEkf> ekf = TruckEkf::Create(options, sim.body, &error);
   CHECK(ekf) << error;
   std::vector<Estimate> estimates;
   CHECK(RunOffline(sim.markers, OfflineRunOptions(), ekf.get(), &estimates, &error)) << error;
@@ -388,10 +387,9 @@ TEST(WindowSmootherTest, UnicycleModelTracks) {
   const TruckSimulation sim = SimulateCase(5, kSeed);
   WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
   const CaseErrors errors = RunWindow(sim, options);
-  EkfOptions ekf_options;
-  ekf_options.model.kind = ProcessModelKind::kUnicycle;
+  const UnicycleEkf::Options ekf_options;
   std::string error;
-  std::unique_ptr<EkfEstimator> ekf = EkfEstimator::Create(ekf_options, sim.body, &error);
+  std::unique_ptr<UnicycleEkf> ekf = UnicycleEkf::Create(ekf_options, sim.body, &error);
   ASSERT_TRUE(ekf) << error;
   std::vector<Estimate> ekf_estimates;
   ASSERT_TRUE(RunOffline(sim.markers, OfflineRunOptions(), ekf.get(), &ekf_estimates, &error));

@@ -1,6 +1,7 @@
 #include "mocap/estimation/estimator_factory.h"
 
 #include <cmath>
+#include <type_traits>
 
 #include <glog/logging.h>
 
@@ -9,24 +10,30 @@
 namespace mocap {
 namespace {
 
-template <class Model>
-std::unique_ptr<Estimator> CreateWindow(const EstimatorConfig& config, const WindowOptions& shared,
-                                        const typename Model::Options& model,
-                                        const RigidBody& body, std::string* error) {
-  WindowSmootherOptions<Model> options;
-  static_cast<WindowOptions&>(options) = shared;
+// One estimator of one model: its own options from the mode's shared ones, the
+// model's, and the options that apply to every mode and model.
+template <class EstimatorT, class SharedOptions>
+std::unique_ptr<Estimator> CreateWith(const EstimatorConfig& config, const SharedOptions& shared,
+                                      const typename EstimatorT::Options::ModelOptions& model,
+                                      const RigidBody& body, std::string* error) {
+  typename EstimatorT::Options options;
+  static_cast<SharedOptions&>(options) = shared;
   options.model = model;
   options.marker_noise_stddev_m = config.marker_noise_stddev_m;
   options.lost_timeout_s = config.lost_timeout_s;
-  return WindowSmoother<Model>::Create(options, body, error);
+  if constexpr (std::is_same_v<SharedOptions, EkfOptions>) {
+    if (config.gate_chi2) options.gate_chi2 = *config.gate_chi2;
+  }
+  return EstimatorT::Create(options, body, error);
 }
 
-// The options every EKF shares, copied from the configuration.
-template <typename EkfOptionsT>
-void SetSharedEkfOptions(const EstimatorConfig& config, EkfOptionsT* options) {
-  options->marker_noise_stddev_m = config.marker_noise_stddev_m;
-  options->lost_timeout_s = config.lost_timeout_s;
-  if (config.gate_chi2) options->gate_chi2 = *config.gate_chi2;
+template <class Model>
+std::unique_ptr<Estimator> CreateFor(const EstimatorConfig& config, const EkfOptions& ekf,
+                                     const WindowOptions& window,
+                                     const typename Model::Options& model, const RigidBody& body,
+                                     std::string* error) {
+  if (config.mode == "ekf") return CreateWith<EkfEstimator<Model>>(config, ekf, model, body, error);
+  return CreateWith<WindowSmoother<Model>>(config, window, model, body, error);
 }
 
 }  // namespace
@@ -67,25 +74,15 @@ std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const 
   CHECK(error != nullptr);
   if (!config.IsValid(error)) return nullptr;
   if (config.spatial) {
-    if (config.mode == "ekf") {
-      Ekf3dOptions options = config.ekf_3d;
-      options.model = config.model_3d;
-      SetSharedEkfOptions(config, &options);
-      return Ekf3dEstimator::Create(options, body, error);
-    }
-    return CreateWindow<ConstantVelocity3dModel>(config, config.window_3d, config.model_3d, body,
-                                                 error);
-  }
-  if (config.mode == "ekf") {
-    EkfOptions options = config.ekf;
-    options.model = config.model;
-    SetSharedEkfOptions(config, &options);
-    return EkfEstimator::Create(options, body, error);
+    return CreateFor<ConstantVelocity3dModel>(config, config.ekf_3d, config.window_3d,
+                                              config.model_3d, body, error);
   }
   if (config.model.kind == ProcessModelKind::kTruck) {
-    return CreateWindow<TruckModel>(config, config.window, config.model.truck, body, error);
+    return CreateFor<TruckModel>(config, config.ekf, config.window, config.model.truck, body,
+                                 error);
   }
-  return CreateWindow<UnicycleModel>(config, config.window, config.model.unicycle, body, error);
+  return CreateFor<UnicycleModel>(config, config.ekf, config.window, config.model.unicycle, body,
+                                  error);
 }
 
 }  // namespace mocap

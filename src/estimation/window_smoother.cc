@@ -16,6 +16,7 @@
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "mocap/core/math.h"
+#include "model_checks.h"
 
 namespace mocap {
 
@@ -276,10 +277,7 @@ WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
   options.window_ticks = 20;
   options.max_solve_ms = 10.0;
   options.refine_layout = false;
-  options.init.position_m = 0.002;
-  options.init.rotation_rad = 0.02;
-  options.init.velocity_mps = 1.0;
-  options.init.angular_velocity_radps = 3.0;
+  options.init = ConstantVelocity3dModel::DefaultInitialUncertainty();
   options.reanchor_distance_m = 0.02;
   options.converged_relative_decrease = 0.99;
   return options;
@@ -385,34 +383,12 @@ std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Optio
                                                                      std::string* error) {
   CHECK(error != nullptr);
   if (!options.IsValid(error)) return nullptr;
-  if (body.num_markers() < Model::kMinMarkersForFit) {
-    *error = std::string("the window smoother (") + Model::kName + ") needs a body with at least " +
-             std::to_string(Model::kMinMarkersForFit) + " markers, got " +
-             std::to_string(body.num_markers());
+  if (!CheckBodyAndModel<Model>("the window smoother", body, options.model, error)) {
     return nullptr;
-  }
-  for (int i = 0; i < body.num_markers(); ++i) {
-    for (int j = i + 1; j < body.num_markers(); ++j) {
-      if ((body.marker_body_m(i) - body.marker_body_m(j)).template head<kMarkerDim>().norm() <
-          1e-6) {
-        *error = "markers '" + body.labels()[i] + "' and '" + body.labels()[j] +
-                 "' coincide in the body layout";
-        return nullptr;
-      }
-    }
   }
   if constexpr (kMarkerDim == 3) {
     if (options.refine_layout && !SpatialLayoutGaugeFactor::CanHold(body.markers_body_m())) {
       *error = "window: refine_layout needs a layout whose markers are not collinear";
-      return nullptr;
-    }
-  }
-  if constexpr (kParamSize > 0) {
-    ParamVector params;
-    Model::InitialParams(options.model, params.data());
-    if (params.isZero(0.0)) {
-      *error = std::string("window: the ") + Model::kName +
-               " model needs its parameters (all zero: fit the actuator models first)";
       return nullptr;
     }
   }
@@ -583,7 +559,7 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
     const double dt_s = time_s - previous.time_s;
     ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
         Model::InputAt(controls_, options_.model, previous.time_s), dt_s,
-        Model::ProcessSqrtInformation(options_.model, dt_s)));
+        ProcessSqrtInformation<Model>(options_.model, dt_s)));
     if constexpr (kParamSize > 0) {
       previous.process_to_next =
           problem_->AddResidualBlock(process, nullptr, previous.x, state->x, params_.data());

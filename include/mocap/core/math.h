@@ -38,6 +38,17 @@ inline Eigen::Matrix2d Rotation2d(double yaw_rad) {
   return rotation;
 }
 
+// Covariance of (integral, rate) over dt_s of a rate driven by a white noise of
+// the given density (variance per second): density [dt^3/3, dt^2/2; dt^2/2, dt]
+// (white-noise accelerations: the position and velocity error of a step).
+inline Eigen::Matrix2d IntegratedRandomWalk(double density, double dt_s) {
+  const double dt2_s2 = dt_s * dt_s;
+  Eigen::Matrix2d covariance;
+  covariance << density * dt2_s2 * dt_s / 3.0, density * dt2_s2 / 2.0, density * dt2_s2 / 2.0,
+      density * dt_s;
+  return covariance;
+}
+
 // Scalar part of a double or a ceres::Jet (for branch decisions inside
 // templated residuals that must not change derivatives).
 inline double ScalarPart(double value) { return value; }

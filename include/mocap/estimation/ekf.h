@@ -1,28 +1,47 @@
-// The paper's baseline: an extended Kalman filter on the planar pose of a rigid
-// marker cluster (--mode=ekf).
+// The error-state extended Kalman filter (--mode=ekf), written once for every
+// state model (mocap/model/state_model.h: TruckModel, the paper's baseline;
+// UnicycleModel; ConstantVelocity3dModel).
 //
-// - State: truck (Px, Py, yaw) driven by the delayed commands through the linear
-//   actuator models, or unicycle (x, y, yaw, v, w) with random-walk accelerations
-//   (state indices: planar_kinematics.h). P is the body origin of the RigidBody.
-// - Tick: as in the paper, only the NEWEST frame of each tick is used (decimation:
-//   the capture runs at 100 Hz, the filter at the tick rate); the controls of every
-//   frame are recorded. The prediction runs from the state time to that frame's
-//   time in steps of at most max_prediction_step_s.
-// - Observation: the world positions of the markers seen, predicted marker
-//   z_i = R(yaw) b_i + P. Each is gated alone by its squared Mahalanobis distance
-//   against gate_chi2 (2 dof); rejected markers are counted and not fused.
-// - Missing (or rejected) markers, the paper's reconstruction: from each marker
-//   used this tick, its known distance and direction (heading + fixed body angle),
-//   averaged over the markers used (eqs. 21-22; with one marker used, eqs. 23-24);
-//   with none used, from the predicted pose. Every marker is output, tagged.
-// - Status: uninitialized until a frame with >= 2 markers seen (initialised by
-//   FitPlanarPose); tracking when a marker was fused; predicted when none; lost
-//   when none for longer than lost_timeout_s (the prediction continues; the next
-//   frame with >= 2 markers re-initialises).
-// - Speed: the tick allocates nothing on the heap for its matrices: the hot path
-//   uses Eigen types bounded by the largest state (5; stack storage), and the
-//   markers of a frame are fused one after the other (see UpdateWithFrame), which
-//   equals the batch update over all of them.
+// - State: the model's state x (kStateSize parameters) and the covariance P of
+//   the error e in its tangent (x_true = x [+] e; kTangentSize). Planar models:
+//   (x, y, yaw[, v, w]) of the body point; spatial: p, q_world_body, v, w with
+//   the body-frame rotation error.
+// - Prediction: the model's mean step in steps of at most
+//   max_prediction_step_s, with F and Q from the model's own process residual
+//   and covariance (tangent_linearization.h: the window's process factor and
+//   this step are one definition). The truck's step uses the commands in effect
+//   after the transport delays (recorded from every frame).
+// - Frames: with newest_frame_only (the paper's decimation: the capture runs at
+//   100 Hz, the planar filter at the tick rate) only the newest frame of each
+//   tick is fused, else all in order.
+// - Observation: the world positions of the seen markers, predicted
+//   z_i = MarkerWorld(x, marker_body_i) with H_i its tangent Jacobian. Each is
+//   gated alone by its squared Mahalanobis distance against gate_chi2
+//   (kMarkerDim dof); the accepted ones are fused as one batch update (done as
+//   one kMarkerDim-row Joseph update per marker with H and z taken at the prior
+//   state, which equals the batch), the correction injected x = x [+] dx and P
+//   transported by the reset Jacobian G.
+// - Missing (or rejected) markers: with fill_from_used_markers, the paper's
+//   reconstruction (eqs. 21-24): each from every marker used this tick plus the
+//   layout offset between them, averaged; otherwise (and with none used) from
+//   the pose. Every marker is output, tagged.
+// - Status: uninitialized until a frame whose seen markers FitPose accepts
+//   (planar: >= 2; spatial: >= 3 not on one line); tracking when a marker was
+//   fused; predicted when none; lost after lost_timeout_s without (the
+//   prediction continues, the next fitting frame re-initialises). After
+//   reinit_after_rejected_ticks consecutive frames in which every seen marker
+//   was rejected, the filter re-initialises from them.
+// - Re-anchoring (reanchor; the spatial default): when some seen markers fail
+//   the gate but their rigid fit has an RMS residual below reanchor_fit_rms_m,
+//   the markers agree with each other but not with the state (the pose drifted
+//   in a gap, typically about an unobserved axis): the pose is reset to the fit
+//   (its covariance to the initial one) and all are fused. When every seen
+//   marker was rejected for reinit_after_rejected_ticks frames and they do not
+//   determine a pose (one marker; markers on one line), the pose is moved onto
+//   them as far as they determine it (AlignPoseToSeenMarkers; one marker: the
+//   position), the undetermined rotation kept with its variance.
+// - Speed: fixed-size matrices of the model's sizes (no heap allocation in the
+//   tick once its work lists have grown).
 #pragma once
 
 #include <memory>
@@ -32,99 +51,150 @@
 #include <Eigen/Core>
 
 #include "mocap/estimation/estimator.h"
+#include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
-#include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
+#include "mocap/model/state_model.h"
+#include "mocap/model/truck_model.h"
+#include "mocap/model/unicycle_model.h"
 
 namespace mocap {
 
+// The options every model's EKF shares. The defaults are the planar models';
+// DefaultEkfOptions<Model>() gives each model's.
 struct EkfOptions {
-  PlanarModelOptions model;
   // Marker position noise, standard deviation per axis, m.
   double marker_noise_stddev_m = 0.001;
-  // Gate: squared Mahalanobis distance of one marker's innovation (2 dof);
-  // 13.8 is the 0.999 quantile of chi-square(2).
+  // Gate: squared Mahalanobis distance of one marker's innovation (kMarkerDim
+  // dof); the 0.999 quantile of chi-square: 13.8 (2 dof), 16.27 (3 dof).
   double gate_chi2 = 13.8;
-  // After this many consecutive ticks in which >= 2 markers were seen and all
-  // were rejected, the filter re-initialises from the markers (the model lost them).
+  // After this many consecutive frames in which every seen marker was
+  // rejected, the filter re-initialises from them (the model lost them).
   int reinit_after_rejected_ticks = 3;
-  // No marker fused for longer than this: status lost.
+  // No marker fused for longer than this: status lost, s.
   double lost_timeout_s = 5.0;
   // Longest single prediction step, s.
   double max_prediction_step_s = 0.1;
   // Use only the newest frame of each tick (the paper); false fuses them all in order.
   bool newest_frame_only = true;
-  // Initial standard deviations (initialisation from the pose fit).
-  double init_position_stddev_m = 0.003;
-  double init_yaw_stddev_rad = 0.03;
-  double init_speed_stddev_mps = 0.5;       // unicycle
-  double init_yaw_rate_stddev_radps = 0.5;  // unicycle
+  // Prior of a state initialised from a pose fit (at rest).
+  InitialUncertainty init;
+  // The paper's reconstruction of missing markers from the used ones (eqs. 21-24);
+  // false: from the pose.
+  bool fill_from_used_markers = true;
+  // Re-anchoring on markers that agree with each other but not with the state
+  // (see the file comment), and the RMS fit residual under which they agree, m.
+  bool reanchor = false;
+  double reanchor_fit_rms_m = 0.003;
 
   bool IsValid(std::string* error) const;
 };
 
+// The defaults of a model's EKF: the planar ones above (the paper's filter) for
+// the planar models; for spatial bodies the 3-dof gate, every frame fused in
+// steps of at most 20 ms, a tighter initial pose and looser initial velocities,
+// the missing markers from the pose, and re-anchoring.
+template <class Model>
+EkfOptions DefaultEkfOptions();
+template <>
+EkfOptions DefaultEkfOptions<TruckModel>();
+template <>
+EkfOptions DefaultEkfOptions<UnicycleModel>();
+template <>
+EkfOptions DefaultEkfOptions<ConstantVelocity3dModel>();
+
+template <class Model>
+struct EkfEstimatorOptions : EkfOptions {
+  EkfEstimatorOptions() : EkfOptions(DefaultEkfOptions<Model>()) {}
+  using ModelOptions = typename Model::Options;
+  ModelOptions model;
+  bool IsValid(std::string* error) const {
+    return EkfOptions::IsValid(error) && model.IsValid(error);
+  }
+};
+
+template <class Model>
 class EkfEstimator : public Estimator {
  public:
-  // Fixed-capacity (stack) types of the hot path: at most the unicycle's 5 states.
-  static constexpr int kMaxStateSize = kUnicycleStateSize;
-  using StateVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxStateSize, 1>;
-  using StateMatrix =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxStateSize, kMaxStateSize>;
-  using MarkerJacobian = Eigen::Matrix<double, 2, Eigen::Dynamic, 0, 2, kMaxStateSize>;
-  using GainMatrix = Eigen::Matrix<double, Eigen::Dynamic, 2, 0, kMaxStateSize, 2>;
+  using Options = EkfEstimatorOptions<Model>;
+  static constexpr int kStateSize = Model::kStateSize;
+  static constexpr int kTangentSize = Model::kTangentSize;
+  static constexpr int kMarkerDim = Model::kMarkerDim;
+  using StateVector = Eigen::Matrix<double, kStateSize, 1>;
+  using TangentVector = Eigen::Matrix<double, kTangentSize, 1>;
+  using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
+  using MarkerVector = Eigen::Matrix<double, kMarkerDim, 1>;
+  using MarkerJacobian = Eigen::Matrix<double, kMarkerDim, kTangentSize>;
 
-  // Checks the options (and that a truck model has nonzero gains); nullptr with *error.
-  static std::unique_ptr<EkfEstimator> Create(const EkfOptions& options, const RigidBody& body,
+  // Checks the options and the body (enough markers for the model's pose fit,
+  // no coincident ones, a truck actuator model that is not all zeros);
+  // nullptr with *error.
+  static std::unique_ptr<EkfEstimator> Create(const Options& options, const RigidBody& body,
                                               std::string* error);
 
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
   std::string name() const override { return "ekf"; }
 
-  // Model pieces, public for the Jacobian tests. x is the state (3 or 5 entries).
-  int state_size() const;
-  // One prediction step of dt_s from time_s: next state, F = d next / d x and the
-  // process noise Q of the step. Truck: the commands in effect at time_s minus the delays.
-  void PredictStep(const Eigen::VectorXd& x, double time_s, double dt_s, Eigen::VectorXd* next,
-                   Eigen::MatrixXd* F, Eigen::MatrixXd* Q) const;
-  // The same on the fixed-capacity types (no heap allocation; x has state_size() entries).
-  void PredictStep(const double* x, double time_s, double dt_s, StateVector* next, StateMatrix* F,
-                   StateMatrix* Q) const;
-  // Predicted world position (x, y) of `marker` and its Jacobian (2 x state).
-  void ObserveMarker(const Eigen::VectorXd& x, int marker, Eigen::Vector2d* z,
-                     Eigen::MatrixXd* H) const;
-  void ObserveMarker(const double* x, int marker, Eigen::Vector2d* z, MarkerJacobian* H) const;
+  // Model pieces, public for the tests. One prediction step of dt_s from x at
+  // time_s (the truck: the commands in effect at time_s minus the delays): the
+  // next state, its tangent transition F and process noise Q.
+  void PredictStep(const StateVector& x, double time_s, double dt_s, StateVector* next,
+                   TangentMatrix* F, TangentMatrix* Q) const;
+  // Predicted world position of `marker` (kMarkerDim) and its tangent Jacobian.
+  void ObserveMarker(const StateVector& x, int marker, MarkerVector* z, MarkerJacobian* H) const;
   void AddControls(double time_s, const Controls& controls) { controls_.Add(time_s, controls); }
 
-  const Eigen::VectorXd& state() const { return x_; }
-  const Eigen::MatrixXd& covariance() const { return P_; }
+  const StateVector& state() const { return x_; }
+  const TangentMatrix& covariance() const { return P_; }
   bool initialized() const { return initialized_; }
   int total_markers_rejected() const { return total_rejected_; }
+  int total_reanchors() const { return total_reanchors_; }
 
  private:
-  EkfEstimator(const EkfOptions& options, const RigidBody& body);
-  void Initialize(const Frame& frame, const PlanarPose& pose);
+  EkfEstimator(const Options& options, const RigidBody& body);
+  // From the rigid fit of the frame's seen markers; false when FitPose refuses them.
+  bool TryInitialize(const Frame& frame);
+  // Some markers failed the gate: the pose to their rigid fit when it fits
+  // better than reanchor_fit_rms_m; false otherwise.
+  bool TryReanchor(const Frame& frame);
+  // Every seen marker rejected and they determine no pose: the pose moved onto
+  // them (see the file comment); false when they do not fit their layout.
+  bool TryReanchorFewMarkers(const Frame& frame);
   void PredictTo(double time_s);
-  // Fuses the frame's gated markers; fills used[i] and returns how many were rejected.
-  int UpdateWithFrame(const Frame& frame, std::vector<bool>* used, int* seen);
-  // Marks the markers seen in `frame` as used (after an initialisation from it).
+  // Fuses the frame's gated markers; fills used_, *seen; returns the rejected count.
+  int UpdateWithFrame(const Frame& frame, int* seen);
   void MarkSeenAsUsed(const Frame& frame);
-  Estimate MakeEstimate(double time_s, const Frame* frame, const std::vector<bool>& used) const;
+  // Resets the pose block of P to the initial variances (correlations dropped).
+  void ResetPoseCovariance();
+  Eigen::Vector3d MarkerWorld(int marker) const;
+  Estimate MakeEstimate(double time_s, const Frame* frame) const;
 
-  EkfOptions options_;
+  Options options_;
   RigidBody body_;
   ControlHistory controls_;
+  Eigen::Matrix<double, (Model::kParamSize > 0 ? Model::kParamSize : 1), 1> params_;
   bool initialized_ = false;
-  // Sized once (state_size()); the tick assigns them without reallocating.
-  Eigen::VectorXd x_;
-  Eigen::MatrixXd P_;
+  StateVector x_;
+  TangentMatrix P_;
+  TangentVector initial_variance_;
   // Per-tick work lists, reused (no allocation once grown).
   std::vector<bool> used_;
   std::vector<int> accepted_;
+  std::vector<int> seen_markers_;
   double state_time_s_ = 0.0;
   double last_fused_time_s_ = 0.0;
   int consecutive_rejected_ticks_ = 0;
   int total_rejected_ = 0;
+  int total_reanchors_ = 0;
   bool lost_ = false;
 };
+
+using TruckEkf = EkfEstimator<TruckModel>;
+using UnicycleEkf = EkfEstimator<UnicycleModel>;
+using SpatialEkf = EkfEstimator<ConstantVelocity3dModel>;
+
+extern template class EkfEstimator<TruckModel>;
+extern template class EkfEstimator<UnicycleModel>;
+extern template class EkfEstimator<ConstantVelocity3dModel>;
 
 }  // namespace mocap

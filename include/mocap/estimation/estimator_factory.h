@@ -7,7 +7,6 @@
 #include <string>
 
 #include "mocap/estimation/ekf.h"
-#include "mocap/estimation/ekf_3d.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/window_smoother.h"
 #include "mocap/model/constant_velocity_3d.h"
@@ -32,12 +31,12 @@ struct EstimatorConfig {
   // chi-square gate: a value with mode "window" is refused.
   std::optional<double> gate_chi2;
 
-  EkfOptions ekf;
+  EkfOptions ekf = DefaultEkfOptions<TruckModel>();  // planar models
   WindowOptions window = DefaultWindowOptions<TruckModel>();  // planar models
   // --model=constant_velocity_3d: the spatial estimators (the planar `model` is then unused).
   bool spatial = false;
   ConstantVelocity3dOptions model_3d;
-  Ekf3dOptions ekf_3d;
+  EkfOptions ekf_3d = DefaultEkfOptions<ConstantVelocity3dModel>();
   WindowOptions window_3d = DefaultWindowOptions<ConstantVelocity3dModel>();
 
   bool IsValid(std::string* error) const;

@@ -138,7 +138,8 @@ WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>();
 template <class Model>
 struct WindowSmootherOptions : WindowOptions {
   WindowSmootherOptions() : WindowOptions(DefaultWindowOptions<Model>()) {}
-  typename Model::Options model;
+  using ModelOptions = typename Model::Options;
+  ModelOptions model;
   bool IsValid(std::string* error) const {
     return WindowOptions::IsValid(error) && model.IsValid(error);
   }

@@ -1,6 +1,6 @@
-// The `constant_velocity_3d` process model of a spatial rigid body, shared by
-// the error-state EKF (ekf_3d.h) and, through ConstantVelocity3dModel
-// (constant_velocity_3d_model.h), the window smoother (window_smoother.h).
+// The `constant_velocity_3d` process model of a spatial rigid body: its
+// kinematics and noise, which ConstantVelocity3dModel
+// (constant_velocity_3d_model.h) gives every estimator (ekf.h, window_smoother.h).
 //
 // State (SpatialState): position_world_m p, orientation q_world_body q (a unit
 // quaternion, Eigen storage x, y, z, w), velocity_world_mps v (of the body
@@ -15,7 +15,9 @@
 // where Exp maps a rotation vector (axis * angle, rad) to a unit quaternion.
 //
 // Error state (12, ErrorStateIndex): dp (world, m), dtheta (body frame, rad:
-// q_true = q (x) Exp(dtheta)), dv (world, m/s), dw (body, rad/s). Its transition:
+// q_true = q (x) Exp(dtheta)), dv (world, m/s), dw (body, rad/s); the model's
+// Plus and Minus. Its transition (what the filter derives from the process
+// residual, tangent_linearization.h; constant_velocity_3d_test checks it):
 //   dp'     = dp + dt dv
 //   dtheta' = Exp(w dt)^T dtheta + Jr(w dt) dt dw
 //   dv'     = dv,  dw' = dw
@@ -120,16 +122,6 @@ void ConstantVelocity3dStep(const T* position_world_m, const T* q_world_body,
   w_out = w_next;
 }
 
-// The same step on a SpatialState (the quaternion is renormalised).
-SpatialState ConstantVelocity3dPredict(const SpatialState& state, double dt_s);
-
-// Right Jacobian of SO(3): Exp(phi + d) ~= Exp(phi) Exp(Jr(phi) d).
-Eigen::Matrix3d RightJacobianSo3(const Eigen::Vector3d& phi_rad);
-
-// Error-state transition F (12 x 12) of a step (see the file comment), at the
-// state before the step.
-ErrorStateMatrix ConstantVelocity3dTransition(const SpatialState& state, double dt_s);
-
 // Process noise Q (12 x 12) of a step of dt_s.
 ErrorStateMatrix ConstantVelocity3dProcessNoise(const ConstantVelocity3dOptions& options,
                                                 double dt_s);
@@ -138,9 +130,5 @@ ErrorStateMatrix ConstantVelocity3dProcessNoise(const ConstantVelocity3dOptions&
 // for a density q: q [dt^3/3 I, dt^2/2 I; dt^2/2 I, dt I] (6 x 6).
 Eigen::Matrix<double, 6, 6> IntegratedRandomWalkCovariance(double density, double dt_s);
 
-// Error-state injection: p += dp, q = q (x) Exp(dtheta), v += dv, w += dw.
-SpatialState BoxPlus(const SpatialState& state, const ErrorStateVector& delta);
-// The inverse: delta with BoxPlus(a, delta) == b (rotation in a's body frame).
-ErrorStateVector BoxMinus(const SpatialState& b, const SpatialState& a);
 
 }  // namespace mocap

@@ -25,7 +25,6 @@
 #include <string>
 
 #include <ceres/jet.h>
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -101,12 +100,9 @@ struct ConstantVelocity3dModel {
                            predicted + kQ, predicted + kV, predicted + kW);
     Minus(x1, predicted, error);
   }
-  // The EKF's process noise (ConstantVelocity3dProcessNoise: one definition),
-  // whitened: S = L^-1 for Q = L L^T, so that S^T S = Q^-1.
-  static Eigen::Matrix<double, kTangentSize, kTangentSize> ProcessSqrtInformation(
-      const Options& options, double dt_s) {
-    const Eigen::LLT<ErrorStateMatrix> llt(ConstantVelocity3dProcessNoise(options, dt_s));
-    return llt.matrixL().solve(ErrorStateMatrix::Identity());
+  // Covariance of ProcessError over a step of dt_s: ConstantVelocity3dProcessNoise.
+  static ErrorStateMatrix ProcessCovariance(const Options& options, double dt_s) {
+    return ConstantVelocity3dProcessNoise(options, dt_s);
   }
   static void Predict(const double* x, const double* /*params*/, const StepInput&, double dt_s,
                       double* next) {
@@ -117,6 +113,17 @@ struct ConstantVelocity3dModel {
     std::copy(out, out + kStateSize, next);
   }
 
+  // The estimators' default prior of a first state: a rigid fit of >= 3
+  // markers gives the pose to about 2 mm and 0.02 rad; a body at rest or in
+  // motion (a head, a limb) turns at up to a few rad/s.
+  static InitialUncertainty DefaultInitialUncertainty() {
+    InitialUncertainty u;
+    u.position_m = 0.002;
+    u.rotation_rad = 0.02;
+    u.velocity_mps = 1.0;
+    u.angular_velocity_radps = 3.0;
+    return u;
+  }
   static Eigen::Matrix<double, kTangentSize, 1> InitialStddev(const InitialUncertainty& u) {
     Eigen::Matrix<double, kTangentSize, 1> stddev;
     stddev.segment<3>(kErrPosition).setConstant(u.position_m);
@@ -136,6 +143,24 @@ struct ConstantVelocity3dModel {
     p_out = p;
     Eigen::Map<Eigen::Quaterniond> q_out(x + kQ);
     q_out = q.normalized();
+    return true;
+  }
+  // Two or more seen markers on one line (FitPose refuses them): the pose
+  // nearest the predicted one in x that puts the line of their layout points
+  // onto the seen line (AlignSpatialPoseToSeenLine); the rotation about the
+  // line, kept from x, is *kept_rotation (its unit direction, body frame).
+  static bool AlignPoseToSeenMarkers(const RigidBody& body, const Frame& frame, double* x,
+                                     KeptRotation<3>* kept_rotation, double* rms_m,
+                                     std::string* error) {
+    Eigen::Vector3d p, axis;
+    Eigen::Quaterniond q;
+    if (!AlignSpatialPoseToSeenLine(body, frame, Eigen::Map<const Eigen::Quaterniond>(x + kQ), &p,
+                                    &q, rms_m, error, &axis)) {
+      return false;
+    }
+    Eigen::Map<Eigen::Vector3d>(x + kP) = p;
+    Eigen::Map<Eigen::Quaterniond>(x + kQ) = q.normalized();
+    *kept_rotation = axis;
     return true;
   }
   static void SetPose(const double* from, double* to) { std::copy(from, from + kV, to); }
@@ -251,7 +276,13 @@ struct ConstantVelocity3dModel {
     j.block<1, 3>(kQ + 3, kErrRotation) = -0.5 * v.transpose();
   }
 
-  // The state as a SpatialState and back (the EKF's and the tests' type).
+  // The state as a SpatialState (the simulator's type) and back.
+  static Eigen::Matrix<double, kStateSize, 1> FromSpatialState(const SpatialState& s) {
+    Eigen::Matrix<double, kStateSize, 1> x;
+    x << s.position_world_m, s.q_world_body.normalized().coeffs(), s.velocity_world_mps,
+        s.angular_velocity_body_radps;
+    return x;
+  }
   static SpatialState ToSpatialState(const double* x) {
     SpatialState s;
     s.position_world_m = Eigen::Map<const Eigen::Vector3d>(x + kP);

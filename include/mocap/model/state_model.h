@@ -27,10 +27,18 @@
 //                                       commands), from the control history
 //   ProcessError (templated)            the process residual between consecutive states,
 //                                       unwhitened, kTangentSize entries
-//   ProcessSqrtInformation              its square-root information for a step of dt
+//   ProcessCovariance                   its covariance for a step of dt (one definition:
+//                                       the window whitens with it, ProcessSqrtInformation
+//                                       below, and the filter steps with it,
+//                                       tangent_linearization.h)
 //   Predict                             the mean step (warm starts, predictions)
 //   InitialStddev                       the prior of a first state, from InitialUncertainty
+//   DefaultInitialUncertainty           the estimators' default of that prior
 //   FitPose                             a state (pose from the seen markers, motion zero)
+//   AlignPoseToSeenMarkers              for seen markers FitPose refuses (>= 2, one
+//                                       line): the pose as far as they determine it,
+//                                       the rotation directions they leave to the
+//                                       prediction (KeptRotation)
 //   SetPose                             copies the pose part of one state into another
 //   PositionDistanceM                   distance between the positions of two states
 //   FillPose                            the pose, orientation and velocity of an Estimate
@@ -39,6 +47,7 @@
 #include <cmath>
 #include <string>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -58,6 +67,24 @@ struct InitialUncertainty {
   double angular_velocity_radps = 0.5;
   bool IsValid(std::string* error) const;
 };
+
+// The rotation tangent directions (body frame, orthonormal columns; at most
+// kRotationSize of them) that the seen markers of AlignPoseToSeenMarkers leave
+// undetermined, kept from the prediction with their variance.
+template <int kRotationSize>
+using KeptRotation =
+    Eigen::Matrix<double, kRotationSize, Eigen::Dynamic, 0, kRotationSize, kRotationSize>;
+
+// Square-root information of a model's process residual over dt_s: S = L^-1
+// for ProcessCovariance = L L^T, so that S^T S is its inverse (the factors'
+// whitening; STYLE 4).
+template <class Model>
+Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> ProcessSqrtInformation(
+    const typename Model::Options& options, double dt_s) {
+  using Matrix = Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize>;
+  const Eigen::LLT<Matrix> llt(Model::ProcessCovariance(options, dt_s));
+  return llt.matrixL().solve(Matrix::Identity());
+}
 
 // The pose part shared by the planar models: state (x_m, y_m, yaw_rad, ...),
 // the manifold R^2 x SO(2) x R^(N-3) with the yaw difference wrapped to
@@ -97,6 +124,9 @@ struct PlanarModelBase {
     marker_world_m[1] = s * marker_body_m[0] + c * marker_body_m[1] + x[kTruckY];
   }
 
+  // The estimators' default prior of a first state (InitialUncertainty's defaults).
+  static InitialUncertainty DefaultInitialUncertainty() { return InitialUncertainty(); }
+
   static bool FitPose(const RigidBody& body, const Frame& frame, double* x, double* rms_m,
                       std::string* error) {
     PlanarPose pose;
@@ -106,6 +136,17 @@ struct PlanarModelBase {
     x[kTruckY] = pose.y_m;
     x[kTruckYaw] = pose.yaw_rad;
     if (rms_m != nullptr) *rms_m = PlanarFitRmsM(body, frame, pose);
+    return true;
+  }
+  // Two seen markers at distinct layout points determine a planar pose: FitPose
+  // (nothing is kept from the prediction).
+  static bool AlignPoseToSeenMarkers(const RigidBody& body, const Frame& frame, double* x,
+                                     KeptRotation<1>* kept_rotation, double* rms_m,
+                                     std::string* error) {
+    double fitted[kSize];
+    if (!FitPose(body, frame, fitted, rms_m, error)) return false;
+    SetPose(fitted, x);
+    kept_rotation->resize(1, 0);
     return true;
   }
   static void SetPose(const double* from, double* to) {

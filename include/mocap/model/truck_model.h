@@ -92,12 +92,15 @@ struct TruckModel : PlanarModelBase<kTruckStateSize> {
                    predicted[kTruckY] - pose_k1[kTruckY], &error[0], &error[1]);
     error[2] = WrapAngleDiff(predicted[kTruckYaw] - pose_k1[kTruckYaw]);
   }
-  static Eigen::Matrix3d ProcessSqrtInformation(const Options& options, double dt_s) {
-    const double root_dt = std::sqrt(dt_s);
-    return Eigen::Vector3d(options.speed_noise_m_per_sqrt_s * root_dt,
-                           options.lateral_noise_m_per_sqrt_s * root_dt,
-                           options.yaw_rate_noise_rad_per_sqrt_s * root_dt)
-        .cwiseInverse()
+  // Covariance of ProcessError over a step of dt_s: independent along-track,
+  // lateral and yaw noises, variances noise^2 dt.
+  static Eigen::Matrix3d ProcessCovariance(const Options& options, double dt_s) {
+    return (Eigen::Vector3d(options.speed_noise_m_per_sqrt_s, options.lateral_noise_m_per_sqrt_s,
+                            options.yaw_rate_noise_rad_per_sqrt_s)
+                .array()
+                .square() *
+            dt_s)
+        .matrix()
         .asDiagonal();
   }
   static void Predict(const double* pose, const double* actuator, const StepInput& u,

@@ -5,16 +5,17 @@
 // Process residual of a step k -> k+1 (dt):
 //   e = g(state_k, dt) - state_k1,
 //   r = [ R(yaw_k)^T e_xy ; wrap(e_yaw) ; e_v ; e_w ]
-// with the diagonal approximation of the integrated random walks: the
-// along-track and heading errors of an acceleration noise q grow as
-// q dt^1.5 / sqrt(3), the lateral slip as a white noise, the speed and yaw rate
-// as q sqrt(dt).
+// with the covariance of the integrated random walks (ProcessCovariance): an
+// acceleration noise of density q^2 gives the along-track error and the speed
+// (and the heading error and the yaw rate) q^2 [dt^3/3, dt^2/2; dt^2/2, dt];
+// the lateral slip is a white noise.
 #pragma once
 
 #include <cmath>
 
 #include <Eigen/Core>
 
+#include "mocap/core/math.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/process_model.h"
 #include "mocap/model/state_model.h"
@@ -42,15 +43,27 @@ struct UnicycleModel : PlanarModelBase<kUnicycleStateSize> {
     error[kUniV] = predicted[kUniV] - state_k1[kUniV];
     error[kUniW] = predicted[kUniW] - state_k1[kUniW];
   }
-  static Eigen::Matrix<double, 5, 5> ProcessSqrtInformation(const Options& options, double dt_s) {
-    const double integrated = std::pow(dt_s, 1.5) / std::sqrt(3.0);
-    const double lateral_m = options.lateral_noise_m_per_sqrt_s * std::sqrt(dt_s);
-    Eigen::Matrix<double, 5, 1> stddev;
-    stddev << std::hypot(options.linear_acceleration_noise_mps2_sqrt_s * integrated, lateral_m),
-        lateral_m, options.angular_acceleration_noise_radps2_sqrt_s * integrated,
-        options.linear_acceleration_noise_mps2_sqrt_s * std::sqrt(dt_s),
-        options.angular_acceleration_noise_radps2_sqrt_s * std::sqrt(dt_s);
-    return stddev.cwiseInverse().asDiagonal();
+  // Covariance of ProcessError over a step of dt_s (along, across, yaw, v, w):
+  // the white accelerations integrated twice along the heading and in yaw
+  // (IntegratedRandomWalk), the lateral slip a white noise.
+  static Eigen::Matrix<double, 5, 5> ProcessCovariance(const Options& options, double dt_s) {
+    const double qa = options.linear_acceleration_noise_mps2_sqrt_s *
+                      options.linear_acceleration_noise_mps2_sqrt_s;
+    const double qw = options.angular_acceleration_noise_radps2_sqrt_s *
+                      options.angular_acceleration_noise_radps2_sqrt_s;
+    const Eigen::Matrix2d along = IntegratedRandomWalk(qa, dt_s);
+    const Eigen::Matrix2d yaw = IntegratedRandomWalk(qw, dt_s);
+    Eigen::Matrix<double, 5, 5> covariance = Eigen::Matrix<double, 5, 5>::Zero();
+    const int along_pair[2] = {0, kUniV};
+    const int yaw_pair[2] = {kUniYaw, kUniW};
+    for (int r = 0; r < 2; ++r) {
+      for (int c = 0; c < 2; ++c) {
+        covariance(along_pair[r], along_pair[c]) = along(r, c);
+        covariance(yaw_pair[r], yaw_pair[c]) = yaw(r, c);
+      }
+    }
+    covariance(1, 1) = options.lateral_noise_m_per_sqrt_s * options.lateral_noise_m_per_sqrt_s * dt_s;
+    return covariance;
   }
   static void Predict(const double* state, const double* /*params*/, const StepInput&,
                       double dt_s, double* next) {

@@ -1,0 +1,142 @@
+// A state model's maps linearised on its tangent (state_model.h): what a
+// filter needs of a model, derived once from the model's own residuals so that
+// the filter and the window cannot disagree about the model.
+//
+// With x [+] d the model's Plus and y [-] x its Minus:
+// - Marker map: z(x [+] d) ~= z(x) + H d, H = d MarkerWorld(x [+] d, l) / d d
+//   at d = 0 (kMarkerDim x kTangentSize).
+// - Process: the window's process residual r(x_k, x_k+1) = ProcessError(...),
+//   zero at x_k+1 = Predict(x_k) and with covariance Sigma
+//   (Model::ProcessCovariance), linearised at x_k and at that prediction:
+//     r(x_k [+] a, x_k+1 [+] b) ~= A a + B b   (A, B: kTangentSize square).
+//   The filter's step follows from r = noise: b = -B^-1 A a - B^-1 noise, so
+//     F = -B^-1 A,   Q = B^-1 Sigma B^-T
+//   in the tangent at the prediction: one process-noise definition, the
+//   window's factor and the filter's step.
+// - Reset: after a correction x+ = x [+] d, an error e about x maps to the
+//   error about x+ as (x [+] (d + e)) [-] x+ ~= G e,
+//   G = d ((x [+] (d + e)) [-] (x [+] d)) / d e at e = 0 (the identity for the
+//   planar models' Euclidean chart; about I - [dtheta / 2]x in 3D).
+// Jacobians: the model's analytic ones where it has them (kAnalyticJacobians),
+// else Jets through the templated functions.
+#pragma once
+
+#include <ceres/jet.h>
+#include <Eigen/Core>
+#include <Eigen/LU>
+
+namespace mocap {
+
+template <class Model>
+struct TangentLinearization {
+  static constexpr int kS = Model::kStateSize;
+  static constexpr int kT = Model::kTangentSize;
+  static constexpr int kD = Model::kMarkerDim;
+  using TangentVector = Eigen::Matrix<double, kT, 1>;
+  using TangentMatrix = Eigen::Matrix<double, kT, kT>;
+  using MarkerVector = Eigen::Matrix<double, kD, 1>;
+  using MarkerJacobian = Eigen::Matrix<double, kD, kT>;
+
+  // z = MarkerWorld(x, marker_body_m) and H (see above).
+  static void Marker(const double* x, const double* marker_body_m, MarkerVector* z,
+                     MarkerJacobian* H) {
+    if constexpr (Model::kAnalyticJacobians) {
+      Eigen::Matrix<double, kD, kS, Eigen::RowMajor> J_x;
+      Model::MarkerWorldWithJacobians(x, marker_body_m, z->data(), J_x.data(), nullptr);
+      *H = J_x * PlusJacobianAtZero(x);
+    } else {
+      using Jet = ceres::Jet<double, kT>;
+      Jet delta[kT], x_plus[kS], l[kD], world[kD];
+      for (int i = 0; i < kT; ++i) delta[i] = Jet(0.0, i);
+      Jet x_jet[kS];
+      for (int i = 0; i < kS; ++i) x_jet[i] = Jet(x[i]);
+      for (int i = 0; i < kD; ++i) l[i] = Jet(marker_body_m[i]);
+      Model::Plus(x_jet, delta, x_plus);
+      Model::MarkerWorld(x_plus, l, world);
+      for (int r = 0; r < kD; ++r) {
+        (*z)(r) = world[r].a;
+        H->row(r) = world[r].v.transpose();
+      }
+    }
+  }
+
+  // One filter step of dt_s from x: *next = Model::Predict, F and Q (see above).
+  static void Step(const double* x, const double* params, const typename Model::StepInput& input,
+                   const typename Model::Options& options, double dt_s, double* next,
+                   TangentMatrix* F, TangentMatrix* Q) {
+    Model::Predict(x, params, input, dt_s, next);
+    TangentMatrix A, B;
+    ProcessJacobians(x, next, params, input, dt_s, &A, &B);
+    const Eigen::PartialPivLU<TangentMatrix> B_lu(B);
+    const TangentMatrix B_inverse = B_lu.inverse();
+    *F = -B_inverse * A;
+    *Q = B_inverse * Model::ProcessCovariance(options, dt_s) * B_inverse.transpose();
+    *Q = 0.5 * (*Q + Q->transpose());
+  }
+
+  // A and B of the process residual at (x_k, x_k1) (see above).
+  static void ProcessJacobians(const double* x_k, const double* x_k1, const double* params,
+                               const typename Model::StepInput& input, double dt_s,
+                               TangentMatrix* A, TangentMatrix* B) {
+    if constexpr (Model::kAnalyticJacobians) {
+      static_assert(Model::kParamSize == 0, "analytic process Jacobians without parameters");
+      Eigen::Matrix<double, kT, 1> error;
+      Eigen::Matrix<double, kT, kS, Eigen::RowMajor> J0, J1;
+      Model::ProcessErrorWithJacobians(x_k, x_k1, input, dt_s, error.data(), J0.data(),
+                                       J1.data());
+      *A = J0 * PlusJacobianAtZero(x_k);
+      *B = J1 * PlusJacobianAtZero(x_k1);
+    } else {
+      using Jet = ceres::Jet<double, 2 * kT>;  // a, then b
+      Jet a[kT], b[kT], x0[kS], x1[kS], x0_plus[kS], x1_plus[kS], error[kT];
+      for (int i = 0; i < kT; ++i) {
+        a[i] = Jet(0.0, i);
+        b[i] = Jet(0.0, kT + i);
+      }
+      for (int i = 0; i < kS; ++i) {
+        x0[i] = Jet(x_k[i]);
+        x1[i] = Jet(x_k1[i]);
+      }
+      Model::Plus(x0, a, x0_plus);
+      Model::Plus(x1, b, x1_plus);
+      Jet params_jet[Model::kParamSize > 0 ? Model::kParamSize : 1];
+      for (int i = 0; i < Model::kParamSize; ++i) params_jet[i] = Jet(params[i]);
+      Model::ProcessError(x0_plus, x1_plus, Model::kParamSize > 0 ? params_jet : nullptr, input,
+                          dt_s, error);
+      for (int r = 0; r < kT; ++r) {
+        A->row(r) = error[r].v.template head<kT>().transpose();
+        B->row(r) = error[r].v.template tail<kT>().transpose();
+      }
+    }
+  }
+
+  // G of a correction `delta` applied at x (see above).
+  static TangentMatrix ResetJacobian(const double* x, const TangentVector& delta) {
+    if constexpr (Model::kEuclideanChart) {
+      return TangentMatrix::Identity();
+    } else {
+      using Jet = ceres::Jet<double, kT>;
+      Jet x_jet[kS], d_plus_e[kT], d_jet[kT], through_e[kS], corrected[kS], error[kT];
+      for (int i = 0; i < kS; ++i) x_jet[i] = Jet(x[i]);
+      for (int i = 0; i < kT; ++i) {
+        d_plus_e[i] = Jet(delta(i), i);
+        d_jet[i] = Jet(delta(i));
+      }
+      Model::Plus(x_jet, d_plus_e, through_e);
+      Model::Plus(x_jet, d_jet, corrected);
+      Model::Minus(through_e, corrected, error);
+      TangentMatrix G;
+      for (int r = 0; r < kT; ++r) G.row(r) = error[r].v.transpose();
+      return G;
+    }
+  }
+
+ private:
+  static Eigen::Matrix<double, kS, kT> PlusJacobianAtZero(const double* x) {
+    Eigen::Matrix<double, kS, kT, Eigen::RowMajor> J;
+    Model::PlusJacobianAtZero(x, J.data());
+    return J;
+  }
+};
+
+}  // namespace mocap
