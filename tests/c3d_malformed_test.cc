@@ -1,6 +1,9 @@
 // Malformed C3D input: every case must fail with a message that names the file
 // and what is wrong (offset, parameter, frame). Cases are made by corrupting a
-// valid file from the writer, or built byte by byte.
+// valid file from the writer, or built byte by byte. The reader recovers from
+// damaged parameter records and from parameters that the header can stand in
+// for (tests/c3d_quirks_test.cc); the cases here also take the header's
+// equivalent away, so that the points cannot be located.
 
 #include <cmath>
 #include <cstdio>
@@ -73,6 +76,13 @@ void PutU16(std::vector<uint8_t>* bytes, size_t offset, int value) {
 void PutF32(std::vector<uint8_t>* bytes, size_t offset, float value) {
   std::memcpy(bytes->data() + offset, &value, 4);
 }
+
+// File offsets of header fields (Intel): word 5 (last frame), words 7-8 (POINT:SCALE),
+// word 9 (data start block), words 11-12 (POINT:RATE).
+constexpr size_t kHeaderLastFrame = 8;
+constexpr size_t kHeaderScale = 12;
+constexpr size_t kHeaderDataStart = 16;
+constexpr size_t kHeaderRate = 20;
 
 // Expects the reader to fail with a message naming the file and containing every `part`.
 void ExpectRejected(const std::vector<uint8_t>& bytes, const std::vector<std::string>& parts) {
@@ -209,7 +219,8 @@ TEST(C3dMalformedTest, ParameterBlockZero) {
 TEST(C3dMalformedTest, ParameterSectionTruncated) {
   std::vector<uint8_t> bytes = ValidFile();
   bytes.resize(512 + 200);
-  ExpectRejected(bytes, {"parameter section truncated", "712 bytes"});
+  ExpectRejected(bytes, {"POINT:DATA_START = block 4", "header word 9 = block 4",
+                         "past the end of the file (712 bytes)", "cannot be located"});
 }
 
 TEST(C3dMalformedTest, BadProcessorByte) {
@@ -218,71 +229,41 @@ TEST(C3dMalformedTest, BadProcessorByte) {
   ExpectRejected(bytes, {"processor type 83", "offset 515"});
 }
 
-TEST(C3dMalformedTest, RecordOffsetPointsOutsideSection) {
+TEST(C3dMalformedTest, RecordOffsetOutsideSectionAndNoRateInTheHeader) {
+  // The walk ends with POINT:USED; the header's rate would stand in for POINT:RATE.
   std::vector<uint8_t> bytes = ValidFile();
-  const size_t record = FindRecord(bytes, "POINT", "RATE");
+  const size_t record = FindRecord(bytes, "POINT", "USED");
   PutU16(&bytes, record + 2 + 4, 30000);
-  ExpectRejected(bytes, {"'RATE'", "offset " + std::to_string(record), "outside the parameter section"});
+  PutF32(&bytes, kHeaderRate, 0.0f);
+  ExpectRejected(bytes, {"POINT:RATE is missing",
+                         "read only up to offset " + std::to_string(record),
+                         "header words 11-12 = 0 Hz is not a positive finite frame rate"});
 }
 
-TEST(C3dMalformedTest, RecordOffsetTooSmall) {
+TEST(C3dMalformedTest, RecordOffsetTooSmallAndNoScaleInTheHeader) {
   std::vector<uint8_t> bytes = ValidFile();
   const size_t record = FindRecord(bytes, "POINT", "USED");
   PutU16(&bytes, record + 2 + 4, 0xFFF0);  // negative
-  ExpectRejected(bytes, {"'USED'", "offset to the next record (-16"});
+  PutF32(&bytes, kHeaderScale, 0.0f);
+  ExpectRejected(bytes, {"POINT:SCALE is missing",
+                         "read only up to offset " + std::to_string(record),
+                         "header words 7-8 = 0 is invalid"});
 }
 
-TEST(C3dMalformedTest, MissingPointGroup) {
+TEST(C3dMalformedTest, NoPointGroupAndNoDataStartInTheHeader) {
   std::vector<uint8_t> bytes = ValidFile();
   const size_t group = 512 + 4;  // the writer puts the POINT group first
   ASSERT_EQ(std::string(bytes.begin() + group + 2, bytes.begin() + group + 7), "POINT");
   bytes[group + 6] = 'X';
-  ExpectRejected(bytes, {"no POINT group"});
+  PutU16(&bytes, kHeaderDataStart, 0);
+  ExpectRejected(bytes, {"POINT:DATA_START is missing",
+                         "header word 9 = block 0 is not after the parameter section"});
 }
 
-TEST(C3dMalformedTest, MissingPointUsed) {
-  Builder b;
-  b.StandardPoint("USED");
-  ExpectRejected(b.Build(), {"POINT:USED is missing"});
-}
-
-TEST(C3dMalformedTest, PointUsedIsText) {
-  Builder b;
-  b.Group(1, "POINT");
-  b.Strings(1, "USED", {"2"}, 1);
-  ExpectRejected(b.Build(), {"POINT:USED", "character string"});
-}
-
-TEST(C3dMalformedTest, LabelsFewerThanPointUsed) {
+TEST(C3dMalformedTest, PointUsedLargerThanTheLabelsAndTheFile) {
   std::vector<uint8_t> bytes = ValidFile();
-  const size_t record = FindRecord(bytes, "POINT", "USED");
-  PutU16(&bytes, DataOffset(bytes, record), 5);  // 3 labels, 5 points (frames no longer fit too)
-  const size_t frames = FindRecord(bytes, "POINT", "FRAMES");
-  PutU16(&bytes, DataOffset(bytes, frames), 1);
-  ExpectRejected(bytes, {"POINT:LABELS", "names 3 points", "POINT:USED = 5"});
-}
-
-TEST(C3dMalformedTest, DuplicateLabels) {
-  Builder b;
-  b.StandardPoint("LABELS");
-  b.Strings(1, "LABELS", {"same", "same "}, 5);
-  ExpectRejected(b.Build(), {"duplicate label 'same'", "point 2"});
-}
-
-TEST(C3dMalformedTest, LabelsAreNotText) {
-  Builder b;
-  b.StandardPoint("LABELS");
-  b.Param(1, "LABELS", 2, {2}, {1, 0, 2, 0});
-  ExpectRejected(b.Build(), {"POINT:LABELS", "not a character string"});
-}
-
-TEST(C3dMalformedTest, TooManyEmptyLabels) {
-  // Zero-length strings take no bytes: the dimensions alone would ask for
-  // 255^4 strings (a fuzzer found the allocation of about 20 GB).
-  Builder b;
-  b.StandardPoint("LABELS");
-  b.Param(1, "LABELS", -1, {0, 255, 255, 255, 255}, {});
-  ExpectRejected(b.Build(), {"POINT:LABELS", "more than 65535 strings of length 0"});
+  PutU16(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "USED")), 50);
+  ExpectRejected(bytes, {"4 frames of 800 bytes (50 points", "do not fit"});
 }
 
 TEST(C3dMalformedTest, EmptyLabelsAreNamedByPointNumber) {
@@ -300,31 +281,38 @@ TEST(C3dMalformedTest, ZeroNegativeAndNanRate) {
   for (float rate : {0.0f, -100.0f, std::nanf("")}) {
     std::vector<uint8_t> bytes = ValidFile();
     PutF32(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "RATE")), rate);
-    ExpectRejected(bytes, {"POINT:RATE", "not a positive finite frame rate"});
+    PutF32(&bytes, kHeaderRate, rate);
+    ExpectRejected(bytes, {"POINT:RATE", "not a positive finite frame rate", "header words 11-12"});
   }
 }
 
 TEST(C3dMalformedTest, ZeroScale) {
   std::vector<uint8_t> bytes = ValidFile();
   PutF32(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "SCALE")), 0.0f);
-  ExpectRejected(bytes, {"POINT:SCALE = 0"});
+  PutF32(&bytes, kHeaderScale, 0.0f);
+  ExpectRejected(bytes, {"POINT:SCALE = 0", "header words 7-8 = 0 is invalid"});
 }
 
 TEST(C3dMalformedTest, DataStartPastEnd) {
   std::vector<uint8_t> bytes = ValidFile();
   PutU16(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "DATA_START")), 900);
-  ExpectRejected(bytes, {"POINT:DATA_START = block 900", "past the end of the file"});
+  PutU16(&bytes, kHeaderDataStart, 900);
+  ExpectRejected(bytes, {"POINT:DATA_START = block 900", "past the end of the file",
+                         "header word 9 = block 900"});
 }
 
 TEST(C3dMalformedTest, DataStartInsideHeader) {
   std::vector<uint8_t> bytes = ValidFile();
   PutU16(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "DATA_START")), 1);
-  ExpectRejected(bytes, {"POINT:DATA_START = block 1", "not after the parameter section"});
+  PutU16(&bytes, kHeaderDataStart, 1);
+  ExpectRejected(bytes, {"POINT:DATA_START = block 1", "not after the parameter section",
+                         "header word 9 = block 1"});
 }
 
 TEST(C3dMalformedTest, FrameCountDoesNotFitFileSize) {
   std::vector<uint8_t> bytes = ValidFile();
   PutU16(&bytes, DataOffset(bytes, FindRecord(bytes, "POINT", "FRAMES")), 1000);
+  PutU16(&bytes, kHeaderLastFrame, 1000);  // the header's frames 1..1000 do not fit either
   ExpectRejected(bytes, {"1000 frames of 48 bytes", "do not fit", "POINT:FRAMES"});
 }
 
@@ -342,35 +330,14 @@ TEST(C3dMalformedTest, UnknownUnits) {
   ExpectRejected(b.Build(), {"POINT:UNITS = 'in'", "not a known length unit"});
 }
 
-TEST(C3dMalformedTest, NegativeDimensionCount) {
+TEST(C3dMalformedTest, ScaleInARecordOfBadDimensionsAndNoneInTheHeader) {
+  // An inconsistent record is ignored (the walk goes on); POINT:SCALE in it is lost.
   Builder b;
-  b.StandardPoint();
-  b.Param(1, "BROKEN", 2, {}, {0, 0});
-  // From the end: description length, 2 data bytes, then the dimension count.
-  b.records[b.records.size() - 4] = 0xFE;  // dimension count -2
-  ExpectRejected(b.Build(), {"'BROKEN'", "invalid dimension count -2"});
-}
-
-TEST(C3dMalformedTest, BadParameterType) {
-  Builder b;
-  b.StandardPoint();
-  b.Param(1, "ODD", 3, {}, {0, 0, 0});
-  ExpectRejected(b.Build(), {"'ODD'", "invalid data type 3"});
-}
-
-TEST(C3dMalformedTest, ParameterDataRunsPastRecord) {
-  Builder b;
-  b.StandardPoint();
-  b.Param(1, "BIG", 4, {2}, {0, 0, 0, 0, 0, 0, 0, 0});
-  b.records[b.records.size() - 1 - 8 - 1] = 200;  // 200 floats in a record holding 2
-  ExpectRejected(b.Build(), {"'BIG'", "800 data bytes", "run past the end of the record"});
-}
-
-TEST(C3dMalformedTest, GroupIdZero) {
-  Builder b;
-  b.StandardPoint();
-  b.Int16(0, "NOGROUP", 1);
-  ExpectRejected(b.Build(), {"'NOGROUP'", "group id 0"});
+  b.StandardPoint("SCALE");
+  b.Param(1, "SCALE", 4, {}, {0, 0, 0x80, 0xBF});
+  // From the end: description length, 4 data bytes, then the dimension count.
+  b.records[b.records.size() - 6] = 0xFE;  // dimension count -2
+  ExpectRejected(b.Build(), {"POINT:SCALE is missing", "header words 7-8 = 0 is invalid"});
 }
 
 TEST(C3dMalformedTest, AnalogRateNotAMultipleOfPointRate) {
@@ -382,7 +349,7 @@ TEST(C3dMalformedTest, AnalogRateNotAMultipleOfPointRate) {
   ExpectRejected(b.Build(), {"ANALOG:RATE = 150", "POINT:RATE = 100"});
 }
 
-TEST(C3dMalformedTest, RecordNameRunsPastSection) {
+TEST(C3dMalformedTest, RecordNameRunsPastSectionAndNoRateInTheHeader) {
   std::vector<uint8_t> bytes = ValidFile();
   const int blocks = bytes[512 + 2];
   // The last bytes of the parameter section: a record whose 100-byte name cannot fit.
@@ -393,7 +360,8 @@ TEST(C3dMalformedTest, RecordNameRunsPastSection) {
   PutU16(&bytes, offset_pos, static_cast<int>(at - offset_pos));
   bytes[at] = 100;
   bytes[at + 1] = 1;
-  ExpectRejected(bytes, {"parameter record at offset " + std::to_string(at), "truncated"});
+  PutF32(&bytes, kHeaderRate, 0.0f);
+  ExpectRejected(bytes, {"POINT:RATE is missing", "read only up to offset " + std::to_string(at)});
 }
 
 }  // namespace

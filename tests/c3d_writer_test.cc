@@ -291,6 +291,33 @@ TEST(C3dWriterTest, RejectsBadOptionsAndLeavesNoFile) {
   EXPECT_NE(error.find("/nonexistent/dir/out.c3d"), std::string::npos) << error;
 }
 
+// The reader trims labels (C3D pads them with spaces): labels that are the same
+// after trimming would read back as one label repeated, so the writer refuses them.
+TEST(C3dWriterTest, RefusesLabelsThatWouldNotBeUnique) {
+  const std::string path = TempPath("same_labels.c3d");
+  for (const std::vector<std::string>& labels :
+       {std::vector<std::string>{"a", "b", "a"}, std::vector<std::string>{"RTHI", " RTHI  "}}) {
+    Recording in(labels, 100.0);
+    in.AddFrame(0.0);
+    for (int m = 0; m < in.num_markers(); ++m) in.SetPosition(0, m, Eigen::Vector3d(1, 2, 3 + m));
+    std::string error;
+    EXPECT_FALSE(WriteC3d(in, path, C3dWriteOptions(), &error));
+    EXPECT_EQ(error.rfind(path + ": markers 1 ('" + labels[0] + "') and " +
+                              std::to_string(labels.size()) + " ('" + labels.back() + "')",
+                          0),
+              0u)
+        << error;
+    EXPECT_NE(error.find("must be unique"), std::string::npos) << error;
+    EXPECT_FALSE(std::ifstream(path).good());
+  }
+  // Labels that differ only in case, or that a reader would name by number, are written.
+  Recording distinct({"a", "A", "", " "}, 100.0);
+  distinct.AddFrame(0.0);
+  const Recording out = RoundTrip(distinct, C3dWriteOptions(), "distinct_labels.c3d");
+  EXPECT_EQ(out.labels(), (std::vector<std::string>{"a", "A", "point3", "point4"}));
+  EXPECT_TRUE(out.read_warnings.empty());
+}
+
 // A VAX F float stops at (1 - 2^-24) * 2^127, about 1.70e38, below the IEEE
 // single's 3.40e38: a coordinate between the two is writable on Intel and MIPS
 // and refused on DEC with the range error (a fuzzer-made DEC file with int16

@@ -189,7 +189,8 @@ TEST(RecordingSummaryTest, InspectAndConvertFiles) {
   EXPECT_NE(report.find("frames by number of markers missing"), std::string::npos) << report;
 
   std::string summary;
-  ASSERT_TRUE(ConvertRecordingFile(csv_path, out_path, selection, &summary, &error)) << error;
+  ASSERT_TRUE(ConvertRecordingFile(csv_path, out_path, selection, &summary, nullptr, &error))
+      << error;
   EXPECT_EQ(summary, "wrote " + out_path + ": 3 of 4 markers, 10 frames at 50 Hz (from " +
                          csv_path + ")");
   Recording converted;
@@ -201,14 +202,15 @@ TEST(RecordingSummaryTest, InspectAndConvertFiles) {
   std::remove(out_path.c_str());
 
   selection.body_prefix = "car";
-  EXPECT_FALSE(ConvertRecordingFile(csv_path, out_path, selection, &summary, &error));
+  EXPECT_FALSE(ConvertRecordingFile(csv_path, out_path, selection, &summary, nullptr, &error));
   EXPECT_NE(error.find("no marker label starts with 'car:'"), std::string::npos) << error;
   EXPECT_FALSE(std::ifstream(out_path).good()) << "a failed conversion must not write OUT";
   EXPECT_FALSE(InspectRecordingFile(csv_path, selection, &report, &error));
   EXPECT_NE(error.find("'box:A'"), std::string::npos) << error;
 
   selection.body_prefix.clear();
-  EXPECT_FALSE(ConvertRecordingFile(csv_path, out_path + ".xls", selection, &summary, &error));
+  EXPECT_FALSE(
+      ConvertRecordingFile(csv_path, out_path + ".xls", selection, &summary, nullptr, &error));
   EXPECT_NE(error.find("unknown file type '.xls'"), std::string::npos) << error;
   EXPECT_FALSE(std::ifstream(out_path + ".xls").good());
   EXPECT_FALSE(InspectRecordingFile("/nonexistent/cap.csv", selection, &report, &error));

@@ -251,5 +251,33 @@ TEST_F(ToolsTest, InspectViconBox) {
       << r.out;
 }
 
+// The shared quirk files (../shared/data/c3d_quirks) are read, each warning on
+// stderr (convert) or in the report (inspect), naming the file.
+TEST_F(ToolsTest, QuirkFilesAreReadWithTheirWarnings) {
+  const char* env = std::getenv("MOCAP_SHARED_DATA_DIR");
+  const std::string dir =
+      std::string(env != nullptr ? env : MOCAP_SHARED_DATA_DIR) + "/c3d_quirks";
+  for (const char* name : {"sample10_type-2a.c3d", "sample13_Dance.c3d",
+                           "sample20_phasespace_sample.c3d", "badParameterOffset.c3d"}) {
+    const std::string path = dir + "/" + name;
+    if (!FileExists(path)) GTEST_SKIP() << path << " not found; set MOCAP_SHARED_DATA_DIR";
+    const RunResult inspect = RunTool("mocap_inspect", "'" + path + "'");
+    EXPECT_EQ(inspect.exit_code, 0) << inspect.err;
+    EXPECT_TRUE(Contains(inspect.out, "\nwarnings  ")) << inspect.out;
+    EXPECT_TRUE(Contains(inspect.out, "\n  " + path + ": ")) << inspect.out;
+    const std::string csv = Temp("quirk.csv");
+    const RunResult convert = RunTool("mocap_convert", "'" + path + "' '" + csv + "'");
+    EXPECT_EQ(convert.exit_code, 0) << convert.err;
+    EXPECT_EQ(convert.err.rfind("mocap_convert: warning: " + path + ": ", 0), 0u) << convert.err;
+    EXPECT_TRUE(FileExists(csv)) << name;
+    std::remove(csv.c_str());
+  }
+  // The repeated labels are selected by the names as read.
+  const RunResult selected =
+      RunTool("mocap_inspect", "'" + dir + "/sample10_type-2a.c3d' --markers=RANK,RANK_2");
+  EXPECT_EQ(selected.exit_code, 0) << selected.err;
+  EXPECT_TRUE(Contains(selected.out, "\nRANK_2       360 ")) << selected.out;
+}
+
 }  // namespace
 }  // namespace mocap

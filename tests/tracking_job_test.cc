@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@
 #include <gtest/gtest.h>
 
 #include "mocap/estimation/offline_run.h"
+#include "mocap/io/c3d.h"
 #include "mocap/io/marker_csv.h"
 #include "two_body_capture.h"
 
@@ -247,6 +249,33 @@ TEST_F(TrackingJobTest, NamedBodyThatCannotBeCalibratedIsAnError) {
   options.selection.body_prefix = "A,D";
   EXPECT_EQ(RunTrackingJob(options, nullptr, &error), kExitUsage);
   EXPECT_NE(error.find("'D:'"), std::string::npos) << error;
+}
+
+// What the C3D reader recovered from is printed on the log: a capture with two
+// points labelled C:M2 tracks A and B and names the renamed point.
+TEST_F(TrackingJobTest, ReaderWarningsGoToTheLog) {
+  Recording capture;
+  std::string error;
+  ASSERT_TRUE(ReadMarkerCsv(input_, &capture, &error)) << error;
+  const std::string c3d = dir_ + "/repeated_label.c3d";
+  ASSERT_TRUE(WriteC3d(capture, c3d, C3dWriteOptions(), &error)) << error;
+  std::fstream file(c3d, std::ios::in | std::ios::out | std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  const size_t label = bytes.find("C:M1");
+  ASSERT_NE(label, std::string::npos);
+  file.seekp(static_cast<std::streamoff>(label));
+  file.write("C:M2", 4);
+  file.close();
+  TrackingJobOptions options = Options("ekf");
+  options.input = c3d;
+  ASSERT_EQ(RunTrackingJob(options, nullptr, &error), 0) << error;
+  const std::string log = ReadBack(log_);
+  EXPECT_NE(log.find("mocap_estimator: warning: " + c3d + ": point " +
+                     std::to_string(capture.FindLabel("C:M2") + 1) +
+                     " repeats the label 'C:M2'"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("read as 'C:M2_2'"), std::string::npos) << log;
 }
 
 TEST_F(TrackingJobTest, LiveInputTracksOneBody) {

@@ -374,6 +374,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   const std::string body_file = live ? options.layout_from : input;
   Recording recording;
   if (!ReadRecording(body_file, &recording, error)) return kExitFailure;
+  PrintReadWarnings(recording.read_warnings, "mocap_estimator", options.log);
   std::vector<BodySelection> selections;
   std::vector<std::string> left_out;
   const bool selected = SelectBodies(recording, body_file, options.selection, &selections, &left_out, error);
@@ -385,9 +386,11 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     return kExitUsage;
   }
   AuxiliaryCaptures captures;
-  if (!options.layout_from.empty() && !online_layout &&
-      !ReadRecording(options.layout_from, &captures.layout, error)) {
-    return kExitFailure;
+  if (!options.layout_from.empty() && !online_layout && options.layout_from != body_file) {
+    if (!ReadRecording(options.layout_from, &captures.layout, error)) return kExitFailure;
+    PrintReadWarnings(captures.layout.read_warnings, "mocap_estimator", options.log);
+  } else if (!options.layout_from.empty() && !online_layout) {
+    captures.layout = recording;  // the live body file, read (and warned about) above
   }
   const EstimatorConfig& config = options.config;
   const bool truck = !config.spatial && config.model.kind == ProcessModelKind::kTruck;
@@ -396,9 +399,9 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
              "--model=unicycle or a layout capture";
     return kExitUsage;
   }
-  if (truck && options.actuator_hmkn.empty() && !options.actuator_from.empty() &&
-      !ReadRecording(options.actuator_from, &captures.actuator, error)) {
-    return kExitFailure;
+  if (truck && options.actuator_hmkn.empty() && !options.actuator_from.empty()) {
+    if (!ReadRecording(options.actuator_from, &captures.actuator, error)) return kExitFailure;
+    PrintReadWarnings(captures.actuator.read_warnings, "mocap_estimator", options.log);
   }
 
   std::vector<BodyRun> runs;

@@ -80,6 +80,7 @@ Recording Recording::SelectMarkers(const std::vector<int>& marker_indices) const
   out.manufacturer = manufacturer;
   out.source_units = source_units;
   out.planar = planar;
+  out.read_warnings = read_warnings;
   for (int f = 0; f < num_frames(); ++f) {
     out.AddFrame(time_s_[f]);
     for (size_t m = 0; m < marker_indices.size(); ++m) {

@@ -388,6 +388,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
 
   Recording recording;
   if (!ReadRecording(request.input, &recording, error)) return Fail(1, *error, exit_code, error);
+  PrintReadWarnings(recording.read_warnings, "mocap_evaluate", stderr);
   std::vector<int> indices;
   const bool selected =
       request.body_prefix.empty()

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <limits>
 #include <map>
@@ -191,6 +192,23 @@ class ByteOrder {
 };
 
 // ---------------------------------------------------------------------------
+// What the reader recovered from: warnings, each naming the file.
+
+class Diagnostics {
+ public:
+  explicit Diagnostics(const std::string& file) : file_(file) {}
+  const std::string& file() const { return file_; }
+  void Warn(const std::string& message) { warnings_.push_back(file_ + ": " + message); }
+  std::vector<std::string> TakeWarnings() { return std::move(warnings_); }
+
+ private:
+  const std::string& file_;
+  std::vector<std::string> warnings_;
+};
+
+std::string N(uint64_t value) { return std::to_string(value); }
+
+// ---------------------------------------------------------------------------
 // Parameter section.
 
 struct Parameter {
@@ -216,126 +234,214 @@ class ParameterSet {
     auto it = index_.find(group + ":" + name);
     return it == index_.end() ? nullptr : &parameters_[it->second];
   }
-  bool HasGroup(const std::string& group) const { return groups_.count(group) > 0; }
+  // " (the parameter records were read only up to offset X)" when the walk stopped
+  // at a record it could not trust, for messages about a missing parameter; else "".
+  std::string StopNote() const {
+    return stopped_at_ == 0 ? std::string()
+                            : " (the parameter records were read only up to offset " +
+                                  N(stopped_at_) + ")";
+  }
 
   std::vector<Parameter> parameters_;
   std::map<std::string, size_t> index_;
-  std::set<std::string> groups_;
+  size_t stopped_at_ = 0;  // offset of the record the walk stopped at; 0: it did not stop early
 };
 
-bool ParseParameters(const uint8_t* data, size_t begin, size_t end, const ByteOrder& order,
-                     const std::string& file, ParameterSet* set, std::string* error) {
+// Where the parameter records may lie. `end` is where the parameter header's
+// block count ends the section (for a count of 0, where header word 9 puts the
+// data). `data_start` is the file offset at which header word 9 puts the point
+// data when that lies beyond `end`, else `end`: records that run past `end` are
+// read on up to there (writers that got the block count wrong), never into the data.
+struct ParameterExtent {
+  size_t begin = 0;  // the first record: 4 bytes after the parameter header's start
+  size_t end = 0;
+  size_t data_start = 0;
+  int blocks = 0;  // the parameter header's block count
+};
+
+// A record that the walk ignored or stopped at, reported once the group names are known.
+struct RecordNote {
+  size_t offset = 0;
+  int id = 0;        // the record's group id (negative: a group record)
+  std::string name;  // empty when the name cannot be read
+  std::string problem;
+};
+
+std::string DescribeRecord(const RecordNote& note, const std::map<int, std::string>& groups) {
+  const std::string at = " at offset " + N(note.offset);
+  if (note.name.empty()) return "parameter record" + at;
+  if (note.id < 0) return "group '" + note.name + "'" + at;
+  auto group = groups.find(note.id);
+  if (note.id > 0 && group != groups.end()) {
+    return "parameter " + group->second + ":" + note.name + at;
+  }
+  return "record '" + note.name + "' (group id " + std::to_string(note.id) + ")" + at;
+}
+
+// Type, dimensions and data of a parameter record whose body starts at `body`
+// and ends at `record_end`. False with *problem when they do not fit the record.
+bool ReadParameterBody(const uint8_t* data, size_t body, size_t record_end, Parameter* parameter,
+                       std::string* problem) {
+  if (body + 2 > record_end) {
+    *problem = "is truncated before its type and dimension count";
+    return false;
+  }
+  parameter->type = static_cast<int8_t>(data[body]);
+  if (parameter->type != kTypeChar && parameter->type != kTypeByte &&
+      parameter->type != kTypeInt16 && parameter->type != kTypeFloat) {
+    *problem = "has invalid data type " + std::to_string(parameter->type) +
+               " (expected -1, 1, 2 or 4)";
+    return false;
+  }
+  const int num_dimensions = static_cast<int8_t>(data[body + 1]);
+  if (num_dimensions < 0 || num_dimensions > 7) {
+    *problem = "has invalid dimension count " + std::to_string(num_dimensions) +
+               " (expected 0 to 7)";
+    return false;
+  }
+  const size_t dims_pos = body + 2;
+  if (dims_pos + static_cast<size_t>(num_dimensions) > record_end) {
+    *problem = "has dimensions that run past the end of its record";
+    return false;
+  }
+  for (int d = 0; d < num_dimensions; ++d) parameter->dimensions.push_back(data[dims_pos + d]);
+  // At most 255^7 elements of 4 bytes: fits in 64 bits.
+  const uint64_t num_bytes = static_cast<uint64_t>(std::abs(parameter->type)) *
+                             static_cast<uint64_t>(parameter->NumElements());
+  const size_t data_pos = dims_pos + static_cast<size_t>(num_dimensions);
+  if (num_bytes > record_end - data_pos) {
+    *problem = "states " + N(num_bytes) + " data bytes at offset " + N(data_pos) +
+               ", which run past the end of its record (offset " + N(record_end) + ")";
+    return false;
+  }
+  parameter->data = data + data_pos;
+  parameter->num_bytes = static_cast<size_t>(num_bytes);
+  return true;
+}
+
+// Walks the group and parameter records from extent.begin. A record whose name
+// and offset field do not fit the section stops the walk before it; one whose
+// offset to the next record is invalid or points outside the section is read as
+// far as the section holds it and ends the walk: what follows cannot be found.
+// A record whose link holds but whose contents are inconsistent (group id 0, a
+// bad type or dimension count, data running past the record) is ignored and the
+// walk goes on. Each such record is warned about with its offset.
+void ParseParameters(const uint8_t* data, const ParameterExtent& extent, const ByteOrder& order,
+                     Diagnostics* diagnostics, ParameterSet* set) {
   struct Pending {
     int group_id;
     Parameter parameter;
   };
   std::map<int, std::string> group_names;
   std::vector<Pending> pending;
-  size_t pos = begin;
-  while (pos + 2 <= end) {
+  std::vector<RecordNote> notes;
+  size_t limit = extent.end;
+  // Whether a record may reach `offset`: inside the section, or up to the data start.
+  auto within = [&](size_t offset) { return offset <= limit || offset <= extent.data_start; };
+  // Moves the limit to the data start the first time a record reaches past the block count.
+  auto extend_to = [&](size_t offset, size_t record, int id, const std::string& name) {
+    if (offset <= limit) return;
+    notes.push_back({record, id, name,
+                     "reaches offset " + N(offset) + ", past the end of the parameter section as "
+                     "the parameter header's block count gives it (" + N(extent.blocks) +
+                     " blocks, ending at offset " + N(extent.end) + "); the records are read on "
+                     "up to the data section at offset " + N(extent.data_start) +
+                     " (header word 9)"});
+    limit = extent.data_start;
+  };
+  // Ends the walk at a record whose link cannot be trusted (`read`: its contents were read).
+  auto stop = [&](size_t record, int id, const std::string& name, const std::string& problem,
+                  bool read) {
+    notes.push_back({record, id, name,
+                     problem + (read ? "; the walk over the parameter records ends with this one"
+                                     : "; the walk over the parameter records ends before it")});
+    set->stopped_at_ = record;
+  };
+  size_t pos = extent.begin;
+  while (true) {
+    if (pos + 2 > limit) {
+      // The section's end by the block count; records may go on up to the data start.
+      if (pos + 2 > extent.data_start || data[pos] == 0) break;
+      extend_to(pos + 2, pos, 0, "");
+    }
     const int name_length_signed = static_cast<int8_t>(data[pos]);
     if (name_length_signed == 0) break;  // end of the parameter records
     const size_t name_length = static_cast<size_t>(std::abs(name_length_signed));
     const int id = static_cast<int8_t>(data[pos + 1]);
     const size_t offset_pos = pos + 2 + name_length;
-    if (offset_pos + 2 > end) {
-      return Fail(file,
-                  "parameter record at offset " + std::to_string(pos) + " is truncated: its name (" +
-                      std::to_string(name_length) + " bytes) and offset field run past the end of "
-                      "the parameter section at offset " + std::to_string(end),
-                  error);
+    if (!within(offset_pos + 2)) {
+      stop(pos, id, "",
+           "is truncated: its name (" + N(name_length) + " bytes) and offset field run past the "
+           "end of the parameter section at offset " + N(std::max(limit, extent.data_start)),
+           false);
+      break;
     }
     const std::string name =
         Upper(std::string(reinterpret_cast<const char*>(data + pos + 2), name_length));
-    if (id == 0) {
-      return Fail(file, "parameter record '" + name + "' at offset " + std::to_string(pos) +
-                            " has group id 0 (must be negative for a group, positive for a "
-                            "parameter)",
-                  error);
-    }
+    extend_to(offset_pos + 2, pos, id, name);
     const int next = order.I16(data + offset_pos);
-    size_t record_end = end;
     const bool last = next == 0;
-    if (!last) {
-      if (next < 2) {
-        return Fail(file, "record '" + name + "' at offset " + std::to_string(pos) +
-                              ": offset to the next record (" + std::to_string(next) +
-                              ", at offset " + std::to_string(offset_pos) + ") is invalid",
-                    error);
-      }
+    // A record whose link is broken is read as far as the section holds it, and ends the walk.
+    std::string broken_link;
+    size_t record_end = limit;
+    if (!last && next < 2) {
+      broken_link = "has an invalid offset to the next record (" + std::to_string(next) +
+                    ", at offset " + N(offset_pos) + ")";
+    } else if (!last && !within(offset_pos + static_cast<size_t>(next))) {
+      broken_link = "has an offset to the next record (" + std::to_string(next) +
+                    ") that points to offset " + N(offset_pos + static_cast<size_t>(next)) +
+                    ", outside the parameter section (which ends at offset " +
+                    N(std::max(limit, extent.data_start)) + ")";
+    } else if (!last) {
       record_end = offset_pos + static_cast<size_t>(next);
-      if (record_end > end) {
-        return Fail(file, "record '" + name + "' at offset " + std::to_string(pos) +
-                              ": offset to the next record (" + std::to_string(next) +
-                              ") points to offset " + std::to_string(record_end) +
-                              ", outside the parameter section (which ends at offset " +
-                              std::to_string(end) + ")",
-                    error);
-      }
+      extend_to(record_end, pos, id, name);
     }
     const size_t body = offset_pos + 2;
-    if (id < 0) {
+    if (id == 0) {
+      notes.push_back({pos, id, name, "has group id 0 (negative for a group, positive for a "
+                                      "parameter): ignored"});
+    } else if (id < 0) {
       group_names.emplace(-id, name);  // the first definition of an id wins
     } else {
       Parameter parameter;
       parameter.name = name;
       parameter.offset = pos;
-      if (body + 2 > record_end) {
-        return Fail(file, "parameter '" + name + "' at offset " + std::to_string(pos) +
-                              " is truncated before its type and dimension count",
-                    error);
+      std::string problem;
+      if (ReadParameterBody(data, body, record_end, &parameter, &problem)) {
+        pending.push_back({id, std::move(parameter)});
+      } else {
+        notes.push_back({pos, id, name, problem + ": ignored"});
       }
-      parameter.type = static_cast<int8_t>(data[body]);
-      if (parameter.type != kTypeChar && parameter.type != kTypeByte &&
-          parameter.type != kTypeInt16 && parameter.type != kTypeFloat) {
-        return Fail(file, "parameter '" + name + "' at offset " + std::to_string(pos) +
-                              " has invalid data type " + std::to_string(parameter.type) +
-                              " (expected -1, 1, 2 or 4)",
-                    error);
-      }
-      const int num_dimensions = static_cast<int8_t>(data[body + 1]);
-      if (num_dimensions < 0 || num_dimensions > 7) {
-        return Fail(file, "parameter '" + name + "' at offset " + std::to_string(pos) +
-                              " has invalid dimension count " + std::to_string(num_dimensions) +
-                              " (expected 0 to 7)",
-                    error);
-      }
-      const size_t dims_pos = body + 2;
-      if (dims_pos + static_cast<size_t>(num_dimensions) > record_end) {
-        return Fail(file, "parameter '" + name + "' at offset " + std::to_string(pos) +
-                              ": its dimensions run past the end of the record",
-                    error);
-      }
-      for (int d = 0; d < num_dimensions; ++d) parameter.dimensions.push_back(data[dims_pos + d]);
-      // At most 255^7 elements of 4 bytes: fits in 64 bits.
-      const uint64_t num_bytes = static_cast<uint64_t>(std::abs(parameter.type)) *
-                                 static_cast<uint64_t>(parameter.NumElements());
-      const size_t data_pos = dims_pos + static_cast<size_t>(num_dimensions);
-      if (num_bytes > record_end - data_pos) {
-        return Fail(file, "parameter '" + name + "' at offset " + std::to_string(pos) + ": its " +
-                              std::to_string(num_bytes) + " data bytes at offset " +
-                              std::to_string(data_pos) + " run past the end of the record (offset " +
-                              std::to_string(record_end) + ")",
-                    error);
-      }
-      parameter.data = data + data_pos;
-      parameter.num_bytes = static_cast<size_t>(num_bytes);
-      pending.push_back({id, std::move(parameter)});
+    }
+    if (!broken_link.empty()) {
+      stop(pos, id, name, broken_link, true);
+      break;
     }
     if (last) break;
     pos = record_end;
   }
-  for (auto& [id, group] : group_names) set->groups_.insert(group);
+  std::map<int, std::pair<int, size_t>> orphans;  // group id -> parameters, first offset
   for (Pending& p : pending) {
     auto it = group_names.find(p.group_id);
-    if (it == group_names.end()) continue;  // a parameter of no group: ignored
+    if (it == group_names.end()) {
+      auto orphan = orphans.emplace(p.group_id, std::make_pair(0, p.parameter.offset)).first;
+      ++orphan->second.first;
+      continue;
+    }
     p.parameter.group = it->second;
     const std::string key = p.parameter.FullName();
     if (set->index_.count(key)) continue;  // the first definition wins
     set->index_[key] = set->parameters_.size();
     set->parameters_.push_back(std::move(p.parameter));
   }
-  return true;
+  for (const RecordNote& note : notes) {
+    diagnostics->Warn(DescribeRecord(note, group_names) + " " + note.problem);
+  }
+  for (const auto& [id, count] : orphans) {
+    diagnostics->Warn(std::to_string(count.first) + " parameter(s) of group id " +
+                      std::to_string(id) + " (the first at offset " + N(count.second) +
+                      ") have no group record" + set->StopNote() + ": ignored");
+  }
 }
 
 // The i-th element of a numeric parameter as a double (int16 signed, byte unsigned).
@@ -352,15 +458,20 @@ double NumberAt(const Parameter& p, size_t i, const ByteOrder& order) {
   }
 }
 
+// "parameter X:Y at offset N is a character string, expected a number", or "... has no value".
+std::string NotANumber(const Parameter& p) {
+  return "parameter " + p.FullName() + " at offset " + N(p.offset) +
+         (p.type == kTypeChar ? " is a character string, expected a number" : " has no value");
+}
+
 // A count (frames, points, blocks): int16 read as unsigned 0..65535 (the
 // specification's way past 32767), byte 0..255, or a float holding an integer.
-bool CountAt(const Parameter& p, size_t i, const ByteOrder& order, const std::string& file,
-             int64_t* value, std::string* error) {
+// False with *problem (naming the parameter and its offset) when it is none.
+bool CountAt(const Parameter& p, size_t i, const ByteOrder& order, int64_t* value,
+             std::string* problem) {
   if (p.type == kTypeChar || i >= p.NumElements()) {
-    return Fail(file, "parameter " + p.FullName() + " at offset " + std::to_string(p.offset) +
-                          (p.type == kTypeChar ? " is a character string, expected a number"
-                                               : " has no value"),
-                error);
+    *problem = NotANumber(p);
+    return false;
   }
   if (p.type == kTypeInt16) {
     *value = order.U16(p.data + 2 * i);
@@ -372,33 +483,31 @@ bool CountAt(const Parameter& p, size_t i, const ByteOrder& order, const std::st
     std::ostringstream text;
     text << "parameter " << p.FullName() << " at offset " << p.offset << " = " << number
          << " is not a valid count";
-    return Fail(file, text.str(), error);
+    *problem = text.str();
+    return false;
   }
   *value = static_cast<int64_t>(number);
   return true;
 }
 
-bool NumberParam(const Parameter& p, const ByteOrder& order, const std::string& file,
-                 double* value, std::string* error) {
+bool NumberParam(const Parameter& p, const ByteOrder& order, double* value, std::string* problem) {
   if (p.type == kTypeChar || p.NumElements() == 0) {
-    return Fail(file, "parameter " + p.FullName() + " at offset " + std::to_string(p.offset) +
-                          (p.type == kTypeChar ? " is a character string, expected a number"
-                                               : " has no value"),
-                error);
+    *problem = NotANumber(p);
+    return false;
   }
   *value = NumberAt(p, 0, order);
   return true;
 }
 
 // Character parameter as strings: the first dimension is the string length,
-// the others count the strings (Fortran order). Not trimmed.
-bool Strings(const Parameter& p, const std::string& file, std::vector<std::string>* out,
-             std::string* error) {
+// the others count the strings (Fortran order). Not trimmed. False with
+// *problem (naming the parameter and its offset) when it is not text.
+bool Strings(const Parameter& p, std::vector<std::string>* out, std::string* problem) {
   out->clear();
   if (p.type != kTypeChar) {
-    return Fail(file, "parameter " + p.FullName() + " at offset " + std::to_string(p.offset) +
-                          " is not a character string (type " + std::to_string(p.type) + ")",
-                error);
+    *problem = "parameter " + p.FullName() + " at offset " + N(p.offset) +
+               " is not a character string (type " + std::to_string(p.type) + ")";
+    return false;
   }
   if (p.dimensions.empty()) {
     out->emplace_back(reinterpret_cast<const char*>(p.data), p.num_bytes);
@@ -415,10 +524,9 @@ bool Strings(const Parameter& p, const std::string& file, std::vector<std::strin
     for (size_t d = 1; d < p.dimensions.size(); ++d) {
       strings *= static_cast<size_t>(p.dimensions[d]);
       if (strings > kMaxEmptyStrings) {
-        return Fail(file, "parameter " + p.FullName() + " at offset " + std::to_string(p.offset) +
-                              " declares more than " + std::to_string(kMaxEmptyStrings) +
-                              " strings of length 0",
-                    error);
+        *problem = "parameter " + p.FullName() + " at offset " + N(p.offset) +
+                   " declares more than " + N(kMaxEmptyStrings) + " strings of length 0";
+        return false;
       }
     }
     out->assign(strings, std::string());
@@ -433,11 +541,114 @@ bool Strings(const Parameter& p, const std::string& file, std::vector<std::strin
 // ---------------------------------------------------------------------------
 // Reader.
 
+// One of the values needed to locate the point data (POINT:USED, SCALE, RATE,
+// DATA_START) and its equivalent in the header.
+struct NeededValue {
+  const char* parameter;     // in the POINT group
+  bool count;                // read as a count (CountAt), else as a number
+  const char* header_field;  // "header word 2"
+  double header_value;
+  const char* prefix;  // how a value is shown: prefix, value, suffix ("block 8", "30 Hz")
+  const char* suffix;
+  // "" when a value is valid, else why not (" is not a positive finite frame rate").
+  std::function<std::string(double)> invalid;
+  // Whether a valid header value and a valid parameter value disagree.
+  std::function<bool(double, double)> differ = [](double a, double b) { return a != b; };
+};
+
+// The parameter's value when it holds a valid one, else the header's: a missing
+// parameter is listed in *from_header (for one warning), an invalid one warned
+// about. Both valid and different: the parameter's, with a warning. Neither
+// valid: false, with *error naming both.
+bool ChooseNeeded(const NeededValue& v, const ParameterSet& parameters, const ByteOrder& order,
+                  Diagnostics* diagnostics, std::vector<std::string>* from_header, double* value,
+                  std::string* error) {
+  const std::string name = std::string("POINT:") + v.parameter;
+  auto show = [&](double x) {
+    std::ostringstream text;
+    text << v.prefix << x << v.suffix;
+    return text.str();
+  };
+  const std::string header_text = std::string(v.header_field) + " = " + show(v.header_value);
+  const std::string header_problem = v.invalid(v.header_value);
+  std::string problem;  // why the parameter's value cannot be used
+  const Parameter* p = parameters.Find("POINT", v.parameter);
+  if (p == nullptr) {
+    problem = name + " is missing" + parameters.StopNote();
+  } else {
+    double x = 0.0;
+    int64_t count = 0;
+    const bool read = v.count ? CountAt(*p, 0, order, &count, &problem)
+                              : NumberParam(*p, order, &x, &problem);
+    if (v.count) x = static_cast<double>(count);
+    if (read) {
+      problem = v.invalid(x);
+      if (problem.empty()) {
+        if (header_problem.empty() && v.differ(v.header_value, x)) {
+          diagnostics->Warn(header_text + " disagrees with " + name + " = " + show(x) + ": " +
+                            name + " is used");
+        }
+        *value = x;
+        return true;
+      }
+      problem = name + " = " + show(x) + problem;
+    }
+  }
+  if (!header_problem.empty()) {
+    return Fail(diagnostics->file(),
+                problem + ", and " + header_text + header_problem +
+                    ": the point data cannot be located",
+                error);
+  }
+  if (p == nullptr) {
+    from_header->push_back(name + " (" + header_text + ")");
+  } else {
+    diagnostics->Warn(problem + "; " + header_text + " is used instead");
+  }
+  *value = v.header_value;
+  return true;
+}
+
+// Gives the points without a label "point<number>" (a longer name when a label of
+// the file is already that) and repeated labels deterministic unique names: the
+// first point with a label keeps it, a later one gets "<label>_2", "_3", ... (the
+// first that is neither a label of the file nor a name given before), with a warning.
+void NameAndMakeUnique(std::vector<std::string>* labels, Diagnostics* diagnostics) {
+  const std::set<std::string> in_file(labels->begin(), labels->end());
+  std::set<std::string> taken;
+  std::map<std::string, int> next_suffix;  // per label, the suffix to try next (from 2)
+  auto unused = [&](const std::string& label) {
+    int& k = next_suffix.emplace(label, 2).first->second;
+    std::string candidate = label + "_" + std::to_string(k++);
+    while (in_file.count(candidate) || taken.count(candidate)) {
+      candidate = label + "_" + std::to_string(k++);
+    }
+    return candidate;
+  };
+  for (size_t i = 0; i < labels->size(); ++i) {
+    std::string& label = (*labels)[i];
+    if (!label.empty()) continue;
+    label = "point" + N(i + 1);
+    if (in_file.count(label)) label = unused(label);
+  }
+  std::map<std::string, size_t> first_point;
+  for (size_t i = 0; i < labels->size(); ++i) {
+    std::string& label = (*labels)[i];
+    const size_t first = first_point.emplace(label, i).first->second;
+    if (taken.insert(label).second) continue;
+    const std::string renamed = unused(label);
+    diagnostics->Warn("point " + N(i + 1) + " repeats the label '" + label + "' of point " +
+                      N(first + 1) + " in POINT:LABELS: read as '" + renamed + "'");
+    taken.insert(renamed);
+    label = renamed;
+  }
+}
+
 bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording* recording,
            C3dFileInfo* info, std::string* error) {
   if (size == 0) return Fail(file, "file is empty (a C3D file starts with a 512-byte header)", error);
   if (size < kBlockBytes) {
-    return Fail(file, "truncated header: the file has " + std::to_string(size) +
+    return Fail(file, "truncated header: the file has " + N(size) +
                           " bytes, the C3D header block alone needs 512",
                 error);
   }
@@ -453,40 +664,20 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
   const size_t parameter_offset = static_cast<size_t>(parameter_block - 1) * kBlockBytes;
   if (parameter_offset + 4 > size) {
     return Fail(file, "the header's parameter block pointer (block " +
-                          std::to_string(parameter_block) + ", offset " +
-                          std::to_string(parameter_offset) + ") points past the end of the file (" +
-                          std::to_string(size) + " bytes)",
+                          std::to_string(parameter_block) + ", offset " + N(parameter_offset) +
+                          ") points past the end of the file (" + N(size) + " bytes)",
                 error);
   }
   const int parameter_block_count = data[parameter_offset + 2];
   const int processor_byte = data[parameter_offset + 3];
   if (processor_byte != 84 && processor_byte != 85 && processor_byte != 86) {
     return Fail(file, "unknown processor type " + std::to_string(processor_byte) + " at offset " +
-                          std::to_string(parameter_offset + 3) +
-                          " (expected 84 Intel, 85 DEC or 86 MIPS)",
+                          N(parameter_offset + 3) + " (expected 84 Intel, 85 DEC or 86 MIPS)",
                 error);
   }
   const C3dProcessor processor = static_cast<C3dProcessor>(processor_byte);
   const ByteOrder order(processor);
-  if (parameter_block_count == 0) {
-    return Fail(file, "the parameter header at offset " + std::to_string(parameter_offset) +
-                          " gives 0 parameter blocks",
-                error);
-  }
-  const size_t parameter_end =
-      parameter_offset + static_cast<size_t>(parameter_block_count) * kBlockBytes;
-  if (parameter_end > size) {
-    return Fail(file, "parameter section truncated: " + std::to_string(parameter_block_count) +
-                          " blocks from offset " + std::to_string(parameter_offset) +
-                          " end at offset " + std::to_string(parameter_end) +
-                          " but the file has " + std::to_string(size) + " bytes",
-                error);
-  }
-  ParameterSet parameters;
-  if (!ParseParameters(data, parameter_offset + 4, parameter_end, order, file, &parameters,
-                       error)) {
-    return false;
-  }
+  Diagnostics diagnostics(file);
 
   // Header words (1-based word w at offset 2 (w - 1)).
   auto word = [&](int w) { return order.U16(data + 2 * (w - 1)); };
@@ -498,93 +689,160 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
   const int header_data_start = word(9);
   const int header_analog_per_frame = word(10);
   const double header_rate = order.F32(data + 20);
-  (void)header_points;
 
-  if (!parameters.HasGroup("POINT")) {
-    return Fail(file, "the parameter section has no POINT group", error);
+  // Where the parameter records may lie (ParameterExtent).
+  const uint64_t header_data_offset =
+      static_cast<uint64_t>(std::max(header_data_start, 1) - 1) * kBlockBytes;
+  const bool header_locates_data =
+      header_data_start > parameter_block && header_data_offset <= size;
+  ParameterExtent extent;
+  extent.begin = parameter_offset + 4;
+  extent.blocks = parameter_block_count;
+  const std::string parameter_header = "the parameter header at offset " + N(parameter_offset);
+  if (parameter_block_count == 0) {
+    extent.end = header_locates_data ? static_cast<size_t>(header_data_offset) : size;
+    diagnostics.Warn(parameter_header + " gives 0 parameter blocks; the section is taken to " +
+                     (header_locates_data
+                          ? "end where header word 9 puts the data (block " +
+                                std::to_string(header_data_start) + ", offset " +
+                                N(header_data_offset) + ")"
+                          : "run to the end of the file (header word 9 = " +
+                                std::to_string(header_data_start) + " does not locate the data)"));
+  } else {
+    extent.end = parameter_offset + static_cast<size_t>(parameter_block_count) * kBlockBytes;
+    if (extent.end > size) {
+      diagnostics.Warn(parameter_header + " gives " + std::to_string(parameter_block_count) +
+                       " parameter blocks, ending at offset " + N(extent.end) +
+                       ", past the end of the file (" + N(size) +
+                       " bytes): the parameter section is truncated");
+      extent.end = size;
+    }
   }
-  const Parameter* used_param = parameters.Find("POINT", "USED");
-  if (used_param == nullptr) return Fail(file, "parameter POINT:USED is missing", error);
-  int64_t num_points = 0;
-  if (!CountAt(*used_param, 0, order, file, &num_points, error)) return false;
-  if (num_points > 65535) {
-    return Fail(file, "POINT:USED = " + std::to_string(num_points) + " exceeds 65535", error);
-  }
+  extent.data_start = header_locates_data && header_data_offset > extent.end
+                          ? static_cast<size_t>(header_data_offset)
+                          : extent.end;
+  ParameterSet parameters;
+  ParseParameters(data, extent, order, &diagnostics, &parameters);
 
-  double scale = header_scale;
-  if (const Parameter* p = parameters.Find("POINT", "SCALE")) {
-    if (!NumberParam(*p, order, file, &scale, error)) return false;
+  // The values that locate the points: the parameters', else the header's.
+  std::vector<std::string> from_header;
+  double value = 0.0;
+  if (!ChooseNeeded({"USED", true, "header word 2", static_cast<double>(header_points), "", "",
+                     [](double x) { return x > 65535 ? std::string(" exceeds 65535") : ""; }},
+                    parameters, order, &diagnostics, &from_header, &value, error)) {
+    return false;
   }
-  if (!std::isfinite(scale) || scale == 0.0) {
-    std::ostringstream text;
-    text << "POINT:SCALE = " << scale << " is invalid (negative = float data, positive = scale "
-         << "of int16 data; it cannot be 0 or non-finite)";
-    return Fail(file, text.str(), error);
+  const int64_t num_points = static_cast<int64_t>(value);
+  if (!ChooseNeeded({"SCALE", false, "header words 7-8", header_scale, "", "",
+                     [](double x) {
+                       return std::isfinite(x) && x != 0.0
+                                  ? std::string()
+                                  : " is invalid (negative = float data, positive = scale of "
+                                    "int16 data; it cannot be 0 or non-finite)";
+                     },
+                     // Float data use the sign only (their values are in POINT:UNITS).
+                     [](double a, double b) {
+                       return (a < 0.0) != (b < 0.0) || (b > 0.0 && a != b);
+                     }},
+                    parameters, order, &diagnostics, &from_header, &value, error)) {
+    return false;
   }
+  const double scale = value;
   const bool float_storage = scale < 0.0;
-
-  double rate_hz = header_rate;
-  if (const Parameter* p = parameters.Find("POINT", "RATE")) {
-    if (!NumberParam(*p, order, file, &rate_hz, error)) return false;
+  if (!ChooseNeeded({"RATE", false, "header words 11-12", header_rate, "", " Hz",
+                     [](double x) {
+                       return std::isfinite(x) && x > 0.0
+                                  ? std::string()
+                                  : " is not a positive finite frame rate";
+                     }},
+                    parameters, order, &diagnostics, &from_header, &value, error)) {
+    return false;
   }
-  if (!std::isfinite(rate_hz) || rate_hz <= 0.0) {
-    std::ostringstream text;
-    text << "POINT:RATE = " << rate_hz << " Hz is not a positive finite frame rate";
-    return Fail(file, text.str(), error);
+  const double rate_hz = value;
+  if (!ChooseNeeded({"DATA_START", true, "header word 9", static_cast<double>(header_data_start),
+                     "block ", "",
+                     [&](double x) {
+                       if (x <= parameter_block) {
+                         return " is not after the parameter section (which starts at block " +
+                                std::to_string(parameter_block) + ")";
+                       }
+                       const double offset = (x - 1) * kBlockBytes;
+                       if (offset > static_cast<double>(size)) {
+                         return " (offset " + N(static_cast<uint64_t>(offset)) +
+                                ") is past the end of the file (" + N(size) + " bytes)";
+                       }
+                       return std::string();
+                     }},
+                    parameters, order, &diagnostics, &from_header, &value, error)) {
+    return false;
   }
-
-  int64_t data_start = header_data_start;
-  if (const Parameter* p = parameters.Find("POINT", "DATA_START")) {
-    if (!CountAt(*p, 0, order, file, &data_start, error)) return false;
-  }
-  if (data_start <= parameter_block) {
-    return Fail(file, "POINT:DATA_START = block " + std::to_string(data_start) +
-                          " is not after the parameter section (which starts at block " +
-                          std::to_string(parameter_block) + ")",
-                error);
+  const int64_t data_start = static_cast<int64_t>(value);
+  if (!from_header.empty()) {
+    std::string list;
+    for (const std::string& item : from_header) list += (list.empty() ? "" : ", ") + item;
+    diagnostics.Warn("no parameter gives " + list + parameters.StopNote() +
+                     ": read from the header");
   }
   const uint64_t data_offset = static_cast<uint64_t>(data_start - 1) * kBlockBytes;
-  if (data_offset > size) {
-    return Fail(file, "POINT:DATA_START = block " + std::to_string(data_start) + " (offset " +
-                          std::to_string(data_offset) + ") is past the end of the file (" +
-                          std::to_string(size) + " bytes)",
-                error);
+  if (parameter_block_count > 0 && data_start < parameter_block + parameter_block_count) {
+    diagnostics.Warn("the point data start at block " + std::to_string(data_start) +
+                     ", inside the parameter section (blocks " + std::to_string(parameter_block) +
+                     " to " + std::to_string(parameter_block + parameter_block_count - 1) +
+                     " by " + parameter_header + ")");
   }
 
-  // Analog samples stored after each frame's points.
+  // Analog samples stored after each frame's points: ANALOG:USED channels times
+  // ANALOG:RATE / POINT:RATE samples; the header's word 3 gives their number
+  // where those parameters do not.
   int64_t analog_channels = 0;
   double analog_rate_hz = 0.0;
   int64_t analog_per_frame = 0;
-  uint64_t analog_values = 0;
-  const Parameter* analog_used = parameters.Find("ANALOG", "USED");
-  if (analog_used != nullptr) {
-    if (!CountAt(*analog_used, 0, order, file, &analog_channels, error)) return false;
-    if (analog_channels > 0) {
+  uint64_t analog_values = static_cast<uint64_t>(header_analog_values);
+  std::string analog_problem;  // why ANALOG:USED and ANALOG:RATE cannot give the number
+  if (const Parameter* analog_used = parameters.Find("ANALOG", "USED")) {
+    if (CountAt(*analog_used, 0, order, &analog_channels, &analog_problem) && analog_channels > 0) {
       if (const Parameter* p = parameters.Find("ANALOG", "RATE")) {
-        if (!NumberParam(*p, order, file, &analog_rate_hz, error)) return false;
-        const double ratio = analog_rate_hz / rate_hz;
-        const double rounded = std::round(ratio);
-        if (!std::isfinite(ratio) || rounded < 1.0 || rounded > 65535.0 ||
-            std::fabs(ratio - rounded) > 1e-3 * rounded) {
-          std::ostringstream text;
-          text << "ANALOG:RATE = " << analog_rate_hz << " Hz is not a whole multiple of "
-               << "POINT:RATE = " << rate_hz << " Hz";
-          return Fail(file, text.str(), error);
+        if (NumberParam(*p, order, &analog_rate_hz, &analog_problem)) {
+          const double ratio = analog_rate_hz / rate_hz;
+          const double rounded = std::round(ratio);
+          if (std::isfinite(ratio) && rounded >= 1.0 && rounded <= 65535.0 &&
+              std::fabs(ratio - rounded) <= 1e-3 * rounded) {
+            analog_per_frame = static_cast<int64_t>(rounded);
+          } else {
+            std::ostringstream text;
+            text << "ANALOG:RATE = " << analog_rate_hz << " Hz is not a whole multiple of "
+                 << "POINT:RATE = " << rate_hz << " Hz";
+            analog_problem = text.str();
+          }
         }
-        analog_per_frame = static_cast<int64_t>(rounded);
-      } else {
+      } else if (header_analog_per_frame > 0) {
         analog_per_frame = header_analog_per_frame;
-        if (analog_per_frame == 0) {
-          return Fail(file, "ANALOG:USED = " + std::to_string(analog_channels) +
-                                " but ANALOG:RATE is missing and header word 10 is 0",
-                      error);
-        }
         analog_rate_hz = rate_hz * static_cast<double>(analog_per_frame);
+      } else {
+        analog_problem = "ANALOG:USED = " + std::to_string(analog_channels) +
+                         " but ANALOG:RATE is missing and header word 10 is 0";
       }
-      analog_values = static_cast<uint64_t>(analog_channels) * static_cast<uint64_t>(analog_per_frame);
     }
-  } else {
-    analog_values = static_cast<uint64_t>(header_analog_values);
+    if (analog_problem.empty()) {
+      const uint64_t from_parameters =
+          static_cast<uint64_t>(analog_channels) * static_cast<uint64_t>(analog_per_frame);
+      if (from_parameters != analog_values) {
+        diagnostics.Warn("header word 3 = " + N(analog_values) +
+                         " analog samples per frame disagrees with ANALOG:USED and ANALOG:RATE (" +
+                         N(from_parameters) + "): " + N(from_parameters) + " are used");
+      }
+      analog_values = from_parameters;
+    } else if (analog_values == 0 && analog_channels > 0) {
+      return Fail(file, analog_problem + ", and header word 3 is 0: the size of a frame "
+                                         "cannot be had",
+                  error);
+    } else {
+      diagnostics.Warn(analog_problem + "; header word 3 = " + N(analog_values) +
+                       " analog samples per frame is used instead");
+      analog_channels = 0;
+      analog_rate_hz = 0.0;
+      analog_per_frame = 0;
+    }
   }
 
   const uint64_t word_bytes = float_storage ? 4 : 2;
@@ -599,13 +857,24 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
   // Frame count: POINT:FRAMES, else the header's first..last.
   const int64_t header_frames =
       header_last >= header_first ? static_cast<int64_t>(header_last - header_first + 1) : 0;
+  const std::string header_frames_text = "header words 4-5 (frames " +
+                                         std::to_string(header_first) + ".." +
+                                         std::to_string(header_last) + ")";
   int64_t num_frames = header_frames;
+  std::string frames_source = header_frames_text;
   bool frames_is_16bit = true;
   const Parameter* frames_param = parameters.Find("POINT", "FRAMES");
   if (frames_param != nullptr) {
-    if (!CountAt(*frames_param, 0, order, file, &num_frames, error)) return false;
-    frames_is_16bit = frames_param->type != kTypeFloat;
+    std::string problem;
+    if (CountAt(*frames_param, 0, order, &num_frames, &problem)) {
+      frames_is_16bit = frames_param->type != kTypeFloat;
+      frames_source = "POINT:FRAMES";
+    } else {
+      diagnostics.Warn(problem + "; " + header_frames_text + " are used instead");
+      num_frames = header_frames;
+    }
   }
+  const int64_t stated_frames = num_frames;
   int64_t first_frame = header_first;
   // TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD: 32-bit frame numbers as two 16-bit words.
   int64_t trial_start = -1;
@@ -634,17 +903,37 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     if (header_frames > num_frames && fits(header_frames)) num_frames = header_frames;
     if (trial_frames > num_frames && fits(trial_frames)) num_frames = trial_frames;
   }
+  const std::string do_not_fit =
+      " of " + N(frame_bytes) + " bytes (" + N(num_points) + " points, " + N(analog_values) +
+      " analog values) from offset " + N(data_offset) + " do not fit in the file (" + N(size) +
+      " bytes)";
+  if (!fits(num_frames) && header_frames > 0 && header_frames != num_frames &&
+      fits(header_frames)) {
+    // The header and the parameters disagree, and only the header describes the file.
+    diagnostics.Warn(frames_source + " gives " + N(num_frames) + " frames, but " + N(num_frames) +
+                     " frames" + do_not_fit +
+                     "; the " + N(header_frames) + " frames of " + header_frames_text +
+                     " do, and are read");
+    num_frames = header_frames;
+  } else if (num_frames != stated_frames && frames_param != nullptr && stated_frames < 65535) {
+    // (65535 is the specification's way of saying "more than a 16-bit count holds".)
+    diagnostics.Warn("POINT:FRAMES = " + N(stated_frames) + " is less than the " + N(num_frames) +
+                     " frames that " +
+                     (num_frames == trial_frames ? std::string("TRIAL:ACTUAL_START_FIELD/END_FIELD")
+                                                 : header_frames_text) +
+                     " give and the file holds: " + N(num_frames) + " are read");
+  } else if (header_frames != num_frames && num_frames == stated_frames &&
+             header_first + num_frames - 1 <= 65535 && frames_param != nullptr) {
+    diagnostics.Warn(header_frames_text + " disagree with POINT:FRAMES = " + N(num_frames) +
+                     ": POINT:FRAMES is used");
+  }
   if (trial_frames == num_frames && trial_start >= 0 &&
       trial_start <= std::numeric_limits<int>::max()) {
     first_frame = trial_start;
   }
   if (!fits(num_frames) || num_frames > std::numeric_limits<int>::max()) {
-    return Fail(file, std::to_string(num_frames) + " frames of " + std::to_string(frame_bytes) +
-                          " bytes (" + std::to_string(num_points) + " points, " +
-                          std::to_string(analog_values) + " analog values) from offset " +
-                          std::to_string(data_offset) + " do not fit in the file (" +
-                          std::to_string(size) + " bytes): the data section is truncated or "
-                          "POINT:FRAMES is wrong",
+    return Fail(file, N(num_frames) + " frames" + do_not_fit +
+                          ": the data section is truncated or POINT:FRAMES is wrong",
                 error);
   }
 
@@ -655,29 +944,27 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     const Parameter* p = parameters.Find("POINT", name);
     if (p == nullptr) break;
     std::vector<std::string> strings;
-    if (!Strings(*p, file, &strings, error)) return false;
+    std::string problem;
+    if (!Strings(*p, &strings, &problem)) {
+      diagnostics.Warn(problem + ": its labels are not read");
+      break;
+    }
     for (const std::string& s : strings) labels.push_back(Trim(s));
   }
   if (static_cast<int64_t>(labels.size()) < num_points) {
-    return Fail(file, "POINT:LABELS (with LABELS2, ...) names " + std::to_string(labels.size()) +
-                          " points but POINT:USED = " + std::to_string(num_points),
-                error);
+    diagnostics.Warn("POINT:LABELS (with LABELS2, ...) names " + N(labels.size()) +
+                     " points of " + N(num_points) + parameters.StopNote() +
+                     ": points " + N(labels.size() + 1) + " to " + N(num_points) +
+                     " are named by number (point<number>)");
   }
   labels.resize(static_cast<size_t>(num_points));
-  std::set<std::string> seen_labels;
-  for (size_t i = 0; i < labels.size(); ++i) {
-    if (labels[i].empty()) labels[i] = "point" + std::to_string(i + 1);
-    if (!seen_labels.insert(labels[i]).second) {
-      return Fail(file, "duplicate label '" + labels[i] + "' (point " + std::to_string(i + 1) +
-                            ") in POINT:LABELS",
-                  error);
-    }
-  }
+  NameAndMakeUnique(&labels, &diagnostics);
 
   std::string units = "mm";
   if (const Parameter* p = parameters.Find("POINT", "UNITS")) {
     std::vector<std::string> strings;
-    if (!Strings(*p, file, &strings, error)) return false;
+    std::string problem;
+    if (!Strings(*p, &strings, &problem)) return Fail(file, problem, error);
     units = strings.empty() ? std::string() : Trim(strings[0]);
   }
   const double metres_per_unit = MetresPerUnit(units);
@@ -691,7 +978,11 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     const Parameter* p = parameters.Find("MANUFACTURER", name);
     if (p == nullptr || p->type != kTypeChar) continue;
     std::vector<std::string> strings;
-    if (!Strings(*p, file, &strings, error)) return false;
+    std::string problem;
+    if (!Strings(*p, &strings, &problem)) {
+      diagnostics.Warn(problem + ": ignored");
+      continue;
+    }
     for (const std::string& s : strings) {
       const std::string t = Trim(s);
       if (t.empty()) continue;
@@ -705,6 +996,7 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
   out.first_frame_number = static_cast<int>(first_frame);
   out.manufacturer = manufacturer;
   out.source_units = Lower(units);
+  out.read_warnings = diagnostics.TakeWarnings();
   const double int_scale = std::fabs(scale);
   for (int64_t f = 0; f < num_frames; ++f) {
     const int frame = out.AddFrame(static_cast<double>(f) / rate_hz);
@@ -978,6 +1270,22 @@ bool WriteC3d(const Recording& recording, const std::string& path, const C3dWrit
                   error);
     }
     label_length = std::max(label_length, label.size());
+  }
+  // Labels are written padded with spaces and read back trimmed: two that are the
+  // same after trimming would read back as one repeated label.
+  std::map<std::string, int> written_labels;
+  for (int m = 0; m < num_points; ++m) {
+    const std::string& label = recording.labels()[m];
+    const std::string stored = Trim(label);
+    if (stored.empty()) continue;  // read back as "point<number>"
+    auto [first, inserted] = written_labels.emplace(stored, m);
+    if (!inserted) {
+      return Fail(path, "markers " + std::to_string(first->second + 1) + " ('" +
+                            recording.labels()[first->second] + "') and " + std::to_string(m + 1) +
+                            " ('" + label + "') would both be labelled '" + stored +
+                            "' in POINT:LABELS; C3D labels must be unique",
+                  error);
+    }
   }
 
   // POINT:SCALE from the largest coordinate (in the stored units).

@@ -62,4 +62,11 @@ bool WriteRecording(const Recording& recording, const std::string& path, std::st
   return false;
 }
 
+void PrintReadWarnings(const std::vector<std::string>& warnings, const std::string& tool,
+                       std::FILE* log) {
+  for (const std::string& warning : warnings) {
+    std::fprintf(log, "%s: warning: %s\n", tool.c_str(), warning.c_str());
+  }
+}
+
 }  // namespace mocap

@@ -63,6 +63,7 @@ RecordingSummary SummarizeRecording(const Recording& recording) {
   }
   out.planar = recording.planar;
   out.has_controls = recording.has_controls();
+  out.warnings = recording.read_warnings;
   for (int m = 0; m < recording.num_markers(); ++m) {
     out.markers.push_back(SummarizeMarkerGaps(recording, m));
   }
@@ -129,6 +130,11 @@ std::string FormatRecordingSummary(const std::string& path, const RecordingSumma
   out += Format("duration  %.3f s (times %.3f .. %.3f s)\n", summary.duration_s,
                 summary.first_time_s, summary.last_time_s);
   out += Format("controls  %s\n", summary.has_controls ? "u_throttle, u_steering" : "none");
+  if (!summary.warnings.empty()) {
+    out += Format("warnings  %zu (what the reader recovered from in the file)\n",
+                  summary.warnings.size());
+    for (const std::string& warning : summary.warnings) out += "  " + warning + "\n";
+  }
 
   size_t label_width = std::string("marker").size();
   for (const MarkerGapSummary& marker : summary.markers) {
@@ -178,9 +184,10 @@ bool InspectRecordingFile(const std::string& path, const BodySelection& selectio
 
 bool ConvertRecordingFile(const std::string& input_path, const std::string& output_path,
                           const BodySelection& selection, std::string* summary,
-                          std::string* error) {
+                          std::vector<std::string>* warnings, std::string* error) {
   Recording recording;
   if (!ReadRecording(input_path, &recording, error)) return false;
+  if (warnings != nullptr) *warnings = recording.read_warnings;
   Recording body;
   if (!SelectBody(recording, selection, &body, error)) {
     *error = "'" + input_path + "': " + *error;

@@ -2,9 +2,11 @@
 // Converts between C3D and the marker CSV, chosen by file extension.
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include <gflags/gflags.h>
 
+#include "mocap/io/recording_file.h"
 #include "mocap/io/recording_summary.h"
 
 DECLARE_bool(help);
@@ -40,8 +42,12 @@ int main(int argc, char** argv) {
   selection.body_prefix = FLAGS_body_prefix;
   selection.marker_list = FLAGS_markers;
   std::string summary;
+  std::vector<std::string> warnings;
   std::string error;
-  if (!mocap::ConvertRecordingFile(argv[1], argv[2], selection, &summary, &error)) {
+  const bool converted =
+      mocap::ConvertRecordingFile(argv[1], argv[2], selection, &summary, &warnings, &error);
+  mocap::PrintReadWarnings(warnings, "mocap_convert", stderr);
+  if (!converted) {
     std::fprintf(stderr, "mocap_convert: %s\n", error.c_str());
     return 1;
   }

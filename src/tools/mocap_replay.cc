@@ -148,6 +148,7 @@ int main(int argc, char** argv) {
 
   mocap::Recording recording;
   if (!mocap::ReadRecording(FLAGS_input, &recording, &error)) return Fail(kExitFailure, error);
+  mocap::PrintReadWarnings(recording.read_warnings, "mocap_replay", stderr);
   if (recording.num_frames() == 0) return Fail(kExitFailure, FLAGS_input + ": no frames");
   if (!FLAGS_body_prefix.empty() || !FLAGS_markers.empty()) {
     std::vector<int> indices;

@@ -69,6 +69,10 @@ class Recording {
   std::string manufacturer;     // C3D MANUFACTURER:COMPANY/SOFTWARE, if any
   std::string source_units;     // units in the source file ("mm", "m", ...)
   bool planar = false;          // source had no z coordinates (z is 0)
+  // What the reader recovered from in the source file (a C3D file's quirks: repeated
+  // labels, damaged parameter records, header and parameters that disagree), one
+  // message each, naming the file and the offset, parameter or label. Tools print them.
+  std::vector<std::string> read_warnings;
 
  private:
   size_t Index(int frame, int marker) const {

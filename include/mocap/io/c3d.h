@@ -4,10 +4,30 @@
 // Conventions of this implementation:
 // - Values are taken from the parameter section (POINT:USED, POINT:FRAMES, POINT:SCALE,
 //   POINT:RATE, POINT:DATA_START, POINT:LABELS/LABELS2..., POINT:UNITS, ANALOG:USED,
-//   ANALOG:RATE); the header words are used only where a parameter is absent. When
-//   POINT:FRAMES is a 16-bit integer (read as unsigned, 0..65535) and the header's
-//   first/last frame or TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD (two 16-bit words each,
-//   low word first) describe more frames that fit in the file, the larger count is used.
+//   ANALOG:RATE). Where one of those that locate the points (USED, SCALE, RATE,
+//   DATA_START, ANALOG:USED/RATE for the frame size) is missing or invalid, the header's
+//   equivalent is used (words 2, 7-8, 11-12, 9, 3); where both hold valid values that
+//   disagree, the parameter's. When POINT:FRAMES is a 16-bit integer (read as unsigned,
+//   0..65535) and the header's first/last frame or TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD
+//   (two 16-bit words each, low word first) describe more frames that fit in the file, the
+//   larger count is used; when POINT:FRAMES describes more frames than the file holds and
+//   the header's first/last frame describe what it holds, the header's.
+// - Files as labs have them are read with a warning (Recording::read_warnings, each
+//   naming the file and the offset, parameter or label) instead of refused:
+//   - several points with one label: every point is read; the second and later get
+//     "<label>_2", "_3", ... (the first suffix that is no label of the file);
+//   - a parameter header that gives 0 blocks: the section ends where header word 9
+//     puts the data;
+//   - records that run past the section's block count: read on up to where header
+//     word 9 puts the data;
+//   - a record whose offset to the next record is invalid or points outside that:
+//     read as far as the section holds it; the walk over the records ends with it;
+//   - a record that does not fit its own link (group id 0, a bad type or dimension
+//     count, data running past the record): ignored, the walk goes on;
+//   - labels missing or not text: the points are named "point<number>".
+//   A file whose points cannot be located (no valid rate, scale or data start in the
+//   parameters or the header, frames that do not fit in the file, unknown units) is
+//   refused with the reason.
 // - Recording::first_frame_number is the header's first frame (or TRIAL:ACTUAL_START_FIELD
 //   when that describes the frames read); frame i of the Recording has time_s = i / rate,
 //   i.e. time is relative to the first frame stored in the file.
@@ -68,8 +88,9 @@ struct C3dFileInfo {
 
 // Reads a C3D file into a Recording (positions converted to metres; a sample is
 // "not seen" when its residual word is negative, when x = y = z = 0, or when a
-// coordinate is not finite). On failure returns false and sets *error to a
-// message that names the file and what is wrong (offset, parameter, frame).
+// coordinate is not finite). What it recovered from is in recording->read_warnings.
+// On failure returns false and sets *error to a message that names the file and
+// what is wrong (offset, parameter, frame).
 bool ReadC3d(const std::string& path, Recording* recording, std::string* error);
 // The same from memory; `name` is used in error messages.
 bool ReadC3dFromMemory(const uint8_t* data, size_t size, const std::string& name,
@@ -88,8 +109,10 @@ bool EncodeC3dPoint(const C3dFileInfo& info, const Eigen::Vector3d& position_m, 
                     uint8_t* out, std::string* error);
 
 // Writes a Recording as C3D (float data, POINT:SCALE negative, not-seen markers
-// with residual -1). The file appears atomically: it is written to a temporary
-// file beside `path` and renamed, so a failed write never leaves half a file.
+// with residual -1). Labels must be unique as the file stores them (padded with
+// spaces, which readers trim): two that are the same after trimming are an error.
+// The file appears atomically: it is written to a temporary file beside `path`
+// and renamed, so a failed write never leaves half a file.
 // A seen marker at exactly (0, 0, 0) in the stored units cannot be represented
 // (C3D readers treat it as not seen).
 bool WriteC3d(const Recording& recording, const std::string& path, const C3dWriteOptions& options,

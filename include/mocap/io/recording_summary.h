@@ -32,6 +32,7 @@ struct RecordingSummary {
   double last_time_s = 0.0;
   bool planar = false;
   bool has_controls = false;
+  std::vector<std::string> warnings;      // Recording::read_warnings
   std::vector<MarkerGapSummary> markers;  // in label order
 };
 
@@ -70,9 +71,10 @@ bool InspectRecordingFile(const std::string& path, const BodySelection& selectio
 
 // mocap_convert: reads `input_path`, keeps the selected markers and writes
 // `output_path` (format by extension, atomically: on failure the output is left
-// as it was). *summary is a one-line description of what was written.
+// as it was). *summary is a one-line description of what was written; *warnings
+// (may be null) receives what the reader recovered from (Recording::read_warnings).
 bool ConvertRecordingFile(const std::string& input_path, const std::string& output_path,
                           const BodySelection& selection, std::string* summary,
-                          std::string* error);
+                          std::vector<std::string>* warnings, std::string* error);
 
 }  // namespace mocap
