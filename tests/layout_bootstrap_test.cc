@@ -259,7 +259,7 @@ TEST(LayoutBootstrapTest, ViconBoiteFirstSecondMatchesTheFullRecording) {
   }
   ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
   EXPECT_LE(bootstrap->calibration_time_s() - boite.time_s(0), 1.0 + 1.5 / boite.rate_hz());
-  RigidFitResult fit;
+  RigidFit3d fit;
   ASSERT_TRUE(FitRigidTransform(bootstrap->initial_body().markers_body_m(), full.markers_body_m(), {}, &fit));
   RecordProperty("aligned_rms_mm", std::to_string(1e3 * fit.rms_residual_m));
   RecordProperty("distance_rms_mm", std::to_string(1e3 * testing_util::DistanceRmsErrorM(bootstrap->initial_body(), full)));

@@ -111,7 +111,7 @@ TEST(ReferenceFillTest, RigidFitsWithThreeSeenAndExtrapolatesPoseWithFewer) {
   const Recording truth = RigidBody(80);
   const std::vector<Eigen::Vector3d> layout = CentredLayout();
   const ReferenceFillOptions options;
-  // One hidden: 3 seen, Kabsch places it exactly.
+  // One hidden: 3 seen, the rigid fit places it exactly.
   HiddenMask one(80, 4);
   one.HideFrames(1, 30, 70);
   EXPECT_LT(MaxHiddenError(FillRigid(ApplyHiddenMask(truth, one), one, layout, options), truth, one),

@@ -1,3 +1,5 @@
+// Tests of RigidBody: layouts from distances, the planar pose fit (against the
+// atan2 closed form), calibration from complete and partially seen frames.
 #include "mocap/model/rigid_body.h"
 
 #include <algorithm>
@@ -6,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "atan2_fit_oracle.h"
 #include "layout_test_util.h"
 #include "mocap/model/rigid_fit.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
@@ -76,6 +79,65 @@ TEST(RigidBodyTest, FitPlanarPoseIsExactWithTwoOrThreeMarkers) {
   frame.marker_world_m[0].reset();
   EXPECT_FALSE(FitPlanarPose(body, frame, &fit, &error));
   EXPECT_NE(error.find("1 marker(s) seen"), std::string::npos) << error;
+}
+
+// The atan2 oracle on the markers seen in a frame.
+PlanarPose Atan2Fit(const RigidBody& body, const Frame& frame) {
+  std::vector<Eigen::Vector2d> from, to;
+  for (int i = 0; i < body.num_markers(); ++i) {
+    if (!frame.marker_world_m[i]) continue;
+    from.push_back(body.marker_body_m(i).head<2>());
+    to.push_back(frame.marker_world_m[i]->head<2>());
+  }
+  const testing_util::Atan2Fit fit = testing_util::Atan2PlanarFit(from, to);
+  return PlanarPose{fit.t_to_from_m.x(), fit.t_to_from_m.y(), fit.yaw_rad};
+}
+
+TEST(RigidBodyTest, FitPlanarPoseIsTheAtan2FitOnNoisyFrames) {
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"p:1", "p:2", "p:3", "p:4"},
+                                    {{0.15, 0.02, 0.1}, {-0.1, 0.08, 0.2}, {-0.08, -0.09, 0.0}, {0.03, -0.01, 0.1}},
+                                    &body, &error)) << error;
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> yaw(-3.1, 3.1), xy(-5.0, 5.0);
+  std::normal_distribution<double> noise(0.0, 0.005);
+  for (int trial = 0; trial < 100; ++trial) {
+    Frame frame = FrameFromPose(body, PlanarPose{xy(rng), xy(rng), yaw(rng)});
+    for (auto& marker : frame.marker_world_m) *marker += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    for (int hidden = 0; hidden < trial % 3; ++hidden) frame.marker_world_m[(trial + hidden) % 4].reset();
+    PlanarPose fit;
+    ASSERT_TRUE(FitPlanarPose(body, frame, &fit, &error)) << error;
+    const PlanarPose expected = Atan2Fit(body, frame);
+    EXPECT_NEAR(std::remainder(fit.yaw_rad - expected.yaw_rad, 2.0 * M_PI), 0.0, 1e-12) << trial;
+    EXPECT_NEAR(fit.x_m, expected.x_m, 1e-12) << trial;
+    EXPECT_NEAR(fit.y_m, expected.y_m, 1e-12) << trial;
+  }
+}
+
+TEST(RigidBodyTest, FitPlanarPoseRefusesBadFramesWithAnError) {
+  RigidBody stacked;  // two markers one above the other: no heading in the plane
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"}, {{0.1, 0.2, 0.0}, {0.1, 0.2, 0.3}, {0.3, 0.2, 0.0}},
+                                    &stacked, &error)) << error;
+  Frame frame = FrameFromPose(stacked, PlanarPose{1.0, 2.0, 0.5});
+  frame.frame_index = 12;
+  frame.marker_world_m[2].reset();
+  PlanarPose fit;
+  EXPECT_FALSE(FitPlanarPose(stacked, frame, &fit, &error));
+  EXPECT_EQ(error, "frame 12: the seen markers coincide in the body layout; no heading");
+  // A non-finite position counts as not seen (no NaN pose, no crash).
+  frame = FrameFromPose(stacked, PlanarPose{1.0, 2.0, 0.5});
+  frame.frame_index = 13;
+  frame.marker_world_m[0] = Eigen::Vector3d(std::nan(""), 0.0, 0.0);
+  ASSERT_TRUE(FitPlanarPose(stacked, frame, &fit, &error)) << error;
+  EXPECT_NEAR(fit.yaw_rad, 0.5, 1e-12);
+  frame.marker_world_m[2].reset();
+  EXPECT_FALSE(FitPlanarPose(stacked, frame, &fit, &error));
+  EXPECT_EQ(error, "frame 13: 1 marker(s) seen, a planar pose needs at least 2");
+  frame.marker_world_m.pop_back();
+  EXPECT_FALSE(FitPlanarPose(stacked, frame, &fit, &error));
+  EXPECT_EQ(error, "frame 13 has 2 markers, the body 3");
 }
 
 TEST(RigidBodyTest, WithOriginAtTheAffineBodyPoint) {
@@ -162,7 +224,7 @@ TEST(RigidBodyTest, PartialCalibrationKeepsTheHandednessOfTheBody) {
   ASSERT_TRUE(RigidBody::Calibrate(sim.recording, options, &body, &error)) << error;
   // A proper rigid motion takes the calibrated layout onto the true one (a
   // mirror image would leave centimetre residuals on this 0.1 m body).
-  RigidFitResult fit;
+  RigidFit3d fit;
   ASSERT_TRUE(FitRigidTransform(body.markers_body_m(), sim.body.markers_body_m(), {}, &fit));
   EXPECT_LT(fit.rms_residual_m, DistanceBoundM(0.0005, frames * 4 / 5));
 }
@@ -255,6 +317,37 @@ TEST(RigidBodyTest, PartialCalibrationErrorsNameTheMarkers) {
     EXPECT_FALSE(RigidBody::Calibrate(drive.markers, RigidBodyCalibrationOptions(), &body, &error));
     EXPECT_NE(error.find("mirror image"), std::string::npos) << error;
     EXPECT_NE(error.find("truck:M"), std::string::npos) << error;
+  }
+}
+
+TEST(RigidBodyTest, CalibrationErrorsForTooFewOrCoincidentMarkers) {
+  // A 3D layout needs 3 markers (a spatial rigid fit needs 3 points).
+  Recording two({"b:1", "b:2"}, 100.0);
+  for (int f = 0; f < 20; ++f) {
+    two.AddFrame(0.01 * f);
+    two.SetPosition(f, 0, Eigen::Vector3d(0.01 * f, 0.0, 0.0));
+    two.SetPosition(f, 1, Eigen::Vector3d(0.01 * f, 0.1, 0.0));
+  }
+  RigidBodyCalibrationOptions spatial;
+  spatial.planar = false;
+  spatial.align_x_with_motion = false;
+  RigidBody body;
+  std::string error;
+  EXPECT_FALSE(RigidBody::Calibrate(two, spatial, &body, &error));
+  EXPECT_EQ(error, "rigid body calibration: a 3D layout needs at least 3 markers, the recording has 2");
+  ASSERT_TRUE(RigidBody::Calibrate(two, RigidBodyCalibrationOptions(), &body, &error)) << error;  // planar
+  EXPECT_NEAR(body.distance_m(0, 1), 0.1, 1e-12);
+  // Markers reported in one place in every frame: an error, not a crash.
+  for (const bool planar : {true, false}) {
+    Recording same({"c:1", "c:2", "c:3"}, 100.0);
+    for (int f = 0; f < 20; ++f) {
+      same.AddFrame(0.01 * f);
+      for (int m = 0; m < 3; ++m) same.SetPosition(f, m, Eigen::Vector3d(0.01 * f, 0.2, 0.3));
+    }
+    RigidBodyCalibrationOptions options;
+    options.planar = planar;
+    EXPECT_FALSE(RigidBody::Calibrate(same, options, &body, &error)) << planar;
+    EXPECT_NE(error.find("20 frames have their seen markers in one place"), std::string::npos) << error;
   }
 }
 

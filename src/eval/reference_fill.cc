@@ -141,10 +141,10 @@ Recording FillRigid(const Recording& body, const HiddenMask& hidden,
       }
     }
     if (layout_seen.size() >= 3) {
-      RigidFitResult fit;
-      if (FitRigidTransform(layout_seen, world_seen, no_weights, &fit)) {
+      RigidFit3d fit;  // layout (body) -> world
+      if (FitRigidTransform<3>(layout_seen, world_seen, no_weights, &fit)) {
         fitted[f] = true;
-        pose[f] = fit.T_world_body;
+        pose[f] = fit.T_to_from();
       }
     }
     if (any_hidden) {

@@ -1,18 +1,22 @@
+// RigidBody: marker layouts from a layout, from distances, or calibrated from
+// a recording (MDS start, generalized Procrustes refinement), and the planar
+// pose fit. Every rigid fit here is FitRigidTransform<2 or 3> (rigid_fit.h).
 #include "mocap/model/rigid_body.h"
 
 #include <algorithm>
-
-#include "mocap/core/math.h"
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <utility>
 
 #include <Eigen/Dense>
 #include <glog/logging.h>
 
+#include "mocap/core/math.h"
+#include "mocap/model/rigid_fit.h"
+
 namespace mocap {
 namespace {
-
 
 double Median(std::vector<double> values) {
   CHECK(!values.empty());
@@ -42,28 +46,66 @@ Eigen::MatrixXd ClassicalMds(const Eigen::MatrixXd& distance_m, int dims) {
   return X;
 }
 
-// Proper rotation R and translation t with R * from_i + t ~ to_i (rows are points).
-void Kabsch(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to, Eigen::MatrixXd* R,
-            Eigen::VectorXd* t) {
-  const int dims = static_cast<int>(from.cols());
-  const Eigen::VectorXd from_mean = from.colwise().mean().transpose();
-  const Eigen::VectorXd to_mean = to.colwise().mean().transpose();
-  const Eigen::MatrixXd A = from.rowwise() - from_mean.transpose();
-  const Eigen::MatrixXd B = to.rowwise() - to_mean.transpose();
-  const Eigen::MatrixXd H = A.transpose() * B;
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::MatrixXd S = Eigen::MatrixXd::Identity(dims, dims);
-  if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) S(dims - 1, dims - 1) = -1;
-  *R = svd.matrixV() * S * svd.matrixU().transpose();
-  *t = to_mean - *R * from_mean;
-}
-
-double AlignedRms(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to) {
+// A rigid fit of point rows: to_i ~ R * from_i + t (dims x dims, dims).
+struct RowFit {
   Eigen::MatrixXd R;
   Eigen::VectorXd t;
-  Kabsch(from, to, &R, &t);
-  const Eigen::MatrixXd moved = (from * R.transpose()).rowwise() + t.transpose();
-  return std::sqrt((moved - to).squaredNorm() / from.rows());
+  double rms_residual_m = 0.0;
+};
+
+template <int kDim>
+bool FitRowsInDim(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to, RowFit* row_fit) {
+  using Vector = typename RigidFit<kDim>::Vector;
+  std::vector<Vector> from_points(from.rows()), to_points(to.rows());
+  for (Eigen::Index r = 0; r < from.rows(); ++r) from_points[r] = from.row(r).transpose();
+  for (Eigen::Index r = 0; r < to.rows(); ++r) to_points[r] = to.row(r).transpose();
+  RigidFit<kDim> fit;
+  if (!FitRigidTransform<kDim>(from_points, to_points, {}, &fit)) return false;
+  row_fit->R = fit.R_to_from;
+  row_fit->t = fit.t_to_from_m;
+  row_fit->rms_residual_m = fit.rms_residual_m;
+  return true;
+}
+
+// The rigid fit (FitRigidTransform<dims>) of the point rows `from` onto `to`
+// (n x dims each, dims 2 or 3, the calibration's layout form). Returns false
+// when the fit refuses the points (fewer than dims of them, or `from` coincident).
+bool FitRows(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to, RowFit* row_fit) {
+  CHECK_EQ(from.cols(), to.cols());
+  CHECK(from.cols() == 2 || from.cols() == 3) << from.cols() << " dimensions";
+  return from.cols() == 2 ? FitRowsInDim<2>(from, to, row_fit) : FitRowsInDim<3>(from, to, row_fit);
+}
+
+// The points of one frame (rows, world) in the body frame, by the rigid fit onto
+// the same markers of the layout (rows of model_body). False for a frame that
+// the fit refuses (its markers in one place; counted in *coincident) or whose
+// fit RMS exceeds outlier_residual_m.
+bool FrameInBody(const Eigen::MatrixXd& points_world_m, const Eigen::MatrixXd& model_body_m,
+                 double outlier_residual_m, Eigen::MatrixXd* points_body_m, int* coincident) {
+  RowFit T_body_world;
+  if (!FitRows(points_world_m, model_body_m, &T_body_world)) {
+    ++*coincident;
+    return false;
+  }
+  if (T_body_world.rms_residual_m > outlier_residual_m) return false;
+  *points_body_m =
+      (points_world_m * T_body_world.R.transpose()).rowwise() + T_body_world.t.transpose();
+  return true;
+}
+
+// RMS residual of the rigid fit of `from` onto `to`; infinite when no fit exists.
+double AlignedRms(const Eigen::MatrixXd& from, const Eigen::MatrixXd& to) {
+  RowFit fit;
+  return FitRows(from, to, &fit) ? fit.rms_residual_m : std::numeric_limits<double>::infinity();
+}
+
+// The tail of a calibration error when `coincident` frames were refused by the rigid fit.
+std::string CoincidentNote(int coincident) {
+  if (coincident == 0) return "";
+  std::ostringstream out;
+  out << "; " << coincident << " frames have their seen markers in one place (within "
+      << 1e6 * kMinRigidFitSpreadRmsM << " um RMS of their centroid): no pose";
+  return out.str();
 }
 
 std::string Describe(const std::vector<std::string>& labels) {
@@ -233,12 +275,15 @@ bool CalibrateFromPartialFrames(const Recording& recording, const RigidBodyCalib
         std::vector<int> known, unknown;
         for (int m : seen[k]) (placed[m] ? known : unknown).push_back(m);
         if (unknown.empty() || static_cast<int>(known.size()) < dims) continue;
-        Eigen::MatrixXd R;
-        Eigen::VectorXd t;
-        Kabsch(SeenPoints(recording, usable[k], known, dims), Rows(layout, known), &R, &t);  // world -> body
+        RowFit T_body_world;
+        if (!FitRows(SeenPoints(recording, usable[k], known, dims), Rows(layout, known),
+                     &T_body_world)) {
+          continue;  // the known markers coincide in this frame: it places nothing
+        }
         const Eigen::MatrixXd points = SeenPoints(recording, usable[k], unknown, dims);
         for (size_t r = 0; r < unknown.size(); ++r) {
-          layout.row(unknown[r]) = (R * points.row(r).transpose() + t).transpose();
+          layout.row(unknown[r]) =
+              (T_body_world.R * points.row(r).transpose() + T_body_world.t).transpose();
           placed[unknown[r]] = true;
         }
         grew = true;
@@ -263,16 +308,12 @@ bool CalibrateFromPartialFrames(const Recording& recording, const RigidBodyCalib
   for (int iteration = 0; iteration < options.partial_refinement_iterations; ++iteration) {
     Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, dims);
     Eigen::VectorXi count = Eigen::VectorXi::Zero(n);
-    int kept = 0;
+    int kept = 0, coincident = 0;
     for (size_t k = 0; k < usable.size(); ++k) {
       const Eigen::MatrixXd points = SeenPoints(recording, usable[k], seen[k], dims);
       const Eigen::MatrixXd model = Rows(layout, seen[k]);
-      Eigen::MatrixXd R;
-      Eigen::VectorXd t;
-      Kabsch(points, model, &R, &t);  // world -> body
-      const Eigen::MatrixXd in_body = (points * R.transpose()).rowwise() + t.transpose();
-      const double rms = std::sqrt((in_body - model).squaredNorm() / seen[k].size());
-      if (rms > options.outlier_residual_m) continue;
+      Eigen::MatrixXd in_body;
+      if (!FrameInBody(points, model, options.outlier_residual_m, &in_body, &coincident)) continue;
       for (size_t r = 0; r < seen[k].size(); ++r) {
         sum.row(seen[k][r]) += in_body.row(r);
         ++count(seen[k][r]);
@@ -283,7 +324,8 @@ bool CalibrateFromPartialFrames(const Recording& recording, const RigidBodyCalib
       *error = "rigid body calibration: only " + std::to_string(kept) +
                " partially seen frames fit the layout within " +
                std::to_string(options.outlier_residual_m) + " m, need " +
-               std::to_string(options.min_partial_frames) + " (the markers are not rigid?)";
+               std::to_string(options.min_partial_frames) + " (the markers are not rigid?)" +
+               CoincidentNote(coincident);
       return false;
     }
     for (int m = 0; m < n; ++m) {
@@ -465,13 +507,18 @@ bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibration
              std::to_string(n);
     return false;
   }
+  const int dims = options.planar ? 2 : 3;
+  if (n < RigidFit3d::kMinPoints && !options.planar) {
+    *error = "rigid body calibration: a 3D layout needs at least " +
+             std::to_string(RigidFit3d::kMinPoints) + " markers, the recording has " + std::to_string(n);
+    return false;
+  }
   std::vector<int> complete;
   for (int f = 0; f < recording.num_frames(); ++f) {
     bool all = true;
     for (int m = 0; m < n && all; ++m) all = recording.IsSeen(f, m);
     if (all) complete.push_back(f);
   }
-  const int dims = options.planar ? 2 : 3;
   const bool partial = static_cast<int>(complete.size()) < options.min_complete_frames;
   // The frames the layout is computed from: the complete ones, or on the
   // partial path those with at least dims markers seen.
@@ -544,22 +591,19 @@ bool RigidBody::Calibrate(const Recording& recording, const RigidBodyCalibration
   // Generalized Procrustes refinement without the outlier frames.
   for (int iteration = 0; iteration < options.refinement_iterations; ++iteration) {
     Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, dims);
-    int kept = 0;
+    int kept = 0, coincident = 0;
     for (int f : used) {
       const Eigen::MatrixXd points = frame_points(f);
-      Eigen::MatrixXd R;
-      Eigen::VectorXd t;
-      Kabsch(points, layout, &R, &t);  // world -> body
-      const Eigen::MatrixXd in_body = (points * R.transpose()).rowwise() + t.transpose();
-      const double rms = std::sqrt((in_body - layout).squaredNorm() / n);
-      if (rms > options.outlier_residual_m) continue;
+      Eigen::MatrixXd in_body;
+      if (!FrameInBody(points, layout, options.outlier_residual_m, &in_body, &coincident)) continue;
       sum += in_body;
       ++kept;
     }
     if (kept < options.min_complete_frames) {
       *error = "rigid body calibration: only " + std::to_string(kept) +
                " complete frames fit the median layout within " +
-               std::to_string(options.outlier_residual_m) + " m (the markers are not rigid?)";
+               std::to_string(options.outlier_residual_m) + " m (the markers are not rigid?)" +
+               CoincidentNote(coincident);
       return false;
     }
     layout = sum / kept;
@@ -625,40 +669,29 @@ bool FitPlanarPose(const RigidBody& body, const Frame& frame, PlanarPose* T_worl
              std::to_string(body.num_markers());
     return false;
   }
-  Eigen::Vector2d body_mean = Eigen::Vector2d::Zero(), world_mean = Eigen::Vector2d::Zero();
-  int seen = 0;
+  // The seen markers (a non-finite position counts as not seen, as in a Recording).
+  std::vector<Eigen::Vector2d> marker_body_m, marker_world_m;
   for (int i = 0; i < body.num_markers(); ++i) {
-    if (!frame.marker_world_m[i]) continue;
-    body_mean += body.marker_body_m(i).head<2>();
-    world_mean += frame.marker_world_m[i]->head<2>();
-    ++seen;
+    const std::optional<Eigen::Vector3d>& seen = frame.marker_world_m[i];
+    if (!seen || !seen->head<2>().allFinite()) continue;
+    marker_body_m.push_back(body.marker_body_m(i).head<2>());
+    marker_world_m.push_back(seen->head<2>());
   }
-  if (seen < 2) {
-    *error = "frame " + std::to_string(frame.frame_index) + ": " + std::to_string(seen) +
-             " marker(s) seen, a planar pose needs at least 2";
+  RigidFit2d fit;
+  if (!FitRigidTransform<2>(marker_body_m, marker_world_m, {}, &fit)) {
+    if (fit.failure == RigidFitFailure::kTooFewPoints) {
+      *error = "frame " + std::to_string(frame.frame_index) + ": " + std::to_string(fit.num_points) +
+               " marker(s) seen, a planar pose needs at least " + std::to_string(RigidFit2d::kMinPoints);
+    } else {
+      CHECK(fit.failure == RigidFitFailure::kCoincidentPoints) << "finite points of one size";
+      *error = "frame " + std::to_string(frame.frame_index) +
+               ": the seen markers coincide in the body layout; no heading";
+    }
     return false;
   }
-  body_mean /= seen;
-  world_mean /= seen;
-  double sum_cos = 0.0, sum_sin = 0.0, spread = 0.0;
-  for (int i = 0; i < body.num_markers(); ++i) {
-    if (!frame.marker_world_m[i]) continue;
-    const Eigen::Vector2d b = body.marker_body_m(i).head<2>() - body_mean;
-    const Eigen::Vector2d w = frame.marker_world_m[i]->head<2>() - world_mean;
-    sum_cos += b.dot(w);
-    sum_sin += b.x() * w.y() - b.y() * w.x();
-    spread += b.squaredNorm();
-  }
-  constexpr double kMinSpreadM2 = 1e-12;
-  if (spread < kMinSpreadM2) {
-    *error = "frame " + std::to_string(frame.frame_index) +
-             ": the seen markers coincide in the body layout; no heading";
-    return false;
-  }
-  T_world_body->yaw_rad = std::atan2(sum_sin, sum_cos);
-  const Eigen::Vector2d P = world_mean - Rotation2d(T_world_body->yaw_rad) * body_mean;
-  T_world_body->x_m = P.x();
-  T_world_body->y_m = P.y();
+  T_world_body->yaw_rad = std::atan2(fit.R_to_from(1, 0), fit.R_to_from(0, 0));
+  T_world_body->x_m = fit.t_to_from_m.x();
+  T_world_body->y_m = fit.t_to_from_m.y();
   return true;
 }
 

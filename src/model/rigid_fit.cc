@@ -1,3 +1,5 @@
+// The one closed-form rigid fit (FitRigidTransform<kDim>, 2D and 3D, see the
+// header) and the mean layout of a body built on it.
 #include "mocap/model/rigid_fit.h"
 
 #include <algorithm>
@@ -9,65 +11,88 @@
 
 namespace mocap {
 
-bool FitRigidTransform(const std::vector<Eigen::Vector3d>& marker_body_m,
-                       const std::vector<Eigen::Vector3d>& marker_world_m,
-                       const std::vector<double>& weights, RigidFitResult* result) {
+template <int kDim>
+bool FitRigidTransform(const std::vector<Eigen::Matrix<double, kDim, 1>>& points_from_m,
+                       const std::vector<Eigen::Matrix<double, kDim, 1>>& points_to_m,
+                       const std::vector<double>& weights, RigidFit<kDim>* result) {
+  using Vector = typename RigidFit<kDim>::Vector;
+  using Matrix = typename RigidFit<kDim>::Matrix;
   CHECK(result != nullptr);
-  const size_t n = marker_body_m.size();
-  if (marker_world_m.size() != n || (!weights.empty() && weights.size() != n)) return false;
+  *result = RigidFit<kDim>();
+  const size_t n = points_from_m.size();
+  if (points_to_m.size() != n || (!weights.empty() && weights.size() != n)) {
+    result->failure = RigidFitFailure::kSizeMismatch;
+    return false;
+  }
+  const auto weight = [&weights](size_t i) { return weights.empty() ? 1.0 : weights[i]; };
   double weight_sum = 0.0;
-  int positive = 0;
-  Eigen::Vector3d centroid_body = Eigen::Vector3d::Zero();
-  Eigen::Vector3d centroid_world = Eigen::Vector3d::Zero();
+  Vector centroid_from = Vector::Zero();
+  Vector centroid_to = Vector::Zero();
   for (size_t i = 0; i < n; ++i) {
-    const double w = weights.empty() ? 1.0 : weights[i];
+    const double w = weight(i);
     CHECK(std::isfinite(w) && w >= 0.0) << "weight " << i << " is " << w;
-    CHECK(marker_body_m[i].allFinite() && marker_world_m[i].allFinite()) << "point " << i;
     if (w <= 0.0) continue;
-    ++positive;
+    if (!points_from_m[i].allFinite() || !points_to_m[i].allFinite()) {
+      result->failure = RigidFitFailure::kNonFinitePoint;
+      return false;
+    }
+    ++result->num_points;
     weight_sum += w;
-    centroid_body += w * marker_body_m[i];
-    centroid_world += w * marker_world_m[i];
+    centroid_from += w * points_from_m[i];
+    centroid_to += w * points_to_m[i];
   }
-  if (positive < 3) return false;
-  centroid_body /= weight_sum;
-  centroid_world /= weight_sum;
+  if (result->num_points < RigidFit<kDim>::kMinPoints) {
+    result->failure = RigidFitFailure::kTooFewPoints;
+    return false;
+  }
+  centroid_from /= weight_sum;
+  centroid_to /= weight_sum;
 
-  Eigen::Matrix3d cross = Eigen::Matrix3d::Zero();  // H = sum w (b - cb)(p - cw)^T
-  double spread_body = 0.0;
+  Matrix cross = Matrix::Zero();  // H = sum w (a - c_from)(b - c_to)^T
+  double spread_from_m2 = 0.0;    // sum w |a - c_from|^2
   for (size_t i = 0; i < n; ++i) {
-    const double w = weights.empty() ? 1.0 : weights[i];
+    const double w = weight(i);
     if (w <= 0.0) continue;
-    const Eigen::Vector3d b = marker_body_m[i] - centroid_body;
-    cross += w * b * (marker_world_m[i] - centroid_world).transpose();
-    spread_body += w * b.squaredNorm();
+    const Vector a = points_from_m[i] - centroid_from;
+    cross += w * a * (points_to_m[i] - centroid_to).transpose();
+    spread_from_m2 += w * a.squaredNorm();
   }
-  if (!(spread_body > 0.0)) return false;  // all body points coincide
+  if (!(spread_from_m2 / weight_sum >= kMinRigidFitSpreadRmsM * kMinRigidFitSpreadRmsM)) {
+    result->failure = RigidFitFailure::kCoincidentPoints;
+    return false;
+  }
 
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Matrix3d& u = svd.matrixU();
-  const Eigen::Matrix3d& v = svd.matrixV();
-  Eigen::Vector3d d(1.0, 1.0, 1.0);
-  result->reflection_fixed = false;
-  if ((v * u.transpose()).determinant() < 0.0) {
-    d.z() = -1.0;
-    result->reflection_fixed = true;
-  }
-  const Eigen::Matrix3d rotation = v * d.asDiagonal() * u.transpose();
-  result->T_world_body = Eigen::Isometry3d::Identity();
-  result->T_world_body.linear() = rotation;
-  result->T_world_body.translation() = centroid_world - rotation * centroid_body;
+  // The SVD and the reflection fix, for both dimensions.
+  const Eigen::JacobiSVD<Matrix> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Matrix& u = svd.matrixU();
+  const Matrix& v = svd.matrixV();
   result->singular_values = svd.singularValues();
-
-  double sum_sq = 0.0;
-  for (size_t i = 0; i < n; ++i) {
-    const double w = weights.empty() ? 1.0 : weights[i];
-    if (w <= 0.0) continue;
-    sum_sq += w * (result->T_world_body * marker_body_m[i] - marker_world_m[i]).squaredNorm();
+  Vector d = Vector::Ones();
+  if ((v * u.transpose()).determinant() < 0.0) {
+    d(kDim - 1) = -1.0;
+    constexpr double kNegligibleSingularValue = 1e-12;  // relative to the largest
+    result->reflection_fixed = result->singular_values(kDim - 1) >
+                               kNegligibleSingularValue * result->singular_values(0);
   }
-  result->rms_residual_m = std::sqrt(sum_sq / weight_sum);
+  result->R_to_from = v * d.asDiagonal() * u.transpose();
+  result->t_to_from_m = centroid_to - result->R_to_from * centroid_from;
+
+  double sum_sq_m2 = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    const double w = weight(i);
+    if (w <= 0.0) continue;
+    sum_sq_m2 += w * (result->Apply(points_from_m[i]) - points_to_m[i]).squaredNorm();
+  }
+  result->rms_residual_m = std::sqrt(sum_sq_m2 / weight_sum);
   return true;
 }
+
+template bool FitRigidTransform<2>(const std::vector<Eigen::Vector2d>&,
+                                   const std::vector<Eigen::Vector2d>&, const std::vector<double>&,
+                                   RigidFit<2>*);
+template bool FitRigidTransform<3>(const std::vector<Eigen::Vector3d>&,
+                                   const std::vector<Eigen::Vector3d>&, const std::vector<double>&,
+                                   RigidFit<3>*);
 
 bool ComputeMeanLayout(const Recording& body, const MeanLayoutOptions& options,
                        MeanLayout* layout, std::string* error, int first_frame,
@@ -112,13 +137,13 @@ bool ComputeMeanLayout(const Recording& body, const MeanLayoutOptions& options,
     std::vector<Eigen::Vector3d> next(num_markers, Eigen::Vector3d::Zero());
     double sum_sq = 0.0;
     for (const auto& points : frames) {
-      RigidFitResult fit;
-      if (!FitRigidTransform(mean, points, no_weights, &fit)) {
+      RigidFit3d fit;
+      if (!FitRigidTransform<3>(mean, points, no_weights, &fit)) {
         *error = "mean layout: the markers of the body (" + labels.str() +
                  ") coincide in a fully visible frame";
         return false;
       }
-      const Eigen::Isometry3d T_body_world = fit.T_world_body.inverse();
+      const Eigen::Isometry3d T_body_world = fit.T_to_from().inverse();  // fit: body -> world
       for (int m = 0; m < num_markers; ++m) {
         const Eigen::Vector3d in_body = T_body_world * points[m];
         next[m] += in_body;

@@ -73,13 +73,13 @@ bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* 
     *error = FramePrefix(frame) + detail;
     return false;
   }
-  RigidFitResult fit;
-  if (!FitRigidTransform(body_points, world_points, {}, &fit)) {
+  RigidFit3d fit;  // body -> world
+  if (!FitRigidTransform<3>(body_points, world_points, {}, &fit)) {
     *error = FramePrefix(frame) + "the rigid fit failed";
     return false;
   }
-  *position_world_m = fit.T_world_body.translation();
-  *q_world_body = Eigen::Quaterniond(fit.T_world_body.rotation()).normalized();
+  *position_world_m = fit.t_to_from_m;
+  *q_world_body = Eigen::Quaterniond(fit.R_to_from).normalized();
   if (rms_residual_m != nullptr) *rms_residual_m = fit.rms_residual_m;
   return true;
 }

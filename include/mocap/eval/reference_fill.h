@@ -13,7 +13,8 @@
 //                  g the marker's last seen frame before the gap, j the earliest seen
 //                  frame in [g - round(0.1 s * rate), g - 1] (hold when there is none).
 //  rigid  causal   where >= 3 markers are seen in the frame: least-squares rigid fit
-//                  (Kabsch) of the layout to them, hidden markers placed by the fit.
+//                  (FitRigidTransform<3>) of the layout to them, hidden markers placed
+//                  by the fit.
 //                  Otherwise constant-velocity extrapolation of the last fitted pose
 //                  T(g) = (R_g, t_g): the velocity is taken between the fitted pose
 //                  at g and the earliest fitted pose j within the 0.1 s before g,

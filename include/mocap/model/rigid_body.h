@@ -75,7 +75,8 @@ class RigidBody {
   // From the frames of a body recording (only this body's markers, in the body's
   // label order) where all markers are seen: median inter-marker distances, MDS,
   // the reflection chosen by the data, then Procrustes refinement without the
-  // outlier frames. Origin at the centroid.
+  // outlier frames. Origin at the centroid. A 3D layout (planar = false) needs
+  // at least 3 markers. Each pose fit is FitRigidTransform<2 or 3>.
   // When fewer than min_complete_frames frames have every marker seen (and
   // allow_partial_frames), the frames where at least 3 (3D) or 2 (planar)
   // markers are seen are used instead: median distances over the frames where
@@ -111,9 +112,11 @@ class RigidBody {
   std::vector<Eigen::Vector3d> marker_body_m_;
 };
 
-// Closed-form least-squares planar fit (2D Procrustes, proper rotation) of the
-// body to the markers seen in `frame` (frame.marker_world_m in the body's label
-// order). Needs at least 2 seen markers; false with *error otherwise.
+// Closed-form least-squares planar fit (FitRigidTransform<2>, proper rotation)
+// of the body's x, y to the markers seen in `frame` (frame.marker_world_m in
+// the body's label order; a non-finite position counts as not seen). Needs at
+// least 2 seen markers whose layout points do not coincide; false with *error
+// otherwise.
 bool FitPlanarPose(const RigidBody& body, const Frame& frame, PlanarPose* T_world_body,
                    std::string* error);
 // RMS of the planar residuals of the seen markers for a pose, m.

@@ -1,6 +1,7 @@
 // Spatial pose of a rigid body from the markers seen in one frame: the
-// closed-form rigid fit, and the line alignment for markers on one line. Used
-// by every spatial estimator (EKF, window) to initialise and re-anchor.
+// closed-form rigid fit (FitRigidTransform<3>), and the line alignment for
+// markers on one line. Used by every spatial estimator (EKF, window) to
+// initialise and re-anchor.
 #pragma once
 
 #include <string>
@@ -22,7 +23,7 @@ namespace mocap {
 constexpr double kMinOffLineRmsForSpatialFitM = 0.005;
 
 // Pose of the body from the seen markers of a frame (>= 3, not collinear): the
-// closed-form least-squares rigid fit. False with *error when fewer are seen,
+// closed-form least-squares rigid fit FitRigidTransform<3>. False with *error when fewer are seen,
 // when their body points are within kMinOffLineRmsForSpatialFitM of a line
 // (the rotation about it is not determined), or when the fit fails.
 bool FitSpatialPose(const RigidBody& body, const Frame& frame, Eigen::Vector3d* position_world_m,
