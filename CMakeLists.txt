@@ -16,7 +16,8 @@ project(mocap_estimator VERSION 0.1.0 LANGUAGES CXX)
 #   mocap_estimation      -> core, model; cost_functions in its sources only
 #   mocap_sim             -> core, model
 #   mocap_eval            -> core, io, model, estimation, sim
-#   mocap_app             -> core, io, model, estimation, sim
+#   mocap_serve           -> io                               (the browser view: HTTP server, page)
+#   mocap_app             -> core, io, model, estimation, sim, serve
 # Each layer's headers are reachable only through its own include root (a
 # folder in the build tree that links to include/mocap/<layer>), which a target
 # gets only by linking that layer: a wrong-way #include (for example of
@@ -47,6 +48,11 @@ find_package(Ceres REQUIRED)
 find_package(gflags REQUIRED)
 find_package(glog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+# The browser view's HTTP server: Debian's libcpp-httplib-dev, a compiled
+# library whose pkg-config file carries the macros (TLS, zlib, brotli support)
+# that its ABI was built with; the header must be read with the same ones.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib>=0.11)
 
 set(MOCAP_WARNINGS -Wall -Wextra -Wno-unused-parameter)
 
@@ -100,13 +106,30 @@ mocap_add_layer(eval)
 target_link_libraries(mocap_eval PUBLIC mocap_core mocap_estimation mocap_sim
                       PRIVATE mocap_io mocap_model glog::glog)
 
+mocap_add_layer(serve)
+# The page (HTML with its script inlined) as a C++ string, made at build time.
+set(MOCAP_PAGE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/page)
+set(MOCAP_PAGE_SOURCE ${CMAKE_BINARY_DIR}/generated/live_view_page.cc)
+add_custom_command(
+  OUTPUT ${MOCAP_PAGE_SOURCE}
+  COMMAND ${CMAKE_COMMAND} -DHTML=${MOCAP_PAGE_DIR}/live_view.html -DJS=${MOCAP_PAGE_DIR}/live_view.js
+          -DOUTPUT=${MOCAP_PAGE_SOURCE} -P ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/embed_page.cmake
+  DEPENDS ${MOCAP_PAGE_DIR}/live_view.html ${MOCAP_PAGE_DIR}/live_view.js
+          ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/embed_page.cmake
+  COMMENT "Embedding the live view page")
+target_sources(mocap_serve PRIVATE ${MOCAP_PAGE_SOURCE})
+target_include_directories(mocap_serve PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src/serve)
+target_link_libraries(mocap_serve PUBLIC nlohmann_json::nlohmann_json
+                      PRIVATE mocap_io PkgConfig::CPP_HTTPLIB)
+
 mocap_add_layer(app)
 target_link_libraries(mocap_app PUBLIC mocap_core mocap_io mocap_model mocap_estimation mocap_sim
-                      PRIVATE glog::glog)
+                      mocap_serve PRIVATE glog::glog nlohmann_json::nlohmann_json)
 
 add_library(mocap INTERFACE)
 target_link_libraries(mocap INTERFACE mocap_core mocap_io mocap_model mocap_cost_functions
-                      mocap_estimation mocap_sim mocap_eval mocap_app nlohmann_json::nlohmann_json)
+                      mocap_estimation mocap_sim mocap_eval mocap_serve mocap_app
+                      nlohmann_json::nlohmann_json)
 
 # Command-line tools: every src/tools/<name>.cc is the main() of <name>.
 file(GLOB MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/tools/*.cc)

@@ -4,9 +4,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(cmake make g++ clang libclang-rt-14-dev
+# libcpp-httplib-dev (found through pkg-config): the HTTP server of the live
+# view (mocap_estimator --serve); chromium: its browser test (headless).
+packages=(cmake make g++ clang libclang-rt-14-dev pkg-config
           libceres-dev libeigen3-dev libgoogle-glog-dev libgflags-dev
-          libgtest-dev libbenchmark-dev nlohmann-json3-dev)
+          libgtest-dev libbenchmark-dev nlohmann-json3-dev libcpp-httplib-dev chromium)
 missing=()
 for package in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed"; then

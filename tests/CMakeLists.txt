@@ -19,3 +19,10 @@ file(GLOB MOCAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_tes
 foreach(test_source ${MOCAP_TEST_SOURCES})
   mocap_add_test(${test_source})
 endforeach()
+
+# The live view's tests talk HTTP with the client of the server's own library.
+foreach(test_name live_view_server_test live_view_replay_test live_view_browser_test)
+  if(TARGET ${test_name})
+    target_link_libraries(${test_name} PRIVATE PkgConfig::CPP_HTTPLIB)
+  endif()
+endforeach()

@@ -49,50 +49,55 @@ bool ParseUdpUrl(const std::string& url, UdpEndpoint* endpoint, std::string* err
     *error = "'" + url + "' is not a UDP address (expected udp://HOST:PORT)";
     return false;
   }
-  const std::string rest = url.substr(6);
+  return ParseHostPort(url.substr(6), url, "udp://", &endpoint->host, &endpoint->port, error);
+}
+
+bool ParseHostPort(const std::string& address, const std::string& quoted, const std::string& scheme,
+                   std::string* host_out, int* port_out, std::string* error) {
+  const std::string q = "'" + quoted + "': ";
   std::string host;
   std::string port_text;
-  if (!rest.empty() && rest[0] == '[') {
-    const size_t close = rest.find(']');
-    if (close == std::string::npos || close + 1 >= rest.size() || rest[close + 1] != ':') {
-      *error = "'" + url + "': an IPv6 host must be written [ADDRESS]:PORT";
+  if (!address.empty() && address[0] == '[') {
+    const size_t close = address.find(']');
+    if (close == std::string::npos || close + 1 >= address.size() || address[close + 1] != ':') {
+      *error = q + "an IPv6 host must be written [ADDRESS]:PORT";
       return false;
     }
-    host = rest.substr(1, close - 1);
-    port_text = rest.substr(close + 2);
+    host = address.substr(1, close - 1);
+    port_text = address.substr(close + 2);
   } else {
-    const size_t colon = rest.rfind(':');
+    const size_t colon = address.rfind(':');
     if (colon == std::string::npos) {
-      *error = "'" + url + "': missing ':PORT' (expected udp://HOST:PORT)";
+      *error = q + "missing ':PORT' (expected " + scheme + "HOST:PORT)";
       return false;
     }
-    host = rest.substr(0, colon);
-    port_text = rest.substr(colon + 1);
+    host = address.substr(0, colon);
+    port_text = address.substr(colon + 1);
     if (host.find(':') != std::string::npos) {
-      *error = "'" + url + "': an IPv6 host must be written in brackets, udp://[::1]:PORT";
+      *error = q + "an IPv6 host must be written in brackets, " + scheme + "[::1]:PORT";
       return false;
     }
   }
   if (host.empty()) {
-    *error = "'" + url + "': empty host (expected udp://HOST:PORT, e.g. udp://127.0.0.1:9000)";
+    *error = q + "empty host (expected " + scheme + "HOST:PORT, e.g. " + scheme + "127.0.0.1:9000)";
     return false;
   }
   if (host.find('/') != std::string::npos) {
-    *error = "'" + url + "': host '" + host + "' contains '/'";
+    *error = q + "host '" + host + "' contains '/'";
     return false;
   }
   if (port_text.empty() || port_text.size() > 5 ||
       port_text.find_first_not_of("0123456789") != std::string::npos) {
-    *error = "'" + url + "': port '" + port_text + "' is not an integer in 0..65535";
+    *error = q + "port '" + port_text + "' is not an integer in 0..65535";
     return false;
   }
   const int port = std::stoi(port_text);
   if (port > 65535) {
-    *error = "'" + url + "': port " + port_text + " is larger than 65535";
+    *error = q + "port " + port_text + " is larger than 65535";
     return false;
   }
-  endpoint->host = host;
-  endpoint->port = port;
+  *host_out = host;
+  *port_out = port;
   return true;
 }
 

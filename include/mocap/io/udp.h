@@ -18,6 +18,11 @@ bool IsUdpUrl(const std::string& text);
 // Parses "udp://HOST:PORT". False (with *error naming the part) for a missing
 // scheme, an empty host, or a port that is not an integer in 0..65535.
 bool ParseUdpUrl(const std::string& url, UdpEndpoint* endpoint, std::string* error);
+// The "HOST:PORT" part of an address (an IPv6 host in brackets), with the same
+// checks; the messages quote `quoted` (the whole flag value) and write the
+// expected form with `scheme` in front ("udp://", or "" for a bare address).
+bool ParseHostPort(const std::string& address, const std::string& quoted, const std::string& scheme,
+                   std::string* host, int* port, std::string* error);
 
 class UdpReceiver {
  public:
