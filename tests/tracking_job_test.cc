@@ -17,20 +17,13 @@
 
 #include "mocap/estimation/offline_run.h"
 #include "mocap/io/marker_csv.h"
+#include "tmpfile_test_util.h"
 #include "two_body_capture.h"
 
 namespace mocap {
 namespace {
 
-// The whole content of a FILE* written by the job (a tmpfile()).
-std::string ReadBack(FILE* file) {
-  std::fflush(file);
-  std::rewind(file);
-  std::string text;
-  char buffer[4096];
-  for (size_t n; (n = std::fread(buffer, 1, sizeof(buffer), file)) > 0;) text.append(buffer, n);
-  return text;
-}
+using testing_util::ReadBack;
 
 // The lines of an estimate CSV with the solve_us column (wall time, the one
 // cell that differs between two runs of the same job) taken out.

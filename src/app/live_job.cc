@@ -6,6 +6,7 @@
 #include <iostream>
 #include <memory>
 
+#include "mocap/app/run_summary.h"
 #include "mocap/app/tracking_job.h"
 #include "mocap/io/estimate_csv.h"
 #include "mocap/io/frame_source.h"
@@ -59,12 +60,25 @@ int RunLiveJob(const LiveJobOptions& options, const std::string& body_name,
              !csv.Open(output, body_name, estimator->name(), labels, error)) {
     return kExitFailure;
   }
+  LiveViewServer* view = options.view;
+  const LiveRunner* runner_for_stats = nullptr;  // set once the runner exists
+  double next_stats_wall_s = 0.0;
   EstimateSink sink = [&](const Estimate& estimate, const LiveTick& tick, std::string* sink_error) {
-    if (output.empty()) return true;
-    if (!to_udp && !to_stdout) return csv.Write(estimate, sink_error);
     context.tick = tick.index;
     context.frames_used = tick.frames_used;
-    const std::string line = EstimateToWireJson(estimate, context);
+    const bool to_json = to_udp || to_stdout;
+    const std::string line = to_json || view != nullptr ? EstimateToWireJson(estimate, context) : "";
+    if (view != nullptr) {
+      view->PublishEstimate(line);
+      if (tick.wall_s >= next_stats_wall_s) {
+        LiveStats stats = runner_for_stats->stats();
+        stats.elapsed_s = tick.wall_s;
+        view->PublishStats(LiveStatsToJson(stats));
+        next_stats_wall_s = tick.wall_s + kLiveViewStatsPeriodS;
+      }
+    }
+    if (output.empty()) return true;
+    if (!to_json) return csv.Write(estimate, sink_error);
     if (to_udp) return udp.Send(line, sink_error);
     std::cout << line << '\n' << std::flush;
     if (!std::cout) *sink_error = "writing to stdout failed";
@@ -80,7 +94,12 @@ int RunLiveJob(const LiveJobOptions& options, const std::string& body_name,
                "%.4g Hz ticks; Ctrl-C to stop\n", source->name().c_str(), body_name.c_str(),
                labels.size(), estimator->name().c_str(), runner_options.rate_hz);
   LiveRunner runner(runner_options, source.get(), estimator, sink);
+  runner_for_stats = &runner;
   const bool ok = runner.Run(&g_stop_requested, error);
+  if (view != nullptr) {
+    view->PublishStats(LiveStatsToJson(runner.stats()));
+    view->Finish();
+  }
   std::string close_error;
   const bool closed = output.empty() || to_udp || to_stdout || csv.Close(&close_error);
   std::cerr << runner.stats().ToString() << std::flush;

@@ -4,13 +4,18 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <memory>
+#include <thread>
+
+#include <nlohmann/json.hpp>
 
 #include "mocap/app/gap_fill.h"
 #include "mocap/app/live_job.h"
+#include "mocap/app/run_summary.h"
 #include "mocap/app/worker_pool.h"
 #include "mocap/estimation/layout_bootstrap.h"
 #include "mocap/estimation/offline_run.h"
@@ -18,6 +23,7 @@
 #include "mocap/io/estimate_csv.h"
 #include "mocap/io/recording_file.h"
 #include "mocap/io/udp.h"
+#include "mocap/io/wire_format.h"
 #include "mocap/model/rigid_body.h"
 
 namespace mocap {
@@ -95,35 +101,19 @@ bool SetUpTruckActuator(const TrackingJobOptions& options, const BodyRun& run,
 
 // The per-body lines of the summary: ticks, markers predicted, gate, solve time.
 void PrintBodySummary(FILE* summary, const BodyRun& run, const char* indent) {
-  const int num_markers = run.recording.num_markers();
-  std::vector<int> by_predicted(num_markers + 1, 0);
-  int rejected = 0, uninitialized = 0, lost = 0, overruns = 0;
-  std::vector<double> solve_us;
-  for (const Estimate& e : run.estimates) {
-    if (e.status == EstimateStatus::kUninitialized) {
-      ++uninitialized;
-    } else {
-      ++by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),
-                                MarkerSource::kPredicted)];
-    }
-    lost += e.status == EstimateStatus::kLost ? 1 : 0;
-    overruns += e.status == EstimateStatus::kOverrun ? 1 : 0;
-    rejected += e.markers_rejected;
-    solve_us.push_back(e.solve_us);
+  const BodyRunSummary s =
+      SummarizeBodyRun(run.estimates.data(), run.estimates.size(), run.recording.num_markers());
+  std::fprintf(summary, "%sticks: %lld (%lld uninitialized, %lld lost, %lld over the --max_solve_ms budget)\n",
+               indent, static_cast<long long>(s.ticks), static_cast<long long>(s.uninitialized),
+               static_cast<long long>(s.lost), static_cast<long long>(s.overruns));
+  for (size_t k = 0; k < s.ticks_by_predicted.size(); ++k) {
+    std::fprintf(summary, "%s  ticks with %zu marker(s) predicted: %lld\n", indent, k,
+                 static_cast<long long>(s.ticks_by_predicted[k]));
   }
-  std::sort(solve_us.begin(), solve_us.end());
-  double mean_us = 0.0;
-  for (double us : solve_us) mean_us += us;
-  mean_us /= std::max<size_t>(1, solve_us.size());
-  const double p99_us = solve_us.empty() ? 0.0 : solve_us[std::min(solve_us.size() - 1,
-                                                                    static_cast<size_t>(0.99 * solve_us.size()))];
-  std::fprintf(summary, "%sticks: %zu (%d uninitialized, %d lost, %d over the --max_solve_ms budget)\n",
-               indent, run.estimates.size(), uninitialized, lost, overruns);
-  for (int k = 0; k <= num_markers; ++k) {
-    std::fprintf(summary, "%s  ticks with %d marker(s) predicted: %d\n", indent, k, by_predicted[k]);
-  }
-  std::fprintf(summary, "%smarkers rejected by the gate: %d\n", indent, rejected);
-  std::fprintf(summary, "%ssolve time per tick: mean %.1f us, p99 %.1f us\n", indent, mean_us, p99_us);
+  std::fprintf(summary, "%smarkers rejected by the gate: %lld\n", indent,
+               static_cast<long long>(s.markers_rejected));
+  std::fprintf(summary, "%ssolve time per tick: mean %.1f us, p99 %.1f us\n", indent, s.solve_us_mean,
+               s.solve_us_p99);
 }
 
 // The notes of --bodies=all on the labels it leaves out.
@@ -195,10 +185,117 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
   return 0;
 }
 
-// Every body through the whole recording, the bodies in parallel; the checks
-// and messages afterwards in body order, as if they had run one after another.
-int RunBodies(const TrackingJobOptions& options, size_t num_ticks, std::vector<BodyRun>* runs,
-              std::string* error) {
+// How a paced file run (--speed, --serve) went.
+struct PacedRun {
+  bool paced = false;
+  double elapsed_s = 0.0;
+  double lag_max_s = 0.0;  // the most a tick started behind its place on the replay clock
+};
+
+// The statistics of a file run after `ticks_done` ticks, for the live view.
+nlohmann::json FileRunStatsJson(const TrackingJobOptions& options, const std::vector<BodyRun>& runs,
+                                size_t ticks_done, size_t num_ticks, int64_t frames, double capture_time_s,
+                                double elapsed_s, double lag_s, double lag_max_s) {
+  nlohmann::json bodies = nlohmann::json::array();
+  for (const BodyRun& run : runs) {
+    nlohmann::json body =
+        SummarizeBodyRun(run.estimates.data(), std::min(ticks_done, run.estimates.size()),
+                         run.recording.num_markers())
+            .ToJson();
+    body["name"] = run.selection.name;
+    body["markers"] = run.recording.num_markers();
+    bodies.push_back(std::move(body));
+  }
+  // A file has no transport: every frame read is used, none is late,
+  // duplicated or malformed.
+  return {{"run", "file"},
+          {"input", options.input},
+          {"speed", options.speed},
+          {"ticks", ticks_done},
+          {"ticks_total", num_ticks},
+          {"capture_time_s", capture_time_s},
+          {"elapsed_s", elapsed_s},
+          {"lag_s", lag_s},
+          {"lag_max_s", lag_max_s},
+          {"frames", {{"received", frames}, {"used", frames}, {"late", 0}, {"duplicate", 0}, {"malformed", 0}}},
+          {"bodies", std::move(bodies)}};
+}
+
+// A file run tick by tick, every body's tick before the next (the bodies of a
+// tick in parallel), each tick at its place on the capture clock divided by
+// options.speed (> 0; 0: no waiting), and every estimate published to the
+// live view (view may be null). The estimates are those of RunOffline. With
+// --smooth they need the whole capture: they are made first, then replayed.
+void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_name,
+                    const std::vector<std::vector<int>>& ticks, const std::vector<double>& tick_time_s,
+                    LiveViewServer* view, std::vector<BodyRun>* runs, PacedRun* paced) {
+  if (ticks.empty()) {
+    for (BodyRun& run : *runs) run.run_error = "offline run: the recording has no frames";
+    if (view != nullptr) view->Finish();
+    return;
+  }
+  if (options.smooth) {
+    ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
+      BodyRun& run = (*runs)[b];
+      run.ran = SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error);
+    });
+    for (const BodyRun& run : *runs) {
+      if (!run.ran) return;
+    }
+  } else {
+    for (BodyRun& run : *runs) {
+      run.estimates.clear();
+      run.estimates.reserve(ticks.size());
+      run.ran = true;
+    }
+  }
+  std::vector<EstimateWireContext> contexts;
+  for (const BodyRun& run : *runs) {
+    EstimateWireContext context;
+    context.body = run.selection.name;
+    context.mode = mode_name;
+    context.labels = run.recording.labels();
+    context.planar = run.recording.planar;
+    contexts.push_back(context);
+  }
+  std::vector<std::vector<Frame>> scratch(runs->size());
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point start = Clock::now();
+  auto wall_s = [&start] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  paced->paced = true;
+  int64_t frames = 0;
+  double next_stats_s = 0.0;
+  double lag_s = 0.0;
+  for (size_t k = 0; k < ticks.size(); ++k) {
+    const double slot_s = options.speed > 0.0 ? (tick_time_s[k] - tick_time_s[0]) / options.speed : 0.0;
+    if (wall_s() < slot_s) std::this_thread::sleep_for(std::chrono::duration<double>(slot_s - wall_s()));
+    lag_s = std::max(0.0, wall_s() - slot_s);
+    paced->lag_max_s = std::max(paced->lag_max_s, lag_s);
+    if (!options.smooth) {
+      ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
+        BodyRun& run = (*runs)[b];
+        run.estimates.push_back(UpdateOnTick(run.recording, ticks[k], tick_time_s[k], run.active(), &scratch[b]));
+      });
+    }
+    frames += static_cast<int64_t>(ticks[k].size());
+    if (view == nullptr) continue;
+    for (size_t b = 0; b < runs->size(); ++b) {
+      contexts[b].tick = static_cast<int64_t>(k);
+      contexts[b].frames_used = static_cast<int>(ticks[k].size());
+      view->PublishEstimate(EstimateToWireJson((*runs)[b].estimates[k], contexts[b]));
+    }
+    if (wall_s() >= next_stats_s || k + 1 == ticks.size()) {
+      view->PublishStats(FileRunStatsJson(options, *runs, k + 1, ticks.size(), frames, tick_time_s[k], wall_s(),
+                                          lag_s, paced->lag_max_s));
+      next_stats_s = wall_s() + kLiveViewStatsPeriodS;
+    }
+  }
+  paced->elapsed_s = wall_s();
+  if (view != nullptr) view->Finish();
+}
+
+// Every body through the whole recording, the bodies in parallel.
+void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
   OfflineRunOptions run_options;
   run_options.rate_hz = options.config.rate_hz;
   ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
@@ -207,8 +304,14 @@ int RunBodies(const TrackingJobOptions& options, size_t num_ticks, std::vector<B
                   ? SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error)
                   : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
   });
+}
+
+// The checks and messages after the bodies ran, in body order, as if they had
+// run one after another.
+int CheckBodyRuns(const TrackingJobOptions& options, size_t num_ticks, const std::vector<BodyRun>& runs,
+                  std::string* error) {
   const bool truck = !options.config.spatial && options.config.model.kind == ProcessModelKind::kTruck;
-  for (const BodyRun& run : *runs) {
+  for (const BodyRun& run : runs) {
     const std::string body = options.input + ": body '" + run.selection.name + "': ";
     if (!run.ran) {
       *error = body + run.run_error;
@@ -249,7 +352,7 @@ bool WriteEstimateCsv(const std::string& path, const std::string& mode_name,
 }
 
 void PrintSummary(const TrackingJobOptions& options, const std::string& mode_name,
-                  const std::vector<BodyRun>& runs, const GapFillSummary* gap_fill) {
+                  const std::vector<BodyRun>& runs, const PacedRun& paced, const GapFillSummary* gap_fill) {
   FILE* summary = options.summary != nullptr ? options.summary
                   : options.output == "-"    ? stderr
                                              : stdout;
@@ -275,6 +378,10 @@ void PrintSummary(const TrackingJobOptions& options, const std::string& mode_nam
                    run.recording.num_markers());
       PrintBodySummary(summary, run, "  ");
     }
+  }
+  if (paced.paced && options.speed > 0.0) {
+    std::fprintf(summary, "replayed at %.4gx the capture rate in %.1f s; the ticks started at most %.1f ms "
+                 "behind the replay clock\n", options.speed, paced.elapsed_s, paced.lag_max_s * 1e3);
   }
   if (gap_fill != nullptr) {
     for (size_t b = 0; b < runs.size(); ++b) {
@@ -312,6 +419,8 @@ bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::
   return true;
 }
 
+bool IsLiveInput(const std::string& input) { return input == "-" || IsUdpUrl(input); }
+
 bool IsC3dPath(const std::string& path) {
   if (path.size() < 4) return false;
   std::string extension = path.substr(path.size() - 4);
@@ -346,10 +455,24 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   const std::string& input = options.input;
   const bool to_c3d = IsC3dPath(options.output);
   // Live mode: the body (labels, layout, actuator fit) comes from layout_from.
-  const bool live = input == "-" || IsUdpUrl(input);
+  const bool live = IsLiveInput(input);
   if (to_c3d && (live || !IsC3dPath(input))) {
     *error = "--output=" + options.output + " writes a gap-filled copy of a C3D file; --input=" + input +
              " is not .c3d (mocap_convert turns a marker CSV into C3D)";
+    return kExitUsage;
+  }
+  if (!std::isfinite(options.speed) || options.speed < 0.0) {
+    *error = "--speed=" + std::to_string(options.speed) + ": must be >= 0 (1: the capture's own rate; 0: as "
+             "fast as it goes)";
+    return kExitUsage;
+  }
+  if (live && options.speed > 0.0) {
+    *error = "--speed paces the replay of a capture file; live input (--input=" + input +
+             ") comes at the sender's pace";
+    return kExitUsage;
+  }
+  if (options.serve && !options.view.IsValid(error)) {
+    *error = "--serve: " + *error;
     return kExitUsage;
   }
   const bool online_layout = options.layout_from == "online";
@@ -404,6 +527,22 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   std::vector<BodyRun> runs;
   const int set_up = SetUpBodies(options, recording, body_file, selections, captures, &runs, error);
   if (set_up != 0) return set_up;
+  std::unique_ptr<LiveViewServer> view;
+  if (options.serve) {
+    view = std::make_unique<LiveViewServer>();
+    if (!view->Start(options.view, error)) {
+      *error = "--serve: " + *error;
+      return kExitFailure;
+    }
+    if (!IsLoopbackHost(options.view.host)) {
+      std::fprintf(options.log, "mocap_estimator: warning: the live view listens on %s, not on loopback: "
+                   "anyone who can reach it sees the estimates (it has no authentication)\n",
+                   options.view.host.c_str());
+    }
+    std::fprintf(options.log, "mocap_estimator: live view on %s\n", view->url().c_str());
+    std::fflush(options.log);
+    if (options.on_serving) options.on_serving(*view);
+  }
   if (live) {
     BodyRun& run = runs.front();
     LiveJobOptions live_options;
@@ -412,6 +551,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     live_options.runner.rate_hz = options.live_rate_hz;
     live_options.runner.lost_after_s = options.lost_after_s;
     live_options.runner.stats_every_s = options.stats_every_s;
+    live_options.view = view.get();
     return RunLiveJob(live_options, run.selection.name, run.body.labels(), run.recording.planar,
                       run.estimator.get(), error);
   }
@@ -420,8 +560,14 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   const std::string mode_name = runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
-  const int ran = RunBodies(options, ticks.size(), &runs, error);
-  if (ran != 0) return ran;
+  PacedRun paced;
+  if (options.speed > 0.0 || view != nullptr) {
+    RunBodiesPaced(options, mode_name, ticks, tick_time_s, view.get(), &runs, &paced);
+  } else {
+    RunBodies(options, &runs);
+  }
+  const int checked = CheckBodyRuns(options, ticks.size(), runs, error);
+  if (checked != 0) return checked;
 
   GapFillSummary gap_fill;
   if (to_c3d) {
@@ -445,7 +591,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
              !WriteEstimateCsv(options.output, mode_name, runs, ticks.size(), error)) {
     return kExitFailure;
   }
-  PrintSummary(options, mode_name, runs, to_c3d ? &gap_fill : nullptr);
+  PrintSummary(options, mode_name, runs, paced, to_c3d ? &gap_fill : nullptr);
   if (result != nullptr) {
     result->mode_name = mode_name;
     result->bodies.clear();

@@ -50,11 +50,16 @@ bool RunOffline(const Recording& recording, const OfflineRunOptions& options, Es
   estimates->reserve(ticks.size());
   std::vector<Frame> frames;
   for (size_t k = 0; k < ticks.size(); ++k) {
-    frames.clear();
-    for (int f : ticks[k]) frames.push_back(recording.FrameAt(f));
-    estimates->push_back(estimator->Update(frames, tick_time_s[k]));
+    estimates->push_back(UpdateOnTick(recording, ticks[k], tick_time_s[k], estimator, &frames));
   }
   return true;
+}
+
+Estimate UpdateOnTick(const Recording& recording, const std::vector<int>& tick, double tick_time_s,
+                      Estimator* estimator, std::vector<Frame>* frames) {
+  frames->clear();
+  for (int f : tick) frames->push_back(recording.FrameAt(f));
+  return estimator->Update(*frames, tick_time_s);
 }
 
 }  // namespace mocap

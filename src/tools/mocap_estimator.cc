@@ -72,6 +72,15 @@ DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused 
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
             "each one, one estimate per frame; not with --model=truck or live input");
+DEFINE_string(serve, "", "serve a live view of the run in a browser at http://HOST:PORT/ "
+              "(GET / the page, /events Server-Sent Events of every estimate, /stats the "
+              "statistics so far): HOST:PORT, or PORT alone for 127.0.0.1:PORT (loopback; give "
+              "0.0.0.0:PORT to let other machines watch); port 0 picks a free one (printed); off "
+              "when empty. With a file input the file is replayed at --speed");
+DEFINE_double(speed, 0.0, "file input: replay the capture at this multiple of its own rate (1: "
+              "real time, 2: twice as fast), one tick after another over every body, so that "
+              "--serve can be watched; 0: as fast as it goes (default; 1 with --serve); the "
+              "estimates do not depend on it; refused for live input");
 DEFINE_int32(threads, mocap::DefaultThreadCount(), "several bodies (offline): how many are "
              "estimated in parallel, >= 1 (default: the number of cores); the files are written in "
              "body order as with one thread");
@@ -108,6 +117,10 @@ int main(int argc, char** argv) {
       "tick on; every other byte is copied unchanged. With --rate_hz > 0 only the newest frame\n"
       "of each tick is filled. Add --smooth to fill from the two-filter smoother, which also\n"
       "uses the frames after each gap (docs/smoothing.md; unicycle or constant_velocity_3d).\n"
+      "live view (--serve=127.0.0.1:8080, then open http://127.0.0.1:8080/): the bodies in 3D with\n"
+      "measured and predicted markers, axes, the 95% position ellipse and a trail, a panel per body\n"
+      "(status, markers, tick-time histogram) and the frame counters; a file input is replayed at\n"
+      "--speed (default 1 with --serve). README 'Live view in a browser'.\n"
       "exit status: 0 done, 1 input or output failed, 2 bad flags");
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {
@@ -198,6 +211,12 @@ int main(int argc, char** argv) {
   job.lost_after_s = FLAGS_lost_after_s;
   job.stats_every_s = FLAGS_stats_every_s;
   job.threads = FLAGS_threads;
+  job.serve = !FLAGS_serve.empty();
+  if (job.serve && !mocap::ParseServeAddress(FLAGS_serve, &job.view, &error)) {
+    return Fail(mocap::kExitUsage, "--serve: " + error + " (expected HOST:PORT or PORT, e.g. 127.0.0.1:8080)");
+  }
+  // A file served to a browser is replayed at its own rate unless --speed says otherwise.
+  job.speed = FlagGiven("speed") || !job.serve || mocap::IsLiveInput(job.input) ? FLAGS_speed : 1.0;
   const int status = mocap::RunTrackingJob(job, /*result=*/nullptr, &error);
   return status == 0 ? 0 : Fail(status, error);
 }

@@ -8,6 +8,7 @@
 
 #include "mocap/app/live_runner.h"
 #include "mocap/estimation/estimator.h"
+#include "mocap/serve/live_view_server.h"
 
 namespace mocap {
 
@@ -15,6 +16,9 @@ struct LiveJobOptions {
   std::string input;   // udp://HOST:PORT or - (stdin)
   std::string output;  // FILE.csv, - (JSON lines on stdout), udp://HOST:PORT, or empty (none)
   LiveRunnerOptions runner;
+  // The browser view: every estimate and, twice a second, the statistics are
+  // published to it; Finish()ed at the end. Null: none. Not owned.
+  LiveViewServer* view = nullptr;
 };
 
 // One body (name, labels in frame order, planar or not) through `estimator`.

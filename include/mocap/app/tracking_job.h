@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdio>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "mocap/core/estimate.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/model/actuator_fit.h"
+#include "mocap/serve/live_view_server.h"
 
 namespace mocap {
 
@@ -49,6 +51,17 @@ struct TrackingJobOptions {
   double stats_every_s = 0.0;
   // Bodies estimated in parallel (>= 1); the output does not depend on it.
   int threads = 1;
+  // File input: replay the capture on the wall clock at this multiple of its
+  // own rate (1: real time), tick by tick over every body, so that the live
+  // view can be watched; 0: as fast as it goes. The estimates do not depend on
+  // it. Refused (> 0) for live input, which comes at the sender's pace.
+  double speed = 0.0;
+  // The browser view (--serve): served during the run when `serve` is set.
+  bool serve = false;
+  LiveViewOptions view;
+  // Called once the view listens, before the first tick (tests: the port that
+  // view.port = 0 got).
+  std::function<void(const LiveViewServer&)> on_serving;
   // Notes and warnings go to `log`; the summary to `summary`, or, when null, to
   // stdout (stderr when the estimates go to stdout).
   FILE* log = stderr;
@@ -70,6 +83,9 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
 
 // --actuator_hmkn: "h,m,k,n" (v = h u_throttle + m, w = k u_steering + n).
 bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::string* error);
+
+// Live input: udp://HOST:PORT or - (stdin); anything else is a capture file.
+bool IsLiveInput(const std::string& input);
 
 // True when the path ends in .c3d (any case).
 bool IsC3dPath(const std::string& path);

@@ -20,6 +20,11 @@ struct OfflineRunOptions {
 bool RunOffline(const Recording& body_recording, const OfflineRunOptions& options,
                 Estimator* estimator, std::vector<Estimate>* estimates, std::string* error);
 
+// One tick of RunOffline: the frames `tick` (indices into the recording) to
+// Update at tick_time_s. *frames is scratch space, reused between calls.
+Estimate UpdateOnTick(const Recording& body_recording, const std::vector<int>& tick, double tick_time_s,
+                      Estimator* estimator, std::vector<Frame>* frames);
+
 // The frames (indices into the recording) of each tick, as RunOffline groups them.
 std::vector<std::vector<int>> GroupFramesIntoTicks(const Recording& recording, double rate_hz,
                                                    std::vector<double>* tick_time_s);
