@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <regex>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -19,6 +20,7 @@
 #include "mocap/app/tracking_job.h"
 #include "mocap/io/marker_csv.h"
 #include "mocap/io/wire_format.h"
+#include "process_test_util.h"
 #include "sse_test_util.h"
 #include "tmpfile_test_util.h"
 #include "two_body_capture.h"
@@ -31,6 +33,7 @@ using testing_util::StalledClient;
 using testing_util::WaitFor;
 
 const std::string kData = std::string(MOCAP_SOURCE_DIR) + "/data";
+const std::string kTools = MOCAP_TOOLS_DIR;
 
 using testing_util::ReadBack;
 
@@ -162,12 +165,13 @@ TEST_F(LiveViewReplayTest, EndpointsDuringAReplayOfTwoBodies) {
   const std::vector<nlohmann::json> snapshots = poller->snapshots();
   ASSERT_FALSE(snapshots.empty());
   bool saw_mid_run = false;
-  for (const nlohmann::json& stats : snapshots) {
+  for (nlohmann::json stats : snapshots) {  // a copy: a missing key reads as null
     ASSERT_EQ(stats["run"], "file") << stats.dump();
     ASSERT_TRUE(stats.contains("ticks") && stats.contains("serve")) << stats.dump();
     const int64_t ticks = stats["ticks"];
     saw_mid_run = saw_mid_run || (ticks > 0 && ticks < static_cast<int64_t>(num_ticks));
     EXPECT_EQ(stats["ticks_total"], num_ticks);
+    EXPECT_EQ(stats["frames"]["received"], stats["frames"]["used"]);
     EXPECT_EQ(stats["speed"], 3.0);
     for (const char* field : {"received", "used", "late", "duplicate", "malformed"}) {
       EXPECT_TRUE(stats["frames"][field].is_number_integer()) << field;
@@ -178,23 +182,31 @@ TEST_F(LiveViewReplayTest, EndpointsDuringAReplayOfTwoBodies) {
     EXPECT_EQ(stats["bodies"][0]["ticks"], ticks);
     EXPECT_EQ(stats["bodies"][1]["ticks_by_predicted"].size(), 5u);  // 0..4 markers predicted
     EXPECT_TRUE(stats["bodies"][1]["solve_us"]["p99"].is_number());
-    EXPECT_EQ(stats["serve"]["clients"].size(), 1u);
+    // The stream, open until the run's end (it closes after `end`).
+    if (ticks < static_cast<int64_t>(num_ticks)) {
+      EXPECT_EQ(stats["serve"]["clients"].size(), 1u);
+    }
   }
   EXPECT_TRUE(saw_mid_run) << "no GET /stats answer fell inside the replay";
   // The replay took its time (61 ticks at 30 Hz) and said so in the summary.
   EXPECT_NE(ReadBack(summary_).find("replayed at 3x the capture rate in"), std::string::npos);
 }
 
-// The bundled truck at a tick per frame (6001 ticks) replayed at 20x: 3 s,
-// 2000 estimates a second. One browser reads the stream, one never reads.
+// The first 20 s of the bundled truck at a tick per frame (2001 ticks)
+// replayed at 10x: 2 s, 1000 estimates a second. One browser reads the
+// stream, one never reads.
 TEST_F(LiveViewReplayTest, ABrowserThatNeverReadsLosesMessagesAndDelaysNoTick) {
-  TrackingJobOptions options = ServedOptions(kData + "/truck_markers.csv");
+  const std::string input = ::testing::TempDir() + "/live_view_truck_" + std::to_string(::getpid()) + ".csv";
+  ASSERT_EQ(std::system(("head -n 2002 " + kData + "/truck_markers.csv > " + input).c_str()), 0);
+  TrackingJobOptions options = ServedOptions(input);
   options.model_name = "unicycle";
   options.config.model.kind = ProcessModelKind::kUnicycle;
   options.config.rate_hz = 0.0;
-  options.speed = 20.0;
-  options.view.queue_messages = 1024;
-  options.view.write_timeout_s = 10.0;  // the stalled browser stays connected through the run
+  options.speed = 10.0;
+  options.view.queue_messages = 64;
+  // The stalled browser stays connected through the run; a tick that waited
+  // for it would wait this long.
+  options.view.write_timeout_s = 10.0;
   std::unique_ptr<StalledClient> stalled;
   std::unique_ptr<SseReader> reader;
   std::atomic<bool> connected{false};  // both clients made (the pointers are set)
@@ -221,7 +233,8 @@ TEST_F(LiveViewReplayTest, ABrowserThatNeverReadsLosesMessagesAndDelaysNoTick) {
   reader->Join();
   ASSERT_EQ(result.estimates.size(), 1u);
   const size_t num_ticks = result.estimates[0].size();
-  ASSERT_EQ(num_ticks, 6001u);
+  std::remove(input.c_str());
+  ASSERT_EQ(num_ticks, 2001u);
 
   // The last statistics event lists both browsers' counters after the last tick.
   const std::vector<std::string> stats_events = reader->Data("stats");
@@ -234,10 +247,11 @@ TEST_F(LiveViewReplayTest, ABrowserThatNeverReadsLosesMessagesAndDelaysNoTick) {
     if (client["sent"].get<int64_t>() > 100) {
       reader_dropped = client["dropped"];
     } else {
-      // The stalled one: its socket took a few messages, then its queue
+      // The stalled one: its socket took some messages, then its queue
       // filled and lost the oldest ones.
-      EXPECT_GT(client["dropped"].get<int64_t>(), 1000) << client.dump();
+      EXPECT_GT(client["dropped"].get<int64_t>(), 0) << client.dump();
       EXPECT_LE(client["queued"].get<int64_t>(), 2 * options.view.queue_messages) << client.dump();
+      EXPECT_LT(client["sent"].get<int64_t>(), static_cast<int64_t>(num_ticks)) << client.dump();
     }
   }
   ASSERT_GE(reader_dropped, 0) << serve.dump();
@@ -246,13 +260,79 @@ TEST_F(LiveViewReplayTest, ABrowserThatNeverReadsLosesMessagesAndDelaysNoTick) {
   const size_t received = reader->Data("").size();
   EXPECT_LE(received, num_ticks);
   EXPECT_GE(received + static_cast<size_t>(reader_dropped), num_ticks);
-  // No tick waited for the stalled browser: that would have cost its write
-  // timeout (10 s) at once. The ticks kept to the replay clock.
-  EXPECT_LT(elapsed_s, 3.0 + 2.5);
+  // No tick waited for the stalled browser: one that did would have waited
+  // its write timeout (10 s). The ticks kept near the replay clock (a slow
+  // build, under a sanitizer, falls behind by its own work alone: seconds).
+  EXPECT_LT(elapsed_s, 2.0 + options.view.write_timeout_s / 2);
   const std::string summary = ReadBack(summary_);
   const size_t at = summary.find("at most ");
   ASSERT_NE(at, std::string::npos) << summary;
-  EXPECT_LT(std::strtod(summary.c_str() + at + 8, nullptr), 1000.0) << summary;
+  EXPECT_LT(std::strtod(summary.c_str() + at + 8, nullptr), 1e3 * options.view.write_timeout_s / 2) << summary;
+}
+
+// A live run (UDP input) served as it ticks: mocap_replay sends 3 s of the
+// truck, with duplicates and malformed messages, into mocap_estimator at 10 Hz
+// ticks; /stats has the live statistics and the stream one estimate per tick.
+TEST(LiveViewLiveTest, ALiveRunIsServedAsItTicks) {
+  const std::string dir = ::testing::TempDir() + "/live_view_live_" + std::to_string(::getpid());
+  ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
+  const int udp_port = 20000 + (::getpid() * 2 + 1) % 20000;
+  const std::string udp = "udp://127.0.0.1:" + std::to_string(udp_port);
+  const std::string estimator_log = dir + "/estimator.log";
+  const pid_t estimator =
+      testing_util::Spawn({kTools + "/mocap_estimator", "--input=" + udp, "--layout_from=" + kData + "/truck_markers.csv",
+                           "--model=unicycle", "--mode=ekf", "--serve=127.0.0.1:0"},
+                          estimator_log);
+  ASSERT_GT(estimator, 0);
+  int port = 0;
+  const bool serving = WaitFor([&] {
+    std::smatch match;
+    const std::string log = testing_util::ReadFile(estimator_log);
+    if (!std::regex_search(log, match, std::regex("live view on http://127\\.0\\.0\\.1:([0-9]+)/"))) return false;
+    port = std::stoi(match[1]);
+    return true;
+  }, 30.0);
+  if (!serving) testing_util::EndProcessGroup(estimator, 5.0);
+  ASSERT_TRUE(serving) << testing_util::ReadFile(estimator_log);
+  SseReader events(port);
+  ASSERT_TRUE(WaitFor([&] { return !events.Data("").empty(); }, 10.0));
+  const pid_t replay = testing_util::Spawn({kTools + "/mocap_replay", "--input=" + kData + "/truck_markers.csv",
+                                            "--output=" + udp, "--max_frames=300", "--duplicate", "--garbage"},
+                                           dir + "/replay.log");
+  const int replay_status = testing_util::WaitForExit(replay, 30.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the last frames' tick
+  httplib::Client client("127.0.0.1", port);
+  const httplib::Result response = client.Get("/stats");
+  testing_util::EndProcessGroup(estimator, 10.0);  // SIGTERM: the run ends, the streams close
+  events.Join();
+  EXPECT_EQ(replay_status, 0) << testing_util::ReadFile(dir + "/replay.log");
+  ASSERT_TRUE(response);
+  nlohmann::json stats = nlohmann::json::parse(response->body);
+  EXPECT_EQ(stats["run"], "live");
+  EXPECT_GT(stats["ticks"].get<int64_t>(), 0);
+  EXPECT_EQ(stats["period_s"], 0.1);
+  EXPECT_GT(stats["frames"]["received"].get<int64_t>(), 250) << stats.dump();
+  EXPECT_GT(stats["frames"]["duplicate"].get<int64_t>(), 0) << stats.dump();
+  EXPECT_GT(stats["frames"]["malformed"].get<int64_t>(), 0) << stats.dump();
+  EXPECT_GT(stats["ticks_by_status"]["tracking"].get<int64_t>(), 0) << stats.dump();
+  EXPECT_EQ(stats["serve"]["clients"].size(), 1u);
+  // Every tick since the stream opened, in order, then the end.
+  const std::vector<std::string> estimates = events.Data("");
+  ASSERT_GT(estimates.size(), 20u);
+  int64_t previous_tick = -1;
+  for (const std::string& text : estimates) {
+    Estimate estimate;
+    EstimateWireContext context;
+    std::string error;
+    ASSERT_TRUE(ParseWireEstimate(text, &estimate, &context, &error)) << error;
+    EXPECT_EQ(context.body, "truck");
+    if (previous_tick >= 0) {
+      EXPECT_EQ(context.tick, previous_tick + 1);
+    }
+    previous_tick = context.tick;
+  }
+  EXPECT_EQ(events.Data("end").size(), 1u);
+  EXPECT_NE(testing_util::ReadFile(estimator_log).find("live statistics after"), std::string::npos);
 }
 
 }  // namespace

@@ -294,6 +294,28 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
   if (view != nullptr) view->Finish();
 }
 
+// Starts the live view (--serve) with the statistics of the run before its
+// first tick (GET /stats has the run's fields from the start), says where it
+// listens, and calls options.on_serving. False with *error when it cannot listen.
+bool StartLiveView(const TrackingJobOptions& options, const nlohmann::json& initial_stats,
+                   std::unique_ptr<LiveViewServer>* view, std::string* error) {
+  *view = std::make_unique<LiveViewServer>();
+  if (!(*view)->Start(options.view, error)) {
+    *error = "--serve: " + *error;
+    return false;
+  }
+  (*view)->PublishStats(initial_stats);
+  if (!IsLoopbackHost(options.view.host)) {
+    std::fprintf(options.log, "mocap_estimator: warning: the live view listens on %s, not on loopback: "
+                 "anyone who can reach it sees the estimates (it has no authentication)\n",
+                 options.view.host.c_str());
+  }
+  std::fprintf(options.log, "mocap_estimator: live view on %s\n", (*view)->url().c_str());
+  std::fflush(options.log);
+  if (options.on_serving) options.on_serving(**view);
+  return true;
+}
+
 // Every body through the whole recording, the bodies in parallel.
 void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
   OfflineRunOptions run_options;
@@ -528,21 +550,6 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   const int set_up = SetUpBodies(options, recording, body_file, selections, captures, &runs, error);
   if (set_up != 0) return set_up;
   std::unique_ptr<LiveViewServer> view;
-  if (options.serve) {
-    view = std::make_unique<LiveViewServer>();
-    if (!view->Start(options.view, error)) {
-      *error = "--serve: " + *error;
-      return kExitFailure;
-    }
-    if (!IsLoopbackHost(options.view.host)) {
-      std::fprintf(options.log, "mocap_estimator: warning: the live view listens on %s, not on loopback: "
-                   "anyone who can reach it sees the estimates (it has no authentication)\n",
-                   options.view.host.c_str());
-    }
-    std::fprintf(options.log, "mocap_estimator: live view on %s\n", view->url().c_str());
-    std::fflush(options.log);
-    if (options.on_serving) options.on_serving(*view);
-  }
   if (live) {
     BodyRun& run = runs.front();
     LiveJobOptions live_options;
@@ -551,6 +558,11 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     live_options.runner.rate_hz = options.live_rate_hz;
     live_options.runner.lost_after_s = options.lost_after_s;
     live_options.runner.stats_every_s = options.stats_every_s;
+    LiveStats before_first_tick;
+    before_first_tick.period_s = 1.0 / options.live_rate_hz;
+    if (options.serve && !StartLiveView(options, LiveStatsToJson(before_first_tick), &view, error)) {
+      return kExitFailure;
+    }
     live_options.view = view.get();
     return RunLiveJob(live_options, run.selection.name, run.body.labels(), run.recording.planar,
                       run.estimator.get(), error);
@@ -560,6 +572,12 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   const std::string mode_name = runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
+  if (options.serve && !StartLiveView(options,
+                                      FileRunStatsJson(options, runs, 0, ticks.size(), 0,
+                                                       tick_time_s.empty() ? 0.0 : tick_time_s[0], 0.0, 0.0, 0.0),
+                                      &view, error)) {
+    return kExitFailure;
+  }
   PacedRun paced;
   if (options.speed > 0.0 || view != nullptr) {
     RunBodiesPaced(options, mode_name, ticks, tick_time_s, view.get(), &runs, &paced);

@@ -10,6 +10,8 @@
 #include <mutex>
 #include <thread>
 
+#include <sys/socket.h>
+
 #include <httplib.h>
 
 #include "live_view_page.h"
@@ -28,6 +30,9 @@ constexpr auto kQueueWait = std::chrono::milliseconds(100);
 constexpr double kHeartbeatS = 10.0;
 // Server threads besides one per /events stream: the page, /stats, refusals.
 constexpr int kSpareThreads = 4;
+// The kernel's send buffer of each connection (Linux doubles it): about a
+// hundred estimates.
+constexpr int kSocketSendBufferBytes = 64 * 1024;
 // The browser's reconnection delay after a dropped stream (SSE `retry:`), ms.
 constexpr int kRetryMs = 1000;
 
@@ -282,9 +287,14 @@ bool LiveViewServer::Start(const LiveViewOptions& options, std::string* error) {
   http.set_keep_alive_timeout(1);
   // SO_REUSEADDR only: httplib's default adds SO_REUSEPORT, with which a second
   // server on the same port binds too and silently shares its connections.
+  // A fixed send buffer, which the connections inherit: the kernel would grow
+  // it to megabytes (minutes of stale estimates) for a browser that lags, where
+  // its queue drops the oldest instead.
   http.set_socket_options([](int sock) {
     const int yes = 1;
     ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+    const int send_buffer_bytes = kSocketSendBufferBytes;
+    ::setsockopt(sock, SOL_SOCKET, SO_SNDBUF, &send_buffer_bytes, sizeof(send_buffer_bytes));
   });
   impl_->SetUpRoutes();
   // A browser that goes away mid-write must not end the process.
