@@ -11,8 +11,10 @@ function(mocap_add_test test_source)
     MOCAP_SHARED_DATA_DIR="${MOCAP_SHARED_DATA_DIR}"
     MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MOCAP_TOOLS_DIR="$<TARGET_FILE_DIR:mocap_estimator>")
+  # A GTEST_SKIP (missing shared data, no chromium) shows as skipped, not passed.
   gtest_discover_tests(${test_name} DISCOVERY_TIMEOUT 60
-                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+                       PROPERTIES SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
 endfunction()
 
 file(GLOB MOCAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)

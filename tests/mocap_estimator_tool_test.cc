@@ -72,6 +72,22 @@ TEST_F(ToolTest, BadFlagsExitWithTwo) {
   EXPECT_EQ(RunCommand(Estimator() + " --help"), 0);
 }
 
+TEST_F(ToolTest, BadServeAndSpeedFlagsExitWithTwoAndSayWhy) {
+  std::string output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --serve=localhost", &output), 2);
+  EXPECT_NE(output.find("--serve: 'localhost': missing ':PORT'"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --serve=127.0.0.1:70000", &output), 2);
+  EXPECT_NE(output.find("larger than 65535"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --speed=-1", &output), 2);
+  EXPECT_NE(output.find("--speed=-1"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=udp://127.0.0.1:9 --layout_from=" + markers_ + " --speed=2",
+                       &output), 2);
+  EXPECT_NE(output.find("--speed paces the replay of a capture file"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --help", &output), 0);
+  EXPECT_NE(output.find("-serve"), std::string::npos) << output;
+  EXPECT_NE(output.find("-speed"), std::string::npos) << output;
+}
+
 TEST_F(ToolTest, TruckModelNeedsControls) {
   // The same markers without the control columns.
   const std::string no_controls = dir_ + "/tool_no_controls.csv";

@@ -225,24 +225,26 @@ function fitCanvas(canvas) {
   return context;
 }
 
-// Follows the bodies: the target is the centre of their trails and markers,
-// the distance fits them (times the user's zoom).
+// Follows the bodies: the target is the centre of their current positions,
+// the distance fits their trails and markers around it (times the user's zoom).
 function frameScene() {
-  const points = [];
+  const points = [], current = [];
   for (const body of bodies.values()) {
     points.push(...body.trail);
+    if (body.trail.length > 0 && body.estimate && body.estimate.status !== 'uninitialized') {
+      current.push(body.trail[body.trail.length - 1]);
+    }
     for (const m of Object.values((body.estimate || {}).markers || {})) {
       if (finite(m.position_m)) points.push(point3(m.position_m));
     }
   }
   if (points.length === 0) return;
-  const low = [Infinity, Infinity, Infinity], high = [-Infinity, -Infinity, -Infinity];
-  for (const p of points) for (let i = 0; i < 3; ++i) { low[i] = Math.min(low[i], p[i]); high[i] = Math.max(high[i], p[i]); }
-  const centre = scale(add(low, high), 0.5);
-  const radius = Math.max(0.05, norm(sub(high, low)) / 2);
+  const around = current.length > 0 ? current : points;
+  const centre = scale(around.reduce((sum, p) => add(sum, p), [0, 0, 0]), 1 / around.length);
+  const radius = Math.max(0.05, ...points.map((p) => norm(sub(p, centre))));
   const blend = camera.framed ? 0.15 : 1;
   camera.target = add(camera.target, scale(sub(centre, camera.target), blend));
-  camera.distance += (radius * 2.8 - camera.distance) * blend;
+  camera.distance += (radius * 1.4 - camera.distance) * blend;
   camera.framed = true;
 }
 
@@ -277,15 +279,25 @@ function polyline(context, project, points, colour, width) {
   context.stroke();
 }
 
+// Grid lines 1, 2 or 5 times a power of ten apart, about a tenth of the view.
 function drawGrid(context, project) {
-  const spacing = Math.pow(10, Math.floor(Math.log10(camera.distance * camera.zoom)) - 1) * 2;
+  const rough = (camera.distance * camera.zoom) / 10;
+  const decade = Math.pow(10, Math.floor(Math.log10(rough)));
+  const spacing = decade * [1, 2, 5, 10].find((m) => m * decade >= rough);
   const z = Math.min(0, ...[...bodies.values()].flatMap((b) => b.trail.map((p) => p[2])));
   const cx = Math.round(camera.target[0] / spacing) * spacing, cy = Math.round(camera.target[1] / spacing) * spacing;
-  const n = 12;
+  const n = 15;
+  // Each line in short pieces, so that the part behind the camera is left out
+  // and the rest still drawn.
+  const line = (x0, y0, x1, y1) => {
+    const points = [];
+    for (let s = 0; s <= 2 * n; ++s) points.push([x0 + ((x1 - x0) * s) / (2 * n), y0 + ((y1 - y0) * s) / (2 * n), z]);
+    return points;
+  };
   for (let i = -n; i <= n; ++i) {
     const colour = i === 0 ? '#b0b8c2' : '#e3e6ea';
-    polyline(context, project, [[cx + i * spacing, cy - n * spacing, z], [cx + i * spacing, cy + n * spacing, z]], colour, 1);
-    polyline(context, project, [[cx - n * spacing, cy + i * spacing, z], [cx + n * spacing, cy + i * spacing, z]], colour, 1);
+    polyline(context, project, line(cx + i * spacing, cy - n * spacing, cx + i * spacing, cy + n * spacing), colour, 1);
+    polyline(context, project, line(cx - n * spacing, cy + i * spacing, cx + n * spacing, cy + i * spacing), colour, 1);
   }
   context.fillStyle = '#8a939e';
   context.font = '11px system-ui, sans-serif';
@@ -318,7 +330,7 @@ function drawBody(context, project, body) {
     const cov = positionCovariance(e.covariance, body.planar);
     if (cov) {
       const { values, vectors } = symmetricEigen(cov);
-      const k = Math.sqrt(CHI2_95[cov.length]) * Number($('ellipse-scale').value);
+      const k = Math.sqrt(CHI2_95[cov.length]) * ellipseScale;
       const axis = (i) => point3(vectors.map((row) => row[i] * k * Math.sqrt(values[i])));
       const pairs = cov.length === 2 ? [[0, 1]] : [[0, 1], [1, 2], [0, 2]];
       for (const [i, j] of pairs) {
@@ -354,6 +366,24 @@ function drawBody(context, project, body) {
   }
 }
 
+// The ellipse magnification: the one chosen, or on "auto" the power of ten
+// that makes the largest ellipse about 3% of the view (true size when larger).
+let ellipseScale = 1;
+function chooseEllipseScale() {
+  const chosen = $('ellipse-scale').value;
+  let largest = 0;
+  for (const body of bodies.values()) {
+    const cov = body.estimate && positionCovariance(body.estimate.covariance, body.planar);
+    if (!cov) continue;
+    const values = symmetricEigen(cov).values;
+    largest = Math.max(largest, Math.sqrt(CHI2_95[cov.length] * Math.max(...values)));
+  }
+  const wanted = 0.03 * camera.distance * camera.zoom;
+  const auto = largest > 0 ? Math.max(1, Math.pow(10, Math.ceil(Math.log10(wanted / largest)))) : 1;
+  $('ellipse-auto').textContent = `auto (${auto}x)`;
+  ellipseScale = chosen === 'auto' ? auto : Number(chosen);
+}
+
 function draw() {
   dirty = false;
   const canvas = $('view');
@@ -362,6 +392,7 @@ function draw() {
   context.clearRect(0, 0, width, height);
   frameScene();
   const project = makeProjector(width, height);
+  chooseEllipseScale();
   drawGrid(context, project);
   for (const body of bodies.values()) drawBody(context, project, body);
   for (const body of bodies.values()) updatePanel(body);
