@@ -181,7 +181,9 @@ Recording SmallCapture() {
 }
 
 std::vector<uint8_t> SmallCaptureBytes(const C3dWriteOptions& options) {
-  const std::string path = ::testing::TempDir() + "/gap_fill_small.c3d";
+  // One file per test: ctest runs the tests of this file as parallel processes.
+  const std::string path = ::testing::TempDir() + "/gap_fill_small_" +
+                           ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".c3d";
   std::string error;
   EXPECT_TRUE(WriteC3d(SmallCapture(), path, options, &error)) << error;
   return ReadBytes(path);
