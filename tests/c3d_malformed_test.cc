@@ -17,6 +17,7 @@
 #include <gtest/gtest.h>
 
 #include "mocap/io/c3d.h"
+#include "c3d_test_util.h"
 
 namespace mocap {
 namespace {
@@ -95,35 +96,15 @@ void ExpectRejected(const std::vector<uint8_t>& bytes, const std::vector<std::st
   }
 }
 
-// Hand-built Intel file: POINT group with the given parameters (added by the test).
-class Builder {
+// Hand-built Intel file: POINT group with the given parameters (added by the test):
+// C3dBuilder (c3d_test_util.h) with the small file these tests corrupt: two
+// float points, two frames, the parameters in two blocks from block 2.
+class Builder : public c3d_test_util::C3dBuilder {
  public:
-  void Group(int id, const std::string& name) { Record(-id, name, {0}); }
-  void Param(int group, const std::string& name, int type, const std::vector<int>& dims,
-             const std::vector<uint8_t>& data) {
-    std::vector<uint8_t> body = {static_cast<uint8_t>(static_cast<int8_t>(type)),
-                                 static_cast<uint8_t>(dims.size())};
-    for (int d : dims) body.push_back(static_cast<uint8_t>(d));
-    body.insert(body.end(), data.begin(), data.end());
-    body.push_back(0);
-    Record(group, name, body);
-  }
+  Builder() : C3dBuilder(84) {}
+  using C3dBuilder::Int16;
   void Int16(int group, const std::string& name, int value) {
-    Param(group, name, 2, {}, {static_cast<uint8_t>(value & 0xFF), static_cast<uint8_t>(value >> 8)});
-  }
-  void Float(int group, const std::string& name, float value) {
-    std::vector<uint8_t> data(4);
-    std::memcpy(data.data(), &value, 4);
-    Param(group, name, 4, {}, data);
-  }
-  void Strings(int group, const std::string& name, const std::vector<std::string>& strings,
-               int length) {
-    std::vector<uint8_t> data;
-    for (std::string s : strings) {
-      s.resize(length, ' ');
-      data.insert(data.end(), s.begin(), s.end());
-    }
-    Param(group, name, -1, {length, static_cast<int>(strings.size())}, data);
+    C3dBuilder::Int16(group, name, std::vector<int>{value});
   }
   // A POINT group that is valid except for what the test changes: `skip` omits a parameter.
   void StandardPoint(const std::string& skip = "") {
@@ -136,43 +117,16 @@ class Builder {
     if (skip != "LABELS") Strings(1, "LABELS", {"L1", "L2"}, 2);
     if (skip != "UNITS") Strings(1, "UNITS", {"mm"}, 2);
   }
-  // Header (parameters at block 2, two blocks), parameters, two frames of two float points.
+  // Header (parameters at block 2, two blocks; header scale and rate 0, so
+  // the parameters alone give them), parameters, two frames of two float points.
   std::vector<uint8_t> Build() const {
-    std::vector<uint8_t> file(512 * 3, 0);
-    file[0] = 2;
-    file[1] = 0x50;
-    file[2] = 2;  // points
-    file[6] = 1;  // first frame
-    file[8] = 2;  // last frame
-    file[16] = 4; // data start
-    file[512] = 1;
-    file[513] = 0x50;
-    file[514] = 2;
-    file[515] = 84;
-    EXPECT_LE(records.size(), 1020u);
-    std::copy(records.begin(), records.end(), file.begin() + 516);
+    std::vector<uint8_t> frames;
     for (int i = 0; i < 2 * 2; ++i) {
-      for (float v : {1.0f, 2.0f, 3.0f, 0.0f}) {
-        const size_t at = file.size();
-        file.resize(at + 4);
-        std::memcpy(file.data() + at, &v, 4);
-      }
+      for (float v : {1.0f, 2.0f, 3.0f, 0.0f}) enc.F32(v, &frames);
     }
+    std::vector<uint8_t> file = C3dBuilder::Build(frames, 2, 1, 2, 0.0f, 0.0f);
     file.resize(512 * 4, 0);
     return file;
-  }
-
-  std::vector<uint8_t> records;
-
- private:
-  void Record(int id, const std::string& name, const std::vector<uint8_t>& body) {
-    records.push_back(static_cast<uint8_t>(name.size()));
-    records.push_back(static_cast<uint8_t>(static_cast<int8_t>(id)));
-    records.insert(records.end(), name.begin(), name.end());
-    const int offset = static_cast<int>(body.size()) + 2;
-    records.push_back(static_cast<uint8_t>(offset & 0xFF));
-    records.push_back(static_cast<uint8_t>(offset >> 8));
-    records.insert(records.end(), body.begin(), body.end());
   }
 };
 
