@@ -81,10 +81,13 @@ TEST_F(LiveViewBrowserTest, ThePageShowsTheReplayTickByTick) {
   ASSERT_TRUE(browser.Launch(chromium, dir + "/profile", 1280, 860, 40.0, &error)) << error;
 
   // The replay: 60 s of capture at 2x, window smoother, 10 Hz ticks, the live
-  // view on a free port that the estimator prints.
+  // view on a free port that the estimator prints. The solve budget is wide:
+  // this test is about the page, and a sanitizer build solves ten times slower
+  // (over the default budget a tick outputs its prediction and the markers the
+  // gate then rejects are drawn as predicted, not measured).
   const std::string estimator_log = dir + "/estimator.log";
   estimator_ = Spawn({kTools + "/mocap_estimator", "--input=" + kData + "/truck_markers.csv",
-                      "--model=unicycle", "--serve=127.0.0.1:0", "--speed=2"},
+                      "--model=unicycle", "--serve=127.0.0.1:0", "--speed=2", "--max_solve_ms=1000"},
                      estimator_log);
   ASSERT_GT(estimator_, 0);
   std::string url;
@@ -109,6 +112,14 @@ TEST_F(LiveViewBrowserTest, ThePageShowsTheReplayTickByTick) {
   // At least 20 ticks in the page's own counter.
   ASSERT_TRUE(WaitFor([&] { return read_page() && page["ticks"].get<int>() >= kMinTicks; }, 30.0))
       << page.dump() << "\n" << ReadFile(estimator_log);
+  // The measured markers are drawn in their colour: within 15 s, a moment at
+  // which the panel says markers are seen and the canvas holds pixels of the
+  // measured colour (one evaluation reads both, so they describe one frame).
+  EXPECT_TRUE(WaitFor([&] {
+    return read_page() && page["panels"].size() == 1 &&
+           page["panels"][0]["markers"].get<std::string>().rfind("0 seen", 0) != 0 &&
+           page["measured_pixels"].get<int>() > 0;
+  }, 15.0)) << page.dump() << "\n" << ReadFile(estimator_log);
   // For the picture: a moment with a marker predicted (the capture hides
   // truck:M1 from 10 s on), if it comes within 15 s.
   WaitFor([&] {
@@ -136,8 +147,6 @@ TEST_F(LiveViewBrowserTest, ThePageShowsTheReplayTickByTick) {
   EXPECT_TRUE(status == "tracking" || status == "predicted" || status == "overrun" || status == "lost")
       << status;
   EXPECT_NE(page["panels"][0]["solve"].get<std::string>().find("p99"), std::string::npos);
-  // The measured markers are drawn in their colour.
-  EXPECT_GT(page["measured_pixels"].get<int>(), 0) << page.dump();
 
   const std::string png = testing_util::DecodeBase64(screenshot.value("data", ""));
   ASSERT_GT(png.size(), 1000u);
