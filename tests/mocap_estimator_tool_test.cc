@@ -154,6 +154,42 @@ TEST_F(ToolTest, WindowModeIsTheDefaultAndTagsEveryMarker) {
   EXPECT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --window=1"), 2);
 }
 
+// --lag_ticks: one row per tick as without a lag, at the same times (the
+// lagged state's time is its tick's), for both modes; bad values refused.
+TEST_F(ToolTest, LaggedOutputHasOneRowPerTickAtTheTicksTimes) {
+  for (const std::string mode : {"window", "ekf"}) {
+    std::vector<std::vector<mocap::EstimateCsvRow>> runs;
+    for (int lag : {0, 7}) {
+      const std::string output = dir_ + "/tool_lag_" + mode + std::to_string(lag) + ".csv";
+      ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output + " --model=unicycle" +
+                           " --window=20 --mode=" + mode + " --lag_ticks=" + std::to_string(lag)),
+                0) << mode << " lag " << lag;
+      std::vector<std::string> labels;
+      std::vector<mocap::EstimateCsvRow> rows;
+      std::string error;
+      ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+      runs.push_back(rows);
+    }
+    ASSERT_EQ(runs[0].size(), 601u) << mode;
+    ASSERT_EQ(runs[1].size(), runs[0].size()) << mode;
+    int differ = 0;
+    for (size_t k = 0; k < runs[0].size(); ++k) {
+      EXPECT_DOUBLE_EQ(runs[1][k].time_s, runs[0][k].time_s) << mode << " row " << k;
+      differ += std::abs(runs[1][k].x_m - runs[0][k].x_m) > 1e-9 ? 1 : 0;
+    }
+    // The lagged rows are other estimates of the same states.
+    EXPECT_GT(differ, 300) << mode;
+  }
+  std::string output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --lag_ticks=-1", &output), 2);
+  EXPECT_NE(output.find("--lag_ticks=-1: must be >= 0"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --window=20 --lag_ticks=20", &output), 2);
+  EXPECT_NE(output.find("lag_ticks must be in [0, window_ticks - 1] = [0, 19], got 20"), std::string::npos)
+      << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --smooth --lag_ticks=3", &output), 2);
+  EXPECT_NE(output.find("--lag_ticks and --smooth"), std::string::npos) << output;
+}
+
 // Several bodies and gap-filled C3D output, on the simulated two-body capture
 // of two_body_capture.h (A and B: 4 markers each, both with gaps).
 class MultiBodyToolTest : public ::testing::Test {

@@ -137,7 +137,7 @@ TEST(WindowSmoother3dTest, NewestCovarianceMatchesCeres) {
     const std::vector<Estimate> estimates = RunEstimator(fresh.get(), sim, 70);
     ASSERT_TRUE(estimates.back().covariance_valid);
     SpatialWindowSmoother::TangentMatrix by_ceres_state;
-    ASSERT_TRUE(fresh->NewestCovarianceByCeres(&by_ceres_state));
+    ASSERT_TRUE(fresh->StateCovarianceByCeres(0, &by_ceres_state));
     // The window's tangent is the Estimate's (body-frame rotation): no conversion.
     const Eigen::Matrix<double, 6, 6> by_ceres = by_ceres_state.topLeftCorner<6, 6>();
     const Eigen::Matrix<double, 6, 6> ours = estimates.back().pose_covariance;

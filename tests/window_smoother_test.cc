@@ -325,7 +325,7 @@ TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
       ASSERT_TRUE(e.covariance_valid) << "tick " << k;
       if (k % 10 == 5 || k > 100) {
         TruckWindowSmoother::TangentMatrix by_ceres;
-        ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
+        ASSERT_TRUE(window->StateCovarianceByCeres(0, &by_ceres)) << "tick " << k;
         const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
         EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
             << "window " << window_ticks << " tick " << k << "\n" << by_ceres << "\n" << e.pose_covariance;
@@ -468,7 +468,7 @@ TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
     if (k % 7 != 3) continue;
     ASSERT_TRUE(e.covariance_valid) << "tick " << k;
     UnicycleWindowSmoother::TangentMatrix by_ceres;
-    ASSERT_TRUE(window->NewestCovarianceByCeres(&by_ceres)) << "tick " << k;
+    ASSERT_TRUE(window->StateCovarianceByCeres(0, &by_ceres)) << "tick " << k;
     const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
     EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm()) << "tick " << k;
     ++compared;

@@ -251,6 +251,7 @@ TEST(WireFormatTest, EstimateRoundTrip) {
                             MarkerSource::kMeasured};
   estimate.solve_us = 321.5;
   estimate.markers_rejected = 1;
+  estimate.lag_ticks = 5;
   EstimateWireContext context;
   context.body = "truck";
   context.mode = "ekf";
@@ -281,6 +282,8 @@ TEST(WireFormatTest, EstimateRoundTrip) {
   EXPECT_EQ(back.marker_source, estimate.marker_source);
   EXPECT_EQ(back.solve_us, 321.5);
   EXPECT_EQ(back.markers_rejected, 1);
+  EXPECT_EQ(back.lag_ticks, 5);
+  EXPECT_NE(text.find(R"("lag_ticks":5)"), std::string::npos) << text;
   EXPECT_EQ(back_context.body, "truck");
   EXPECT_EQ(back_context.mode, "ekf");
   EXPECT_EQ(back_context.labels, kLabels);
@@ -300,7 +303,7 @@ TEST(WireFormatTest, EstimateWithoutCovarianceAndNonFiniteValues) {
   const std::string text = EstimateToWireJson(estimate, context);
   EXPECT_NE(text.find(R"("covariance":null)"), std::string::npos) << text;
   EXPECT_NE(text.find(R"("yaw_rad":null)"), std::string::npos) << text;
-  EXPECT_EQ(text.find("tick"), std::string::npos) << text;
+  EXPECT_EQ(text.find("\"tick\""), std::string::npos) << text;
   Estimate back;
   std::string error;
   ASSERT_TRUE(ParseWireEstimate(text, &back, nullptr, &error)) << error;

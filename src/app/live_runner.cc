@@ -147,6 +147,11 @@ bool LiveRunner::Run(const std::atomic<bool>* stop, std::string* error) {
 
     if (end_of_input) {
       stop_reason_ = StopReason::kEndOfInput;
+      // The estimates still owed at the lag (--lag_ticks), to the sink.
+      if (!FlushLagged(tick_end_s, error)) {
+        stats_.elapsed_s = WallSeconds();
+        return false;
+      }
       break;
     }
     if ((options_.max_ticks > 0 && stats_.ticks >= options_.max_ticks) ||
@@ -238,8 +243,9 @@ bool LiveRunner::Tick(double wall_s, std::string* error) {
     newest_used_arrival_wall_s_ = newest_arrival_s;
     last_used_wall_s_ = wall_s;
     stats_.frames_used += static_cast<int64_t>(frames.size());
-  } else if (estimate.status != EstimateStatus::kUninitialized &&
+  } else if (estimate.lag_ticks == 0 && estimate.status != EstimateStatus::kUninitialized &&
              estimate.status != EstimateStatus::kOverrun) {
+    // (A lagged estimate is of an older tick, whose frames it has.)
     const double silent_s = wall_s - (have_used_frame_ ? last_used_wall_s_ : 0.0);
     if (silent_s > options_.lost_after_s || estimate.status == EstimateStatus::kLost) {
       estimate.status = EstimateStatus::kLost;
@@ -254,9 +260,24 @@ bool LiveRunner::Tick(double wall_s, std::string* error) {
   tick.frames_used = static_cast<int>(frames.size());
   tick.estimator_time_s = estimator_time_s;
   ++stats_.ticks;
-  ++stats_.ticks_by_status[static_cast<int>(estimate.status)];
   solve_us_.push_back(estimate.solve_us);
+  // The first --lag_ticks ticks owe no estimate yet.
+  if (estimate.pending) return true;
+  ++stats_.ticks_by_status[static_cast<int>(estimate.status)];
   return sink_(estimate, tick, error);
+}
+
+bool LiveRunner::FlushLagged(double wall_s, std::string* error) {
+  for (const Estimate& estimate : estimator_->Flush()) {
+    LiveTick tick;
+    tick.index = stats_.ticks - 1;
+    tick.wall_s = wall_s;
+    tick.frames_used = 0;
+    tick.estimator_time_s = estimator_time_s_;
+    ++stats_.ticks_by_status[static_cast<int>(estimate.status)];
+    if (!sink_(estimate, tick, error)) return false;
+  }
+  return true;
 }
 
 LiveStats LiveRunner::stats() const {

@@ -271,10 +271,19 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     if (wall_s() < slot_s) std::this_thread::sleep_for(std::chrono::duration<double>(slot_s - wall_s()));
     lag_s = std::max(0.0, wall_s() - slot_s);
     paced->lag_max_s = std::max(paced->lag_max_s, lag_s);
+    // With --lag_ticks, the first ticks owe no estimate (pending) and the
+    // last ones come from Flush at the end: a tick publishes what it added.
+    std::vector<size_t> published(runs->size());
+    for (size_t b = 0; b < runs->size(); ++b) published[b] = (*runs)[b].estimates.size();
+    const bool last_tick = k + 1 == ticks.size();
     if (!options.smooth) {
       ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
         BodyRun& run = (*runs)[b];
-        run.estimates.push_back(UpdateOnTick(run.recording, ticks[k], tick_time_s[k], run.active(), &scratch[b]));
+        Estimate e = UpdateOnTick(run.recording, ticks[k], tick_time_s[k], run.active(), &scratch[b]);
+        if (!e.pending) run.estimates.push_back(std::move(e));
+        if (last_tick) {
+          for (Estimate& owed : run.active()->Flush()) run.estimates.push_back(std::move(owed));
+        }
       });
     }
     frames += static_cast<int64_t>(ticks[k].size());
@@ -282,7 +291,10 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     for (size_t b = 0; b < runs->size(); ++b) {
       contexts[b].tick = static_cast<int64_t>(k);
       contexts[b].frames_used = static_cast<int>(ticks[k].size());
-      view->PublishEstimate(EstimateToWireJson((*runs)[b].estimates[k], contexts[b]));
+      const std::vector<Estimate>& estimates = (*runs)[b].estimates;
+      const size_t first = options.smooth ? k : published[b];
+      const size_t end = options.smooth ? k + 1 : estimates.size();
+      for (size_t i = first; i < end; ++i) view->PublishEstimate(EstimateToWireJson(estimates[i], contexts[b]));
     }
     if (wall_s() >= next_stats_s || k + 1 == ticks.size()) {
       view->PublishStats(FileRunStatsJson(options, *runs, k + 1, ticks.size(), frames, tick_time_s[k], wall_s(),

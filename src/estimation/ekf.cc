@@ -55,6 +55,11 @@ bool EkfOptions::IsValid(std::string* error) const {
       },
       "ekf: ", error);
   if (!positive || !init.IsValid(error)) return false;
+  if (lag_ticks < 0 || lag_ticks > kMaxLagTicks) {
+    *error = "ekf: lag_ticks must be in [0, " + std::to_string(kMaxLagTicks) + "], got " +
+             std::to_string(lag_ticks);
+    return false;
+  }
   if (reinit_after_rejected_ticks < 1) {
     *error = "ekf: reinit_after_rejected_ticks must be >= 1, got " +
              std::to_string(reinit_after_rejected_ticks);
@@ -75,7 +80,7 @@ std::unique_ptr<EkfEstimator<Model>> EkfEstimator<Model>::Create(const Options& 
 
 template <class Model>
 EkfEstimator<Model>::EkfEstimator(const Options& options, const RigidBody& body)
-    : options_(options), body_(body) {
+    : options_(options), body_(body), lagged_(options.lag_ticks) {
   params_.setZero();
   if constexpr (Model::kParamSize > 0) Model::InitialParams(options_.model, params_.data());
   x_.setZero();
@@ -100,10 +105,10 @@ void EkfEstimator<Model>::ObserveMarker(const StateVector& x, int marker, Marker
 }
 
 template <class Model>
-Eigen::Vector3d EkfEstimator<Model>::MarkerWorld(int marker) const {
+Eigen::Vector3d EkfEstimator<Model>::MarkerWorld(const StateVector& x, int marker) const {
   const MarkerVector marker_body_m = body_.marker_body_m(marker).template head<kMarkerDim>();
   Eigen::Vector3d world = body_.marker_body_m(marker);  // planar: the height stays the body's
-  Model::MarkerWorld(x_.data(), marker_body_m.data(), world.data());
+  Model::MarkerWorld(x.data(), marker_body_m.data(), world.data());
   return world;
 }
 
@@ -112,9 +117,11 @@ bool EkfEstimator<Model>::TryInitialize(const Frame& frame) {
   StateVector fitted;
   std::string error;
   if (!Model::FitPose(body_, frame, fitted.data(), nullptr, &error)) return false;
+  EndStep();
   x_ = fitted;
   P_ = initial_variance_.asDiagonal();
   state_time_s_ = frame.time_s;
+  BeginStep(false, TangentMatrix::Identity());
   last_fused_time_s_ = frame.time_s;
   initialized_ = true;
   lost_ = false;
@@ -141,6 +148,7 @@ bool EkfEstimator<Model>::TryReanchor(const Frame& frame) {
   }
   Model::SetPose(fitted.data(), x_.data());
   ResetPoseCovariance();
+  if (!steps_.empty()) steps_.back().chained = false;
   ++total_reanchors_;
   return true;
 }
@@ -169,7 +177,7 @@ bool EkfEstimator<Model>::TryReanchorFewMarkers(const Frame& frame) {
     // One marker: the position only; the rotation stays the prediction's.
     const int i = seen_markers_[0];
     x.template head<kMarkerDim>() +=
-        frame.marker_world_m[i]->template head<kMarkerDim>() - MarkerWorld(i).template head<kMarkerDim>();
+        frame.marker_world_m[i]->template head<kMarkerDim>() - MarkerWorld(x_, i).template head<kMarkerDim>();
     kept.setIdentity(kRotation, kRotation);
   }
   // The rotation directions the markers leave undetermined keep their variance
@@ -196,6 +204,7 @@ bool EkfEstimator<Model>::TryReanchorFewMarkers(const Frame& frame) {
   P_ = initial_variance_.asDiagonal();
   P_.template block<kRotation, kRotation>(kRotationOffset, kRotationOffset) =
       0.5 * (rotation_covariance + rotation_covariance.transpose());
+  if (!steps_.empty()) steps_.back().chained = false;
   ++total_reanchors_;
   return true;
 }
@@ -204,14 +213,19 @@ template <class Model>
 void EkfEstimator<Model>::PredictTo(double time_s) {
   StateVector next;
   TangentMatrix F, Q;
+  TangentMatrix F_total = TangentMatrix::Identity();
+  const bool steps = time_s - state_time_s_ > kMinStepS;
+  if (steps) EndStep();
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
     PredictStep(x_, state_time_s_, dt_s, &next, &F, &Q);
     x_ = next;
     P_ = F * P_ * F.transpose() + Q;
+    F_total = F * F_total;
     state_time_s_ += dt_s;
   }
   P_ = 0.5 * (P_ + P_.transpose()).eval();
+  if (steps) BeginStep(true, F_total);
   controls_.DropBefore(state_time_s_ - Model::ControlHorizonS(options_.model) -
                        options_.max_prediction_step_s);
 }
@@ -290,7 +304,9 @@ void EkfEstimator<Model>::MarkSeenAsUsed(const Frame& frame) {
 }
 
 template <class Model>
-Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame) const {
+Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame, const StateVector& x,
+                                           const TangentMatrix& P, double state_time_s,
+                                           const std::vector<bool>& used) const {
   Estimate e;
   e.time_s = time_s;
   const int num_markers = body_.num_markers();
@@ -306,25 +322,25 @@ Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame) co
     }
     return e;
   }
-  Model::FillPose(x_.data(), params_.data(), Model::InputAt(controls_, options_.model, state_time_s_),
+  Model::FillPose(x.data(), params_.data(), Model::InputAt(controls_, options_.model, state_time_s),
                   &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
   constexpr int kPose = Model::kPoseTangentSize;
-  e.pose_covariance = P_.template topLeftCorner<kPose, kPose>();
+  e.pose_covariance = P.template topLeftCorner<kPose, kPose>();
   e.covariance_valid = true;
   if constexpr (kTangentSize > kPose) {
     // The whole state, for the two-filter smoother: the motion (the tangent
     // entries after the pose) is the state's trailing parameters.
-    e.motion = x_.template tail<kTangentSize - kPose>();
-    e.state_covariance = P_;
+    e.motion = x.template tail<kTangentSize - kPose>();
+    e.state_covariance = P;
   }
-  const bool any_used = frame != nullptr && AnyTrue(used_);
+  const bool any_used = frame != nullptr && AnyTrue(used);
   for (int j = 0; j < num_markers; ++j) {
-    if (any_used && used_[j]) {
+    if (any_used && used[j]) {
       e.marker_world_m[j] = *frame->marker_world_m[j];
       e.marker_source[j] = MarkerSource::kMeasured;
       continue;
     }
-    e.marker_world_m[j] = MarkerWorld(j);
+    e.marker_world_m[j] = MarkerWorld(x, j);
     if (!options_.fill_from_used_markers || !any_used) continue;
     // The paper's reconstruction (eqs. 21-24): from every marker used this
     // tick, its layout offset to marker j in the world (distance and body
@@ -332,14 +348,81 @@ Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame) co
     MarkerVector sum = MarkerVector::Zero();
     int count = 0;
     for (int i = 0; i < num_markers; ++i) {
-      if (!used_[i]) continue;
+      if (!used[i]) continue;
       sum += frame->marker_world_m[i]->template head<kMarkerDim>() +
-             (e.marker_world_m[j] - MarkerWorld(i)).template head<kMarkerDim>();
+             (e.marker_world_m[j] - MarkerWorld(x, i)).template head<kMarkerDim>();
       ++count;
     }
     e.marker_world_m[j].template head<kMarkerDim>() = sum / count;
   }
   return e;
+}
+
+template <class Model>
+void EkfEstimator<Model>::BeginStep(bool chained, const TangentMatrix& F) {
+  if (options_.lag_ticks == 0) return;
+  Step step;
+  step.id = next_step_id_++;
+  step.x_prior = x_;
+  step.P_prior = P_;
+  step.x_posterior = x_;
+  step.P_posterior = P_;
+  step.F = F;
+  step.chained = chained;
+  step.state_time_s = state_time_s_;
+  steps_.push_back(step);
+}
+
+template <class Model>
+void EkfEstimator<Model>::EndStep() {
+  if (options_.lag_ticks == 0 || steps_.empty() || !initialized_) return;
+  steps_.back().x_posterior = x_;
+  steps_.back().P_posterior = P_;
+}
+
+template <class Model>
+Estimate EkfEstimator<Model>::MakeLaggedEstimate(const LaggedTick& tick) const {
+  if (tick.step_id < 0 || steps_.empty()) return tick.newest;
+  // The Rauch-Tung-Striebel pass from the newest posterior back to the
+  // tick's step k, in the tangent (docs/formulation.md, "Lagged estimates"):
+  //   C_k = P_k F_k+1^T (P_k+1^-)^-1,
+  //   x_k^s = x_k [+] C_k (x_k+1^s [-] x_k+1^-),
+  //   P_k^s = P_k + C_k (P_k+1^s - P_k+1^-) C_k^T.
+  const int64_t first_id = steps_.front().id;
+  const int index = static_cast<int>(tick.step_id - first_id);
+  CHECK(index >= 0 && index < static_cast<int>(steps_.size()));
+  StateVector x = steps_.back().x_posterior;
+  TangentMatrix P = steps_.back().P_posterior;
+  for (int j = static_cast<int>(steps_.size()) - 1; j > index; --j) {
+    const Step& next = steps_[j];
+    const Step& step = steps_[j - 1];
+    if (!next.chained) {
+      x = step.x_posterior;
+      P = step.P_posterior;
+      continue;
+    }
+    // C = P F^T (P^-)^-1, as ((P^-)^-1 F P)^T with both covariances symmetric.
+    const TangentMatrix C =
+        next.P_prior.ldlt().solve(next.F * step.P_posterior).transpose();
+    TangentVector delta;
+    Model::Minus(x.data(), next.x_prior.data(), delta.data());
+    const TangentVector correction = C * delta;
+    StateVector smoothed;
+    Model::Plus(step.x_posterior.data(), correction.data(), smoothed.data());
+    x = smoothed;
+    P = step.P_posterior + C * (P - next.P_prior) * C.transpose();
+    P = 0.5 * (P + P.transpose()).eval();
+  }
+  Estimate e = MakeEstimate(tick.newest.time_s, tick.has_frame ? &tick.frame : nullptr, x, P,
+                            steps_[index].state_time_s, tick.used);
+  e.status = tick.newest.status;
+  e.markers_rejected = tick.newest.markers_rejected;
+  return e;
+}
+
+template <class Model>
+std::vector<Estimate> EkfEstimator<Model>::Flush() {
+  return lagged_.Flush([this](const LaggedTick& tick, int) { return MakeLaggedEstimate(tick); });
 }
 
 template <class Model>
@@ -396,13 +479,35 @@ Estimate EkfEstimator<Model>::Update(const std::vector<Frame>& frames, double ti
   double estimate_time_s = last_frame != nullptr ? last_frame->time_s : tick_time_s;
   if (initialized_ && last_frame == nullptr && tick_time_s > state_time_s_) PredictTo(tick_time_s);
   if (initialized_) estimate_time_s = std::max(estimate_time_s, state_time_s_);
-  Estimate e = MakeEstimate(estimate_time_s, last_frame);
+  Estimate e = MakeEstimate(estimate_time_s, last_frame, x_, P_, state_time_s_, used_);
   if (initialized_) {
     e.status = InitializedStatus(AnyTrue(used_), estimate_time_s - last_fused_time_s_,
                                  options_.lost_timeout_s);
     if (e.status == EstimateStatus::kLost) lost_ = true;
   }
   e.markers_rejected = rejected_this_tick;
+  if (options_.lag_ticks > 0) {
+    EndStep();
+    LaggedTick tick;
+    tick.newest = e;
+    if (initialized_ && !steps_.empty()) tick.step_id = steps_.back().id;
+    if (last_frame != nullptr) {
+      tick.has_frame = true;
+      tick.frame = *last_frame;
+    }
+    tick.used = used_;
+    e = lagged_.PushAndTakeDue(std::move(tick), e,
+                               [this](const LaggedTick& t, int) { return MakeLaggedEstimate(t); });
+    // The steps before the oldest owed tick's are no longer needed.
+    int64_t keep_from = next_step_id_;
+    for (const LaggedTick& owed : lagged_.ticks()) {
+      if (owed.step_id >= 0) {
+        keep_from = owed.step_id;
+        break;
+      }
+    }
+    while (!steps_.empty() && steps_.front().id < keep_from) steps_.pop_front();
+  }
   e.solve_us =
       std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();
   return e;

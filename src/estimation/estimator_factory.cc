@@ -21,6 +21,7 @@ std::unique_ptr<Estimator> CreateWith(const EstimatorConfig& config, const Share
   options.model = model;
   options.marker_noise_stddev_m = config.marker_noise_stddev_m;
   options.lost_timeout_s = config.lost_timeout_s;
+  options.lag_ticks = config.lag_ticks;
   if constexpr (std::is_same_v<SharedOptions, EkfOptions>) {
     if (config.gate_chi2) options.gate_chi2 = *config.gate_chi2;
   }

@@ -49,9 +49,13 @@ bool RunOffline(const Recording& recording, const OfflineRunOptions& options, Es
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, options.rate_hz, &tick_time_s);
   estimates->reserve(ticks.size());
   std::vector<Frame> frames;
+  // With a lag, the first ticks' estimates are pending and the last ones come
+  // from Flush: one estimate per tick either way.
   for (size_t k = 0; k < ticks.size(); ++k) {
-    estimates->push_back(UpdateOnTick(recording, ticks[k], tick_time_s[k], estimator, &frames));
+    Estimate e = UpdateOnTick(recording, ticks[k], tick_time_s[k], estimator, &frames);
+    if (!e.pending) estimates->push_back(std::move(e));
   }
+  for (Estimate& e : estimator->Flush()) estimates->push_back(std::move(e));
   return true;
 }
 

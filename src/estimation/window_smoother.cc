@@ -288,6 +288,11 @@ bool WindowOptions::IsValid(std::string* error) const {
     *error = "window_ticks must be >= 2, got " + std::to_string(window_ticks);
     return false;
   }
+  if (lag_ticks < 0 || lag_ticks >= window_ticks) {
+    *error = "lag_ticks must be in [0, window_ticks - 1] = [0, " + std::to_string(window_ticks - 1) +
+             "], got " + std::to_string(lag_ticks);
+    return false;
+  }
   if (!std::isfinite(converged_step_norm) || converged_step_norm < 0.0) {
     *error = "converged_step_norm must be >= 0, got " + std::to_string(converged_step_norm);
     return false;
@@ -327,6 +332,7 @@ struct WindowSmoother<Model>::State {
   ceres::ResidualBlockId process_to_next = nullptr;
   bool has_frame = false;
   Frame frame;
+  double last_used_before_s = 0.0;  // the newest time a marker was used before this state
 };
 
 template <class Model>
@@ -347,6 +353,7 @@ struct WindowSmoother<Model>::Linearization {
   Eigen::MatrixXd information;
   Eigen::VectorXd gradient;
   Eigen::MatrixXd state_global, next_state_global, gain_global, global_global;
+  Eigen::MatrixXd back_state_global;  // the backward pass of a lagged state's covariance
   std::vector<double*> blocks;
   // PlusJacobians of the states, when the chart is not Euclidean.
   RowMajorMatrix plus_jacobian, next_plus_jacobian;
@@ -397,7 +404,7 @@ std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Optio
 
 template <class Model>
 WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& body)
-    : options_(options), body_(body) {
+    : options_(options), body_(body), lagged_(options.lag_ticks) {
   ceres::Problem::Options problem_options;
   problem_options.enable_fast_removal = true;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -527,6 +534,7 @@ template <class Model>
 void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
   auto state = std::make_unique<State>();
   state->time_s = time_s;
+  state->last_used_before_s = states_.empty() ? time_s : last_used_time_s_;
   if (frame != nullptr) {
     state->has_frame = true;
     state->frame = *frame;
@@ -649,11 +657,17 @@ void WindowSmoother<Model>::RemoveOldest() {
 }
 
 template <class Model>
-bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) const {
-  // Eliminates s_0, s_1, ... in order on the banded system [s_k, s_k+1, globals]:
-  // O(N) small dense steps (docs/formulation.md, "Covariance of the newest pose"),
-  // from the linearisation of the last solve, in the states' tangent
-  // coordinates (N = kTangentSize, fixed-size per-state blocks).
+bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* covariance) const {
+  // The marginal of s_index on the banded system [s_0 .. s_newest, globals]:
+  // the states older than s_index eliminated oldest first onto their newer
+  // neighbour, the newer ones newest first onto their older neighbour, then
+  // the small system [s_index, globals] inverted (docs/formulation.md,
+  // "Covariance of a window state"). O(N) small dense steps, from the
+  // linearisation of the last solve, in the states' tangent coordinates
+  // (N = kTangentSize, fixed-size per-state blocks). Every factor enters once:
+  // the observations of s_k where s_k is eliminated (or at the end, for
+  // s_index), the process factor s_k -> s_k+1 in the forward pass when
+  // k < index, else in the backward pass.
   constexpr int N = kTangentSize;
   constexpr int D = kMarkerDim;
   constexpr int P = kParamSize > 0 ? kParamSize : 1;  // (unused when 0)
@@ -667,6 +681,8 @@ bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) c
   Linearization& lin = *linearization_;
   const int g = lin.num_global;
   const int a = lin.param_offset;
+  const int count = static_cast<int>(states_.size());
+  CHECK(index >= 0 && index < count);
   // The tangent Jacobians of a state: J_ambient * PlusJacobian(x) (identity
   // for Euclidean charts).
   auto plus_jacobian_of = [this](const double* x) {
@@ -678,15 +694,74 @@ bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) c
     }
     return jacobian;
   };
-  // The information of s_k (h_ss), of s_k with the globals (state_global) and
-  // of the globals (global_global), with everything before s_k eliminated.
+  // Adds the observations of s_k (tangent chart plus_k) to its information
+  // h_ss, its coupling to the globals and the globals' information.
+  auto add_observations = [&](int k, const PlusJacobian& plus_k, MatrixN* h_ss,
+                              Eigen::MatrixXd* state_global) {
+    const State& state = *states_[k];
+    for (size_t j = 0; j < state.observation_ids.size(); ++j) {
+      const ceres::ResidualBlockId id = state.observation_ids[j];
+      const LinearizedFactor& factor = lin.Linearized(*problem_, id);
+      const double weight2 =
+          LossWeight2(problem_->GetLossFunctionForResidualBlock(id),
+                      Eigen::Map<const Eigen::Matrix<double, D, 1>>(factor.residuals()).squaredNorm());
+      const Eigen::Matrix<double, D, N> j_s = ObservationStateJacobian(factor.jacobian(0)) * plus_k;
+      h_ss->noalias() += weight2 * j_s.transpose() * j_s;
+      const int l = lin.layout_offset[state.observed_markers[j]];
+      if (l < 0) continue;  // the layout is held constant
+      const ObservationLayoutJacobian j_l(factor.jacobian(1));
+      state_global->template middleCols<D>(l).noalias() += weight2 * j_s.transpose() * j_l;
+      lin.global_global.template block<D, D>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
+    }
+  };
+  // The process factor s_k -> s_k+1: the information of both states, their
+  // coupling (h_k_next = J_k^T J_k+1) and, with estimated model parameters,
+  // their coupling to those (added to the globals' information here).
+  struct ProcessTerms {
+    MatrixN h_k, h_k_next, h_next;
+  };
+  auto process_terms = [&](int k, const PlusJacobian& plus_k, const PlusJacobian& plus_next,
+                           Eigen::MatrixXd* k_global, Eigen::MatrixXd* next_global) {
+    const LinearizedFactor& process = lin.Linearized(*problem_, states_[k]->process_to_next);
+    const MatrixN j_k = ProcessJacobian(process.jacobian(0)) * plus_k;
+    const MatrixN j_next = ProcessJacobian(process.jacobian(1)) * plus_next;
+    ProcessTerms terms;
+    terms.h_k.noalias() = j_k.transpose() * j_k;
+    terms.h_k_next.noalias() = j_k.transpose() * j_next;
+    terms.h_next.noalias() = j_next.transpose() * j_next;
+    if constexpr (kParamSize > 0) {
+      if (a >= 0) {
+        const ParamJacobian j_a(process.jacobian(2));
+        k_global->template middleCols<P>(a).noalias() += j_k.transpose() * j_a;
+        next_global->template middleCols<P>(a).noalias() += j_next.transpose() * j_a;
+        lin.global_global.template block<P, P>(a, a).noalias() += j_a.transpose() * j_a;
+      }
+    }
+    return terms;
+  };
+  // Eliminates a state s (information h_ss, coupling h_s_other to the
+  // neighbour that stays, state_global to the globals) onto that neighbour:
+  // with K = H_ss^-1 [H_s,other, H_s,globals],
+  //   H_other -= H_s,other^T K_other,  H_other,globals -= H_s,other^T K_globals,
+  //   H_globals -= H_s,globals^T K_globals.
+  auto eliminate = [&](const MatrixN& h_ss, const MatrixN& h_s_other,
+                       const Eigen::MatrixXd& state_global, MatrixN* h_other,
+                       Eigen::MatrixXd* other_global) {
+    const MatrixN h_ss_inverse = InverseSpd(h_ss);
+    const MatrixN gain_other = h_ss_inverse * h_s_other;
+    lin.gain_global.noalias() = h_ss_inverse * state_global;
+    h_other->noalias() -= h_s_other.transpose() * gain_other;
+    other_global->noalias() -= h_s_other.transpose() * lin.gain_global;
+    lin.global_global.noalias() -= state_global.transpose().lazyProduct(lin.gain_global);
+  };
+
+  // Forward: the global factors and the prior of s_0 (through the generic
+  // dense accumulation over [s_0, globals]), then s_0 .. s_index-1 eliminated.
   MatrixN h_ss = MatrixN::Zero();
   lin.state_global.setZero(N, g);
   lin.global_global.setZero(g, g);
   PlusJacobian plus_k = plus_jacobian_of(states_.front()->x);
   {
-    // The global factors, and below the prior of s_0, through the generic
-    // dense accumulation over [s_0, globals] (once per tick).
     if constexpr (!Model::kEuclideanChart) lin.plus_jacobian = plus_k;
     SystemLayout layout = lin.Layout(nullptr, nullptr);
     lin.information.setZero(N + g, N + g);
@@ -703,56 +778,44 @@ bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) c
     lin.state_global = lin.information.topRightCorner(N, g);
     lin.global_global = lin.information.bottomRightCorner(g, g);
   }
-  const int count = static_cast<int>(states_.size());
-  for (int k = 0; k < count; ++k) {
-    const State& state = *states_[k];
-    for (size_t j = 0; j < state.observation_ids.size(); ++j) {
-      const ceres::ResidualBlockId id = state.observation_ids[j];
-      const LinearizedFactor& factor = lin.Linearized(*problem_, id);
-      const double weight2 =
-          LossWeight2(problem_->GetLossFunctionForResidualBlock(id),
-                      Eigen::Map<const Eigen::Matrix<double, D, 1>>(factor.residuals()).squaredNorm());
-      const Eigen::Matrix<double, D, N> j_s =
-          ObservationStateJacobian(factor.jacobian(0)) * plus_k;
-      h_ss.noalias() += weight2 * j_s.transpose() * j_s;
-      const int l = lin.layout_offset[state.observed_markers[j]];
-      if (l < 0) continue;  // the layout is held constant
-      const ObservationLayoutJacobian j_l(factor.jacobian(1));
-      lin.state_global.template middleCols<D>(l).noalias() += weight2 * j_s.transpose() * j_l;
-      lin.global_global.template block<D, D>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
-    }
-    if (k == count - 1) break;
-    // The process factor to s_k+1.
-    const PlusJacobian plus_k1 = plus_jacobian_of(states_[k + 1]->x);
-    const LinearizedFactor& process = lin.Linearized(*problem_, state.process_to_next);
-    const MatrixN j_k = ProcessJacobian(process.jacobian(0)) * plus_k;
-    const MatrixN j_k1 = ProcessJacobian(process.jacobian(1)) * plus_k1;
-    h_ss.noalias() += j_k.transpose() * j_k;
-    const MatrixN h_s_next = j_k.transpose() * j_k1;
-    MatrixN h_next = j_k1.transpose() * j_k1;
+  for (int k = 0; k < index; ++k) {
+    add_observations(k, plus_k, &h_ss, &lin.state_global);
+    const PlusJacobian plus_next = plus_jacobian_of(states_[k + 1]->x);
     lin.next_state_global.setZero(N, g);
-    if constexpr (kParamSize > 0) {
-      if (a >= 0) {
-        const ParamJacobian j_a(process.jacobian(2));
-        lin.state_global.template middleCols<P>(a).noalias() += j_k.transpose() * j_a;
-        lin.next_state_global.template middleCols<P>(a).noalias() = j_k1.transpose() * j_a;
-        lin.global_global.template block<P, P>(a, a).noalias() += j_a.transpose() * j_a;
-      }
-    }
-    // Eliminate s_k: with K = H_ss^-1 [H_s,next, H_s,globals],
-    //   H_next        -= H_s,next^T K_next,   H_next,globals -= H_s,next^T K_globals,
-    //   H_globals     -= H_s,globals^T K_globals.
-    const MatrixN h_ss_inverse = InverseSpd(h_ss);
-    const MatrixN gain_next = h_ss_inverse * h_s_next;
-    lin.gain_global.noalias() = h_ss_inverse * lin.state_global;
-    h_next.noalias() -= h_s_next.transpose() * gain_next;
-    lin.next_state_global.noalias() -= h_s_next.transpose() * lin.gain_global;
-    lin.global_global.noalias() -= lin.state_global.transpose().lazyProduct(lin.gain_global);
+    const ProcessTerms terms = process_terms(k, plus_k, plus_next, &lin.state_global,
+                                             &lin.next_state_global);
+    h_ss += terms.h_k;
+    MatrixN h_next = terms.h_next;
+    eliminate(h_ss, terms.h_k_next, lin.state_global, &h_next, &lin.next_state_global);
     h_ss = h_next;
     lin.state_global.swap(lin.next_state_global);
-    plus_k = plus_k1;
+    plus_k = plus_next;
   }
-  // The newest state: invert the system over [s_newest, globals].
+  // Backward: s_newest .. s_index+1 eliminated onto their older neighbour;
+  // what they leave on s_index is added to the forward part.
+  if (index < count - 1) {
+    MatrixN back_ss = MatrixN::Zero();
+    lin.back_state_global.setZero(N, g);
+    PlusJacobian plus_back = plus_jacobian_of(states_.back()->x);
+    for (int k = count - 1; k > index; --k) {
+      add_observations(k, plus_back, &back_ss, &lin.back_state_global);
+      const PlusJacobian plus_previous = plus_jacobian_of(states_[k - 1]->x);
+      lin.next_state_global.setZero(N, g);
+      const ProcessTerms terms = process_terms(k - 1, plus_previous, plus_back,
+                                               &lin.next_state_global, &lin.back_state_global);
+      back_ss += terms.h_next;
+      MatrixN h_previous = terms.h_k;
+      const MatrixN h_s_previous = terms.h_k_next.transpose();
+      eliminate(back_ss, h_s_previous, lin.back_state_global, &h_previous, &lin.next_state_global);
+      back_ss = h_previous;
+      lin.back_state_global.swap(lin.next_state_global);
+      plus_back = plus_previous;
+    }
+    h_ss += back_ss;
+    lin.state_global += lin.back_state_global;
+  }
+  add_observations(index, plus_k, &h_ss, &lin.state_global);
+  // Invert the system over [s_index, globals].
   Eigen::MatrixXd& information = lin.information;
   information.resize(N + g, N + g);
   information.template topLeftCorner<N, N>() = h_ss;
@@ -765,16 +828,16 @@ bool WindowSmoother<Model>::ComputeNewestCovariance(TangentMatrix* covariance) c
 }
 
 template <class Model>
-bool WindowSmoother<Model>::NewestCovarianceByCeres(TangentMatrix* covariance) const {
-  if (states_.empty()) return false;
+bool WindowSmoother<Model>::StateCovarianceByCeres(int ticks_back, TangentMatrix* covariance) const {
+  if (ticks_back < 0 || ticks_back >= static_cast<int>(states_.size())) return false;
   ceres::Covariance::Options options;
   options.algorithm_type = ceres::DENSE_SVD;
   ceres::Covariance ceres_covariance(options);
-  const double* newest = states_.back()->x;
-  const std::vector<std::pair<const double*, const double*>> blocks = {{newest, newest}};
+  const double* state = states_[states_.size() - 1 - ticks_back]->x;
+  const std::vector<std::pair<const double*, const double*>> blocks = {{state, state}};
   if (!ceres_covariance.Compute(blocks, problem_.get())) return false;
   Eigen::Matrix<double, kTangentSize, kTangentSize, Eigen::RowMajor> block;
-  if (!ceres_covariance.GetCovarianceBlockInTangentSpace(newest, newest, block.data())) {
+  if (!ceres_covariance.GetCovarianceBlockInTangentSpace(state, state, block.data())) {
     return false;
   }
   *covariance = block;
@@ -782,8 +845,10 @@ bool WindowSmoother<Model>::NewestCovarianceByCeres(TangentMatrix* covariance) c
 }
 
 template <class Model>
-Estimate WindowSmoother<Model>::MakeEstimate(const State& state, const double* x,
-                                             const Frame* frame, bool overrun) {
+Estimate WindowSmoother<Model>::MakeEstimate(int index, const double* x, bool overrun,
+                                             bool with_covariance, WindowTickSummary* summary) {
+  const State& state = *states_[index];
+  const Frame* frame = state.has_frame ? &state.frame : nullptr;
   Estimate e;
   e.time_s = state.time_s;
   Model::FillPose(x, params_.data(), Model::InputAt(controls_, options_.model, state.time_s),
@@ -807,13 +872,54 @@ Estimate WindowSmoother<Model>::MakeEstimate(const State& state, const double* x
     e.marker_source[i] = MarkerSource::kMeasured;
     ++used;
   }
-  if (used > 0 && !overrun) last_used_time_s_ = state.time_s;
+  const bool newest = index + 1 == static_cast<int>(states_.size());
+  if (newest && used > 0 && !overrun) last_used_time_s_ = state.time_s;
   if (overrun) {
     e.status = EstimateStatus::kOverrun;
   } else {
-    e.status = InitializedStatus(used > 0, state.time_s - last_used_time_s_, options_.lost_timeout_s);
+    const double last_used_s = used > 0 ? state.time_s : state.last_used_before_s;
+    e.status = InitializedStatus(used > 0, state.time_s - last_used_s, options_.lost_timeout_s);
+  }
+  if (with_covariance && options_.compute_covariance) {
+    const Clock::time_point covariance_start = Clock::now();
+    TangentMatrix covariance;
+    if (ComputeStateCovariance(index, &covariance)) {
+      constexpr int kPose = Model::kPoseTangentSize;
+      e.pose_covariance = covariance.template topLeftCorner<kPose, kPose>();
+      e.covariance_valid = true;
+      if (summary != nullptr) summary->covariance_ok = true;
+      // The whole state with its motion part, for the two-filter smoother.
+      if constexpr (kTangentSize > kPose) {
+        constexpr int kMotion = kTangentSize - kPose;
+        e.motion = Eigen::Map<const Eigen::Matrix<double, kMotion, 1>>(x + kStateSize - kMotion);
+        e.state_covariance = covariance;
+      }
+    }
+    if (summary != nullptr) summary->covariance_ms += MsSince(covariance_start);
   }
   return e;
+}
+
+template <class Model>
+Estimate WindowSmoother<Model>::MakeLaggedEstimate(const LaggedTick& tick, bool overrun,
+                                                   WindowTickSummary* summary) {
+  if (!tick.has_state) return tick.newest;
+  // The states are in time order; the tick's state is among the newest
+  // lag_ticks + 1 (lag_ticks < window_ticks, and a tick adds at most one).
+  for (int index = static_cast<int>(states_.size()) - 1; index >= 0; --index) {
+    if (states_[index]->time_s == tick.state_time_s) {
+      return MakeEstimate(index, states_[index]->x, overrun, true, summary);
+    }
+  }
+  return tick.newest;
+}
+
+template <class Model>
+std::vector<Estimate> WindowSmoother<Model>::Flush() {
+  const bool overrun = last_summary_.overrun;
+  return lagged_.Flush([this, overrun](const LaggedTick& tick, int) {
+    return MakeLaggedEstimate(tick, overrun, nullptr);
+  });
 }
 
 template <class Model>
@@ -841,7 +947,12 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
       SetMarkersSeenOnly(frame, m, &e);
       e.solve_us = 1e3 * MsSince(start);
       last_summary_ = summary;
-      return e;
+      if (options_.lag_ticks == 0) return e;
+      LaggedTick tick;
+      tick.newest = e;
+      return lagged_.PushAndTakeDue(std::move(tick), e, [this](const LaggedTick& t, int) {
+        return MakeLaggedEstimate(t, false, nullptr);
+      });
     }
     AddState(time_s, frame);
     last_used_time_s_ = time_s;
@@ -857,7 +968,6 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   }
   controls_.DropBefore(states_.back()->time_s - Model::ControlHorizonS(options_.model) - 1e-3);
   State& newest = *states_.back();
-  const Frame* newest_frame = newest.has_frame ? &newest.frame : nullptr;
 
   // Solve within the budget, warm-started at the previous solution plus the prediction.
   std::vector<double> saved;
@@ -918,28 +1028,28 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   summary.overruns_so_far = total_overruns_;
 
   const double* x = overrun ? newest.predicted : newest.x;
-  Estimate e = MakeEstimate(newest, x, newest_frame, overrun);
-  if (options_.compute_covariance) {
-    const Clock::time_point covariance_start = Clock::now();
-    TangentMatrix covariance;
-    if (ComputeNewestCovariance(&covariance)) {
-      constexpr int kPose = Model::kPoseTangentSize;
-      e.pose_covariance = covariance.template topLeftCorner<kPose, kPose>();
-      e.covariance_valid = true;
-      summary.covariance_ok = true;
-      // The whole state with its motion part, for the two-filter smoother.
-      if constexpr (kTangentSize > kPose) {
-        constexpr int kMotion = kTangentSize - kPose;
-        e.motion = Eigen::Map<const Eigen::Matrix<double, kMotion, 1>>(x + kStateSize - kMotion);
-        e.state_covariance = covariance;
-      }
-    }
-    summary.covariance_ms = MsSince(covariance_start);
+  const int newest_index = static_cast<int>(states_.size()) - 1;
+  // With a lag, the newest estimate is kept (without its covariance) for the
+  // output lag_ticks later; the output is the estimate of the tick due.
+  const bool lagged = options_.lag_ticks > 0;
+  Estimate e = MakeEstimate(newest_index, x, overrun, !lagged, &summary);
+  Estimate output;
+  if (!lagged) {
+    output = std::move(e);
+  } else {
+    LaggedTick tick;
+    tick.has_state = true;
+    tick.state_time_s = newest.time_s;
+    tick.newest = e;
+    output = lagged_.PushAndTakeDue(std::move(tick), e,
+                                    [this, overrun, &summary](const LaggedTick& t, int) {
+                                      return MakeLaggedEstimate(t, overrun, &summary);
+                                    });
   }
   summary.tick_ms = MsSince(start);
-  e.solve_us = 1e3 * summary.tick_ms;
+  output.solve_us = 1e3 * summary.tick_ms;
   last_summary_ = summary;
-  return e;
+  return output;
 }
 
 template class WindowSmoother<TruckModel>;

@@ -277,6 +277,7 @@ std::string EstimateToWireJson(const Estimate& estimate, const EstimateWireConte
   json["mode"] = context.mode;
   json["status"] = ToString(estimate.status);
   if (context.frames_used >= 0) json["frames_used"] = context.frames_used;
+  json["lag_ticks"] = estimate.lag_ticks;
   const Eigen::Quaterniond& q = estimate.q_world_body;
   json["pose"] = {{"x_m", Number(estimate.position_world_m.x())},
                   {"y_m", Number(estimate.position_world_m.y())},
@@ -352,6 +353,13 @@ bool ParseWireEstimate(const std::string& text, Estimate* estimate,
     if (json.contains("tick") && json["tick"].is_number_integer()) local.tick = json["tick"];
     if (json.contains("frames_used") && json["frames_used"].is_number_integer()) {
       local.frames_used = json["frames_used"];
+    }
+    if (json.contains("lag_ticks")) {
+      if (!json["lag_ticks"].is_number_integer() || json["lag_ticks"].get<int64_t>() < 0) {
+        *error = "lag_ticks: not an integer >= 0";
+        return false;
+      }
+      out.lag_ticks = json["lag_ticks"].get<int>();
     }
     const auto pose_it = json.find("pose");
     if (pose_it == json.end() || !pose_it->is_object()) {

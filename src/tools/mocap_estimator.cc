@@ -20,6 +20,9 @@ DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-wi
               "or ekf (the paper's extended Kalman filter, the baseline)");
 DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2; spatial bodies "
              "default to 20 unless given)");
+DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
+             "the newer ticks (window: its lagged state, at most --window - 1; ekf: the fixed-lag "
+             "Rauch-Tung-Striebel smoother); the latency is the lag; 0 = the newest state");
 DEFINE_double(max_solve_ms, 5.0, "window: budget of a whole tick (solve and covariance), ms; a "
               "tick over budget returns the prediction, flagged 'overrun', and is counted");
 DEFINE_int32(max_iterations, 4, "window: Levenberg-Marquardt iterations per tick (>= 1)");
@@ -154,6 +157,14 @@ int main(int argc, char** argv) {
     config.gate_chi2 = FLAGS_gate_chi2;
   }
   config.lost_timeout_s = FLAGS_lost_timeout_s;
+  if (FLAGS_lag_ticks < 0) {
+    return Fail(mocap::kExitUsage, "--lag_ticks=" + std::to_string(FLAGS_lag_ticks) + ": must be >= 0");
+  }
+  if (FLAGS_lag_ticks > 0 && FLAGS_smooth) {
+    return Fail(mocap::kExitUsage, "--lag_ticks and --smooth: the two-filter smoother already uses "
+                                   "the whole capture; give one of them");
+  }
+  config.lag_ticks = FLAGS_lag_ticks;
   // The window flags over each model family's own defaults (the planar ones
   // are the flags' defaults; spatial bodies keep theirs unless a flag is given).
   mocap::RobustLossType loss_type;

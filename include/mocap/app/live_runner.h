@@ -112,6 +112,8 @@ class LiveRunner {
     double arrival_wall_s;
   };
   bool Tick(double wall_s, std::string* error);
+  // At the end of the input: the estimates still owed at the lag, to the sink.
+  bool FlushLagged(double wall_s, std::string* error);
   double WallSeconds() const;
 
   LiveRunnerOptions options_;

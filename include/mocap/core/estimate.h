@@ -63,6 +63,13 @@ struct Estimate {
 
   double solve_us = 0.0;  // wall time of the whole tick inside the estimator
   int markers_rejected = 0;  // observations rejected by the gate this tick
+  // Fixed-lag output (--lag_ticks): the number of ticks newer than this
+  // state that the estimate used (the lag; fewer for the last ticks of an
+  // offline input). 0: the newest state.
+  int lag_ticks = 0;
+  // No estimate yet at the lag (the first lag_ticks ticks of a run): carries
+  // only the newest time and the markers seen; sinks skip it.
+  bool pending = false;
 };
 
 // Every body marker for an estimate without a pose (kUninitialized): the ones

@@ -40,10 +40,18 @@
 //   determine a pose (one marker; markers on one line), the pose is moved onto
 //   them as far as they determine it (AlignPoseToSeenMarkers; one marker: the
 //   position), the undetermined rotation kept with its variance.
+// - Fixed lag (lag_ticks = L > 0): each tick returns the estimate of the tick
+//   L ticks back from the fixed-lag Rauch-Tung-Striebel smoother over the
+//   filter's steps since then (docs/formulation.md, "Lagged estimates"): each
+//   step keeps its prior, posterior and tangent transition F; the pass runs
+//   back from the newest posterior. A (re)initialisation or re-anchoring
+//   resets the filter, so nothing is passed back across it.
 // - Speed: fixed-size matrices of the model's sizes (no heap allocation in the
 //   tick once its work lists have grown).
 #pragma once
 
+#include <cstdint>
+#include <deque>
 #include <memory>
 #include <string>
 #include <vector>
@@ -51,6 +59,7 @@
 #include <Eigen/Core>
 
 #include "mocap/estimation/estimator.h"
+#include "mocap/estimation/lagged_ticks.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -77,6 +86,11 @@ struct EkfOptions {
   double max_prediction_step_s = 0.1;
   // Use only the newest frame of each tick (the paper); false fuses them all in order.
   bool newest_frame_only = true;
+  // Fixed-lag output (--lag_ticks): the estimate of the tick lag_ticks back,
+  // from the Rauch-Tung-Striebel pass (file comment); 0: the filter's. At most
+  // kMaxLagTicks.
+  int lag_ticks = 0;
+  static constexpr int kMaxLagTicks = 1000;
   // Prior of a state initialised from a pose fit (at rest).
   InitialUncertainty init;
   // The paper's reconstruction of missing markers from the used ones (eqs. 21-24);
@@ -133,6 +147,7 @@ class EkfEstimator : public Estimator {
                                               std::string* error);
 
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
+  std::vector<Estimate> Flush() override;
   std::string name() const override { return "ekf"; }
 
   // Model pieces, public for the tests. One prediction step of dt_s from x at
@@ -166,8 +181,36 @@ class EkfEstimator : public Estimator {
   void MarkSeenAsUsed(const Frame& frame);
   // Resets the pose block of P to the initial variances (correlations dropped).
   void ResetPoseCovariance();
-  Eigen::Vector3d MarkerWorld(int marker) const;
-  Estimate MakeEstimate(double time_s, const Frame* frame) const;
+  Eigen::Vector3d MarkerWorld(const StateVector& x, int marker) const;
+  // The estimate at time_s of state x with covariance P (its motion and the
+  // truck's inputs at state_time_s), the markers `used` from frame as
+  // measured, the others filled (fill_from_used_markers) or from the pose.
+  Estimate MakeEstimate(double time_s, const Frame* frame, const StateVector& x,
+                        const TangentMatrix& P, double state_time_s,
+                        const std::vector<bool>& used) const;
+
+  // The fixed-lag smoother's record of one filter step (a prediction to
+  // time_s and the update there, if any).
+  struct Step {
+    int64_t id = 0;
+    StateVector x_prior, x_posterior;
+    TangentMatrix P_prior, P_posterior;
+    TangentMatrix F;       // from the previous step's posterior to this prior
+    bool chained = false;  // false: a (re)initialisation or re-anchoring
+    double state_time_s = 0.0;
+  };
+  // A tick whose estimate is owed at the lag: the filter's estimate then,
+  // and, once initialised, its last step with the frame and markers used.
+  struct LaggedTick {
+    Estimate newest;
+    int64_t step_id = -1;
+    bool has_frame = false;
+    Frame frame;
+    std::vector<bool> used;
+  };
+  void BeginStep(bool chained, const TangentMatrix& F);
+  void EndStep();
+  Estimate MakeLaggedEstimate(const LaggedTick& tick) const;
 
   Options options_;
   RigidBody body_;
@@ -187,6 +230,11 @@ class EkfEstimator : public Estimator {
   int total_rejected_ = 0;
   int total_reanchors_ = 0;
   bool lost_ = false;
+  // The fixed-lag smoother (lag_ticks > 0): the filter's steps back to the
+  // oldest owed tick's, and the owed ticks.
+  std::deque<Step> steps_;
+  int64_t next_step_id_ = 0;
+  LaggedTicks<LaggedTick> lagged_;
 };
 
 using TruckEkf = EkfEstimator<TruckModel>;

@@ -16,8 +16,16 @@ class Estimator {
   virtual ~Estimator() = default;
   // Consumes the frames captured since the last tick (possibly none, in capture
   // order) and returns the estimate at the newest capture time (or tick_time_s
-  // when no frame arrived).
+  // when no frame arrived). With a lag of L ticks (--lag_ticks), the estimate
+  // of the tick L ticks back instead, smoothed with the L newer ticks (its
+  // time_s that tick's; lag_ticks = L); the first L ticks of a run owe no
+  // estimate yet and return one marked pending (lagged_ticks.h).
   virtual Estimate Update(const std::vector<Frame>& frames, double tick_time_s) = 0;
+  // At the end of the input: the estimates still owed at the lag (of the last
+  // L ticks, oldest first, each smoothed with the ticks there are after it).
+  // Empty without a lag. Update's estimates followed by Flush's, without the
+  // pending ones, are one estimate per tick.
+  virtual std::vector<Estimate> Flush() { return {}; }
   virtual std::string name() const = 0;
 };
 

@@ -30,6 +30,9 @@ struct EstimatorConfig {
   // each EKF's default (the 0.999 quantile of its dof). The window has no
   // chi-square gate: a value with mode "window" is refused.
   std::optional<double> gate_chi2;
+  // Fixed-lag output, ticks (estimator.h): the window's lagged state, the
+  // EKF's fixed-lag Rauch-Tung-Striebel smoother. 0: the newest state.
+  int lag_ticks = 0;
 
   EkfOptions ekf = DefaultEkfOptions<TruckModel>();  // planar models
   WindowOptions window = DefaultWindowOptions<TruckModel>();  // planar models

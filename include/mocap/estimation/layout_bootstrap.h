@@ -67,6 +67,7 @@ class LayoutBootstrapEstimator : public Estimator {
                                                           std::string* error);
 
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
+  std::vector<Estimate> Flush() override { return inner_ != nullptr ? inner_->Flush() : std::vector<Estimate>(); }
   std::string name() const override { return options_.config.mode; }
 
   bool calibrated() const { return inner_ != nullptr; }

@@ -40,6 +40,7 @@
 #include <Eigen/Core>
 
 #include "mocap/estimation/estimator.h"
+#include "mocap/estimation/lagged_ticks.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -59,6 +60,12 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
 struct WindowOptions {
   // Window length in ticks (states kept in the problem).
   int window_ticks = 100;
+  // Fixed-lag output (--lag_ticks): each tick returns the estimate of the
+  // state lag_ticks ticks back, smoothed with the newer ticks (pose, its
+  // covariance from the window's system, markers filled from it); 0 = the
+  // newest state. At most window_ticks - 1 (estimator.h: the first lag_ticks
+  // ticks return pending estimates, Flush the last ones).
+  int lag_ticks = 0;
   // Budget of a whole tick (sliding, solve and covariance), ms, and the
   // Levenberg-Marquardt iterations per tick (the solver is interruptible only
   // between iterations, so both bound a tick).
@@ -197,6 +204,7 @@ class WindowSmoother : public WindowEstimator {
   ~WindowSmoother() override;
 
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
+  std::vector<Estimate> Flush() override;
   std::string name() const override { return "window"; }
 
   const WindowTickSummary& last_summary() const override { return last_summary_; }
@@ -213,14 +221,23 @@ class WindowSmoother : public WindowEstimator {
   // The model's persistent parameters (the truck's h, m, k, n).
   ParamVector params() const { return params_; }
 
-  // Covariance of the newest state in the model's tangent by ceres::Covariance
-  // over the whole window (slow; for tests of the O(N) elimination). False
-  // when Ceres fails.
-  bool NewestCovarianceByCeres(TangentMatrix* covariance) const;
+  // Covariance of the state ticks_back ticks before the newest (0: the newest)
+  // in the model's tangent by ceres::Covariance over the whole window (slow;
+  // for tests of the O(N) elimination). False when Ceres fails or the window
+  // holds no such state.
+  bool StateCovarianceByCeres(int ticks_back, TangentMatrix* covariance) const;
 
  private:
   struct State;
   struct Linearization;  // the global blocks' layout and the reused work matrices
+  // A tick whose estimate is still owed at the lag: the estimate made at that
+  // tick (the newest then; final for a tick without a state) and the time of
+  // its state.
+  struct LaggedTick {
+    Estimate newest;
+    bool has_state = false;
+    double state_time_s = 0.0;
+  };
   WindowSmoother(const Options& options, const RigidBody& body);
 
   void AddLayoutAndParamBlocks();
@@ -228,8 +245,16 @@ class WindowSmoother : public WindowEstimator {
   void AddInitialPrior(State* state);
   void MarginalizeOldest();
   void RemoveOldest();
-  bool ComputeNewestCovariance(TangentMatrix* covariance) const;
-  Estimate MakeEstimate(const State& state, const double* x, const Frame* frame, bool overrun);
+  // The marginal covariance of states_[index] from the window's system.
+  bool ComputeStateCovariance(int index, TangentMatrix* covariance) const;
+  // The estimate of states_[index] at x (its solution, or the prediction on an
+  // overrun): pose, markers (seen ones within the outlier gate as measured,
+  // the others from the pose), status, covariance (compute_covariance).
+  // summary (may be null) gets the covariance's time and outcome.
+  Estimate MakeEstimate(int index, const double* x, bool overrun, bool with_covariance,
+                        WindowTickSummary* summary);
+  // The estimate of a queued tick at the current solution.
+  Estimate MakeLaggedEstimate(const LaggedTick& tick, bool overrun, WindowTickSummary* summary);
   // Marker i in the world for state x: the model's map, planar heights from the body.
   Eigen::Vector3d MarkerWorld(const double* x, int marker) const;
 
@@ -249,6 +274,7 @@ class WindowSmoother : public WindowEstimator {
   // Reused buffers of the linearisation (marginalization and covariance).
   std::unique_ptr<Linearization> linearization_;
 
+  LaggedTicks<LaggedTick> lagged_;  // with lag_ticks > 0
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;
   WindowTickSummary last_summary_;

@@ -80,13 +80,16 @@ struct EstimateWireContext {
 
 // One line of JSON (no newline):
 //   {"time_s":12.03,"tick":7,"body":"truck","mode":"ekf","status":"tracking",
-//    "frames_used":10,
+//    "frames_used":10,"lag_ticks":0,
 //    "pose":{"x_m":..,"y_m":..,"z_m":..,"yaw_rad":..,"q_wxyz":[..4..]},
 //    "velocity_mps":[vx,vy,vz],
 //    "covariance":{"order":["x_m","y_m","yaw_rad"],"matrix":[[..],..]} or null,
 //    "markers":{"M1":{"position_m":[x,y(,z)],"source":"measured"},..},
 //    "solve_us":123.4,"markers_rejected":0}
-// Non-finite numbers are written as null.
+// Non-finite numbers are written as null. time_s is the time of the state
+// the estimate describes: with --lag_ticks = L, that of the tick L ticks
+// before `tick` (lag_ticks says L; the last estimates of a finished input say
+// how many newer ticks they had).
 std::string EstimateToWireJson(const Estimate& estimate, const EstimateWireContext& context);
 
 // Parses an estimate message back (for tests and downstream tools). Fills
