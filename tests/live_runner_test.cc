@@ -18,6 +18,8 @@
 
 #include <gtest/gtest.h>
 
+#include "mocap/estimation/lagged_ticks.h"
+
 #include "mocap/io/frame_source.h"
 #include "mocap/io/udp.h"
 #include "mocap/io/wire_format.h"
@@ -383,6 +385,55 @@ TEST(LiveRunnerTest, EndOfInputRunsAFinalTickAndCountsGarbage) {
             std::string::npos)
       << text;
   EXPECT_NE(text.find("tracking 1"), std::string::npos) << text;
+}
+
+// --lag_ticks in a live run: the estimator's pending estimates (the first L
+// ticks) reach no sink, every later tick sends the estimate of the tick L
+// back, and at the end of the input the L owed ones are flushed: one estimate
+// per tick, in time order.
+TEST(LiveRunnerTest, LaggedEstimatesAreSentLateAndFlushedAtTheEnd) {
+  constexpr int kLag = 3;
+  class LaggedFake : public Estimator {
+   public:
+    Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override {
+      Estimate newest = inner.Update(frames, tick_time_s);
+      return lagged.PushAndTakeDue(newest, newest, [](const Estimate& owed, int) { return owed; });
+    }
+    std::vector<Estimate> Flush() override {
+      return lagged.Flush([](const Estimate& owed, int) { return owed; });
+    }
+    std::string name() const override { return "lagged fake"; }
+    FakeEstimator inner;
+    LaggedTicks<Estimate> lagged{kLag};
+  };
+  std::vector<ScriptedSource::Item> items;
+  for (int i = 0; i < 30; ++i) items.push_back({0.01 * (i + 1), FrameText(i, 0.01 * (i + 1))});
+  ScriptedSource source(items, /*end_when_done=*/true);
+  LaggedFake estimator;
+  Collected collected;
+  LiveRunnerOptions options;
+  options.rate_hz = 50.0;
+  LiveRunner runner(options, &source, &estimator, CollectInto(&collected));
+  std::string error;
+  ASSERT_TRUE(runner.Run(nullptr, &error)) << error;
+  const LiveStats stats = runner.stats();
+  ASSERT_GT(stats.ticks, kLag + 3);
+  ASSERT_EQ(static_cast<int64_t>(collected.estimates.size()), stats.ticks);
+  int lagged = 0, fewer = 0;
+  for (size_t i = 0; i < collected.estimates.size(); ++i) {
+    const Estimate& e = collected.estimates[i];
+    EXPECT_FALSE(e.pending);
+    if (i > 0) EXPECT_GT(e.time_s, collected.estimates[i - 1].time_s) << i;
+    lagged += e.lag_ticks == kLag ? 1 : 0;
+    fewer += e.lag_ticks < kLag ? 1 : 0;
+  }
+  EXPECT_EQ(fewer, kLag);  // the flushed ones: 2, 1, 0 newer ticks
+  EXPECT_EQ(lagged, stats.ticks - kLag);
+  EXPECT_EQ(collected.estimates.back().lag_ticks, 0);
+  EXPECT_DOUBLE_EQ(collected.estimates.back().time_s, 0.30);
+  int64_t by_status = 0;
+  for (int64_t count : stats.ticks_by_status) by_status += count;
+  EXPECT_EQ(by_status, stats.ticks);
 }
 
 TEST(LiveRunnerTest, StopFlagEndsASilentRunAndEveryTickHasAnEstimate) {
