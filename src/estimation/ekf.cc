@@ -117,11 +117,22 @@ bool EkfEstimator<Model>::TryInitialize(const Frame& frame) {
   StateVector fitted;
   std::string error;
   if (!Model::FitPose(body_, frame, fitted.data(), nullptr, &error)) return false;
-  EndStep();
+  // A re-initialisation is one step of the fixed-lag smoother as a
+  // re-anchoring is: the prediction to the frame, then the fit in place of
+  // the update (the smoother passes back across it; docs/formulation.md).
+  if (initialized_ && options_.lag_ticks > 0) {
+    if (frame.time_s > state_time_s_) {
+      PredictTo(frame.time_s);
+    } else {
+      EndStep();
+      BeginStep(true, TangentMatrix::Identity());
+    }
+  }
+  const bool first = !initialized_;
   x_ = fitted;
   P_ = initial_variance_.asDiagonal();
   state_time_s_ = frame.time_s;
-  BeginStep(false, TangentMatrix::Identity());
+  if (first) BeginStep(false, TangentMatrix::Identity());
   last_fused_time_s_ = frame.time_s;
   initialized_ = true;
   lost_ = false;
@@ -148,7 +159,6 @@ bool EkfEstimator<Model>::TryReanchor(const Frame& frame) {
   }
   Model::SetPose(fitted.data(), x_.data());
   ResetPoseCovariance();
-  if (!steps_.empty()) steps_.back().chained = false;
   ++total_reanchors_;
   return true;
 }
@@ -204,7 +214,6 @@ bool EkfEstimator<Model>::TryReanchorFewMarkers(const Frame& frame) {
   P_ = initial_variance_.asDiagonal();
   P_.template block<kRotation, kRotation>(kRotationOffset, kRotationOffset) =
       0.5 * (rotation_covariance + rotation_covariance.transpose());
-  if (!steps_.empty()) steps_.back().chained = false;
   ++total_reanchors_;
   return true;
 }

@@ -175,6 +175,11 @@ bool WritePaperPlots(const PaperCaseResult& result, const std::string& dir, std:
   return true;
 }
 
+bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& cases,
+                      const PaperCaseOptions& base_options, std::FILE* out, int* exit_code,
+                      std::string* error);
+bool ParseLagList(const std::string& text, std::vector<int>* lags, std::string* error);
+
 bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
               std::string* error) {
   std::vector<int> cases;
@@ -193,6 +198,9 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     if (cases.empty()) return Fail(2, "--cases is empty", exit_code, error);
   }
   std::vector<std::string> methods = SplitCommaList(request.methods);
+  if (!request.lags.empty() && !methods.empty()) {
+    return Fail(2, "--lags runs both estimators at each lag: leave --methods out", exit_code, error);
+  }
   if (methods.empty()) {
     methods = {"ekf", "window", "window_no_distance", "window_no_prior", "hold", "cv", "rigid",
                "spline"};
@@ -226,6 +234,7 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     return Fail(1, *error, exit_code, error);
   }
 
+  if (!request.lags.empty()) return RunPaperLagStudy(request, cases, options, out, exit_code, error);
   TruckActuatorModel actuator;
   if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
   std::vector<PaperCaseResult> results;
@@ -256,6 +265,166 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     }
   } else {
     PrintPaperTable(results, out);
+  }
+  *exit_code = 0;
+  return true;
+}
+
+// ---------------------------------------------------------------- lag study
+
+bool ParseLagList(const std::string& text, std::vector<int>* lags, std::string* error) {
+  lags->clear();
+  for (const std::string& item : SplitCommaList(text)) {
+    char* end = nullptr;
+    const long value = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || value < 0 || value > 1000) {
+      *error = "--lags: '" + item + "' is not a number of ticks in [0, 1000]";
+      return false;
+    }
+    lags->push_back(static_cast<int>(value));
+  }
+  if (lags->empty()) {
+    *error = "--lags is empty";
+    return false;
+  }
+  return true;
+}
+
+std::string FormatInterval(const MeanInterval& value, double scale) {
+  char text[64];
+  if (!std::isfinite(value.mean)) return "nan";
+  if (!std::isfinite(value.half_width_95)) {
+    std::snprintf(text, sizeof(text), "%.2f", scale * value.mean);
+  } else {
+    std::snprintf(text, sizeof(text), "%.2f +- %.2f", scale * value.mean, scale * value.half_width_95);
+  }
+  return text;
+}
+
+// Accuracy against lag on the paper cases: per case, mode and lag, the
+// position RMSE and the hidden-marker RMSE over `seeds` drives, mean and 95%
+// interval; a figure of both against the lag, averaged over the cases with
+// hidden markers.
+bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& cases,
+                      const PaperCaseOptions& base_options, std::FILE* out, int* exit_code,
+                      std::string* error) {
+  std::vector<int> lags;
+  if (!ParseLagList(request.lags, &lags, error)) return Fail(2, *error, exit_code, error);
+  if (request.seeds < 1 || request.seeds > 1000) {
+    return Fail(2, "--seeds must be in [1, 1000], got " + std::to_string(request.seeds), exit_code, error);
+  }
+  const int max_lag = *std::max_element(lags.begin(), lags.end());
+  PaperCaseOptions options = base_options;
+  if (options.estimator.window.window_ticks <= max_lag) {
+    return Fail(2, "--lags: the window of " + std::to_string(options.estimator.window.window_ticks) +
+                       " ticks holds lags up to " + std::to_string(options.estimator.window.window_ticks - 1) +
+                       " (give --window)",
+                exit_code, error);
+  }
+  const std::vector<std::string> modes = {"ekf", "window"};
+  std::vector<std::string> methods;
+  for (const std::string& mode : modes) {
+    for (int lag : lags) methods.push_back(mode + "@" + std::to_string(lag));
+  }
+  TruckActuatorModel actuator;
+  if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
+  // [case][method] -> per-seed samples.
+  std::map<int, std::vector<std::vector<double>>> position, hidden;
+  for (int c : cases) {
+    position[c].assign(methods.size(), {});
+    hidden[c].assign(methods.size(), {});
+  }
+  const int runs = static_cast<int>(cases.size()) * request.seeds;
+  int done = 0;
+  for (int s = 0; s < request.seeds; ++s) {
+    options.seed = request.seed + static_cast<uint64_t>(s);
+    for (int c : cases) {
+      if (request.progress) {
+        std::fprintf(stderr, "\rmocap_evaluate: lag study, run %d of %d (case %d, seed %llu)", ++done, runs, c,
+                     static_cast<unsigned long long>(options.seed));
+      }
+      PaperCaseResult result;
+      if (!RunPaperCase(c, options, actuator, methods, &result, error)) return Fail(1, *error, exit_code, error);
+      for (size_t i = 0; i < methods.size(); ++i) {
+        position[c][i].push_back(result.runs[i].metrics.rmse_pos_m);
+        hidden[c][i].push_back(result.runs[i].metrics.hidden_marker_rmse_m);
+      }
+    }
+  }
+  if (request.progress) std::fprintf(stderr, "\n");
+  const double tick_s = 1.0 / options.estimator.rate_hz;
+  if (request.format == "csv") {
+    std::fprintf(out, "case,mode,lag_ticks,latency_s,seeds,rmse_pos_m,rmse_pos_ci95_m,hidden_marker_rmse_m,"
+                      "hidden_marker_rmse_ci95_m\n");
+  } else {
+    std::fprintf(out, "Accuracy against lag: %d seeds per case (seeds %llu..%llu), mean +- 95%% interval, mm. "
+                      "latency = lag x %.2f s.\n",
+                 request.seeds, static_cast<unsigned long long>(request.seed),
+                 static_cast<unsigned long long>(request.seed + request.seeds - 1), tick_s);
+    std::fprintf(out, "%-4s %-6s %4s %9s %22s %22s\n", "case", "mode", "lag", "latency_s", "RMSE_pos_mm",
+                 "hidden_RMSE_mm");
+  }
+  for (int c : cases) {
+    for (size_t i = 0; i < methods.size(); ++i) {
+      int lag = 0;
+      const std::string mode = MethodWithoutLag(methods[i], &lag);
+      const MeanInterval p = MeanWithInterval95(position[c][i]);
+      const MeanInterval h = MeanWithInterval95(hidden[c][i]);
+      if (request.format == "csv") {
+        std::fprintf(out, "%d,%s,%d,%.3f,%d,%.9g,%.9g,%.9g,%.9g\n", c, mode.c_str(), lag, lag * tick_s, p.n,
+                     p.mean, p.half_width_95, h.mean, h.half_width_95);
+      } else {
+        std::fprintf(out, "%-4d %-6s %4d %9.2f %22s %22s\n", c, mode.c_str(), lag, lag * tick_s,
+                     FormatInterval(p, 1e3).c_str(), FormatInterval(h, 1e3).c_str());
+      }
+    }
+  }
+  if (request.plots_dir.empty()) {
+    *exit_code = 0;
+    return true;
+  }
+  // Figures: hidden-marker and position RMSE against the lag, the mean over
+  // the cases with hidden markers (per seed, then over the seeds), with bands.
+  for (const char* quantity : {"hidden", "position"}) {
+    SvgPlot plot;
+    const bool is_hidden = std::string(quantity) == "hidden";
+    plot.title = is_hidden ? "Hidden-marker RMSE against lag (paper cases 2-7, mean over cases)"
+                           : "Position RMSE against lag (paper cases 2-7, mean over cases)";
+    plot.x_label = "lag, ticks (x " + std::to_string(tick_s).substr(0, 4) + " s of latency)";
+    plot.y_label = is_hidden ? "hidden-marker RMSE, mm" : "position RMSE, mm";
+    for (size_t m = 0; m < modes.size(); ++m) {
+      SvgSeries series;
+      series.label = modes[m];
+      series.markers = true;
+      SvgBand band;
+      band.label = modes[m] + " 95% interval";
+      band.color = m == 0 ? "#1f77b4" : "#ff7f0e";
+      series.color = band.color;
+      for (size_t l = 0; l < lags.size(); ++l) {
+        const size_t i = m * lags.size() + l;
+        std::vector<double> per_seed(request.seeds, 0.0);
+        int counted = 0;
+        for (int c : cases) {
+          if (c == 1) continue;  // nothing hidden
+          const std::vector<double>& samples = is_hidden ? hidden[c][i] : position[c][i];
+          for (int s = 0; s < request.seeds; ++s) per_seed[s] += samples[s];
+          ++counted;
+        }
+        if (counted == 0) continue;
+        for (double& v : per_seed) v = 1e3 * v / counted;
+        const MeanInterval value = MeanWithInterval95(per_seed);
+        series.x.push_back(lags[l]);
+        series.y.push_back(value.mean);
+        band.x.push_back(lags[l]);
+        const double half = std::isfinite(value.half_width_95) ? value.half_width_95 : 0.0;
+        band.lower.push_back(value.mean - half);
+        band.upper.push_back(value.mean + half);
+      }
+      plot.series.push_back(series);
+      if (request.seeds > 1) plot.bands.push_back(band);
+    }
+    const std::string path = request.plots_dir + "/lag_" + quantity + "_rmse.svg";
+    if (!WriteSvgPlot(plot, path, error)) return Fail(1, *error, exit_code, error);
   }
   *exit_code = 0;
   return true;
@@ -403,6 +572,14 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     return Fail(1, request.input + ": " + *error, exit_code, error);
   }
   std::vector<NamedFillMethod> all = ReferenceFillMethods(layout.marker_body_m, ReferenceFillOptions());
+  std::vector<int> lags;
+  std::vector<std::string> lag_methods;
+  if (!request.lags.empty()) {
+    if (!ParseLagList(request.lags, &lags, error)) return Fail(2, *error, exit_code, error);
+    if (!request.methods.empty()) {
+      return Fail(2, "--lags runs both estimators at each lag: leave --methods out", exit_code, error);
+    }
+  }
 
   // The estimators, on the model chosen for the body.
   std::vector<std::string> wanted = SplitCommaList(request.methods);
@@ -449,6 +626,18 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       mode_config.mode = mode;
       all.push_back({mode, false, EstimatorFill(mode_config, body)});
     }
+    // The lag study: each estimator at each lag (a lag is a frame here), given
+    // as many frames after each window as the longest lag looks ahead.
+    for (int lag : lags) {
+      for (const char* mode : {"ekf", "window"}) {
+        EstimatorConfig mode_config = config;
+        mode_config.mode = mode;
+        mode_config.lag_ticks = lag;
+        all.push_back({std::string(mode) + "@" + std::to_string(lag), false, EstimatorFill(mode_config, body)});
+        lag_methods.push_back(all.back().name);
+      }
+      protocol.extra_frames_after = std::max(protocol.extra_frames_after, lag);
+    }
     for (const char* mode : {"ekf", "window"}) {
       EstimatorConfig mode_config = config;
       mode_config.mode = mode;
@@ -457,8 +646,16 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     protocol.history_s = request.history_s;
   }
   std::vector<NamedFillMethod> methods;
-  if (wanted.empty()) {
-    methods = all;
+  if (!lags.empty()) {
+    for (const NamedFillMethod& method : all) {
+      if (std::find(lag_methods.begin(), lag_methods.end(), method.name) != lag_methods.end()) {
+        methods.push_back(method);
+      }
+    }
+  } else if (wanted.empty()) {
+    for (const NamedFillMethod& method : all) {
+      if (method.name.find('@') == std::string::npos) methods.push_back(method);
+    }
   } else {
     for (const std::string& name : wanted) {
       auto it = std::find_if(all.begin(), all.end(),

@@ -187,7 +187,8 @@ void RunGapTrial(const Recording& body, const GapTrial& trial, const GapProtocol
     first = std::max(0, trial.start_frame -
                             static_cast<int>(std::lround(options.history_s * body.rate_hz())));
   }
-  const Recording truth = SliceFrames(body, first, trial.window_last_frame);
+  const int last = std::min(body.num_frames() - 1, trial.window_last_frame + options.extra_frames_after);
+  const Recording truth = SliceFrames(body, first, last);
   HiddenMask hidden(truth.num_frames(), truth.num_markers());
   for (int m : trial.hidden_markers) {
     hidden.HideFrames(m, trial.start_frame - first, trial.start_frame - first + trial.gap_frames);

@@ -111,4 +111,36 @@ double RmseAccumulator::Rmse() const {
   return count_ > 0 ? std::sqrt(sum_sq_ / count_) : kNaN;
 }
 
+MeanInterval MeanWithInterval95(const std::vector<double>& samples) {
+  // t_{0.975, dof} for dof = 1..30; beyond, the normal quantile is within 2%.
+  static const double kT975[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+                                 2.201,  2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+                                 2.080,  2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042};
+  MeanInterval result;
+  double sum = 0.0;
+  for (double v : samples) {
+    if (!std::isfinite(v)) continue;
+    sum += v;
+    ++result.n;
+  }
+  if (result.n == 0) {
+    result.mean = std::numeric_limits<double>::quiet_NaN();
+    result.half_width_95 = result.mean;
+    return result;
+  }
+  result.mean = sum / result.n;
+  if (result.n < 2) {
+    result.half_width_95 = std::numeric_limits<double>::quiet_NaN();
+    return result;
+  }
+  double sq = 0.0;
+  for (double v : samples) {
+    if (std::isfinite(v)) sq += (v - result.mean) * (v - result.mean);
+  }
+  const int dof = result.n - 1;
+  const double t = dof <= 30 ? kT975[dof - 1] : 1.960;
+  result.half_width_95 = t * std::sqrt(sq / dof / result.n);
+  return result;
+}
+
 }  // namespace mocap

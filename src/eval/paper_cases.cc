@@ -1,6 +1,7 @@
 #include "mocap/eval/paper_cases.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -19,14 +20,16 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool IsEstimatorMethod(const std::string& method) {
-  return method == "ekf" || method.rfind("window", 0) == 0;
+  const std::string base = MethodWithoutLag(method, nullptr);
+  return base == "ekf" || base.rfind("window", 0) == 0;
 }
 
 // The estimator configuration of an estimator method (ablations switch one
-// window family off).
-EstimatorConfig ConfigFor(const std::string& method, const EstimatorConfig& base,
+// window family off; "@L" sets the lag).
+EstimatorConfig ConfigFor(const std::string& lagged_method, const EstimatorConfig& base,
                           const TruckActuatorModel& actuator) {
   EstimatorConfig config = base;
+  const std::string method = MethodWithoutLag(lagged_method, &config.lag_ticks);
   config.model.truck.actuator = actuator;
   config.mode = method == "ekf" ? "ekf" : "window";
   if (method == "window_no_distance") config.window.use_distance_factors = false;
@@ -153,6 +156,35 @@ const std::vector<std::string>& PaperCaseMethodNames() {
 
 bool IsOfflineMethod(const std::string& method) { return method == "spline"; }
 
+std::string MethodWithoutLag(const std::string& method, int* lag_ticks) {
+  const size_t at = method.find('@');
+  if (lag_ticks != nullptr) *lag_ticks = 0;
+  if (at == std::string::npos) return method;
+  if (lag_ticks != nullptr) *lag_ticks = std::atoi(method.c_str() + at + 1);
+  return method.substr(0, at);
+}
+
+bool ParseLaggedMethod(const std::string& method, std::string* base, int* lag_ticks,
+                       std::string* error) {
+  const size_t at = method.find('@');
+  *base = method.substr(0, at);
+  *lag_ticks = 0;
+  if (at == std::string::npos) return true;
+  const std::string digits = method.substr(at + 1);
+  char* end = nullptr;
+  const long value = std::strtol(digits.c_str(), &end, 10);
+  if (digits.empty() || *end != '\0' || value < 0 || value > 100000) {
+    *error = "method '" + method + "': the lag after '@' must be a number of ticks >= 0";
+    return false;
+  }
+  if (*base != "ekf" && base->rfind("window", 0) != 0) {
+    *error = "method '" + method + "': only the estimators (ekf, window...) take a lag";
+    return false;
+  }
+  *lag_ticks = static_cast<int>(value);
+  return true;
+}
+
 bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* model,
                            std::string* error) {
   TruckSimulation calibration;
@@ -176,7 +208,10 @@ bool RunPaperCase(int case_number, const PaperCaseOptions& options,
   if (!options.IsValid(error)) return false;
   const std::vector<std::string>& known = PaperCaseMethodNames();
   for (const std::string& method : methods) {
-    if (std::find(known.begin(), known.end(), method) == known.end()) {
+    std::string base;
+    int lag_ticks = 0;
+    if (!ParseLaggedMethod(method, &base, &lag_ticks, error)) return false;
+    if (std::find(known.begin(), known.end(), base) == known.end()) {
       *error = "unknown method '" + method + "'";
       return false;
     }

@@ -38,6 +38,12 @@ DEFINE_int32(window, 0, "window: length, ticks (0: the mode's default, 100 plana
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");
+DEFINE_string(lags, "", "lag study: comma-separated lags in ticks (for example 0,1,2,5,10,20): both "
+              "estimators' lagged estimates (--lag_ticks) at each lag, instead of --methods; on "
+              "--input a tick is a frame and each trial gets as many frames after its window as "
+              "the longest lag");
+DEFINE_int32(seeds, 1, "--cases with --lags: drives per case (seeds --seed .. --seed + N - 1), "
+             "reported as mean and 95% interval");
 DEFINE_bool(quiet, false, "no progress on stderr");
 
 int main(int argc, char** argv) {
@@ -54,6 +60,9 @@ int main(int argc, char** argv) {
       "      than 0.2 m/s and k markers are seen throughout (so the truth is known) are drawn at\n"
       "      random (seeded), k markers are hidden over the gap, the others keep their natural\n"
       "      gaps; the hidden-marker RMSE over all hidden samples is reported.\n"
+      "  mocap_evaluate --cases=paper --lags=0,1,2,5,10,20 --seeds=10 [--plots=DIR]\n"
+      "      accuracy against lag: position and hidden-marker RMSE of ekf and window at each\n"
+      "      lag (mean and 95% interval over the seeds; figures lag_*_rmse.svg).\n"
       "spline uses frames after the gap (offline) and is marked so in every table, as are\n"
       "ekf_smoothed and window_smoothed: the estimator run forward and over the time-reversed\n"
       "capture, fused frame by frame (two-filter smoother), given the same frames as spline.");
@@ -87,6 +96,8 @@ int main(int argc, char** argv) {
   request.window_ticks = FLAGS_window;
   request.max_solve_ms = FLAGS_max_solve_ms;
   request.max_iterations = FLAGS_max_iterations;
+  request.lags = FLAGS_lags;
+  request.seeds = FLAGS_seeds;
   request.progress = !FLAGS_quiet;
   std::string error;
   int exit_code = 0;

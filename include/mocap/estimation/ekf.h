@@ -44,8 +44,9 @@
 //   L ticks back from the fixed-lag Rauch-Tung-Striebel smoother over the
 //   filter's steps since then (docs/formulation.md, "Lagged estimates"): each
 //   step keeps its prior, posterior and tangent transition F; the pass runs
-//   back from the newest posterior. A (re)initialisation or re-anchoring
-//   resets the filter, so nothing is passed back across it.
+//   back from the newest posterior. A re-initialisation or a re-anchoring is
+//   taken as the step's update (its posterior the fit), so the pass goes on
+//   across it; only the first initialisation starts the chain.
 // - Speed: fixed-size matrices of the model's sizes (no heap allocation in the
 //   tick once its work lists have grown).
 #pragma once
@@ -196,7 +197,7 @@ class EkfEstimator : public Estimator {
     StateVector x_prior, x_posterior;
     TangentMatrix P_prior, P_posterior;
     TangentMatrix F;       // from the previous step's posterior to this prior
-    bool chained = false;  // false: a (re)initialisation or re-anchoring
+    bool chained = false;  // false: the first initialisation (nothing before it)
     double state_time_s = 0.0;
   };
   // A tick whose estimate is owed at the lag: the filter's estimate then,

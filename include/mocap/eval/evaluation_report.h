@@ -27,6 +27,11 @@ struct EvaluationRequest {
   int window_ticks = 0;
   double max_solve_ms = 0.0;
   int max_iterations = 0;
+  // Lag study (--lags=0,1,2,5,10,20): the estimators' lagged estimates
+  // (--lag_ticks) at each lag instead of the methods; with --cases over
+  // `seeds` drives (seeds seed .. seed + seeds - 1, mean and 95% interval).
+  std::string lags;
+  int seeds = 1;
   bool progress = true;     // progress on stderr
 };
 

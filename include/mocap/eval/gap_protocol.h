@@ -49,6 +49,11 @@ struct GapProtocolOptions {
   // Frames given to the method start at max(0, s - round(history_s * rate));
   // negative: from frame 0. Only to bound the run time of slow estimators.
   double history_s = -1.0;
+  // Frames given to the method after the window (clipped at the capture's
+  // end): the look-ahead of a lagged estimator (--lag_ticks), so that the
+  // gap's last frames are smoothed with as many newer frames as the lag.
+  // Not scored; the trials do not depend on it.
+  int extra_frames_after = 0;
 
   bool IsValid(std::string* error) const;
 };

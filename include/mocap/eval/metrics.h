@@ -27,6 +27,17 @@ inline constexpr const char kGapProtocolCsvHeader[] =
 // Nearest-rank percentile (see above) of the values, p in [0, 100]; NaN when empty.
 double PercentileNearestRank(std::vector<double> values, double percentile);
 
+// The mean of independent samples (one per seed) with the half-width of its
+// two-sided 95% confidence interval, Student's t with n - 1 degrees of
+// freedom times the standard error (NaN half-width for n < 2; NaN samples
+// are left out). Two means whose intervals overlap are reported as a tie.
+struct MeanInterval {
+  double mean = 0.0;
+  double half_width_95 = 0.0;
+  int n = 0;
+};
+MeanInterval MeanWithInterval95(const std::vector<double>& samples);
+
 struct PaperCaseMetrics {
   double mean_err_x_m = 0.0;
   double mean_err_y_m = 0.0;

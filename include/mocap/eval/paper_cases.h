@@ -4,6 +4,7 @@
 // Methods:
 //   ekf, window               the estimators (EstimatorConfig of the options);
 //   window_no_distance, window_no_prior, window_no_robust   window ablations;
+//   ekf@L, window@L           the estimators' lagged estimates (--lag_ticks=L);
 //   hold, cv, rigid, spline   the reference fills of reference_fill.h (spline is
 //                             offline); their pose is the planar least-squares
 //                             fit of the true layout to the filled markers.
@@ -39,6 +40,12 @@ struct PaperCaseOptions {
 // The method names RunPaperCase accepts, in table order.
 const std::vector<std::string>& PaperCaseMethodNames();
 bool IsOfflineMethod(const std::string& method);
+// An estimator method may carry a lag: "ekf@5", "window@10" (--lag_ticks).
+// The name without it (and *lag_ticks, when not null: 0 without one).
+std::string MethodWithoutLag(const std::string& method, int* lag_ticks);
+// The same with the checks: a lag of digits >= 0, only on an estimator method.
+bool ParseLaggedMethod(const std::string& method, std::string* base, int* lag_ticks,
+                       std::string* error);
 
 // One method's run of one case, with the per-tick series the plots need.
 struct PaperMethodRun {
