@@ -7,7 +7,9 @@
 # MOCAP_SHARED_DATA_DIR overrides the folder of the shared recordings;
 # MOCAP_RESULTS_TRIALS (default 60) the gap windows per row, MOCAP_RESULTS_HISTORY_S
 # (default 1) the seconds of capture before each gap that every method is given;
-# MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once.
+# MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once;
+# MOCAP_RESULTS_LAG_SEEDS (default 10) the drives per paper case of the lag study,
+# MOCAP_RESULTS_LAG_TRIALS (default 20) its gap windows per row on the real captures.
 # The evaluations are independent and single-threaded; the accuracy columns do not depend
 # on the load (offline ticks are bounded by iterations, not wall time), the p99 solve
 # times of the paper table do: it runs first, alone.
@@ -29,8 +31,14 @@ specs=("Vicon.c3d --body_prefix=boite"
        "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3"
        "kinematics_racing_propulsion.c3d --markers=ForearmR1,ForearmR2,ForearmR3")
 
+lags=0,1,2,5,10,20
+lag_seeds=${MOCAP_RESULTS_LAG_SEEDS:-10}
+lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-20}
 echo "paper cases..." >&2
 "$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
+echo "lag study, paper cases ($lag_seeds seeds)..." >&2
+"$build"/mocap_evaluate --cases=paper --lags=$lags --seeds="$lag_seeds" --plots="$figures" --quiet \
+  >"$work/lag_paper.txt"
 if [ -d "$data_dir" ]; then
   for i in "${!specs[@]}"; do
     spec=${specs[$i]}
@@ -43,12 +51,25 @@ if [ -d "$data_dir" ]; then
         --history_s="$history_s" --plots="$figures" --quiet >"$work/real$i.txt" 2>"$work/real$i.err" \
       || echo $? >"$work/real$i.failed" ) &
   done
+  for i in "${!specs[@]}"; do
+    spec=${specs[$i]}
+    file=${spec%% *}
+    selection=${spec#* }
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 1; done
+    echo "lag study: $file $selection ($lag_trials trials per row)..." >&2
+    # shellcheck disable=SC2086
+    ( "$build"/mocap_evaluate --input="$data_dir/$file" $selection --lags=$lags --max_trials="$lag_trials" \
+        --history_s="$history_s" --gaps_s=0.25,0.5,1 --quiet >"$work/lag_real$i.txt" 2>"$work/lag_real$i.err" \
+      || echo $? >"$work/lag_real$i.failed" ) &
+  done
   wait
   for i in "${!specs[@]}"; do
-    if [ -f "$work/real$i.failed" ]; then
-      cat "$work/real$i.err" >&2
-      exit 1
-    fi
+    for kind in real lag_real; do
+      if [ -f "$work/$kind$i.failed" ]; then
+        cat "$work/$kind$i.err" >&2
+        exit 1
+      fi
+    done
   done
 fi
 
@@ -96,6 +117,40 @@ fi
     done
   else
     echo "(skipped: $data_dir not found)"
+  fi
+  echo
+  echo "## Accuracy against lag (\`--lag_ticks\`)"
+  echo
+  echo "Each estimator outputs the state L ticks back, smoothed with the L newer ticks (the window:"
+  echo "its lagged state; the EKF: the fixed-lag Rauch-Tung-Striebel smoother; docs/formulation.md,"
+  echo "\"Lagged estimates\"). The latency a user pays is L ticks (0.1 s each at 10 Hz)."
+  echo
+  echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --seeds=$lag_seeds --plots=$figures\`"
+  echo "(as the paper table, over $lag_seeds drives per case; mean +- 95% interval over the drives;"
+  echo "intervals that overlap are a tie)."
+  echo
+  echo '```'
+  cat "$work/lag_paper.txt"
+  echo '```'
+  echo
+  echo "![hidden-marker RMSE against lag]($(basename $figures)/lag_hidden_rmse.svg)"
+  echo "![position RMSE against lag]($(basename $figures)/lag_position_rmse.svg)"
+  echo
+  if [ -d "$data_dir" ]; then
+    echo "Real captures, the gap protocol at every frame (a tick is a frame: 0.01 s at 100 Hz), gaps"
+    echo "of 0.25-1 s, $lag_trials windows per row; each trial gets the longest lag's frames after its window."
+    echo
+    for i in "${!specs[@]}"; do
+      spec=${specs[$i]}
+      file=${spec%% *}
+      selection=${spec#* }
+      echo "\`$build/mocap_evaluate --input=$file $selection --lags=$lags --max_trials=$lag_trials --history_s=$history_s --gaps_s=0.25,0.5,1\`"
+      echo
+      echo '```'
+      cat "$work/lag_real$i.txt"
+      echo '```'
+      echo
+    done
   fi
   if [ -f docs/results_discussion.md ]; then
     echo
