@@ -75,6 +75,12 @@ std::string LiveStats::ToString() const {
     out << ")";
   }
   if (unknown_labels > 0) out << ", unknown marker labels " << unknown_labels;
+  if (!protocol_errors.empty()) {
+    out << "\n  protocol faults:";
+    for (size_t k = 0; k < protocol_errors.size(); ++k) {
+      out << (k == 0 ? " " : ", ") << protocol_errors[k].first << " " << protocol_errors[k].second;
+    }
+  }
   out << "\n  ticks by status:";
   for (int s = 0; s < kNumEstimateStatuses; ++s) {
     out << (s == 0 ? " " : ", ") << mocap::ToString(static_cast<EstimateStatus>(s)) << " "
@@ -266,6 +272,7 @@ LiveStats LiveRunner::stats() const {
   out.frames_malformed = source.malformed;
   out.malformed_by_kind = source.malformed_by_kind;
   out.unknown_labels = source.unknown_labels;
+  out.protocol_errors = source.protocol_errors;
   out.solve_us_median = Percentile(solve_us_, 0.5);
   out.solve_us_p99 = Percentile(solve_us_, 0.99);
   out.solve_us_max =

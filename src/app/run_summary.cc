@@ -48,6 +48,8 @@ nlohmann::json LiveStatsToJson(const LiveStats& stats) {
   for (int k = 0; k < kNumWireErrorKinds; ++k) {
     by_kind[ToString(static_cast<WireErrorKind>(k))] = stats.malformed_by_kind[k];
   }
+  nlohmann::json protocol_errors = nlohmann::json::object();
+  for (const auto& [kind, count] : stats.protocol_errors) protocol_errors[kind] = count;
   nlohmann::json by_status = nlohmann::json::object();
   for (int s = 0; s < kNumEstimateStatuses; ++s) {
     by_status[ToString(static_cast<EstimateStatus>(s))] = stats.ticks_by_status[s];
@@ -64,6 +66,7 @@ nlohmann::json LiveStatsToJson(const LiveStats& stats) {
             {"malformed", stats.frames_malformed},
             {"malformed_by_kind", std::move(by_kind)}}},
           {"unknown_labels", stats.unknown_labels},
+          {"protocol_errors", std::move(protocol_errors)},
           {"ticks_by_status", std::move(by_status)},
           {"solve_us",
            {{"median", stats.solve_us_median}, {"p99", stats.solve_us_p99}, {"max", stats.solve_us_max}}},

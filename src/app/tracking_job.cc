@@ -21,6 +21,7 @@
 #include "mocap/estimation/offline_run.h"
 #include "mocap/estimation/two_filter_smoother.h"
 #include "mocap/io/estimate_csv.h"
+#include "mocap/io/natnet_source.h"
 #include "mocap/io/recording_file.h"
 #include "mocap/io/udp.h"
 #include "mocap/io/wire_format.h"
@@ -441,7 +442,9 @@ bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::
   return true;
 }
 
-bool IsLiveInput(const std::string& input) { return input == "-" || IsUdpUrl(input); }
+bool IsLiveInput(const std::string& input) {
+  return input == "-" || IsUdpUrl(input) || IsNatNetUrl(input);
+}
 
 bool IsC3dPath(const std::string& path) {
   if (path.size() < 4) return false;

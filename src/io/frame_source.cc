@@ -7,6 +7,8 @@
 #include <istream>
 #include <ostream>
 
+#include "mocap/io/natnet_source.h"
+
 #include <poll.h>
 #include <unistd.h>
 
@@ -124,6 +126,21 @@ void FrameSource::HandleMessage(const std::string& message, std::vector<Frame>* 
   planar_ = planar_ || info.planar;
   ++stats_.frames;
   frames->push_back(std::move(frame));
+}
+
+void FrameSource::CountProtocolError(const std::string& kind, const std::string& message) {
+  ++stats_.protocol_errors_total;
+  for (auto& [name, count] : stats_.protocol_errors) {
+    if (name == kind) {
+      ++count;
+      return;
+    }
+  }
+  stats_.protocol_errors.emplace_back(kind, 1);
+  if (options_.log != nullptr) {
+    *options_.log << name() << ": " << kind << ": " << message << "; further " << kind
+                  << " faults are counted, not logged\n";
+  }
 }
 
 bool UdpFrameSource::Bind(const UdpEndpoint& endpoint, std::string* error) {
@@ -263,7 +280,16 @@ bool OpenFrameSource(const std::string& input, FrameSourceOptions options,
     *source = std::move(udp);
     return true;
   }
-  *error = "live input '" + input + "' is neither udp://HOST:PORT nor - (stdin)";
+  if (IsNatNetUrl(input)) {
+    NatNetAddress address;
+    if (!ParseNatNetUrl(input, &address, error)) return false;
+    auto natnet = std::make_unique<NatNetFrameSource>(std::move(options));
+    if (!natnet->Connect(address, error)) return false;
+    *source = std::move(natnet);
+    return true;
+  }
+  *error = "live input '" + input +
+           "' is neither udp://HOST:PORT, natnet://SERVER[:PORT] nor - (stdin)";
   return false;
 }
 

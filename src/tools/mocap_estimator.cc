@@ -28,7 +28,8 @@ DEFINE_double(loss_scale_m, 0.005, "window: scale of the robust (Huber) loss on 
 DEFINE_string(loss, "huber", "window: robust loss on the marker observations: huber or cauchy");
 DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no arguments: the "
               "bundled data/truck_markers.csv); live: udp://HOST:PORT (one JSON frame per "
-              "datagram) or - (one per line on stdin), see docs/wire_format.md; live needs "
+              "datagram), natnet://SERVER[:PORT] (OptiTrack Motive's NatNet 2.x/3.x stream; "
+              "docs/live_input.md) or - (one per line on stdin), see docs/wire_format.md; live needs "
               "--layout_from");
 DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
               "FILE.c3d (C3D input only): a copy of the input with every selected body's missing "
@@ -111,7 +112,8 @@ int main(int argc, char** argv) {
       "several bodies (offline): each body has its own layout calibration and estimator; one CSV\n"
       "with the marker columns of every body, body after body; each row is one body's estimate\n"
       "(body column) with the other bodies' marker cells empty; per tick one row per body, in\n"
-      "body order. Live input (udp://, -) tracks one body.\n"
+      "body order. Live input (udp://, natnet://, -) tracks one body; natnet://SERVER:1510 labels\n"
+      "the markers SET:MARKER after Motive's marker sets (docs/live_input.md).\n"
       "gap-filled C3D (--output=*.c3d, C3D input): the selected bodies' missing samples get the\n"
       "estimated marker (residual word 0: computed, not measured) from the first initialised\n"
       "tick on; every other byte is copied unchanged. With --rate_hz > 0 only the newest frame\n"

@@ -1,9 +1,10 @@
-// mocap_replay --input=FILE --output=udp://HOST:PORT|- [--speed=1.0] [faults]
+// mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|- [--speed=1.0] [faults]
 // Streams a C3D or marker CSV in the live wire format (docs/wire_format.md), one
-// JSON object per datagram or line, at the capture rate, so that a recording can
-// be played into a live mocap_estimator as if from a capture system. Optional
-// seeded fault injection: loss, reordering, duplicates, malformed messages,
-// jitter and a pause of the sender.
+// JSON object per datagram or line, or as an OptiTrack NatNet server
+// (docs/live_input.md), at the capture rate, so that a recording can be played
+// into a live mocap_estimator as if from a capture system. Optional seeded
+// fault injection: loss, reordering, duplicates, malformed messages, jitter and
+// a pause of the sender.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,6 +12,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <string>
 #include <thread>
@@ -20,14 +22,23 @@
 
 #include "mocap/core/recording.h"
 #include "mocap/io/recording_file.h"
+#include "mocap/io/natnet.h"
+#include "mocap/io/natnet_source.h"
 #include "mocap/io/udp.h"
 #include "mocap/io/wire_format.h"
 
 DECLARE_bool(help);
 
 DEFINE_string(input, "", "recording to stream: a C3D file (.c3d) or a marker CSV (.csv)");
-DEFINE_string(output, "", "where to send: udp://HOST:PORT (one datagram per frame) or - "
-              "(one line per frame on stdout)");
+DEFINE_string(output, "", "where to send: udp://HOST:PORT (one datagram per frame), "
+              "natnet://HOST[:PORT][?multicast=GROUP] (a NatNet server on that command port, "
+              "default 1510: frames to every client that connected, or to the group's data port "
+              "1511) or - (one line per frame on stdout)");
+DEFINE_string(natnet_version, "3.1", "natnet output: the NatNet version announced and framed, "
+              "2.0 .. 3.1 (another MAJOR.MINOR is announced, framed as 3.1: a client must refuse "
+              "it)");
+DEFINE_double(wait_for_client_s, 30.0, "natnet output (unicast): wait this long for a client's "
+              "NAT_CONNECT before streaming, s; 0: stream at once");
 DEFINE_double(speed, 1.0, "time scale: 2 plays twice as fast; 0 sends as fast as possible");
 DEFINE_string(body_prefix, "", "send only the markers labelled NAME:* (default: every marker)");
 DEFINE_string(markers, "", "send only these markers, comma-separated labels, in this order");
@@ -36,7 +47,9 @@ DEFINE_bool(reorder, false, "fault: swap a frame with the next one (probability 
 DEFINE_bool(duplicate, false, "fault: send a frame twice, the copy up to 50 ms later "
             "(probability --fault_rate)");
 DEFINE_bool(garbage, false, "fault: after a frame, send a malformed message (probability "
-            "--fault_rate; not JSON, truncated, NaN, bad types, negative frame, binary)");
+            "--fault_rate; JSON: not JSON, truncated, NaN, bad types, negative frame, binary; "
+            "natnet: truncated, oversized, wrong byte count, unknown message id, unknown marker "
+            "set, random bytes)");
 DEFINE_double(fault_rate, 0.05, "probability per frame of each of --reorder, --duplicate and "
               "--garbage, 0..1");
 DEFINE_double(jitter_ms, 0.0, "fault: delay each message by a uniform random 0..N ms (wall "
@@ -84,6 +97,44 @@ std::string Garbage(int index, const std::string& valid, std::mt19937_64* rng) {
   }
 }
 
+// Malformed NatNet packets of several kinds, in turn. `valid` is a frame-of-data packet.
+std::string NatNetGarbage(int index, const std::string& valid, const mocap::natnet::Version& version,
+                          std::mt19937_64* rng) {
+  namespace natnet = mocap::natnet;
+  switch (index % 6) {
+    case 0: return valid.substr(0, valid.size() / 2);  // truncated: shorter than its byte count
+    case 1: return valid + std::string(8, '\x7f');    // oversized: bytes after the payload
+    case 2: {  // a byte count that cuts the frame: the last fields are missing
+      const std::string payload = valid.substr(natnet::kHeaderBytes);
+      return natnet::MakePacket(natnet::kFrameOfData, payload.substr(0, payload.size() - 6));
+    }
+    case 3: return natnet::MakePacket(77, "unknown");  // a message id no client expects
+    case 4: {  // a marker set that the model definitions do not describe
+      natnet::FrameOfData frame;
+      frame.frame_number = 1;
+      frame.marker_sets.push_back({"not_described", {natnet::Vector3f{1.0f, 2.0f, 3.0f}}});
+      return natnet::MakePacket(natnet::kFrameOfData, natnet::EncodeFrameOfData(frame, version));
+    }
+    default: {
+      std::string bytes(16 + (*rng)() % 48, '\0');
+      for (char& c : bytes) c = static_cast<char>((*rng)() % 256);
+      return bytes;
+    }
+  }
+}
+
+bool ParseNatNetVersion(const std::string& text, mocap::natnet::Version* version) {
+  int major = -1, minor = -1;
+  char end = 0;
+  if (std::sscanf(text.c_str(), "%d.%d%c", &major, &minor, &end) != 2 || major < 0 ||
+      major > 255 || minor < 0 || minor > 255) {
+    return false;
+  }
+  version->major = major;
+  version->minor = minor;
+  return true;
+}
+
 bool InUnitInterval(double value) { return value >= 0.0 && value <= 1.0; }
 
 }  // namespace
@@ -91,7 +142,8 @@ bool InUnitInterval(double value) { return value >= 0.0 && value <= 1.0; }
 int main(int argc, char** argv) {
   gflags::SetUsageMessage(
       "streams a recording in the live wire format at its capture rate.\n"
-      "Usage: mocap_replay --input=FILE --output=udp://HOST:PORT|- [--speed=1.0]\n"
+      "Usage: mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|-\n"
+      "                    [--speed=1.0] [--natnet_version=3.1] [--wait_for_client_s=30]\n"
       "                    [--body_prefix=NAME | --markers=A,B,C]\n"
       "                    [--drop=0.2] [--reorder] [--duplicate] [--garbage] [--fault_rate=0.05]\n"
       "                    [--jitter_ms=N] [--pause_at_s=T --pause_s=D] [--seed=S]\n"
@@ -102,6 +154,10 @@ int main(int argc, char** argv) {
       "docs/wire_format.md. Two terminals:\n"
       "  mocap_estimator --input=udp://127.0.0.1:9000 --layout_from=FILE ... --output=-\n"
       "  mocap_replay --input=FILE --output=udp://127.0.0.1:9000\n"
+      "As an OptiTrack NatNet server (Motive's protocol; labels SET:MARKER become marker sets,\n"
+      "markers not seen are sent as (0, 0, 0); docs/live_input.md):\n"
+      "  mocap_replay --input=FILE --output=natnet://127.0.0.1:1510\n"
+      "  mocap_estimator --input=natnet://127.0.0.1:1510 --layout_from=FILE ... --output=-\n"
       "Faults are seeded (--seed), so a run can be repeated. Prints what it sent to\n"
       "stderr. Exit status 0 when done (also when the reader of stdout goes away),\n"
       "1 on unreadable input or a send error, 2 on bad flags.");
@@ -116,7 +172,8 @@ int main(int argc, char** argv) {
   }
   if (FLAGS_input.empty()) return Fail(kExitUsage, "--input=FILE is required (see --help)");
   if (FLAGS_output.empty()) {
-    return Fail(kExitUsage, "--output=udp://HOST:PORT or --output=- is required (see --help)");
+    return Fail(kExitUsage,
+                "--output=udp://HOST:PORT, natnet://HOST[:PORT] or - is required (see --help)");
   }
   if (!std::isfinite(FLAGS_speed) || FLAGS_speed < 0.0) {
     return Fail(kExitUsage, "--speed=" + std::to_string(FLAGS_speed) +
@@ -135,13 +192,27 @@ int main(int argc, char** argv) {
     return Fail(kExitUsage, "give --body_prefix or --markers, not both");
   }
 
+  if (!std::isfinite(FLAGS_wait_for_client_s) || FLAGS_wait_for_client_s < 0.0) {
+    return Fail(kExitUsage, "--wait_for_client_s must be >= 0");
+  }
+  mocap::natnet::Version natnet_version;
+  if (!ParseNatNetVersion(FLAGS_natnet_version, &natnet_version)) {
+    return Fail(kExitUsage, "--natnet_version='" + FLAGS_natnet_version +
+                                "': expected MAJOR.MINOR, for example 3.1");
+  }
+
   std::string error;
   const bool to_stdout = FLAGS_output == "-";
+  const bool to_natnet = mocap::IsNatNetUrl(FLAGS_output);
+  mocap::NatNetAddress natnet_address;
+  if (to_natnet && !mocap::ParseNatNetUrl(FLAGS_output, &natnet_address, &error)) {
+    return Fail(kExitUsage, "--output: " + error);
+  }
   mocap::UdpSender sender;
-  if (!to_stdout) {
+  if (!to_stdout && !to_natnet) {
     mocap::UdpEndpoint endpoint;
     if (!mocap::ParseUdpUrl(FLAGS_output, &endpoint, &error)) {
-      return Fail(kExitUsage, "--output: " + error + "; or - for stdout");
+      return Fail(kExitUsage, "--output: " + error + "; or natnet://HOST[:PORT], or - for stdout");
     }
     if (!sender.Open(endpoint, &error)) return Fail(kExitFailure, "--output: " + error);
   }
@@ -161,6 +232,24 @@ int main(int argc, char** argv) {
     if (!ok) return Fail(kExitUsage, FLAGS_input + ": " + error);
     recording = recording.SelectMarkers(indices);
   }
+  // NatNet: the labels SET:MARKER as marker sets, served by an emulated server.
+  mocap::natnet::ModelDefinitions definitions;
+  std::vector<std::pair<int, int>> set_and_index;
+  std::unique_ptr<mocap::NatNetServer> server;
+  if (to_natnet) {
+    if (!mocap::MarkerSetsFromLabels(recording.labels(), &definitions, &set_and_index, &error)) {
+      return Fail(kExitUsage, FLAGS_input + ": " + error);
+    }
+    server = std::make_unique<mocap::NatNetServer>(natnet_version, definitions);
+    if (!server->Bind(natnet_address, &error)) return Fail(kExitFailure, "--output: " + error);
+  }
+  auto encode = [&](const mocap::Frame& frame) {
+    if (!to_natnet) return mocap::FrameToWireJson(frame, recording.labels(), recording.planar);
+    return mocap::natnet::MakePacket(
+        mocap::natnet::kFrameOfData,
+        mocap::natnet::EncodeFrameOfData(mocap::ToNatNetFrame(frame, definitions, set_and_index),
+                                         natnet_version));
+  };
 
   // The schedule: every message with its wall send time, faults applied.
   std::mt19937_64 rng(FLAGS_seed);
@@ -191,7 +280,7 @@ int main(int argc, char** argv) {
     }
     mocap::Frame frame = recording.FrameAt(f);
     frame.frame_index = recording.first_frame_number + f;
-    const std::string text = mocap::FrameToWireJson(frame, recording.labels(), recording.planar);
+    const std::string text = encode(frame);
     const double send_s = speed > 0.0 ? recording_s / speed + jitter_s : 0.0;
     messages.push_back({send_s, text, true, reorder});
     ++sent_frames;
@@ -200,8 +289,11 @@ int main(int argc, char** argv) {
       ++duplicated;
     }
     if (add_garbage) {
-      messages.push_back(
-          {send_s + 1e-4, Garbage(static_cast<int>(garbage), text, &rng), false, false});
+      const int kind = static_cast<int>(garbage);
+      messages.push_back({send_s + 1e-4,
+                          to_natnet ? NatNetGarbage(kind, text, natnet_version, &rng)
+                                    : Garbage(kind, text, &rng),
+                          false, false});
       ++garbage;
     }
   }
@@ -220,15 +312,43 @@ int main(int argc, char** argv) {
   }
 
   std::signal(SIGPIPE, SIG_IGN);  // a closed stdout is seen as a write error
+  if (to_natnet && natnet_address.multicast_group.empty() && FLAGS_wait_for_client_s > 0.0) {
+    std::fprintf(stderr, "mocap_replay: NatNet server on %s:%d, waiting up to %.0f s for a client\n",
+                 natnet_address.host.c_str(), server->port(), FLAGS_wait_for_client_s);
+    const auto wait_end = std::chrono::steady_clock::now() +
+                          std::chrono::duration<double>(FLAGS_wait_for_client_s);
+    while (server->num_clients() == 0 && std::chrono::steady_clock::now() < wait_end) {
+      if (!server->Serve(0.05, &error)) return Fail(kExitFailure, FLAGS_output + ": " + error);
+    }
+    if (server->num_clients() == 0) {
+      return Fail(kExitFailure, FLAGS_output + ": no client connected within --wait_for_client_s");
+    }
+    // Let the client ask for the model definitions before the first frame.
+    const auto settle_end = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
+    while (std::chrono::steady_clock::now() < settle_end) {
+      if (!server->Serve(0.02, &error)) return Fail(kExitFailure, FLAGS_output + ": " + error);
+    }
+  }
   const auto start = std::chrono::steady_clock::now();
   int64_t sent_messages = 0;
   bool reader_gone = false;
   for (const Message& message : messages) {
-    if (speed > 0.0) {
-      std::this_thread::sleep_until(start + std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                                std::chrono::duration<double>(message.send_s)));
+    const auto send_at = start + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::duration<double>(message.send_s));
+    // A NatNet server answers its clients' requests while it waits.
+    while (to_natnet && std::chrono::steady_clock::now() < send_at) {
+      const double wait_s =
+          std::chrono::duration<double>(send_at - std::chrono::steady_clock::now()).count();
+      if (!server->Serve(std::min(wait_s, 0.01), &error)) {
+        return Fail(kExitFailure, FLAGS_output + ": " + error);
+      }
     }
-    if (to_stdout) {
+    if (speed > 0.0) std::this_thread::sleep_until(send_at);
+    if (to_natnet) {
+      if (!server->Serve(0.0, &error) || !server->Broadcast(message.text, &error)) {
+        return Fail(kExitFailure, FLAGS_output + ": " + error);
+      }
+    } else if (to_stdout) {
       if (std::fwrite(message.text.data(), 1, message.text.size(), stdout) !=
               message.text.size() ||
           std::fputc('\n', stdout) == EOF || std::fflush(stdout) != 0) {

@@ -26,6 +26,10 @@ struct FrameSourceStats {
   std::array<int64_t, kNumWireErrorKinds> malformed_by_kind{};
   int64_t unknown_labels = 0;     // marker labels not of the body, summed over frames
   int64_t before_body_known = 0;  // messages dropped while waiting to learn a body's labels
+  // Faults of a binary protocol under the messages (NatNet packets), by kind
+  // in order of first occurrence; their sum in protocol_errors_total.
+  std::vector<std::pair<std::string, int64_t>> protocol_errors;
+  int64_t protocol_errors_total = 0;
 };
 
 struct FrameSourceOptions {
@@ -65,6 +69,10 @@ class FrameSource {
   bool planar() const { return planar_; }
 
  protected:
+  // Counts a fault of the protocol under the messages by kind; the first of
+  // each kind is logged with its message.
+  void CountProtocolError(const std::string& kind, const std::string& message);
+  std::ostream* log() const { return options_.log; }
   // Waits at most timeout_s for the first message, then appends every message
   // available without waiting.
   virtual bool ReadMessages(double timeout_s, std::vector<std::string>* messages,
@@ -145,8 +153,9 @@ class IstreamLineFrameSource : public FrameSource {
   bool at_end_ = false;
 };
 
-// The source for --input: "udp://HOST:PORT" (bound) or "-" (stdin). Any
-// other text is an error naming the accepted forms.
+// The source for --input: "udp://HOST:PORT" (bound), "natnet://SERVER[:PORT]"
+// (connected, mocap/io/natnet_source.h) or "-" (stdin). Any other text is an
+// error naming the accepted forms.
 bool OpenFrameSource(const std::string& input, FrameSourceOptions options,
                      std::unique_ptr<FrameSource>* source, std::string* error);
 
