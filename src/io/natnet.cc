@@ -200,13 +200,14 @@ void WriteRigidBody(const RigidBodyFrame& body, const Version& version, Writer* 
   if (version.AtLeast(2, 6)) out->Int16(body.tracking_valid ? 1 : 0);
 }
 
-// A rigid body description (also inside skeleton descriptions).
-void ReadRigidBodyDescription(Reader* in, const Version& version) {
+// A rigid body description; a skeleton's bones have no marker list (the
+// marker positions and labels of NatNet 3.0 belong to rigid bodies only).
+void ReadRigidBodyDescription(Reader* in, const Version& version, bool skeleton_bone) {
   if (version.major >= 2) in->Name("rigid body description name");
   in->Int32("rigid body description id");
   in->Int32("rigid body description parent id");
   in->Vector("rigid body description offset");
-  if (version.major >= 3) {
+  if (version.major >= 3 && !skeleton_bone) {
     const int markers = in->Count("rigid body description marker count", 16);
     in->Skip(static_cast<size_t>(markers) * 12, "rigid body description marker positions");
     in->Skip(static_cast<size_t>(markers) * 4, "rigid body description marker labels");
@@ -368,14 +369,16 @@ bool DecodeModelDefinitions(const std::string& payload, const Version& version,
         break;
       }
       case 1:  // rigid body
-        ReadRigidBodyDescription(&in, version);
+        ReadRigidBodyDescription(&in, version, /*skeleton_bone=*/false);
         ++definitions->rigid_bodies;
         break;
       case 2: {  // skeleton
         in.Name("skeleton name");
         in.Int32("skeleton id");
         const int bodies = in.Count("skeleton rigid body count", 20);
-        for (int b = 0; b < bodies && in.ok(); ++b) ReadRigidBodyDescription(&in, version);
+        for (int b = 0; b < bodies && in.ok(); ++b) {
+          ReadRigidBodyDescription(&in, version, /*skeleton_bone=*/true);
+        }
         ++definitions->skeletons;
         break;
       }
