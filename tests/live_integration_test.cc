@@ -137,4 +137,81 @@ TEST_P(LiveIntegrationTest, ReplayWithFaultsIntoTheLiveEstimator) {
 
 INSTANTIATE_TEST_SUITE_P(BothModes, LiveIntegrationTest, ::testing::Values("ekf", "window"));
 
+// The same over NatNet: mocap_replay serves the recording as an OptiTrack
+// NatNet 3.1 server (marker set "truck" with M1, M2, M3) with faults on (loss,
+// reordering, duplicates, jitter and malformed packets), the live estimator
+// connects to it. NatNet carries no vehicle controls, so the model is the
+// control-free unicycle. The estimates must track and stay as accurate as the
+// offline run on the CSV; every protocol fault is counted, none is fatal.
+// (Equality with the CSV estimates up to float32, on the same ticks, is
+// NatNetEstimatesTest in tests/natnet_source_test.cc.)
+class NatNetLiveIntegrationTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(NatNetLiveIntegrationTest, ReplayServesNatNetWithFaultsIntoTheLiveEstimator) {
+  const std::string mode = GetParam();
+  const std::string dir = ::testing::TempDir();
+  const std::string tag = dir + "/natnet_" + mode + "_" + std::to_string(::getpid());
+  const int port = 40000 + (::getpid() * 2 + (mode == "ekf" ? 0 : 1)) % 20000;
+  const std::string body_flags =
+      " --layout_from=" + kData + "/truck_markers.csv --model=unicycle --mode=" + mode;
+  const std::string offline_input = tag + "_frames.csv";
+  ASSERT_EQ(RunShell("head -n " + std::to_string(kFrames + 1) + " " + kData + "/truck_markers.csv > " +
+                offline_input),
+            0);
+  ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + offline_input + body_flags +
+                " --max_solve_ms=1000 --output=" + tag + "_offline.csv > /dev/null 2>&1"),
+            0);
+  const std::string url = "natnet://127.0.0.1:" + std::to_string(port);
+  ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + url + body_flags +
+                " --rate_hz=10 --output=" + tag + "_live.csv > " + tag +
+                "_estimator.log 2>&1 & echo $! > " + tag + ".pid"),
+            0);
+  for (int i = 0; i < 300 && RunShell("grep -q 'live from' " + tag + "_estimator.log") != 0; ++i) {
+    ::usleep(100 * 1000);
+  }
+  ASSERT_EQ(RunShell("grep -q 'live from' " + tag + "_estimator.log"), 0) << "estimator not started";
+  const int replay = RunShell(kTools + "/mocap_replay --input=" + kData +
+                         "/truck_markers.csv --output=" + url + " --max_frames=" +
+                         std::to_string(kFrames) +
+                         " --drop=0.2 --reorder --duplicate --garbage --jitter_ms=3 --seed=7"
+                         " --wait_for_client_s=20 > " + tag + "_replay.log 2>&1");
+  ::usleep(300 * 1000);
+  ASSERT_EQ(RunShell("kill -TERM $(cat " + tag + ".pid)"), 0);
+  for (int i = 0; i < 50 && RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null") == 0; ++i) {
+    ::usleep(100 * 1000);
+  }
+  std::ifstream replay_log(tag + "_replay.log");
+  const std::string replay_text((std::istreambuf_iterator<char>(replay_log)),
+                                std::istreambuf_iterator<char>());
+  EXPECT_EQ(replay, 0) << replay_text;
+  EXPECT_NE(RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null"), 0) << "estimator did not exit";
+
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> offline, live;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_offline.csv", &labels, &offline, &error)) << error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_live.csv", &labels, &live, &error)) << error;
+  EXPECT_GE(live.size(), 80u);
+  EXPECT_LE(live.size(), 130u);
+  std::ifstream log(tag + "_estimator.log");
+  const std::string log_text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  // The handshake, and the malformed packets counted by kind in the exit statistics.
+  EXPECT_NE(log_text.find("server 'mocap_replay', NatNet 3.1.0.0"), std::string::npos) << log_text;
+  EXPECT_NE(log_text.find("1 marker sets: truck (3)"), std::string::npos) << log_text;
+  EXPECT_NE(log_text.find("protocol faults: truncated"), std::string::npos) << log_text;
+  EXPECT_NE(log_text.find("unknown_message"), std::string::npos) << log_text;
+
+  const std::vector<TruthRow> truth = ReadTruth(kData + "/truck_truth.csv");
+  int offline_tracking = 0, live_tracking = 0;
+  const double offline_error_m = MeanPositionError(offline, truth, &offline_tracking);
+  const double live_error_m = MeanPositionError(live, truth, &live_tracking);
+  RecordProperty("offline_mean_error_mm", std::to_string(1000.0 * offline_error_m));
+  RecordProperty("live_mean_error_mm", std::to_string(1000.0 * live_error_m));
+  EXPECT_GE(offline_tracking, 75);
+  EXPECT_GE(live_tracking, 60) << log_text;
+  EXPECT_LT(live_error_m, offline_error_m + 0.001) << "offline " << offline_error_m;
+}
+
+INSTANTIATE_TEST_SUITE_P(BothModes, NatNetLiveIntegrationTest, ::testing::Values("ekf", "window"));
+
 }  // namespace
