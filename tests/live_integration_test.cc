@@ -63,18 +63,25 @@ double MeanPositionError(const std::vector<mocap::EstimateCsvRow>& rows,
   return *tracking > 0 ? sum / *tracking : NAN;
 }
 
-class LiveIntegrationTest : public ::testing::TestWithParam<std::string> {};
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
 
-TEST_P(LiveIntegrationTest, ReplayWithFaultsIntoTheLiveEstimator) {
-  const std::string mode = GetParam();
-  const std::string dir = ::testing::TempDir();
-  const std::string tag = dir + "/live_" + mode + "_" + std::to_string(::getpid());
-  const int port = 20000 + (::getpid() * 2 + (mode == "ekf" ? 0 : 1)) % 20000;
-  const std::string body_flags = " --layout_from=" + kData + "/truck_markers.csv --actuator_from=" +
-                                 kData + "/truck_calibration_markers.csv --mode=" + mode;
+// One run: the estimator offline on the first kFrames frames (the reference
+// accuracy, with a budget that the machine's load cannot exhaust), then live on
+// `input`, fed by mocap_replay to `replay_output` with faults; SIGTERM when the
+// replay is done.
+struct LiveRun {
+  int replay_status = -1;
+  bool estimator_exited = false;
+  std::string estimator_log, replay_log;
+  std::vector<mocap::EstimateCsvRow> offline, live;
+};
 
-  // Offline on the same frames (the first kFrames frames) for the reference
-  // accuracy, with a budget that the machine's load cannot exhaust.
+void RunOfflineAndLive(const std::string& tag, const std::string& body_flags,
+                       const std::string& input, const std::string& replay_output,
+                       const std::string& replay_flags, LiveRun* run) {
   const std::string offline_input = tag + "_frames.csv";
   ASSERT_EQ(RunShell("head -n " + std::to_string(kFrames + 1) + " " + kData + "/truck_markers.csv > " +
                 offline_input),
@@ -82,57 +89,70 @@ TEST_P(LiveIntegrationTest, ReplayWithFaultsIntoTheLiveEstimator) {
   ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + offline_input + body_flags +
                 " --max_solve_ms=1000 --output=" + tag + "_offline.csv > /dev/null 2>&1"),
             0);
-
-  // Live: the estimator listens, the replay sends at the capture rate.
-  const std::string estimator = kTools + "/mocap_estimator --input=udp://127.0.0.1:" +
-                                std::to_string(port) + body_flags + " --rate_hz=10 --output=" +
-                                tag + "_live.csv";
+  // Live: the estimator listens (or connects), the replay sends at the capture rate.
+  const std::string estimator = kTools + "/mocap_estimator --input=" + input + body_flags +
+                                " --rate_hz=10 --output=" + tag + "_live.csv";
   ASSERT_EQ(RunShell(estimator + " > " + tag + "_estimator.log 2>&1 & echo $! > " + tag + ".pid"), 0);
-  // Wait until it listens (it prints "live from" once its socket is bound).
+  // Wait until it runs (it prints "live from" once its socket is open).
   for (int i = 0; i < 300 && RunShell("grep -q 'live from' " + tag + "_estimator.log") != 0; ++i) {
     ::usleep(100 * 1000);
   }
   ASSERT_EQ(RunShell("grep -q 'live from' " + tag + "_estimator.log"), 0) << "estimator not listening";
-  const int replay = RunShell(kTools + "/mocap_replay --input=" + kData +
-                         "/truck_markers.csv --output=udp://127.0.0.1:" + std::to_string(port) +
-                         " --max_frames=" + std::to_string(kFrames) +
-                         " --drop=0.2 --reorder --duplicate --garbage --jitter_ms=3 --seed=7"
-                         " > " + tag + "_replay.log 2>&1");
+  run->replay_status = RunShell(kTools + "/mocap_replay --input=" + kData +
+                                "/truck_markers.csv --output=" + replay_output + " --max_frames=" +
+                                std::to_string(kFrames) + replay_flags + " > " + tag +
+                                "_replay.log 2>&1");
   ::usleep(300 * 1000);
   // SIGTERM: the estimator flushes its output, prints the statistics and exits 0.
   ASSERT_EQ(RunShell("kill -TERM $(cat " + tag + ".pid)"), 0);
   for (int i = 0; i < 50 && RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null") == 0; ++i) {
     ::usleep(100 * 1000);
   }
-  EXPECT_EQ(replay, 0);
-  EXPECT_NE(RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null"), 0) << "estimator did not exit";
-
+  run->estimator_exited = RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null") != 0;
+  run->estimator_log = ReadText(tag + "_estimator.log");
+  run->replay_log = ReadText(tag + "_replay.log");
   std::vector<std::string> labels;
-  std::vector<mocap::EstimateCsvRow> offline, live;
   std::string error;
-  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_offline.csv", &labels, &offline, &error)) << error;
-  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_live.csv", &labels, &live, &error)) << error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_offline.csv", &labels, &run->offline, &error)) << error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_live.csv", &labels, &run->live, &error)) << error;
+}
 
-  // One estimate per wall-clock tick: the run lasts about 8.8 s, so 80 to 110 rows
-  // (a loaded machine may stretch it; skipped tick slots are counted, not written).
-  EXPECT_GE(live.size(), 80u);
-  EXPECT_LE(live.size(), 130u);
-  std::ifstream log(tag + "_estimator.log");
-  const std::string log_text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
-  EXPECT_NE(log_text.find("malformed"), std::string::npos) << log_text;
-
+// One estimate per wall-clock tick (the run lasts about 8.8 s, so 80 to 110 rows;
+// a loaded machine may stretch it; skipped tick slots are counted, not written),
+// most ticks tracking (with 20% loss a tick of 10 frames almost always has one),
+// and the accuracy within 1 mm of the offline run's.
+void ExpectLiveTracksLikeOffline(const LiveRun& run, const std::string& test_name) {
+  EXPECT_EQ(run.replay_status, 0) << run.replay_log;
+  EXPECT_TRUE(run.estimator_exited) << "estimator did not exit";
+  EXPECT_GE(run.live.size(), 80u);
+  EXPECT_LE(run.live.size(), 130u);
   const std::vector<TruthRow> truth = ReadTruth(kData + "/truck_truth.csv");
   int offline_tracking = 0, live_tracking = 0;
-  const double offline_error_m = MeanPositionError(offline, truth, &offline_tracking);
-  const double live_error_m = MeanPositionError(live, truth, &live_tracking);
-  RecordProperty("offline_mean_error_mm", std::to_string(1000.0 * offline_error_m));
-  RecordProperty("live_mean_error_mm", std::to_string(1000.0 * live_error_m));
-  EXPECT_GE(offline_tracking, 75);
-  // Most ticks track; with 20% loss a tick of 10 frames almost always has one.
-  EXPECT_GE(live_tracking, 60) << log_text;
-  // Accuracy within 1 mm of the offline run (offline is about 0.8 mm).
+  const double offline_error_m = MeanPositionError(run.offline, truth, &offline_tracking);
+  const double live_error_m = MeanPositionError(run.live, truth, &live_tracking);
+  ::testing::Test::RecordProperty("offline_mean_error_mm", std::to_string(1000.0 * offline_error_m));
+  ::testing::Test::RecordProperty("live_mean_error_mm", std::to_string(1000.0 * live_error_m));
+  EXPECT_GE(offline_tracking, 75) << test_name;
+  EXPECT_GE(live_tracking, 60) << run.estimator_log;
   EXPECT_LT(live_error_m, offline_error_m + 0.001) << "offline " << offline_error_m;
   EXPECT_LT(offline_error_m, 0.0015);
+}
+
+const char kFaultFlags[] = " --drop=0.2 --reorder --duplicate --garbage --jitter_ms=3 --seed=7";
+
+class LiveIntegrationTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(LiveIntegrationTest, ReplayWithFaultsIntoTheLiveEstimator) {
+  const std::string mode = GetParam();
+  const std::string tag = ::testing::TempDir() + "/live_" + mode + "_" + std::to_string(::getpid());
+  const int port = 20000 + (::getpid() * 2 + (mode == "ekf" ? 0 : 1)) % 20000;
+  const std::string url = "udp://127.0.0.1:" + std::to_string(port);
+  const std::string body_flags = " --layout_from=" + kData + "/truck_markers.csv --actuator_from=" +
+                                 kData + "/truck_calibration_markers.csv --mode=" + mode;
+  LiveRun run;
+  ASSERT_NO_FATAL_FAILURE(RunOfflineAndLive(tag, body_flags, url, url, kFaultFlags, &run));
+  EXPECT_NE(run.estimator_log.find("malformed"), std::string::npos) << run.estimator_log;
+  ExpectLiveTracksLikeOffline(run, "udp");
 }
 
 INSTANTIATE_TEST_SUITE_P(BothModes, LiveIntegrationTest, ::testing::Values("ekf", "window"));
@@ -149,67 +169,22 @@ class NatNetLiveIntegrationTest : public ::testing::TestWithParam<std::string> {
 
 TEST_P(NatNetLiveIntegrationTest, ReplayServesNatNetWithFaultsIntoTheLiveEstimator) {
   const std::string mode = GetParam();
-  const std::string dir = ::testing::TempDir();
-  const std::string tag = dir + "/natnet_" + mode + "_" + std::to_string(::getpid());
+  const std::string tag = ::testing::TempDir() + "/natnet_" + mode + "_" + std::to_string(::getpid());
   const int port = 40000 + (::getpid() * 2 + (mode == "ekf" ? 0 : 1)) % 20000;
+  const std::string url = "natnet://127.0.0.1:" + std::to_string(port);
   const std::string body_flags =
       " --layout_from=" + kData + "/truck_markers.csv --model=unicycle --mode=" + mode;
-  const std::string offline_input = tag + "_frames.csv";
-  ASSERT_EQ(RunShell("head -n " + std::to_string(kFrames + 1) + " " + kData + "/truck_markers.csv > " +
-                offline_input),
-            0);
-  ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + offline_input + body_flags +
-                " --max_solve_ms=1000 --output=" + tag + "_offline.csv > /dev/null 2>&1"),
-            0);
-  const std::string url = "natnet://127.0.0.1:" + std::to_string(port);
-  ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + url + body_flags +
-                " --rate_hz=10 --output=" + tag + "_live.csv > " + tag +
-                "_estimator.log 2>&1 & echo $! > " + tag + ".pid"),
-            0);
-  for (int i = 0; i < 300 && RunShell("grep -q 'live from' " + tag + "_estimator.log") != 0; ++i) {
-    ::usleep(100 * 1000);
-  }
-  ASSERT_EQ(RunShell("grep -q 'live from' " + tag + "_estimator.log"), 0) << "estimator not started";
-  const int replay = RunShell(kTools + "/mocap_replay --input=" + kData +
-                         "/truck_markers.csv --output=" + url + " --max_frames=" +
-                         std::to_string(kFrames) +
-                         " --drop=0.2 --reorder --duplicate --garbage --jitter_ms=3 --seed=7"
-                         " --wait_for_client_s=20 > " + tag + "_replay.log 2>&1");
-  ::usleep(300 * 1000);
-  ASSERT_EQ(RunShell("kill -TERM $(cat " + tag + ".pid)"), 0);
-  for (int i = 0; i < 50 && RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null") == 0; ++i) {
-    ::usleep(100 * 1000);
-  }
-  std::ifstream replay_log(tag + "_replay.log");
-  const std::string replay_text((std::istreambuf_iterator<char>(replay_log)),
-                                std::istreambuf_iterator<char>());
-  EXPECT_EQ(replay, 0) << replay_text;
-  EXPECT_NE(RunShell("kill -0 $(cat " + tag + ".pid) 2>/dev/null"), 0) << "estimator did not exit";
-
-  std::vector<std::string> labels;
-  std::vector<mocap::EstimateCsvRow> offline, live;
-  std::string error;
-  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_offline.csv", &labels, &offline, &error)) << error;
-  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_live.csv", &labels, &live, &error)) << error;
-  EXPECT_GE(live.size(), 80u);
-  EXPECT_LE(live.size(), 130u);
-  std::ifstream log(tag + "_estimator.log");
-  const std::string log_text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  LiveRun run;
+  ASSERT_NO_FATAL_FAILURE(RunOfflineAndLive(tag, body_flags, url, url,
+                                            std::string(kFaultFlags) + " --wait_for_client_s=20",
+                                            &run));
   // The handshake, and the malformed packets counted by kind in the exit statistics.
-  EXPECT_NE(log_text.find("server 'mocap_replay', NatNet 3.1.0.0"), std::string::npos) << log_text;
-  EXPECT_NE(log_text.find("1 marker sets: truck (3)"), std::string::npos) << log_text;
-  EXPECT_NE(log_text.find("protocol faults: truncated"), std::string::npos) << log_text;
-  EXPECT_NE(log_text.find("unknown_message"), std::string::npos) << log_text;
-
-  const std::vector<TruthRow> truth = ReadTruth(kData + "/truck_truth.csv");
-  int offline_tracking = 0, live_tracking = 0;
-  const double offline_error_m = MeanPositionError(offline, truth, &offline_tracking);
-  const double live_error_m = MeanPositionError(live, truth, &live_tracking);
-  RecordProperty("offline_mean_error_mm", std::to_string(1000.0 * offline_error_m));
-  RecordProperty("live_mean_error_mm", std::to_string(1000.0 * live_error_m));
-  EXPECT_GE(offline_tracking, 75);
-  EXPECT_GE(live_tracking, 60) << log_text;
-  EXPECT_LT(live_error_m, offline_error_m + 0.001) << "offline " << offline_error_m;
+  const std::string& log = run.estimator_log;
+  EXPECT_NE(log.find("server 'mocap_replay', NatNet 3.1.0.0"), std::string::npos) << log;
+  EXPECT_NE(log.find("1 marker sets: truck (3)"), std::string::npos) << log;
+  EXPECT_NE(log.find("protocol faults: truncated"), std::string::npos) << log;
+  EXPECT_NE(log.find("unknown_message"), std::string::npos) << log;
+  ExpectLiveTracksLikeOffline(run, "natnet");
 }
 
 INSTANTIATE_TEST_SUITE_P(BothModes, NatNetLiveIntegrationTest, ::testing::Values("ekf", "window"));

@@ -51,16 +51,14 @@ std::string PeerText(const sockaddr_in& address) {
   return std::string(text) + ":" + std::to_string(ntohs(address.sin_port));
 }
 
-bool ParsePort(const std::string& text, const std::string& what, const std::string& url,
-               int* port, std::string* error) {
-  char* end = nullptr;
-  errno = 0;
-  const long value = text.empty() ? -1 : std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || errno != 0 || *end != '\0' || value < 1 || value > 65535) {
-    *error = "'" + url + "': " + what + " '" + text + "' is not an integer in 1..65535";
+// A port of a natnet:// address: 1..65535 (0 would pick a port at random).
+bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
+                      int* port, std::string* error) {
+  if (!ParsePortNumber(text, url, what, port, error)) return false;
+  if (*port == 0) {
+    *error = "'" + url + "': " + what + " 0: give a port in 1..65535";
     return false;
   }
-  *port = static_cast<int>(value);
   return true;
 }
 
@@ -88,7 +86,7 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
     return false;
   }
   if (colon != std::string::npos &&
-      !ParsePort(rest.substr(colon + 1), "command port", url, &address->command_port, error)) {
+      !ParseNonZeroPort(rest.substr(colon + 1), "command port", url, &address->command_port, error)) {
     return false;
   }
   size_t start = 0;
@@ -108,7 +106,7 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
       }
       address->multicast_group = value;
     } else if (key == "data_port") {
-      if (!ParsePort(value, "data_port", url, &address->data_port, error)) return false;
+      if (!ParseNonZeroPort(value, "data_port", url, &address->data_port, error)) return false;
     } else {
       *error = "'" + url + "': unknown option '" + key + "' (known: multicast=GROUP, data_port=N)";
       return false;

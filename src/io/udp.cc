@@ -52,6 +52,22 @@ bool ParseUdpUrl(const std::string& url, UdpEndpoint* endpoint, std::string* err
   return ParseHostPort(url.substr(6), url, "udp://", &endpoint->host, &endpoint->port, error);
 }
 
+bool ParsePortNumber(const std::string& text, const std::string& quoted, const std::string& what,
+                     int* port_out, std::string* error) {
+  const std::string q = "'" + quoted + "': ";
+  if (text.empty() || text.size() > 5 || text.find_first_not_of("0123456789") != std::string::npos) {
+    *error = q + what + " '" + text + "' is not an integer in 0..65535";
+    return false;
+  }
+  const int port = std::stoi(text);
+  if (port > 65535) {
+    *error = q + what + " " + text + " is larger than 65535";
+    return false;
+  }
+  *port_out = port;
+  return true;
+}
+
 bool ParseHostPort(const std::string& address, const std::string& quoted, const std::string& scheme,
                    std::string* host_out, int* port_out, std::string* error) {
   const std::string q = "'" + quoted + "': ";
@@ -86,16 +102,8 @@ bool ParseHostPort(const std::string& address, const std::string& quoted, const 
     *error = q + "host '" + host + "' contains '/'";
     return false;
   }
-  if (port_text.empty() || port_text.size() > 5 ||
-      port_text.find_first_not_of("0123456789") != std::string::npos) {
-    *error = q + "port '" + port_text + "' is not an integer in 0..65535";
-    return false;
-  }
-  const int port = std::stoi(port_text);
-  if (port > 65535) {
-    *error = q + "port " + port_text + " is larger than 65535";
-    return false;
-  }
+  int port = 0;
+  if (!ParsePortNumber(port_text, quoted, "port", &port, error)) return false;
   *host_out = host;
   *port_out = port;
   return true;

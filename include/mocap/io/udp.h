@@ -24,6 +24,11 @@ bool ParseUdpUrl(const std::string& url, UdpEndpoint* endpoint, std::string* err
 bool ParseHostPort(const std::string& address, const std::string& quoted, const std::string& scheme,
                    std::string* host, int* port, std::string* error);
 
+// A port number, 0..65535, written in decimal digits only; the message quotes
+// `quoted` and names the port `what` ("port", "data_port").
+bool ParsePortNumber(const std::string& text, const std::string& quoted, const std::string& what,
+                     int* port, std::string* error);
+
 class UdpReceiver {
  public:
   UdpReceiver() = default;
