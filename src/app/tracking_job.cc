@@ -20,6 +20,7 @@
 #include "mocap/estimation/layout_bootstrap.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/estimation/two_filter_smoother.h"
+#include "mocap/io/body_definition.h"
 #include "mocap/io/estimate_csv.h"
 #include "mocap/io/natnet_source.h"
 #include "mocap/io/recording_file.h"
@@ -52,7 +53,28 @@ struct BodyRun {
 struct AuxiliaryCaptures {
   Recording layout;
   Recording actuator;
+  BodyDefinition body_definition;  // --body_def, when given
 };
+
+// The layout of a body from --body_def: every marker of the body must be defined.
+bool BodyFromDefinition(const BodyDefinition& definition, const std::string& path,
+                        const std::vector<std::string>& labels, RigidBody* body, std::string* error) {
+  std::vector<Eigen::Vector3d> markers_body_m;
+  for (const std::string& label : labels) {
+    size_t i = 0;
+    while (i < definition.labels.size() && definition.labels[i] != label) ++i;
+    if (i == definition.labels.size()) {
+      *error = path + ": body '" + definition.name + "' has no marker '" + label + "'";
+      return false;
+    }
+    markers_body_m.push_back(definition.markers_body_m[i]);
+  }
+  if (!RigidBody::FromLayout(labels, markers_body_m, body, error)) {
+    *error = path + ": " + *error;
+    return false;
+  }
+  return true;
+}
 
 // Truck: the actuator models of a body, from actuator_hmkn or a fit on
 // actuator_from (already read into captures.actuator) or on the body's own frames.
@@ -161,7 +183,12 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       calibration.planar = false;
       calibration.align_x_with_motion = false;
     }
-    if (!RigidBody::Calibrate(layout_source, calibration, &run.body, error)) {
+    if (!options.body_def.empty()) {
+      if (!BodyFromDefinition(captures.body_definition, options.body_def, run.recording.labels(),
+                              &run.body, error)) {
+        return kExitFailure;
+      }
+    } else if (!RigidBody::Calibrate(layout_source, calibration, &run.body, error)) {
       const std::string message = (options.layout_from.empty() ? body_file : options.layout_from) +
                                   ": body '" + selection.name + "': " + *error;
       if (options.selection.all()) {
@@ -506,10 +533,20 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
              "capture file: not with " + (live ? "live input (give --layout_from=CAPTURE)" : "--smooth");
     return kExitUsage;
   }
-  if (live && options.layout_from.empty()) {
+  if (live && options.layout_from.empty() && options.body_def.empty()) {
     *error = "--input=" + input + " (live) needs --layout_from=CAPTURE, a capture of the body that "
-             "gives its marker labels and layout";
+             "gives its marker labels and layout, or --body_def=FILE.json";
     return kExitUsage;
+  }
+  if (online_layout && (!options.body_def.empty() || !options.save_body_def.empty())) {
+    *error = "--layout_from=online learns the layout while running: not with --body_def or "
+             "--save_body_def";
+    return kExitUsage;
+  }
+  AuxiliaryCaptures captures;
+  if (!options.body_def.empty() &&
+      !ReadBodyDefinition(options.body_def, &captures.body_definition, error)) {
+    return kExitFailure;
   }
   if (live && !(options.live_rate_hz > 0.0)) {
     *error = "live mode needs --rate_hz > 0";
@@ -519,9 +556,18 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     *error = "--smooth needs the whole capture: offline input only";
     return kExitUsage;
   }
-  const std::string body_file = live ? options.layout_from : input;
+  // Live with only a body definition: its labels stand for the capture.
+  const bool from_definition = live && options.layout_from.empty();
+  const std::string body_file = !live ? input : from_definition ? options.body_def : options.layout_from;
   Recording recording;
-  if (!ReadRecording(body_file, &recording, error)) return kExitFailure;
+  if (from_definition) {
+    const BodyDefinition& definition = captures.body_definition;
+    recording = Recording(definition.labels, 1.0);
+    recording.planar = true;
+    for (const Eigen::Vector3d& p : definition.markers_body_m) recording.planar &= p.z() == 0.0;
+  } else if (!ReadRecording(body_file, &recording, error)) {
+    return kExitFailure;
+  }
   PrintReadWarnings(recording.read_warnings, "mocap_estimator", options.log);
   std::vector<BodySelection> selections;
   std::vector<std::string> left_out;
@@ -533,7 +579,6 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
              " are selected (several bodies: offline, from a file)";
     return kExitUsage;
   }
-  AuxiliaryCaptures captures;
   if (!options.layout_from.empty() && !online_layout && options.layout_from != body_file) {
     if (!ReadRecording(options.layout_from, &captures.layout, error)) return kExitFailure;
     PrintReadWarnings(captures.layout.read_warnings, "mocap_estimator", options.log);
@@ -555,6 +600,20 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   std::vector<BodyRun> runs;
   const int set_up = SetUpBodies(options, recording, body_file, selections, captures, &runs, error);
   if (set_up != 0) return set_up;
+  if (!options.save_body_def.empty()) {
+    if (runs.size() != 1) {
+      *error = "--save_body_def writes one body; " + std::to_string(runs.size()) +
+               " are selected (choose one with --body_prefix or --markers)";
+      return kExitUsage;
+    }
+    BodyDefinition definition;
+    definition.name = runs.front().selection.name;
+    definition.labels = runs.front().body.labels();
+    definition.markers_body_m = runs.front().body.markers_body_m();
+    if (!WriteBodyDefinition(options.save_body_def, definition, error)) return kExitFailure;
+    std::fprintf(options.log, "mocap_estimator: body '%s' (%zu markers) written to %s\n",
+                 definition.name.c_str(), definition.labels.size(), options.save_body_def.c_str());
+  }
   std::unique_ptr<LiveViewServer> view;
   if (live) {
     BodyRun& run = runs.front();

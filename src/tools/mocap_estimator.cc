@@ -59,6 +59,11 @@ DEFINE_string(layout_from, "", "capture to calibrate the marker layout from (def
               "learned while running from the first frames (50 complete ones, or 0.5 s of frames "
               "where enough markers are seen), then refined by the window; not with the truck "
               "model, --smooth or live input");
+DEFINE_string(body_def, "", "FILE.json: the body's layout (name, marker labels, body-frame "
+              "coordinates in m) instead of a calibration; live input then needs no "
+              "--layout_from (docs/live_input.md)");
+DEFINE_string(save_body_def, "", "FILE.json: write the body's layout (from any calibration or "
+              "--body_def) there, for --body_def later; one body");
 DEFINE_string(actuator_from, "", "truck: capture with controls to fit h, m, k, n from (default: "
               "the input's frames with >= 2 markers seen)");
 DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h u_throttle + m "
@@ -205,6 +210,8 @@ int main(int argc, char** argv) {
   job.selection.markers = FLAGS_markers;
   job.selection.bodies = FLAGS_bodies;
   job.layout_from = FLAGS_layout_from;
+  job.body_def = FLAGS_body_def;
+  job.save_body_def = FLAGS_save_body_def;
   job.actuator_hmkn = FLAGS_actuator_hmkn;
   job.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
   job.steering_delay_ticks = FLAGS_steering_delay_ticks;

@@ -36,6 +36,11 @@ struct TrackingJobOptions {
   // A capture to calibrate the layouts from; "online": learned while running;
   // empty: the input.
   std::string layout_from;
+  // A body definition (JSON: name, labels, body-frame coordinates in m) that
+  // gives the layout instead of a calibration; live input then needs no
+  // capture. save_body_def: write the (one) body's layout there after setup.
+  std::string body_def;
+  std::string save_body_def;
   // Truck: the capture to fit the actuator models on (empty: the input), unless
   // actuator_hmkn gives them as "h,m,k,n" (parsed with ParseActuatorHmkn).
   std::string actuator_from;
