@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include "mocap/estimation/estimator_factory.h"
@@ -47,6 +49,7 @@ TEST(NatNetUrlTest, RejectsBadAddressesNamingThePart) {
       {"natnet://h:15x", "command port '15x'"},
       {"natnet://h?multicast=10.0.0.1", "not an IPv4 multicast address"},
       {"natnet://h?data_port=-3", "data_port '-3'"},
+      {"natnet://h?multicast=239.255.42.99&interface=eth0", "interface 'eth0' is not an IPv4 address"},
       {"natnet://h?speed=2", "unknown option 'speed'"},
   };
   for (const auto& [url, part] : cases) {
@@ -193,6 +196,52 @@ INSTANTIATE_TEST_SUITE_P(Versions, NatNetLoopbackTest,
                            return "NatNet" + std::to_string(info.param.major) + "_" +
                                   std::to_string(info.param.minor);
                          });
+
+// Multicast on the loopback interface: the server sends to the group's data
+// port, the client joins the group there (skipped where the system allows no
+// multicast on loopback).
+TEST(NatNetMulticastTest, FramesReachAClientThatJoinedTheGroup) {
+  const Recording recording = TwoBodies(20);
+  const natnet::Version version{3, 1, 0, 0};
+  natnet::ModelDefinitions definitions;
+  std::vector<std::pair<int, int>> set_and_index;
+  std::string error;
+  ASSERT_TRUE(MarkerSetsFromLabels(recording.labels(), &definitions, &set_and_index, &error));
+  NatNetAddress address;
+  address.host = "127.0.0.1";
+  address.command_port = 0;
+  address.multicast_group = "239.255.42.99";
+  address.multicast_interface = "127.0.0.1";
+  address.data_port = 30000 + ::getpid() % 20000;
+  NatNetServer server(version, definitions);
+  if (!server.Bind(address, &error)) GTEST_SKIP() << "no multicast on loopback: " << error;
+  address.command_port = server.port();
+  std::ostringstream log;
+  FrameSourceOptions options;
+  options.body_prefix = "truck";
+  options.log = &log;
+  NatNetFrameSource source(options);
+  if (!source.Connect(address, &error)) GTEST_SKIP() << "cannot join the group: " << error;
+  std::vector<Frame> frames;
+  for (int i = 0; i < 300 && !source.definitions_known(); ++i) {
+    ASSERT_TRUE(server.Serve(0.005, &error)) << error;
+    ASSERT_TRUE(source.Poll(0.005, &frames, &error)) << error;
+  }
+  ASSERT_TRUE(source.definitions_known()) << log.str();
+  EXPECT_EQ(server.num_clients(), 1u);
+  for (int f = 0; f < recording.num_frames(); ++f) {
+    ASSERT_TRUE(server.Broadcast(
+        natnet::MakePacket(natnet::kFrameOfData,
+                           natnet::EncodeFrameOfData(
+                               ToNatNetFrame(recording.FrameAt(f), definitions, set_and_index),
+                               version)),
+        &error))
+        << error;
+  }
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(source.Poll(0.005, &frames, &error)) << error;
+  ASSERT_EQ(frames.size(), static_cast<size_t>(recording.num_frames())) << log.str();
+  EXPECT_EQ(frames.back().time_s, recording.time_s(recording.num_frames() - 1));
+}
 
 TEST(NatNetLoopbackFaultTest, MalformedPacketsAreCountedByKindNeverFatal) {
   const Recording recording = TwoBodies(10);

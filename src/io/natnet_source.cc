@@ -21,6 +21,8 @@ namespace {
 
 constexpr size_t kReceiveBufferBytes = 65536 + 16;  // longer than any valid packet
 constexpr double kConnectRetryS = 1.0;
+// Frames already arrive (multicast) while the handshake is not done: retry sooner.
+constexpr double kUrgentRetryS = 0.1;
 // What the client announces in NAT_CONNECT (the newest layout it decodes).
 const natnet::Version kClientVersion{3, 1, 0, 0};
 
@@ -105,10 +107,17 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
         return false;
       }
       address->multicast_group = value;
+    } else if (key == "interface") {
+      in_addr interface_address{};
+      if (::inet_pton(AF_INET, value.c_str(), &interface_address) != 1) {
+        *error = "'" + url + "': interface '" + value + "' is not an IPv4 address";
+        return false;
+      }
+      address->multicast_interface = value;
     } else if (key == "data_port") {
       if (!ParseNonZeroPort(value, "data_port", url, &address->data_port, error)) return false;
     } else {
-      *error = "'" + url + "': unknown option '" + key + "' (known: multicast=GROUP, data_port=N)";
+      *error = "'" + url + "': unknown option '" + key + "' (known: multicast=GROUP, interface=ADDRESS, data_port=N)";
       return false;
     }
     if (amp == std::string::npos) break;
@@ -125,7 +134,7 @@ NatNetSocket::~NatNetSocket() {
 }
 
 bool NatNetSocket::Bind(const std::string& host, int port, const std::string& multicast_group,
-                        std::string* error) {
+                        std::string* error, const std::string& multicast_interface) {
   sockaddr_in address{};
   address.sin_family = AF_INET;
   address.sin_port = htons(static_cast<uint16_t>(port));
@@ -148,6 +157,9 @@ bool NatNetSocket::Bind(const std::string& host, int port, const std::string& mu
     ip_mreq request{};
     ::inet_pton(AF_INET, multicast_group.c_str(), &request.imr_multiaddr);
     request.imr_interface.s_addr = htonl(INADDR_ANY);
+    if (!multicast_interface.empty()) {
+      ::inet_pton(AF_INET, multicast_interface.c_str(), &request.imr_interface);
+    }
     if (::setsockopt(fd_, IPPROTO_IP, IP_ADD_MEMBERSHIP, &request, sizeof(request)) != 0) {
       *error = "cannot join multicast group " + multicast_group + ": " + std::strerror(errno);
       return false;
@@ -225,7 +237,8 @@ bool NatNetFrameSource::Connect(const NatNetAddress& address, std::string* error
     return false;
   }
   if (address.data_port != 0 &&
-      !data_.Bind("", address.data_port, address.multicast_group, error)) {
+      !data_.Bind("", address.data_port, address.multicast_group, error,
+                  address.multicast_interface)) {
     *error = name_ + ": data socket: " + *error;
     return false;
   }
@@ -236,13 +249,14 @@ bool NatNetFrameSource::Connect(const NatNetAddress& address, std::string* error
 // definitions are known (or asked for again), each at most once a second.
 bool NatNetFrameSource::SendRequests(std::string* error) {
   const double now_s = MonotonicSeconds();
+  const double retry_s = frames_waiting_ ? kUrgentRetryS : kConnectRetryS;
   std::string packet;
-  if (!version_known_ && now_s - last_connect_s_ >= kConnectRetryS) {
+  if (!version_known_ && now_s - last_connect_s_ >= retry_s) {
     packet = natnet::MakePacket(natnet::kConnect,
                                 natnet::EncodeConnect("mocap_estimator", kClientVersion));
     last_connect_s_ = now_s;
   } else if (version_known_ && !version_refused_ && (!definitions_known_ || definitions_stale_) &&
-             now_s - last_definitions_request_s_ >= kConnectRetryS) {
+             now_s - last_definitions_request_s_ >= retry_s) {
     packet = natnet::MakePacket(natnet::kRequestModelDef, "");
     last_definitions_request_s_ = now_s;
   }
@@ -322,6 +336,7 @@ void NatNetFrameSource::HandlePacket(const std::string& datagram,
       definitions_ = std::move(definitions);
       definitions_known_ = true;
       definitions_stale_ = false;
+      frames_waiting_ = false;
       if (log() != nullptr) {
         *log() << name_ << ": " << definitions_.marker_sets.size() << " marker sets:";
         for (const auto& set : definitions_.marker_sets) {
@@ -333,6 +348,7 @@ void NatNetFrameSource::HandlePacket(const std::string& datagram,
     }
     case natnet::kFrameOfData: {
       if (!version_known_ || version_refused_ || !definitions_known_) {
+        frames_waiting_ = !version_refused_;
         Fault(natnet::ErrorKind::kUnknownModel,
               version_refused_ ? "frame of data in an unsupported NatNet version"
                                : "frame of data before the server info and model definitions");
@@ -394,6 +410,17 @@ void NatNetFrameSource::HandlePacket(const std::string& datagram,
 bool NatNetServer::Bind(const NatNetAddress& address, std::string* error) {
   address_ = address;
   if (!command_.Bind(address.host, address.command_port, "", error)) return false;
+  // Multicast frames leave by the interface of the server's address (the
+  // system's default route otherwise, which a loopback server does not use).
+  if (!address.multicast_group.empty()) {
+    sockaddr_in bound{};
+    if (!ResolveIpv4(address.host, address.command_port, &bound, error)) return false;
+    if (::setsockopt(command_.fd(), IPPROTO_IP, IP_MULTICAST_IF, &bound.sin_addr,
+                     sizeof(bound.sin_addr)) != 0) {
+      *error = "cannot send multicast by " + address.host + ": " + std::strerror(errno);
+      return false;
+    }
+  }
   return true;
 }
 

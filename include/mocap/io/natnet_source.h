@@ -33,14 +33,16 @@ struct NatNetAddress {
   std::string host;
   int command_port = natnet::kDefaultCommandPort;
   std::string multicast_group;  // empty: unicast
+  std::string multicast_interface;  // the local IPv4 address that joins the group; empty: any
   int data_port = 0;            // 0: none (unicast) or 1511 (multicast)
 };
 
 // True when text starts with "natnet://".
 bool IsNatNetUrl(const std::string& text);
-// Parses "natnet://HOST[:PORT][?multicast=GROUP][&data_port=N]" (HOST: an IPv4
-// address or a host name; PORT 1..65535, default 1510). False with *error
-// naming the part at fault.
+// Parses "natnet://HOST[:PORT][?multicast=GROUP][&interface=ADDRESS][&data_port=N]"
+// (HOST: an IPv4 address or a host name; PORT 1..65535, default 1510;
+// interface: the local address that joins the group). False with *error naming
+// the part at fault.
 bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string* error);
 
 // An IPv4 UDP socket that knows its peers' addresses (kept opaque here).
@@ -54,7 +56,7 @@ class NatNetSocket {
   // Binds host:port (empty host: any interface; port 0: a free port). With a
   // multicast group, joins it and allows other sockets on the port.
   bool Bind(const std::string& host, int port, const std::string& multicast_group,
-            std::string* error);
+            std::string* error, const std::string& multicast_interface = "");
   bool is_open() const { return fd_ >= 0; }
   int fd() const { return fd_; }
   int port() const { return port_; }
@@ -104,6 +106,7 @@ class NatNetFrameSource : public FrameSource {
   bool definitions_known_ = false;
   natnet::ModelDefinitions definitions_;
   bool definitions_stale_ = false;  // a frame named a marker set they lack
+  bool frames_waiting_ = false;     // frames arrive before the handshake is done
   double last_connect_s_ = -1e9;
   double last_definitions_request_s_ = -1e9;
 };
