@@ -277,6 +277,44 @@ TEST(NatNetLoopbackFaultTest, MalformedPacketsAreCountedByKindNeverFatal) {
   EXPECT_NE(log.find("message id 55"), std::string::npos) << log;
 }
 
+// A server that falls silent is counted and connected to again: a new server
+// on the same port (a restarted Motive, which has forgotten its clients) gets
+// the client back, and its frames arrive.
+TEST(NatNetLoopbackFaultTest, ASilentServerIsCountedAndConnectedToAgain) {
+  const Recording recording = TwoBodies(10);
+  const natnet::Version version{3, 1, 0, 0};
+  Loopback loop;
+  FrameSourceOptions options;
+  options.body_prefix = "truck";
+  loop.Start(recording, version, options);
+  ASSERT_TRUE(loop.source->definitions_known()) << loop.log.str();
+  ASSERT_EQ(loop.Send({loop.FramePacket(recording.FrameAt(0), version)}).size(), 1u);
+  const int port = loop.server->port();
+  loop.server.reset();  // the server goes away
+  std::vector<Frame> frames;
+  std::string error;
+  for (int i = 0; i < 50 && loop.source->definitions_known(); ++i) {
+    ASSERT_TRUE(loop.source->Poll(0.05, &frames, &error)) << error;
+  }
+  EXPECT_FALSE(loop.source->definitions_known()) << "silence not noticed";
+  EXPECT_EQ(ProtocolErrors(loop.source->stats(), "silent_server"), 1) << loop.log.str();
+  // The restarted server on the same port.
+  loop.server = std::make_unique<NatNetServer>(version, loop.definitions);
+  NatNetAddress address;
+  address.host = "127.0.0.1";
+  address.command_port = port;
+  ASSERT_TRUE(loop.server->Bind(address, &error)) << error;
+  for (int i = 0; i < 400 && !loop.source->definitions_known(); ++i) {
+    ASSERT_TRUE(loop.server->Serve(0.005, &error)) << error;
+    ASSERT_TRUE(loop.source->Poll(0.005, &frames, &error)) << error;
+  }
+  ASSERT_TRUE(loop.source->definitions_known()) << loop.log.str();
+  const std::vector<Frame> got = loop.Send({loop.FramePacket(recording.FrameAt(1), version)});
+  ASSERT_EQ(got.size(), 1u) << loop.log.str();
+  EXPECT_EQ(got[0].time_s, recording.time_s(1));
+  EXPECT_NE(loop.log.str().find("nothing from the server for"), std::string::npos) << loop.log.str();
+}
+
 TEST(NatNetLoopbackFaultTest, AnUnsupportedVersionIsRefusedWithAClearMessage) {
   const Recording recording = TwoBodies(5);
   const natnet::Version announced{4, 1, 0, 0};

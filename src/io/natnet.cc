@@ -234,6 +234,7 @@ const char* ToString(ErrorKind kind) {
     case ErrorKind::kUnknownMessage: return "unknown_message";
     case ErrorKind::kBadValue: return "bad_value";
     case ErrorKind::kUnknownModel: return "unknown_model";
+    case ErrorKind::kSilentServer: return "silent_server";
   }
   return "unknown";
 }

@@ -23,6 +23,11 @@ constexpr size_t kReceiveBufferBytes = 65536 + 16;  // longer than any valid pac
 constexpr double kConnectRetryS = 1.0;
 // Frames already arrive (multicast) while the handshake is not done: retry sooner.
 constexpr double kUrgentRetryS = 0.1;
+// A server that sent nothing for this long after the handshake is taken as
+// gone (Motive streams frames at the capture rate, empty ones too): the client
+// connects again, every 1, 2, 4, 8, 8, ... s until it answers.
+constexpr double kSilentServerS = 2.0;
+constexpr double kMaxReconnectBackoffS = 8.0;
 // What the client announces in NAT_CONNECT (the newest layout it decodes).
 const natnet::Version kClientVersion{3, 1, 0, 0};
 
@@ -249,11 +254,12 @@ bool NatNetFrameSource::Connect(const NatNetAddress& address, std::string* error
 // definitions are known (or asked for again), each at most once a second.
 bool NatNetFrameSource::SendRequests(std::string* error) {
   const double now_s = MonotonicSeconds();
-  const double retry_s = frames_waiting_ ? kUrgentRetryS : kConnectRetryS;
+  const double retry_s = frames_waiting_ ? kUrgentRetryS : reconnect_backoff_s_;
   std::string packet;
   if (!version_known_ && now_s - last_connect_s_ >= retry_s) {
     packet = natnet::MakePacket(natnet::kConnect,
                                 natnet::EncodeConnect("mocap_estimator", kClientVersion));
+    if (reconnecting_) reconnect_backoff_s_ = std::min(2.0 * reconnect_backoff_s_, kMaxReconnectBackoffS);
     last_connect_s_ = now_s;
   } else if (version_known_ && !version_refused_ && (!definitions_known_ || definitions_stale_) &&
              now_s - last_definitions_request_s_ >= retry_s) {
@@ -274,6 +280,16 @@ void NatNetFrameSource::Fault(natnet::ErrorKind kind, const std::string& message
 
 bool NatNetFrameSource::ReadMessages(double timeout_s, std::vector<std::string>* messages,
                                      std::string* error) {
+  const double now_s = MonotonicSeconds();
+  if (definitions_known_ && now_s - last_packet_s_ > kSilentServerS) {
+    Fault(natnet::ErrorKind::kSilentServer,
+          "nothing from the server for " + std::to_string(now_s - last_packet_s_) +
+              " s; connecting again (back-off 1 s doubling to 8 s)");
+    version_known_ = definitions_known_ = definitions_stale_ = false;
+    reconnecting_ = true;
+    reconnect_backoff_s_ = kConnectRetryS;
+    last_connect_s_ = -1e9;
+  }
   if (!SendRequests(error)) return false;
   if (!WaitReadable({&command_, &data_}, timeout_s, error)) {
     *error = name_ + ": " + *error;
@@ -305,6 +321,7 @@ void NatNetFrameSource::HandlePacket(const std::string& datagram,
     Fault(kind, "packet of " + std::to_string(datagram.size()) + " bytes: " + message);
     return;
   }
+  last_packet_s_ = MonotonicSeconds();
   switch (id) {
     case natnet::kServerInfo: {
       natnet::ServerInfo info;
@@ -337,6 +354,8 @@ void NatNetFrameSource::HandlePacket(const std::string& datagram,
       definitions_known_ = true;
       definitions_stale_ = false;
       frames_waiting_ = false;
+      reconnecting_ = false;
+      reconnect_backoff_s_ = kConnectRetryS;
       if (log() != nullptr) {
         *log() << name_ << ": " << definitions_.marker_sets.size() << " marker sets:";
         for (const auto& set : definitions_.marker_sets) {

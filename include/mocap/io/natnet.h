@@ -56,8 +56,9 @@ enum class ErrorKind {
   kUnknownMessage,      // a message id the client does not expect
   kBadValue,            // a negative or impossible count, an unterminated name, an unknown description type
   kUnknownModel,        // a frame's marker set that the model definitions do not describe
+  kSilentServer,        // (the client) nothing from the server for a while: connecting again
 };
-constexpr int kNumErrorKinds = 6;
+constexpr int kNumErrorKinds = 7;
 const char* ToString(ErrorKind kind);
 
 struct Version {

@@ -16,7 +16,10 @@
 // packets, unsupported versions, unknown marker sets, unexpected message ids)
 // are counted by kind in FrameSourceStats::protocol_errors, the first of each
 // kind logged; never fatal. A frame naming a marker set the definitions lack
-// asks the server for the definitions again (at most once a second).
+// asks the server for the definitions again (at most once a second). A server
+// silent for 2 s after the handshake is counted (silent_server) and connected
+// to again with a back-off of 1 s doubling to 8 s (a restarted Motive has
+// forgotten its unicast clients).
 #pragma once
 
 #include <cstdint>
@@ -107,6 +110,9 @@ class NatNetFrameSource : public FrameSource {
   natnet::ModelDefinitions definitions_;
   bool definitions_stale_ = false;  // a frame named a marker set they lack
   bool frames_waiting_ = false;     // frames arrive before the handshake is done
+  bool reconnecting_ = false;       // the server fell silent: connecting again
+  double reconnect_backoff_s_ = 1.0;
+  double last_packet_s_ = 0.0;      // monotonic time of the last well-framed packet
   double last_connect_s_ = -1e9;
   double last_definitions_request_s_ = -1e9;
 };
