@@ -97,26 +97,40 @@ struct Loopback {
   natnet::ModelDefinitions definitions;
   std::vector<std::pair<int, int>> set_and_index;
 
-  // Serves and polls until the client knows the definitions (at most 3 s).
-  void Start(const Recording& recording, const natnet::Version& version,
-             FrameSourceOptions options) {
+  // A server of `version` on 127.0.0.1:port (0: any free port).
+  void StartServer(const natnet::Version& version, int port) {
     std::string error;
-    ASSERT_TRUE(MarkerSetsFromLabels(recording.labels(), &definitions, &set_and_index, &error));
     server = std::make_unique<NatNetServer>(version, definitions);
     NatNetAddress address;
     address.host = "127.0.0.1";
-    address.command_port = 0;
+    address.command_port = port;
     ASSERT_TRUE(server->Bind(address, &error)) << error;
-    address.command_port = server->port();
-    options.log = &log;
-    source = std::make_unique<NatNetFrameSource>(std::move(options));
-    ASSERT_TRUE(source->Connect(address, &error)) << error;
+  }
+
+  // Serves and polls until the client knows the definitions or counts a fault
+  // (at most about 3 s); no frame may arrive meanwhile.
+  void Handshake() {
+    std::string error;
     std::vector<Frame> frames;
     for (int i = 0; i < 300 && !(source->definitions_known() || source->stats().protocol_errors_total > 0); ++i) {
       ASSERT_TRUE(server->Serve(0.005, &error)) << error;
       ASSERT_TRUE(source->Poll(0.005, &frames, &error)) << error;
     }
     EXPECT_TRUE(frames.empty());
+  }
+
+  void Start(const Recording& recording, const natnet::Version& version,
+             FrameSourceOptions options) {
+    std::string error;
+    ASSERT_TRUE(MarkerSetsFromLabels(recording.labels(), &definitions, &set_and_index, &error));
+    ASSERT_NO_FATAL_FAILURE(StartServer(version, 0));
+    NatNetAddress address;
+    address.host = "127.0.0.1";
+    address.command_port = server->port();
+    options.log = &log;
+    source = std::make_unique<NatNetFrameSource>(std::move(options));
+    ASSERT_TRUE(source->Connect(address, &error)) << error;
+    Handshake();
   }
 
   std::vector<Frame> Send(const std::vector<std::string>& packets) {
@@ -298,12 +312,9 @@ TEST(NatNetLoopbackFaultTest, ASilentServerIsCountedAndConnectedToAgain) {
   }
   EXPECT_FALSE(loop.source->definitions_known()) << "silence not noticed";
   EXPECT_EQ(ProtocolErrors(loop.source->stats(), "silent_server"), 1) << loop.log.str();
-  // The restarted server on the same port.
-  loop.server = std::make_unique<NatNetServer>(version, loop.definitions);
-  NatNetAddress address;
-  address.host = "127.0.0.1";
-  address.command_port = port;
-  ASSERT_TRUE(loop.server->Bind(address, &error)) << error;
+  // The restarted server on the same port. (Not Handshake(): it stops at the
+  // first counted fault, and silent_server already is one.)
+  ASSERT_NO_FATAL_FAILURE(loop.StartServer(version, port));
   for (int i = 0; i < 400 && !loop.source->definitions_known(); ++i) {
     ASSERT_TRUE(loop.server->Serve(0.005, &error)) << error;
     ASSERT_TRUE(loop.source->Poll(0.005, &frames, &error)) << error;
