@@ -30,7 +30,7 @@ DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no 
               "bundled data/truck_markers.csv); live: udp://HOST:PORT (one JSON frame per "
               "datagram), natnet://SERVER[:PORT] (OptiTrack Motive's NatNet 2.x/3.x stream; "
               "docs/live_input.md) or - (one per line on stdin), see docs/wire_format.md; live needs "
-              "--layout_from");
+              "--layout_from or --body_def");
 DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
               "FILE.c3d (C3D input only): a copy of the input with every selected body's missing "
               "samples filled by the estimate, residual word 0, all else bit-identical (README "

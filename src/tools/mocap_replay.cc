@@ -141,7 +141,8 @@ bool InUnitInterval(double value) { return value >= 0.0 && value <= 1.0; }
 
 int main(int argc, char** argv) {
   gflags::SetUsageMessage(
-      "streams a recording in the live wire format at its capture rate.\n"
+      "streams a recording in the live wire format, or as an OptiTrack NatNet server, at its\n"
+      "capture rate.\n"
       "Usage: mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|-\n"
       "                    [--speed=1.0] [--natnet_version=3.1] [--wait_for_client_s=30]\n"
       "                    [--body_prefix=NAME | --markers=A,B,C]\n"
