@@ -31,8 +31,9 @@ DEFINE_double(loss_scale_m, 0.005, "window: scale of the robust (Huber) loss on 
 DEFINE_string(loss, "huber", "window: robust loss on the marker observations: huber or cauchy");
 DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no arguments: the "
               "bundled data/truck_markers.csv); live: udp://HOST:PORT (one JSON frame per "
-              "datagram) or - (one per line on stdin), see docs/wire_format.md; live needs "
-              "--layout_from");
+              "datagram), natnet://SERVER[:PORT] (OptiTrack Motive's NatNet 2.x/3.x stream; "
+              "docs/live_input.md) or - (one per line on stdin), see docs/wire_format.md; live needs "
+              "--layout_from or --body_def");
 DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
               "FILE.c3d (C3D input only): a copy of the input with every selected body's missing "
               "samples filled by the estimate, residual word 0, all else bit-identical (README "
@@ -61,6 +62,11 @@ DEFINE_string(layout_from, "", "capture to calibrate the marker layout from (def
               "learned while running from the first frames (50 complete ones, or 0.5 s of frames "
               "where enough markers are seen), then refined by the window; not with the truck "
               "model, --smooth or live input");
+DEFINE_string(body_def, "", "FILE.json: the body's layout (name, marker labels, body-frame "
+              "coordinates in m) instead of a calibration; live input then needs no "
+              "--layout_from (docs/live_input.md)");
+DEFINE_string(save_body_def, "", "FILE.json: write the body's layout (from any calibration or "
+              "--body_def) there, for --body_def later; one body");
 DEFINE_string(actuator_from, "", "truck: capture with controls to fit h, m, k, n from (default: "
               "the input's frames with >= 2 markers seen)");
 DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h u_throttle + m "
@@ -114,7 +120,8 @@ int main(int argc, char** argv) {
       "several bodies (offline): each body has its own layout calibration and estimator; one CSV\n"
       "with the marker columns of every body, body after body; each row is one body's estimate\n"
       "(body column) with the other bodies' marker cells empty; per tick one row per body, in\n"
-      "body order. Live input (udp://, -) tracks one body.\n"
+      "body order. Live input (udp://, natnet://, -) tracks one body; natnet://SERVER:1510 labels\n"
+      "the markers SET:MARKER after Motive's marker sets (docs/live_input.md).\n"
       "gap-filled C3D (--output=*.c3d, C3D input): the selected bodies' missing samples get the\n"
       "estimated marker (residual word 0: computed, not measured) from the first initialised\n"
       "tick on; every other byte is copied unchanged. With --rate_hz > 0 only the newest frame\n"
@@ -214,6 +221,8 @@ int main(int argc, char** argv) {
   job.selection.markers = FLAGS_markers;
   job.selection.bodies = FLAGS_bodies;
   job.layout_from = FLAGS_layout_from;
+  job.body_def = FLAGS_body_def;
+  job.save_body_def = FLAGS_save_body_def;
   job.actuator_hmkn = FLAGS_actuator_hmkn;
   job.throttle_delay_ticks = FLAGS_throttle_delay_ticks;
   job.steering_delay_ticks = FLAGS_steering_delay_ticks;
