@@ -171,3 +171,33 @@ TEST(EstimatorFactoryTest, GateReachesEveryEkfAndIsRefusedForTheWindow) {
 
 }  // namespace
 }  // namespace mocap
+
+namespace mocap {
+namespace {
+
+// A truck whose commands never arrived is predicted at rest by both modes
+// alike: the actuator's offsets (here 0.2 m/s and 0.3 rad/s, as a fit may
+// give) are not applied to commands nobody sent.
+TEST(EstimatorFactoryTest, TruckWithoutCommandsIsPredictedAtRestInBothModes) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const std::string mode : {"ekf", "window"}) {
+    SCOPED_TRACE(mode);
+    const RigidBody body = Body(TestModel::kTruck);
+    EstimatorConfig config = Config({mode, TestModel::kTruck});
+    config.model.truck.actuator.throttle_offset_mps = 0.2;
+    config.model.truck.actuator.steering_offset_radps = 0.3;
+    std::string error;
+    std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
+    ASSERT_NE(estimator, nullptr) << error;
+    const Estimate e = RunThenLose(estimator.get(), body, 10);  // 1 s without markers
+    EXPECT_EQ(e.status, EstimateStatus::kPredicted);
+    EXPECT_LT(e.position_world_m.head<2>().norm(), 1e-3) << e.position_world_m.transpose();
+    EXPECT_LT(std::abs(e.yaw_rad), 1e-3);
+    EXPECT_LT(e.velocity_world_mps.norm(), 1e-9);
+    positions.push_back(e.position_world_m);
+  }
+  EXPECT_LT((positions[0] - positions[1]).norm(), 1e-3);
+}
+
+}  // namespace
+}  // namespace mocap

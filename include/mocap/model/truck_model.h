@@ -50,12 +50,22 @@ struct TruckModel : PlanarModelBase<kTruckStateSize> {
   using Options = TruckModelOptions;
   static constexpr const char* kName = "truck";
   static constexpr int kParamSize = kActuatorParamSize;
-  using StepInput = Controls;  // the commands in effect after the delays
+  // The commands in effect after the delays. Before any has arrived (or
+  // within the delays of the first) nothing is known of them: the truck is
+  // then predicted at rest, by every mode alike (the actuator's offsets are
+  // not applied to commands nobody sent).
+  struct StepInput {
+    StepInput() = default;
+    StepInput(const Controls& commands) : u(commands), known(true) {}  // NOLINT: implicit
+    Controls u;
+    bool known = false;
+  };
 
   static StepInput InputAt(const ControlHistory& controls, const Options& options,
                            double time_s) {
-    return controls.Delayed(time_s, options.throttle_delay_s(), options.steering_delay_s())
-        .value_or(Controls{});
+    const std::optional<Controls> delayed =
+        controls.Delayed(time_s, options.throttle_delay_s(), options.steering_delay_s());
+    return delayed ? StepInput(*delayed) : StepInput();
   }
   // Controls older than this before the newest state are no longer needed, s.
   static double ControlHorizonS(const Options& options) {
@@ -76,9 +86,14 @@ struct TruckModel : PlanarModelBase<kTruckStateSize> {
   static bool EstimateParams(const Options& options) { return options.actuator_prior.estimate; }
 
   template <typename T>
-  static void Velocities(const T* actuator, const StepInput& u, T* v_mps, T* w_radps) {
-    *v_mps = actuator[kActThrottleGain] * T(u.u_throttle) + actuator[kActThrottleOffset];
-    *w_radps = actuator[kActSteeringGain] * T(u.u_steering) + actuator[kActSteeringOffset];
+  static void Velocities(const T* actuator, const StepInput& input, T* v_mps, T* w_radps) {
+    if (!input.known) {
+      *v_mps = T(0.0);
+      *w_radps = T(0.0);
+      return;
+    }
+    *v_mps = actuator[kActThrottleGain] * T(input.u.u_throttle) + actuator[kActThrottleOffset];
+    *w_radps = actuator[kActSteeringGain] * T(input.u.u_steering) + actuator[kActSteeringOffset];
   }
 
   template <typename T>
