@@ -14,7 +14,7 @@ TEST(MetricsTest, CsvHeadersAreThoseOfIssue5) {
                "case,method,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,"
                "mean_abs_err_y_m,mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,"
                "p99_solve_us");
-  EXPECT_STREQ(kGapProtocolCsvHeader, "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m");
+  EXPECT_STREQ(kGapProtocolCsvHeader, "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m,trial_rmse_mean_m,trial_rmse_ci95_m");
 }
 
 TEST(MetricsTest, PercentileNearestRankHandExamples) {
@@ -80,9 +80,11 @@ TEST(MetricsTest, CsvRowsHaveTheHeaderColumns) {
   row.method = "spline";
   row.n = 60;
   row.hidden_marker_rmse_m = 0.0014;
-  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,boite,2,0.25,spline,60,0.0014");
+  row.trial_rmse_mean_m = 0.0012;
+  row.trial_rmse_ci95_m = 0.0002;
+  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,boite,2,0.25,spline,60,0.0014,0.0012,0.0002");
   row.body = "L_HDF,L_HDB";
-  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,\"L_HDF,L_HDB\",2,0.25,spline,60,0.0014");
+  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,\"L_HDF,L_HDB\",2,0.25,spline,60,0.0014,0.0012,0.0002");
   RmseAccumulator rmse;
   EXPECT_TRUE(std::isnan(rmse.Rmse()));
   rmse.Add({3, 0, 0}, {0, 0, 0});

@@ -189,6 +189,39 @@ class MultiBodyToolTest : public ::testing::Test {
            " --marker_noise_m=" + std::to_string(mocap::testing_util::kNoiseStddevM);
   }
 
+  // Runs `command` (a gap fill of body A into `output`), checks that every
+  // missing sample of A is filled, every seen one unchanged, and returns the
+  // RMS error of the filled samples against the truth, m (*log: the output).
+  double FilledRmsM(const std::string& command, const std::string& output, std::string* log,
+                    mocap::testing_util::FillErrors* errors = nullptr) const {
+    mocap::Recording original, filled;
+    std::string error;
+    EXPECT_TRUE(mocap::ReadC3d(two_bodies_, &original, &error)) << error;
+    EXPECT_EQ(RunCapture(command + " --input=" + two_bodies_ + " --body_prefix=A --output=" + output, log), 0)
+        << *log;
+    EXPECT_NE(log->find("body 'A': 160 of 160 missing samples filled"), std::string::npos) << *log;
+    if (!mocap::ReadC3d(output, &filled, &error)) {
+      ADD_FAILURE() << error;
+      return NAN;
+    }
+    double sum_sq = 0.0;
+    int count = 0;
+    for (int f = 0; f < original.num_frames(); ++f) {
+      for (int p = 0; p < mocap::testing_util::kMarkersPerBody; ++p) {
+        if (original.IsSeen(f, p)) {
+          EXPECT_EQ(filled.Position(f, p), original.Position(f, p));
+          continue;
+        }
+        EXPECT_TRUE(filled.IsSeen(f, p));
+        if (errors != nullptr) errors->Add(original, f, p, filled.Position(f, p), capture_.truth_world_m[f][p]);
+        sum_sq += (filled.Position(f, p) - capture_.truth_world_m[f][p]).squaredNorm();
+        ++count;
+      }
+    }
+    EXPECT_EQ(count, 160);
+    return count > 0 ? std::sqrt(sum_sq / count) : NAN;
+  }
+
   std::string dir_, two_bodies_, extended_;
   mocap::testing_util::TwoBodyCapture capture_;
 };
@@ -325,45 +358,67 @@ TEST_F(MultiBodyToolTest, GapFilledC3dFillsTheSelectedBodyOnly) {
             2);
 }
 
+// Without --mode the gap-filled C3D comes from the batch smoother: every missing
+// sample of A filled within the fill bounds, the seen ones unchanged, the
+// progress on stderr; more accurate than the two-filter smoother on A's gaps.
+TEST_F(MultiBodyToolTest, BatchIsTheDefaultGapFillAndBeatsTheTwoFilterSmoother) {
+  const std::string spatial = Estimator() + " --model=constant_velocity_3d --max_solve_ms=1000 --marker_noise_m=" +
+                              std::to_string(mocap::testing_util::kNoiseStddevM);
+  std::string log;
+  mocap::testing_util::FillErrors errors;
+  const double batch_rms_m = FilledRmsM(spatial, dir_ + "/tool_filled_batch.c3d", &log, &errors);
+  EXPECT_NE(log.find("mode batch"), std::string::npos) << log;
+  EXPECT_NE(log.find("batch: body 'A': pass 2 of 2, chunk 1 of 1"), std::string::npos) << log;
+  EXPECT_TRUE(errors.WithinBounds());
+  const double smoothed_rms_m = FilledRmsM(spatial + " --mode=window --smooth", dir_ + "/tool_filled_tf.c3d", &log);
+  EXPECT_LT(batch_rms_m, smoothed_rms_m) << "batch " << batch_rms_m << " m, two-filter " << smoothed_rms_m << " m";
+}
+
+// --mode=batch: offline input only, one estimate per frame, flags in range.
+TEST_F(MultiBodyToolTest, BatchRefusesLiveInputAndFlagsOutOfRange) {
+  const std::string batch = Estimator() + " --model=constant_velocity_3d --mode=batch --body_prefix=A";
+  std::string log;
+  EXPECT_EQ(RunCapture(batch + " --input=udp://127.0.0.1:9 --layout_from=" + two_bodies_, &log), 2);
+  EXPECT_NE(log.find("--mode=batch solves the whole capture as one problem: offline input only"),
+            std::string::npos)
+      << log;
+  EXPECT_EQ(RunCapture(batch + " --input=- --layout_from=" + two_bodies_ + " </dev/null", &log), 2);
+  EXPECT_NE(log.find("offline input only"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --batch_overlap_s=40", &log), 2);
+  EXPECT_NE(log.find("0 <= overlap_s < chunk_s"), std::string::npos) << log;
+  EXPECT_NE(log.find("--batch_overlap_s"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --batch_chunk_s=-1", &log), 2);
+  EXPECT_NE(log.find("chunk_s must be > 0"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --batch_noise_passes=11", &log), 2);
+  EXPECT_NE(log.find("noise_passes must be in 0..10"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --rate_hz=10", &log), 2);
+  EXPECT_NE(log.find("--mode=batch gives one estimate per frame"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --smooth", &log), 2);
+  EXPECT_NE(log.find("leave --smooth out"), std::string::npos) << log;
+  // The estimate CSV: one row per frame, mode batch.
+  const std::string output = dir_ + "/tool_batch.csv";
+  ASSERT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --output=" + output, &log), 0) << log;
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> rows;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+  ASSERT_EQ(static_cast<int>(rows.size()), capture_.recording.num_frames());
+  for (const mocap::EstimateCsvRow& row : rows) EXPECT_EQ(row.mode, "batch");
+}
+
 // --smooth fills the gaps from the two-filter smoother: the same samples, with a
 // smaller error than the causal fill on A's two-marker gap; its usage errors.
 TEST_F(MultiBodyToolTest, SmoothedGapFillIsMoreAccurateThanCausal) {
-  mocap::Recording original;
-  std::string error;
-  ASSERT_TRUE(mocap::ReadC3d(two_bodies_, &original, &error)) << error;
-  double sum_sq[2] = {0.0, 0.0};
-  int count[2] = {0, 0};
+  double rms_m[2] = {0.0, 0.0};
   for (int smooth = 0; smooth < 2; ++smooth) {
-    const std::string output = dir_ + "/tool_filled_smooth" + std::to_string(smooth) + ".c3d";
     std::string log;
-    ASSERT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --output=" + output +
-                             (smooth ? " --smooth" : ""),
-                         &log),
-              0)
-        << log;
-    EXPECT_NE(log.find("body 'A': 160 of 160 missing samples filled"), std::string::npos) << log;
+    rms_m[smooth] = FilledRmsM(Spatial("ekf") + (smooth ? " --smooth" : ""),
+                               dir_ + "/tool_filled_smooth" + std::to_string(smooth) + ".c3d", &log);
     if (smooth) {
       EXPECT_NE(log.find("mode ekf_smoothed"), std::string::npos) << log;
     }
-    mocap::Recording filled;
-    ASSERT_TRUE(mocap::ReadC3d(output, &filled, &error)) << error;
-    for (int f = 0; f < original.num_frames(); ++f) {
-      for (int p = 0; p < mocap::testing_util::kMarkersPerBody; ++p) {
-        if (original.IsSeen(f, p)) {
-          EXPECT_EQ(filled.Position(f, p), original.Position(f, p));
-          continue;
-        }
-        ASSERT_TRUE(filled.IsSeen(f, p));
-        sum_sq[smooth] += (filled.Position(f, p) - capture_.truth_world_m[f][p]).squaredNorm();
-        ++count[smooth];
-      }
-    }
   }
-  ASSERT_EQ(count[0], 160);
-  ASSERT_EQ(count[1], 160);
-  const double causal_rms_m = std::sqrt(sum_sq[0] / count[0]);
-  const double smoothed_rms_m = std::sqrt(sum_sq[1] / count[1]);
-  EXPECT_LT(smoothed_rms_m, causal_rms_m) << "causal " << causal_rms_m << " m";
+  EXPECT_LT(rms_m[1], rms_m[0]) << "causal " << rms_m[0] << " m";
   // Smoothing: one estimate per frame, offline, not with the truck model.
   std::string log;
   EXPECT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --smooth --rate_hz=10", &log), 2);

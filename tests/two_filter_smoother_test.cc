@@ -15,6 +15,7 @@
 #include "mocap/model/constant_velocity_3d.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 #include "mocap/sim/truck_simulator.h"
+#include "gap_fill_test_util.h"
 
 namespace mocap {
 namespace {
@@ -114,33 +115,8 @@ TEST(TwoFilterSmootherTest, SpatialFusionInterpolatesTheRotation) {
   EXPECT_NEAR(fused.pose_covariance(3, 3), 0.005, 1e-12);
 }
 
-// Hidden-marker RMSE over frames and markers of `hidden`.
-double HiddenRmseM(const Recording& filled, const HiddenMask& hidden, const SimulatedBody3d& sim) {
-  double sum = 0.0;
-  int n = 0;
-  for (int f = 0; f < filled.num_frames(); ++f) {
-    for (int m = 0; m < filled.num_markers(); ++m) {
-      if (!hidden.IsHidden(f, m)) continue;
-      EXPECT_TRUE(filled.IsSeen(f, m)) << "frame " << f << " marker " << m << " not filled";
-      if (!filled.IsSeen(f, m)) continue;
-      sum += (filled.Position(f, m) - sim.truth[f].marker_world_m[m]).squaredNorm();
-      ++n;
-    }
-  }
-  return n > 0 ? std::sqrt(sum / n) : NAN;
-}
-
-Recording FillFromEstimates(const Recording& input, const HiddenMask& hidden,
-                            const std::vector<Estimate>& estimates) {
-  Recording filled = input;
-  for (int f = 0; f < filled.num_frames(); ++f) {
-    if (estimates[f].status == EstimateStatus::kUninitialized) continue;
-    for (int m = 0; m < filled.num_markers(); ++m) {
-      if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
-    }
-  }
-  return filled;
-}
+using testing_util::HiddenRmseM;
+using testing_util::TruthMarkers;
 
 // The body hidden in two ways over 0.6 s: three of four markers (one stays seen),
 // and all four. The smoother must beat the causal estimator clearly and the
@@ -177,10 +153,10 @@ TEST(TwoFilterSmootherTest, FillsGapsBetterThanCausalAndSpline) {
       run.rate_hz = 0.0;
       ASSERT_TRUE(RunOffline(input, run, causal.get(), &forward, &error)) << error;
 
-      const double smoothed_rmse = HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, sim);
-      const double causal_rmse = HiddenRmseM(FillFromEstimates(input, hidden, forward), hidden, sim);
-      const double spline_rmse =
-          HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, sim);
+      const auto truth = TruthMarkers(sim);
+      const double smoothed_rmse = HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, truth);
+      const double causal_rmse = HiddenRmseM(FillFromEstimates(input, hidden, forward), hidden, truth);
+      const double spline_rmse = HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truth);
       RecordProperty(mode + "_" + std::to_string(hidden_markers.size()) + "_smoothed_mm",
                      std::to_string(1e3 * smoothed_rmse));
       std::printf("%s, %zu hidden: smoothed %.2f mm, causal %.2f mm, spline %.2f mm\n", mode.c_str(),

@@ -17,6 +17,7 @@
 #include "mocap/app/live_job.h"
 #include "mocap/app/run_summary.h"
 #include "mocap/app/worker_pool.h"
+#include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/layout_bootstrap.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/estimation/two_filter_smoother.h"
@@ -30,6 +31,8 @@ namespace mocap {
 namespace {
 
 bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
+
+bool IsBatch(const TrackingJobOptions& options) { return options.config.mode == "batch"; }
 
 // One body of an offline run.
 struct BodyRun {
@@ -46,6 +49,20 @@ struct BodyRun {
   bool ran = false;
   std::string run_error;
 };
+
+// --smooth or --mode=batch: the body's estimates of every frame at once, the
+// batch with its progress (pass, chunk) on the log.
+bool RunWholeCapture(const TrackingJobOptions& options, BodyRun* run) {
+  if (!IsBatch(options)) return SmoothOffline(run->recording, run->config, run->body, &run->estimates, &run->run_error);
+  const std::string name = run->selection.name;
+  FILE* log = options.log;
+  const BatchProgress progress = [log, name](int pass, int passes, int chunk, int chunks) {
+    std::fprintf(log, "mocap_estimator: batch: body '%s': pass %d of %d, chunk %d of %d\n", name.c_str(), pass,
+                 passes, chunk, chunks);
+    std::fflush(log);
+  };
+  return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
+}
 
 // The recordings a job reads besides the input.
 struct AuxiliaryCaptures {
@@ -174,6 +191,10 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       int code = 0;
       if (!SetUpTruckActuator(options, run, body_file, captures, &run.config, &code, error)) return code;
     }
+    if (IsBatch(options)) {  // SmoothBatch at run time: no per-tick estimator
+      runs->push_back(std::move(run));
+      continue;
+    }
     run.estimator = CreateEstimator(run.config, run.body, error);
     if (!run.estimator) return kExitUsage;
     runs->push_back(std::move(run));
@@ -234,10 +255,11 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     if (view != nullptr) view->Finish();
     return;
   }
-  if (options.smooth) {
+  const bool whole_capture = options.smooth || IsBatch(options);
+  if (whole_capture) {
     ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
       BodyRun& run = (*runs)[b];
-      run.ran = SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error);
+      run.ran = RunWholeCapture(options, &run);
     });
     for (const BodyRun& run : *runs) {
       if (!run.ran) return;
@@ -271,7 +293,7 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     if (wall_s() < slot_s) std::this_thread::sleep_for(std::chrono::duration<double>(slot_s - wall_s()));
     lag_s = std::max(0.0, wall_s() - slot_s);
     paced->lag_max_s = std::max(paced->lag_max_s, lag_s);
-    if (!options.smooth) {
+    if (!whole_capture) {
       ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
         BodyRun& run = (*runs)[b];
         run.estimates.push_back(UpdateOnTick(run.recording, ticks[k], tick_time_s[k], run.active(), &scratch[b]));
@@ -322,8 +344,8 @@ void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
   run_options.rate_hz = options.config.rate_hz;
   ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
     BodyRun& run = (*runs)[b];
-    run.ran = options.smooth
-                  ? SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error)
+    run.ran = options.smooth || IsBatch(options)
+                  ? RunWholeCapture(options, &run)
                   : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
   });
 }
@@ -498,6 +520,26 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     return kExitUsage;
   }
   const bool online_layout = options.layout_from == "online";
+  if (IsBatch(options)) {
+    if (live) {
+      *error = "--mode=batch solves the whole capture as one problem: offline input only (--input=" + input +
+               " is live; use --mode=window)";
+      return kExitUsage;
+    }
+    if (options.smooth) {
+      *error = "--mode=batch already uses the whole capture: leave --smooth out";
+      return kExitUsage;
+    }
+    if (online_layout) {
+      *error = "--mode=batch calibrates the layout from the whole capture: not with --layout_from=online";
+      return kExitUsage;
+    }
+    if (options.config.rate_hz != 0.0) {
+      *error = "--mode=batch gives one estimate per frame: leave --rate_hz out (or 0)";
+      return kExitUsage;
+    }
+    if (!options.config.IsValid(error)) return kExitUsage;
+  }
   if (online_layout && (live || options.smooth)) {
     *error = std::string("--layout_from=online learns the layout from the first frames of a ") +
              "capture file: not with " + (live ? "live input (give --layout_from=CAPTURE)" : "--smooth");
@@ -572,7 +614,8 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   }
 
   // The mode as the output names it: the estimator's, marked when smoothed.
-  const std::string mode_name = runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
+  const std::string mode_name =
+      IsBatch(options) ? "batch" : runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
   if (options.serve && !StartLiveView(options,

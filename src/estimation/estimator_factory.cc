@@ -39,10 +39,11 @@ std::unique_ptr<Estimator> CreateFor(const EstimatorConfig& config, const EkfOpt
 }  // namespace
 
 bool EstimatorConfig::IsValid(std::string* error) const {
-  if (mode != "ekf" && mode != "window") {
-    *error = "unknown mode '" + mode + "' (expected ekf or window)";
+  if (mode != "ekf" && mode != "window" && mode != "batch") {
+    *error = "unknown mode '" + mode + "' (expected ekf, window or batch)";
     return false;
   }
+  if (mode == "batch" && !batch.IsValid(error)) return false;
   if (!std::isfinite(rate_hz) || rate_hz < 0.0) {
     *error = "rate_hz must be >= 0 (0 = every frame), got " + std::to_string(rate_hz);
     return false;
@@ -73,6 +74,10 @@ std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const 
                                            std::string* error) {
   CHECK(error != nullptr);
   if (!config.IsValid(error)) return nullptr;
+  if (config.mode == "batch") {
+    *error = "mode batch solves the whole capture at once (SmoothBatch), not tick by tick";
+    return nullptr;
+  }
   if (config.spatial) {
     return CreateFor<ConstantVelocity3dModel>(config, config.ekf_3d, config.window_3d,
                                               config.model_3d, body, error);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "mocap/core/recording.h"
+#include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/estimation/two_filter_smoother.h"
 #include "mocap/estimation/offline_run.h"
@@ -273,42 +274,29 @@ bool ConfigureSpatialModel(EstimatorConfig* config, std::string* error) {
 // tick) and fills each hidden sample with the estimate's marker of that frame.
 FillMethod EstimatorFill(const EstimatorConfig& config, const RigidBody& body) {
   return [config, body](const Recording& body_with_hidden, const HiddenMask& hidden) {
-    Recording filled = body_with_hidden;
     std::string error;
-    std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
-    if (estimator == nullptr) return filled;  // hidden samples stay unfilled (counted)
     std::vector<Estimate> estimates;
+    std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
     OfflineRunOptions run_options;
     run_options.rate_hz = 0.0;
-    if (!RunOffline(body_with_hidden, run_options, estimator.get(), &estimates, &error)) {
-      return filled;
+    if (estimator == nullptr ||
+        !RunOffline(body_with_hidden, run_options, estimator.get(), &estimates, &error)) {
+      estimates.clear();  // hidden samples stay unfilled (counted)
     }
-    const int frames = std::min<int>(filled.num_frames(), static_cast<int>(estimates.size()));
-    for (int f = 0; f < frames; ++f) {
-      if (estimates[f].status == EstimateStatus::kUninitialized) continue;
-      for (int m = 0; m < filled.num_markers(); ++m) {
-        if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
-      }
-    }
-    return filled;
+    return FillFromEstimates(body_with_hidden, hidden, estimates);
   };
 }
 
-// The two-filter smoother (forward and time-reversed estimator, fused) as an
-// offline fill method.
-FillMethod SmoothedFill(const EstimatorConfig& config, const RigidBody& body) {
-  return [config, body](const Recording& body_with_hidden, const HiddenMask& hidden) {
-    Recording filled = body_with_hidden;
+// An offline smoother of the whole capture as a fill method: the two-filter
+// smoother (SmoothOffline) or the batch (SmoothBatch).
+using WholeCaptureSmoother = std::function<bool(const Recording&, const EstimatorConfig&, const RigidBody&,
+                                                std::vector<Estimate>*, std::string*)>;
+FillMethod OfflineFill(const EstimatorConfig& config, const RigidBody& body, WholeCaptureSmoother smoother) {
+  return [config, body, smoother](const Recording& body_with_hidden, const HiddenMask& hidden) {
     std::string error;
     std::vector<Estimate> estimates;
-    if (!SmoothOffline(body_with_hidden, config, body, &estimates, &error)) return filled;
-    for (int f = 0; f < filled.num_frames(); ++f) {
-      if (estimates[f].status == EstimateStatus::kUninitialized) continue;
-      for (int m = 0; m < filled.num_markers(); ++m) {
-        if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
-      }
-    }
-    return filled;
+    if (!smoother(body_with_hidden, config, body, &estimates, &error)) estimates.clear();
+    return FillFromEstimates(body_with_hidden, hidden, estimates);
   };
 }
 
@@ -409,7 +397,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
   const std::string model = request.model.empty() ? "constant_velocity_3d" : request.model;
   const bool want_estimators =
       wanted.empty() || std::find_if(wanted.begin(), wanted.end(), [](const std::string& m) {
-                          return m == "ekf" || m.rfind("window", 0) == 0;
+                          return m == "ekf" || m == "batch" || m.rfind("window", 0) == 0;
                         }) != wanted.end();
   if (want_estimators) {
     EstimatorConfig config;
@@ -452,8 +440,16 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     for (const char* mode : {"ekf", "window"}) {
       EstimatorConfig mode_config = config;
       mode_config.mode = mode;
-      all.push_back({std::string(mode) + "_smoothed", true, SmoothedFill(mode_config, body)});
+      all.push_back({std::string(mode) + "_smoothed", true, OfflineFill(mode_config, body, SmoothOffline)});
     }
+    EstimatorConfig batch_config = config;
+    batch_config.mode = "batch";
+    all.push_back({"batch", true,
+                   OfflineFill(batch_config, body,
+                               [](const Recording& recording, const EstimatorConfig& c, const RigidBody& b,
+                                  std::vector<Estimate>* estimates, std::string* error) {
+                                 return SmoothBatch(recording, c, b, estimates, error);
+                               })});
     protocol.history_s = request.history_s;
   }
   std::vector<NamedFillMethod> methods;
@@ -466,7 +462,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       if (it == all.end()) {
         return Fail(2, "--methods: unknown method '" + name +
                            "' for a real capture (hold, cv, rigid, spline, ekf, window, ekf_smoothed, "
-                           "window_smoothed)",
+                           "window_smoothed, batch)",
                     exit_code, error);
       }
       methods.push_back(*it);

@@ -236,8 +236,12 @@ bool RunGapProtocol(const Recording& body, const std::string& file_name,
         for (const NamedFillMethod& method : methods) {
           RmseAccumulator rmse;
           int unfilled = 0;
+          std::vector<double> trial_rmse_m;
           for (const GapTrial& trial : trials) {
-            RunGapTrial(body, trial, options, method.fill, &rmse, &unfilled);
+            RmseAccumulator trial_rmse;
+            RunGapTrial(body, trial, options, method.fill, &trial_rmse, &unfilled);
+            rmse.AddSquared(trial_rmse.sum_sq(), trial_rmse.count());
+            if (trial_rmse.count() > 0) trial_rmse_m.push_back(trial_rmse.Rmse());
           }
           GapResultRow row;
           row.file = file_name;
@@ -248,6 +252,14 @@ bool RunGapProtocol(const Recording& body, const std::string& file_name,
           row.n = static_cast<int>(trials.size());
           row.hidden_marker_rmse_m = rmse.Rmse();
           row.unfilled_samples = unfilled;
+          const double k = static_cast<double>(trial_rmse_m.size());
+          if (k > 0) {
+            double sum = 0.0, sum_sq = 0.0;
+            for (double r : trial_rmse_m) sum += r;
+            row.trial_rmse_mean_m = sum / k;
+            for (double r : trial_rmse_m) sum_sq += (r - row.trial_rmse_mean_m) * (r - row.trial_rmse_mean_m);
+            row.trial_rmse_ci95_m = k > 1 ? 1.96 * std::sqrt(sum_sq / (k - 1) / k) : 0.0;
+          }
           rows->push_back(std::move(row));
         }
       }

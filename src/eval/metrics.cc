@@ -103,7 +103,8 @@ std::string FormatGapCsvRow(const GapResultRow& row) {
   std::ostringstream out;
   out << CsvField(row.file) << ',' << CsvField(row.body) << ',' << row.hidden << ','
       << FormatNumber(row.gap_s) << ',' << CsvField(row.method) << ',' << row.n << ','
-      << FormatNumber(row.hidden_marker_rmse_m);
+      << FormatNumber(row.hidden_marker_rmse_m) << ',' << FormatNumber(row.trial_rmse_mean_m) << ','
+      << FormatNumber(row.trial_rmse_ci95_m);
   return out.str();
 }
 

@@ -64,6 +64,19 @@ Recording ApplyHiddenMask(const Recording& body, const HiddenMask& hidden) {
   return out;
 }
 
+Recording FillFromEstimates(const Recording& input, const HiddenMask& hidden,
+                            const std::vector<Estimate>& estimates) {
+  Recording filled = input;
+  const int frames = std::min<int>(filled.num_frames(), static_cast<int>(estimates.size()));
+  for (int f = 0; f < frames; ++f) {
+    if (estimates[f].status == EstimateStatus::kUninitialized) continue;
+    for (int m = 0; m < filled.num_markers(); ++m) {
+      if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
+    }
+  }
+  return filled;
+}
+
 Recording FillHold(const Recording& body, const HiddenMask& hidden) {
   CheckSizes(body, hidden);
   Recording out = body;

@@ -16,8 +16,17 @@
 #include "mocap/app/tracking_job.h"
 #include "mocap/app/worker_pool.h"
 
-DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-window smoother) "
-              "or ekf (the paper's extended Kalman filter, the baseline)");
+DEFINE_string(mode, "window", "estimator: window (the Ceres fixed-lag sliding-window smoother), "
+              "ekf (the paper's extended Kalman filter, the baseline) or batch (offline input only: "
+              "the whole capture as one Ceres problem, one state per frame, solved in overlapping "
+              "chunks; docs/formulation_batch.md); --output=*.c3d defaults to batch unless "
+              "--mode or --smooth is given");
+DEFINE_double(batch_chunk_s, 30.0, "batch: length of the chunks a long capture is solved in, s "
+              "(> --batch_overlap_s)");
+DEFINE_double(batch_overlap_s, 2.0, "batch: overlap of consecutive chunks, s (>= 0; each output "
+              "frame is at least half of it from a chunk end)");
+DEFINE_int32(batch_noise_passes, 1, "batch: re-estimations of the motion prior's intensity from the "
+             "seen frames, each followed by a solve (0..10; 0: the model's configured noise)");
 DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2; spatial bodies "
              "default to 20 unless given)");
 DEFINE_double(max_solve_ms, 5.0, "window: budget of a whole tick (solve and covariance), ms; a "
@@ -115,8 +124,12 @@ int main(int argc, char** argv) {
       "gap-filled C3D (--output=*.c3d, C3D input): the selected bodies' missing samples get the\n"
       "estimated marker (residual word 0: computed, not measured) from the first initialised\n"
       "tick on; every other byte is copied unchanged. With --rate_hz > 0 only the newest frame\n"
-      "of each tick is filled. Add --smooth to fill from the two-filter smoother, which also\n"
-      "uses the frames after each gap (docs/smoothing.md; unicycle or constant_velocity_3d).\n"
+      "of each tick is filled. The filled samples come from --mode=batch (the whole capture as\n"
+      "one Ceres problem, one state per frame; docs/formulation_batch.md) unless --mode or\n"
+      "--smooth (the two-filter smoother, docs/smoothing.md) is given.\n"
+      "batch (--mode=batch, offline input only): one estimate per frame from every frame before\n"
+      "and after it; long captures in chunks of --batch_chunk_s overlapping by --batch_overlap_s,\n"
+      "progress (pass, chunk) on stderr; no pose covariance (cov_* columns empty).\n"
       "live view (--serve=127.0.0.1:8080, then open http://127.0.0.1:8080/): the bodies in 3D with\n"
       "measured and predicted markers, axes, the 95% position ellipse and a trail, a panel per body\n"
       "(status, markers, tick-time histogram) and the frame counters; a file input is replayed at\n"
@@ -136,10 +149,18 @@ int main(int argc, char** argv) {
   std::string error;
   mocap::TrackingJobOptions job;
   mocap::EstimatorConfig& config = job.config;
-  config.mode = FLAGS_mode;
-  // A gap-filled C3D fills every frame: one tick per frame unless --rate_hz is given.
+  // A gap-filled C3D is filled by the batch smoother unless a mode (or --smooth) is asked for.
   const bool to_c3d = mocap::IsC3dPath(FLAGS_output);
-  config.rate_hz = (to_c3d || FLAGS_smooth) && !FlagGiven("rate_hz") ? 0.0 : FLAGS_rate_hz;
+  config.mode = to_c3d && !FlagGiven("mode") && !FLAGS_smooth ? "batch" : FLAGS_mode;
+  const bool batch = config.mode == "batch";
+  // A gap-filled C3D fills every frame: one tick per frame unless --rate_hz is given.
+  config.rate_hz = (to_c3d || FLAGS_smooth || batch) && !FlagGiven("rate_hz") ? 0.0 : FLAGS_rate_hz;
+  config.batch.chunk_s = FLAGS_batch_chunk_s;
+  config.batch.overlap_s = FLAGS_batch_overlap_s;
+  config.batch.noise_passes = FLAGS_batch_noise_passes;
+  if (!config.batch.IsValid(&error)) {
+    return Fail(mocap::kExitUsage, error + " (--batch_chunk_s, --batch_overlap_s, --batch_noise_passes)");
+  }
   if (FLAGS_smooth && config.rate_hz != 0.0) {
     return Fail(mocap::kExitUsage, "--smooth gives one estimate per frame: leave --rate_hz out (or 0)");
   }
@@ -147,7 +168,7 @@ int main(int argc, char** argv) {
   // --gate_chi2 and --lost_timeout_s reach every model (the factory copies them);
   // an unset gate keeps each EKF's own (2 dof planar, 3 dof spatial).
   if (FlagGiven("gate_chi2")) {
-    if (FLAGS_mode == "window") {
+    if (config.mode != "ekf") {
       return Fail(mocap::kExitUsage, "--gate_chi2 is the EKF's gate (--mode=ekf); the window "
                                      "rejects markers by its residual and robust loss");
     }
@@ -167,8 +188,10 @@ int main(int argc, char** argv) {
     window->loss_scale_m = FLAGS_loss_scale_m;
     window->loss_type = loss_type;
   }
-  if (FLAGS_mode != "ekf" && FLAGS_mode != "window") {
-    return Fail(mocap::kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf or window");
+  config.batch.loss_scale_m = FLAGS_loss_scale_m;
+  config.batch.loss_type = loss_type;
+  if (config.mode != "ekf" && config.mode != "window" && !batch) {
+    return Fail(mocap::kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf, window or batch");
   }
   config.spatial = FLAGS_model == "constant_velocity_3d";
   if (!config.spatial && !mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {

@@ -21,9 +21,9 @@ DEFINE_string(input, "", "real capture (.c3d or marker .csv) for the gap protoco
 DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:*");
 DEFINE_string(markers, "", "body selection: comma-separated marker labels");
 DEFINE_string(methods, "", "comma-separated methods (default: all for --cases; the references "
-              "plus ekf, window, ekf_smoothed and window_smoothed for --input). Known: ekf, window, "
+              "plus ekf, window, ekf_smoothed, window_smoothed and batch for --input). Known: ekf, window, "
               "window_no_distance, window_no_prior, window_no_robust, hold, cv, rigid, spline "
-              "(offline); --input only: ekf_smoothed, window_smoothed (offline)");
+              "(offline); --input only: ekf_smoothed, window_smoothed, batch (offline)");
 DEFINE_string(format, "table", "output: table (aligned text) or csv");
 DEFINE_string(plots, "", "folder to write SVG figures to (created if absent)");
 DEFINE_uint64(seed, 1, "seed of the simulated drives and of the random gap draw");
@@ -56,7 +56,8 @@ int main(int argc, char** argv) {
       "      gaps; the hidden-marker RMSE over all hidden samples is reported.\n"
       "spline uses frames after the gap (offline) and is marked so in every table, as are\n"
       "ekf_smoothed and window_smoothed: the estimator run forward and over the time-reversed\n"
-      "capture, fused frame by frame (two-filter smoother), given the same frames as spline.");
+      "capture, fused frame by frame (two-filter smoother), given the same frames as spline,\n"
+      "and batch: the whole capture as one Ceres problem (docs/formulation_batch.md).");
   gflags::SetVersionString("0.1.0");
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {

@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 
+#include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/window_smoother.h"
@@ -16,7 +17,10 @@
 namespace mocap {
 
 struct EstimatorConfig {
-  std::string mode = "ekf";  // "ekf" (the paper's baseline) or "window"
+  // "ekf" (the paper's baseline), "window", or "batch" (offline, the whole
+  // capture as one problem: SmoothBatch of batch_smoother.h, not a per-tick
+  // Estimator; CreateEstimator refuses it).
+  std::string mode = "ekf";
   PlanarModelOptions model;  // truck | unicycle and their noise
   double rate_hz = 10.0;     // tick rate; 0 = every frame
 
@@ -38,6 +42,8 @@ struct EstimatorConfig {
   ConstantVelocity3dOptions model_3d;
   EkfOptions ekf_3d = DefaultEkfOptions<ConstantVelocity3dModel>();
   WindowOptions window_3d = DefaultWindowOptions<ConstantVelocity3dModel>();
+  // --mode=batch, every model (its marker_noise_stddev_m is overwritten as above).
+  BatchOptions batch;
 
   bool IsValid(std::string* error) const;
 };

@@ -22,7 +22,7 @@ inline constexpr const char kPaperCaseCsvHeader[] =
     "mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,p99_solve_us";
 // Header of `mocap_evaluate --input=FILE --format=csv`.
 inline constexpr const char kGapProtocolCsvHeader[] =
-    "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m";
+    "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m,trial_rmse_mean_m,trial_rmse_ci95_m";
 
 // Nearest-rank percentile (see above) of the values, p in [0, 100]; NaN when empty.
 double PercentileNearestRank(std::vector<double> values, double percentile);
@@ -80,6 +80,11 @@ struct GapResultRow {
   // Hidden samples the method left unfilled (not finite); they are excluded
   // from the RMSE and reported here so that a method cannot hide them.
   int unfilled_samples = 0;
+  // The RMSE of each trial on its own: their mean and the half-width of its
+  // normal 95 % interval (1.96 s / sqrt(n), s the sample standard deviation
+  // over the trials; 0 with one trial), m.
+  double trial_rmse_mean_m = 0.0;
+  double trial_rmse_ci95_m = 0.0;
 };
 
 // Row for kGapProtocolCsvHeader (no newline). Fields containing a comma or a

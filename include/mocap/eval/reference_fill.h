@@ -38,6 +38,7 @@
 
 #include <Eigen/Core>
 
+#include "mocap/core/estimate.h"
 #include "mocap/core/recording.h"
 
 namespace mocap {
@@ -92,6 +93,12 @@ Recording FillRigid(const Recording& body_with_hidden, const HiddenMask& hidden,
                     const ReferenceFillOptions& options);
 Recording FillSpline(const Recording& body_with_hidden, const HiddenMask& hidden,
                      const ReferenceFillOptions& options);
+
+// Each hidden sample of body_with_hidden set to the estimate's marker of its
+// frame (estimates[f] describes frame f); uninitialised frames, and frames
+// past the end of estimates, leave it unfilled (the protocol counts them).
+Recording FillFromEstimates(const Recording& body_with_hidden, const HiddenMask& hidden,
+                            const std::vector<Estimate>& estimates);
 
 // hold, cv, rigid, spline (in that order) as named methods; rigid uses the layout.
 std::vector<NamedFillMethod> ReferenceFillMethods(

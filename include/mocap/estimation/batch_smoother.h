@@ -1,0 +1,188 @@
+// Offline gap filling as one Ceres problem over the whole capture
+// (--mode=batch), written once for every state model (state_model.h:
+// TruckModel, UnicycleModel, ConstantVelocity3dModel). The math is in
+// docs/formulation_batch.md.
+//
+// One state per frame (every frame of the capture, no decimation) on the
+// model's StateManifold; factors, all existing ones:
+//   - the model's process factor between consecutive frames
+//     (ProcessFactor<Model>: white-noise acceleration on the model's manifold
+//     for the unicycle and constant_velocity_3d models, the truck's
+//     command-driven pose random walk), its whitening scaled per tangent
+//     component by an intensity estimated from the seen frames (below);
+//   - a marker observation for every seen marker (MarkerObservationFactor<Model>)
+//     with a robust loss (Huber or Cauchy, scale in metres);
+//   - a weak prior on the first state of each chunk (MarginalizationPrior's
+//     Initial form, at the initialisation) so that a chunk without markers
+//     stays well posed.
+// The layout is the calibration the tracking job made, held constant (one
+// kMarkerDim block per marker); the truck's actuator model is held at its fit.
+//
+// Process intensity: a first solve with the model's configured noise; then,
+// over the steps between two frames where every marker is seen (if there are
+// none, where at least kMinMarkersForFit are), the mean of e_i^2 / C_ii per
+// tangent component i (e the unwhitened process residual at the solution, C
+// the model's ProcessCovariance over the step) gives a scale s_i; the
+// covariance becomes D C D with D = diag(sqrt(s_i)) (S' = S D^-1). The marker
+// noise is re-estimated from the same frames (the residual sum of squares over
+// its degrees of freedom, observations less kPoseTangentSize per frame); then
+// the problem is solved again (noise_passes times). Nothing is tuned to a capture.
+//
+// Initialisation: the model's pose fit (FitPose) of every frame where at least
+// kMinMarkersForFit markers are seen, interpolated on the manifold
+// (x_a [+] alpha (x_b [-] x_a)) through the frames without one; held before the
+// first and after the last fit.
+//
+// Long captures: overlapping chunks of chunk_s with overlap_s; each chunk is
+// its own problem (bounded memory), and a frame in an overlap takes the
+// estimate of the chunk whose boundary is farther from it (the cut at the
+// overlap's midpoint), so each output frame is at least overlap_s / 2 from a
+// chunk end. The intensity is estimated once over the whole capture (first
+// pass over every chunk) so that every chunk uses the same prior.
+//
+// Output: one Estimate per frame as the other modes give (pose, velocity,
+// every marker with its source: seen markers measured and unchanged, the
+// others predicted from the state). No covariance (covariance_valid = false):
+// the marginals of a banded system are cheap but not written yet.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "mocap/core/estimate.h"
+#include "mocap/core/recording.h"
+#include "mocap/estimation/window_smoother.h"  // RobustLossType
+#include "mocap/model/constant_velocity_3d_model.h"
+#include "mocap/model/rigid_body.h"
+#include "mocap/model/state_model.h"
+#include "mocap/model/truck_model.h"
+#include "mocap/model/unicycle_model.h"
+
+namespace mocap {
+
+// The options every model's batch shares.
+struct BatchOptions {
+  // Chunk length and the overlap of consecutive chunks, s (overlap < chunk).
+  double chunk_s = 30.0;
+  double overlap_s = 2.0;
+  // Marker position noise, standard deviation per axis, m.
+  double marker_noise_stddev_m = 0.001;
+  // Robust loss on the marker observations; its scale is a marker error, m.
+  RobustLossType loss_type = RobustLossType::kHuber;
+  double loss_scale_m = 0.005;
+  // A seen marker whose residual after the solve exceeds this is reported as
+  // rejected (markers_rejected) and its position as predicted, m.
+  double outlier_gate_m = 0.02;
+  // Re-estimations of the process intensity from the seen frames (0: the
+  // model's configured noise as it is).
+  int noise_passes = 1;
+  // With each re-estimation also estimate the marker noise from the residuals
+  // of the seen markers (else marker_noise_stddev_m throughout).
+  bool estimate_marker_noise = true;
+  // Levenberg-Marquardt iterations per solve.
+  int max_iterations = 50;
+  // Prior of each chunk's first state around its initialisation: the model's
+  // InitialStddev of these, times first_state_stddev_scale (weak: the markers
+  // decide).
+  InitialUncertainty init;
+  double first_state_stddev_scale = 100.0;
+
+  bool IsValid(std::string* error) const;
+};
+
+template <class Model>
+struct BatchSmootherOptions : BatchOptions {
+  using ModelOptions = typename Model::Options;
+  ModelOptions model;
+  bool IsValid(std::string* error) const {
+    return BatchOptions::IsValid(error) && model.IsValid(error);
+  }
+};
+
+// What a batch run did.
+struct BatchSummary {
+  int frames = 0;
+  int chunks = 0;
+  int solves = 0;
+  int iterations = 0;           // over every solve
+  double solve_ms = 0.0;        // over every solve
+  // The per-component scale of the process covariance (tangent order), from
+  // the seen frames; all ones when not estimated.
+  Eigen::VectorXd process_noise_scale;
+  int noise_steps = 0;          // the steps it was estimated from
+  double marker_noise_m = 0.0;  // the marker noise of the last solve, m
+  bool converged = true;        // every solve ended with a usable solution
+};
+
+// Called before each chunk's solve: pass (1 .. noise_passes + 1), chunk (1 .. chunks).
+using BatchProgress = std::function<void(int pass, int passes, int chunk, int chunks)>;
+
+template <class Model>
+class BatchSmoother {
+ public:
+  using Options = BatchSmootherOptions<Model>;
+  static constexpr int kStateSize = Model::kStateSize;
+  static constexpr int kTangentSize = Model::kTangentSize;
+  static constexpr int kMarkerDim = Model::kMarkerDim;
+  static constexpr int kParamSize = Model::kParamSize;
+  using StateVector = Eigen::Matrix<double, kStateSize, 1>;
+  using TangentVector = Eigen::Matrix<double, kTangentSize, 1>;
+
+  // Checks the options and the body (at least kMinMarkersForFit markers);
+  // nullptr with *error.
+  static std::unique_ptr<BatchSmoother> Create(const Options& options, const RigidBody& body,
+                                               std::string* error);
+
+  // One estimate per frame of body_recording (the body's markers in its label
+  // order; controls for the truck). False with *error for a recording whose
+  // markers do not match the body, with no frame a pose can be fitted on, or
+  // whose times do not increase.
+  bool Smooth(const Recording& body_recording, std::vector<Estimate>* estimates, std::string* error,
+              const BatchProgress& progress = nullptr);
+
+  const BatchSummary& summary() const { return summary_; }
+
+ private:
+  BatchSmoother(const Options& options, const RigidBody& body);
+  struct Chunk {
+    int first = 0;  // frames [first, end)
+    int end = 0;
+  };
+  std::vector<Chunk> MakeChunks(const Recording& recording) const;
+  // Solves frames [chunk.first, chunk.end) from states (initialisation in,
+  // solution out, indexed by frame).
+  bool SolveChunk(const Recording& recording, const Chunk& chunk, std::vector<StateVector>* states);
+  void EstimateNoiseScale(const Recording& recording, const std::vector<StateVector>& states);
+  Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x) const;
+
+  Options options_;
+  RigidBody body_;
+  std::vector<Eigen::Matrix<double, kMarkerDim, 1>> layout_m_;
+  Eigen::Matrix<double, kParamSize, 1> params_;
+  ControlHistory controls_;
+  TangentVector noise_scale_ = TangentVector::Ones();
+  // The marker noise in use (estimated within these bounds), m.
+  static constexpr double kMinMarkerNoiseM = 1e-5;
+  static constexpr double kMaxMarkerNoiseM = 0.05;
+  double marker_noise_m_ = 0.001;
+  BatchSummary summary_;
+};
+
+extern template class BatchSmoother<TruckModel>;
+extern template class BatchSmoother<UnicycleModel>;
+extern template class BatchSmoother<ConstantVelocity3dModel>;
+
+struct EstimatorConfig;
+
+// The batch for the model of `config` (the one switch on the model):
+// config.batch with the shared marker noise, config's model options. False
+// with *error (the truck model without controls, bad options, see Smooth).
+bool SmoothBatch(const Recording& body_recording, const EstimatorConfig& config, const RigidBody& body,
+                 std::vector<Estimate>* estimates, std::string* error,
+                 const BatchProgress& progress = nullptr, BatchSummary* summary = nullptr);
+
+}  // namespace mocap

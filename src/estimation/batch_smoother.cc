@@ -1,0 +1,388 @@
+#include "mocap/estimation/batch_smoother.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <ceres/loss_function.h>
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+#include <glog/logging.h>
+
+#include "cost_functions/marginalization_prior.h"
+#include "cost_functions/marker_observation_factor.h"
+#include "cost_functions/process_factor.h"
+#include "cost_functions/state_manifold.h"
+#include "mocap/core/math.h"
+#include "mocap/estimation/estimator_factory.h"
+
+namespace mocap {
+
+bool BatchOptions::IsValid(std::string* error) const {
+  if (!Positive(chunk_s) || !std::isfinite(overlap_s) || overlap_s < 0.0 || overlap_s >= chunk_s) {
+    *error = "batch: chunk_s must be > 0 s and 0 <= overlap_s < chunk_s, got chunk_s " +
+             std::to_string(chunk_s) + ", overlap_s " + std::to_string(overlap_s);
+    return false;
+  }
+  if (!Positive(marker_noise_stddev_m) || !Positive(loss_scale_m) || !Positive(outlier_gate_m)) {
+    *error = "batch: marker noise, loss scale and outlier gate must be > 0 m";
+    return false;
+  }
+  if (noise_passes < 0 || noise_passes > 10) {
+    *error = "batch: noise_passes must be in 0..10, got " + std::to_string(noise_passes);
+    return false;
+  }
+  if (max_iterations < 1) {
+    *error = "batch: max_iterations must be >= 1, got " + std::to_string(max_iterations);
+    return false;
+  }
+  if (!Positive(first_state_stddev_scale)) {
+    *error = "batch: first_state_stddev_scale must be > 0";
+    return false;
+  }
+  return init.IsValid(error);
+}
+
+template <class Model>
+std::unique_ptr<BatchSmoother<Model>> BatchSmoother<Model>::Create(const Options& options,
+                                                                   const RigidBody& body,
+                                                                   std::string* error) {
+  CHECK(error != nullptr);
+  if (!options.IsValid(error)) return nullptr;
+  if (body.num_markers() < Model::kMinMarkersForFit) {
+    *error = "batch: the " + std::string(Model::kName) + " model needs a body of at least " +
+             std::to_string(Model::kMinMarkersForFit) + " markers, got " +
+             std::to_string(body.num_markers());
+    return nullptr;
+  }
+  return std::unique_ptr<BatchSmoother>(new BatchSmoother(options, body));
+}
+
+template <class Model>
+BatchSmoother<Model>::BatchSmoother(const Options& options, const RigidBody& body)
+    : options_(options), body_(body) {
+  for (int i = 0; i < body.num_markers(); ++i) {
+    layout_m_.push_back(body.marker_body_m(i).template head<kMarkerDim>());
+  }
+  params_.setZero();
+  if constexpr (kParamSize > 0) Model::InitialParams(options.model, params_.data());
+}
+
+template <class Model>
+std::vector<typename BatchSmoother<Model>::Chunk> BatchSmoother<Model>::MakeChunks(
+    const Recording& recording) const {
+  std::vector<Chunk> chunks;
+  const int n = recording.num_frames();
+  int first = 0;
+  while (true) {
+    Chunk chunk;
+    chunk.first = first;
+    chunk.end = first + 1;
+    const double end_s = recording.time_s(first) + options_.chunk_s;
+    while (chunk.end < n && recording.time_s(chunk.end) < end_s) ++chunk.end;
+    // A short remainder joins this chunk rather than making a chunk of its own.
+    if (chunk.end < n && recording.time_s(n - 1) - recording.time_s(chunk.end) < options_.overlap_s) {
+      chunk.end = n;
+    }
+    chunks.push_back(chunk);
+    if (chunk.end >= n) break;
+    int next = chunk.end - 1;
+    const double overlap_start_s = recording.time_s(chunk.end - 1) - options_.overlap_s;
+    while (next > first + 1 && recording.time_s(next - 1) >= overlap_start_s) --next;
+    first = std::max(next, first + 1);
+  }
+  return chunks;
+}
+
+template <class Model>
+bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& chunk,
+                                      std::vector<StateVector>* states) {
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  StateManifold<Model> manifold;
+  const double loss_scale = options_.loss_scale_m / marker_noise_m_;  // whitened
+  std::unique_ptr<ceres::LossFunction> loss;
+  if (options_.loss_type == RobustLossType::kHuber) {
+    loss = std::make_unique<ceres::HuberLoss>(loss_scale);
+  } else {
+    loss = std::make_unique<ceres::CauchyLoss>(loss_scale);
+  }
+  const Eigen::Matrix<double, kMarkerDim, kMarkerDim> marker_sqrt_information =
+      Eigen::Matrix<double, kMarkerDim, kMarkerDim>::Identity() / marker_noise_m_;
+  const Eigen::Matrix<double, kTangentSize, kTangentSize> unscale =
+      noise_scale_.cwiseSqrt().cwiseInverse().asDiagonal();
+
+  for (auto& marker : layout_m_) {
+    problem.AddParameterBlock(marker.data(), kMarkerDim);
+    problem.SetParameterBlockConstant(marker.data());
+  }
+  if constexpr (kParamSize > 0) {
+    problem.AddParameterBlock(params_.data(), kParamSize);
+    problem.SetParameterBlockConstant(params_.data());
+  }
+  for (int f = chunk.first; f < chunk.end; ++f) {
+    double* x = (*states)[f].data();
+    problem.AddParameterBlock(x, kStateSize, &manifold);
+    if (f == chunk.first) {
+      problem.AddResidualBlock(MarginalizationPrior<Model>::Initial(
+                                   x, options_.first_state_stddev_scale * Model::InitialStddev(options_.init)),
+                               nullptr, x);
+    } else {
+      double* previous = (*states)[f - 1].data();
+      const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
+      ceres::CostFunction* process = ProcessFactor<Model>::Create(
+          Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s,
+          ProcessSqrtInformation<Model>(options_.model, dt_s) * unscale);
+      if constexpr (kParamSize > 0) {
+        problem.AddResidualBlock(process, nullptr, previous, x, params_.data());
+      } else {
+        problem.AddResidualBlock(process, nullptr, previous, x);
+      }
+    }
+    for (int m = 0; m < recording.num_markers(); ++m) {
+      if (!recording.IsSeen(f, m)) continue;
+      const Eigen::Matrix<double, kMarkerDim, 1> z = recording.Position(f, m).template head<kMarkerDim>();
+      problem.AddResidualBlock(MarkerObservationFactor<Model>::Create(z, marker_sqrt_information),
+                               loss.get(), x, layout_m_[m].data());
+    }
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  solver_options.max_num_iterations = options_.max_iterations;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary solver_summary;
+  ceres::Solve(solver_options, &problem, &solver_summary);
+  ++summary_.solves;
+  summary_.iterations += static_cast<int>(solver_summary.iterations.size());
+  summary_.solve_ms += 1e3 * solver_summary.total_time_in_seconds;
+  const bool usable = solver_summary.IsSolutionUsable();
+  summary_.converged = summary_.converged && usable;
+  return usable;
+}
+
+template <class Model>
+void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
+                                              const std::vector<StateVector>& states) {
+  // The steps between frames where every marker is seen, else where a pose fit is possible.
+  for (const int min_seen : {recording.num_markers(), Model::kMinMarkersForFit}) {
+    TangentVector sum = TangentVector::Zero();
+    int steps = 0;
+    for (int f = 1; f < recording.num_frames(); ++f) {
+      if (recording.FrameAt(f - 1).NumSeen() < min_seen || recording.FrameAt(f).NumSeen() < min_seen) {
+        continue;
+      }
+      const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
+      TangentVector e;
+      Model::ProcessError(states[f - 1].data(), states[f].data(), params_.data(),
+                          Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s,
+                          e.data());
+      const TangentVector variance = Model::ProcessCovariance(options_.model, dt_s).diagonal();
+      sum += e.cwiseAbs2().cwiseQuotient(variance);
+      ++steps;
+    }
+    if (steps == 0) continue;
+    // Relative to the configured covariance (whatever earlier passes found).
+    noise_scale_ = (sum / steps).cwiseMax(1e-8).cwiseMin(1e8);
+    summary_.noise_steps = steps;
+    if (!options_.estimate_marker_noise) return;
+    // The marker noise from the residuals of the same frames, less the pose's
+    // degrees of freedom of each frame.
+    double squared_m2 = 0.0;
+    int components = 0, frames = 0;
+    for (int f = 0; f < recording.num_frames(); ++f) {
+      if (recording.FrameAt(f).NumSeen() < min_seen) continue;
+      ++frames;
+      for (int m = 0; m < recording.num_markers(); ++m) {
+        if (!recording.IsSeen(f, m)) continue;
+        Eigen::Matrix<double, kMarkerDim, 1> world;
+        Model::MarkerWorld(states[f].data(), layout_m_[m].data(), world.data());
+        const double r2 = (recording.Position(f, m).template head<kMarkerDim>() - world).squaredNorm();
+        if (r2 > options_.outlier_gate_m * options_.outlier_gate_m) continue;
+        squared_m2 += r2;
+        components += kMarkerDim;
+      }
+    }
+    const int dof = components - frames * Model::kPoseTangentSize;
+    if (dof > 0) marker_noise_m_ = std::clamp(std::sqrt(squared_m2 / dof), kMinMarkerNoiseM, kMaxMarkerNoiseM);
+    return;
+  }
+}
+
+template <class Model>
+Estimate BatchSmoother<Model>::MakeEstimate(const Recording& recording, int frame,
+                                            const StateVector& x) const {
+  Estimate e;
+  e.time_s = recording.time_s(frame);
+  Model::FillPose(x.data(), params_.data(), Model::InputAt(controls_, options_.model, e.time_s),
+                  &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
+  e.covariance_valid = false;
+  const int m = recording.num_markers();
+  e.marker_world_m.assign(m, Eigen::Vector3d::Zero());
+  e.marker_source.assign(m, MarkerSource::kPredicted);
+  bool any_measured = false;
+  for (int i = 0; i < m; ++i) {
+    Eigen::Vector3d world = body_.marker_body_m(i);  // planar: the height stays the body's
+    Model::MarkerWorld(x.data(), layout_m_[i].data(), world.data());
+    e.marker_world_m[i] = world;
+    if (!recording.IsSeen(frame, i)) continue;
+    const Eigen::Vector3d seen = recording.Position(frame, i);
+    if ((seen.template head<kMarkerDim>() - world.template head<kMarkerDim>()).norm() >
+        options_.outlier_gate_m) {
+      ++e.markers_rejected;
+      continue;
+    }
+    e.marker_world_m[i] = seen;
+    e.marker_source[i] = MarkerSource::kMeasured;
+    any_measured = true;
+  }
+  e.status = any_measured ? EstimateStatus::kTracking : EstimateStatus::kPredicted;
+  return e;
+}
+
+template <class Model>
+bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estimate>* estimates,
+                                  std::string* error, const BatchProgress& progress) {
+  CHECK(estimates != nullptr && error != nullptr);
+  estimates->clear();
+  summary_ = BatchSummary();
+  noise_scale_.setOnes();
+  marker_noise_m_ = options_.marker_noise_stddev_m;
+  const int n = recording.num_frames();
+  if (recording.num_markers() != body_.num_markers()) {
+    *error = "batch: the recording has " + std::to_string(recording.num_markers()) +
+             " markers, the body " + std::to_string(body_.num_markers());
+    return false;
+  }
+  if (n == 0) {
+    *error = "batch: the recording has no frames";
+    return false;
+  }
+  for (int f = 1; f < n; ++f) {
+    if (!(recording.time_s(f) > recording.time_s(f - 1))) {
+      *error = "batch: frame times must increase: frame " + std::to_string(f) + " at " +
+               std::to_string(recording.time_s(f)) + " s after " + std::to_string(recording.time_s(f - 1)) + " s";
+      return false;
+    }
+  }
+  controls_ = ControlHistory();
+  for (int f = 0; f < n; ++f) {
+    if (const auto controls = recording.controls(f)) controls_.Add(recording.time_s(f), *controls);
+  }
+  if (kParamSize > 0 && controls_.empty()) {
+    *error = std::string("batch: the ") + Model::kName + " model needs the controls in the recording";
+    return false;
+  }
+
+  // Initialisation: pose fits where enough markers are seen, interpolated between.
+  std::vector<StateVector> initial(n, StateVector::Zero());
+  std::vector<int> fitted;
+  for (int f = 0; f < n; ++f) {
+    const Frame frame = recording.FrameAt(f);
+    std::string fit_error;
+    double rms_m = 0.0;
+    if (frame.NumSeen() >= Model::kMinMarkersForFit &&
+        Model::FitPose(body_, frame, initial[f].data(), &rms_m, &fit_error) && rms_m < options_.outlier_gate_m) {
+      fitted.push_back(f);
+    }
+  }
+  if (fitted.empty()) {
+    *error = "batch: no frame has the " + std::to_string(Model::kMinMarkersForFit) +
+             " markers a pose fit needs (a fit within " + std::to_string(options_.outlier_gate_m) + " m)";
+    return false;
+  }
+  for (size_t i = 0; i + 1 <= fitted.size(); ++i) {
+    const int a = fitted[i];
+    const int b = i + 1 < fitted.size() ? fitted[i + 1] : n;
+    if (i == 0) {
+      for (int f = 0; f < a; ++f) initial[f] = initial[a];
+    }
+    if (b == n) {
+      for (int f = a + 1; f < n; ++f) initial[f] = initial[a];
+      break;
+    }
+    TangentVector d;
+    Model::Minus(initial[b].data(), initial[a].data(), d.data());
+    for (int f = a + 1; f < b; ++f) {
+      const double alpha = (recording.time_s(f) - recording.time_s(a)) / (recording.time_s(b) - recording.time_s(a));
+      const TangentVector step = alpha * d;
+      Model::Plus(initial[a].data(), step.data(), initial[f].data());
+    }
+  }
+
+  const std::vector<Chunk> chunks = MakeChunks(recording);
+  summary_.frames = n;
+  summary_.chunks = static_cast<int>(chunks.size());
+  const int passes = options_.noise_passes + 1;
+  std::vector<StateVector> solution(n);
+  for (int pass = 1; pass <= passes; ++pass) {
+    for (size_t c = 0; c < chunks.size(); ++c) {
+      if (progress) progress(pass, passes, static_cast<int>(c) + 1, static_cast<int>(chunks.size()));
+      std::vector<StateVector> states = initial;  // each chunk from the initialisation
+      if (!SolveChunk(recording, chunks[c], &states)) {
+        *error = "batch: the solve of chunk " + std::to_string(c + 1) + " of " + std::to_string(chunks.size()) +
+                 " failed";
+        return false;
+      }
+      // Frames of the chunk up to the middle of its overlap with the next.
+      const int from = c == 0 ? chunks[c].first : (chunks[c].first + chunks[c - 1].end) / 2;
+      const int to = c + 1 == chunks.size() ? chunks[c].end : (chunks[c + 1].first + chunks[c].end) / 2;
+      for (int f = from; f < to; ++f) solution[f] = states[f];
+    }
+    if (pass < passes) EstimateNoiseScale(recording, solution);
+  }
+  summary_.process_noise_scale = noise_scale_;
+  summary_.marker_noise_m = marker_noise_m_;
+  estimates->reserve(n);
+  // The solves' time shared evenly over the frames (no frame has a tick of its own).
+  const double solve_us_per_frame = 1e3 * summary_.solve_ms / n;
+  for (int f = 0; f < n; ++f) {
+    estimates->push_back(MakeEstimate(recording, f, solution[f]));
+    estimates->back().solve_us = solve_us_per_frame;
+  }
+  return true;
+}
+
+template class BatchSmoother<TruckModel>;
+template class BatchSmoother<UnicycleModel>;
+template class BatchSmoother<ConstantVelocity3dModel>;
+
+namespace {
+
+template <class Model>
+bool SmoothBatchWith(const Recording& recording, const EstimatorConfig& config,
+                     const typename Model::Options& model, const RigidBody& body,
+                     std::vector<Estimate>* estimates, std::string* error, const BatchProgress& progress,
+                     BatchSummary* summary) {
+  BatchSmootherOptions<Model> options;
+  static_cast<BatchOptions&>(options) = config.batch;
+  options.marker_noise_stddev_m = config.marker_noise_stddev_m;
+  options.model = model;
+  std::unique_ptr<BatchSmoother<Model>> smoother = BatchSmoother<Model>::Create(options, body, error);
+  if (smoother == nullptr) return false;
+  const bool ok = smoother->Smooth(recording, estimates, error, progress);
+  if (summary != nullptr) *summary = smoother->summary();
+  return ok;
+}
+
+}  // namespace
+
+bool SmoothBatch(const Recording& recording, const EstimatorConfig& config, const RigidBody& body,
+                 std::vector<Estimate>* estimates, std::string* error, const BatchProgress& progress,
+                 BatchSummary* summary) {
+  CHECK(estimates != nullptr && error != nullptr);
+  if (config.spatial) {
+    return SmoothBatchWith<ConstantVelocity3dModel>(recording, config, config.model_3d, body, estimates, error,
+                                                    progress, summary);
+  }
+  if (config.model.kind == ProcessModelKind::kTruck) {
+    return SmoothBatchWith<TruckModel>(recording, config, config.model.truck, body, estimates, error, progress,
+                                       summary);
+  }
+  return SmoothBatchWith<UnicycleModel>(recording, config, config.model.unicycle, body, estimates, error,
+                                        progress, summary);
+}
+
+}  // namespace mocap

@@ -1,0 +1,240 @@
+// The batch smoother (--mode=batch): gap filling on a simulated 3D body and a
+// simulated planar truck against the two-filter smoother and the cubic spline,
+// the chunk seams against one unchunked solve, and its refusals.
+#include "mocap/estimation/batch_smoother.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "mocap/estimation/estimator_factory.h"
+#include "mocap/estimation/two_filter_smoother.h"
+#include "mocap/eval/reference_fill.h"
+#include "mocap/model/actuator_fit.h"
+#include "mocap/sim/rigid_body_simulator_3d.h"
+#include "mocap/sim/truck_simulator.h"
+#include "gap_fill_test_util.h"
+
+namespace mocap {
+namespace {
+
+using testing_util::HiddenRmseM;
+using testing_util::TruthMarkers;
+
+// Seen samples are passed through unchanged, as measured; every frame has an estimate.
+void ExpectSeenSamplesUnchanged(const Recording& input, const std::vector<Estimate>& estimates) {
+  ASSERT_EQ(static_cast<int>(estimates.size()), input.num_frames());
+  for (int f = 0; f < input.num_frames(); ++f) {
+    EXPECT_NE(estimates[f].status, EstimateStatus::kUninitialized);
+    EXPECT_FALSE(estimates[f].covariance_valid);
+    for (int m = 0; m < input.num_markers(); ++m) {
+      if (!input.IsSeen(f, m)) {
+        EXPECT_EQ(estimates[f].marker_source[m], MarkerSource::kPredicted);
+        continue;
+      }
+      EXPECT_EQ(estimates[f].marker_source[m], MarkerSource::kMeasured);
+      EXPECT_EQ(estimates[f].marker_world_m[m], input.Position(f, m));
+    }
+  }
+}
+
+// A 4-marker body, one and then two markers hidden for 0.6 s: the batch beats
+// the two-filter smoother and the offline spline on the hidden markers.
+TEST(BatchSmootherTest, SpatialBodyBeatsTwoFilterSmootherAndSpline) {
+  RigidBodySimulator3dOptions options;
+  options.seed = 7;
+  options.num_markers = 4;
+  options.duration_s = 4.0;
+  SimulatedBody3d sim;
+  std::string error;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  for (const std::vector<int>& hidden_markers : {std::vector<int>{0}, std::vector<int>{0, 1}}) {
+    SCOPED_TRACE(std::to_string(hidden_markers.size()) + " hidden");
+    HiddenMask hidden(sim.recording.num_frames(), 4);
+    for (int m : hidden_markers) hidden.HideFrames(m, 200, 260);
+    const Recording input = ApplyHiddenMask(sim.recording, hidden);
+    EstimatorConfig config;
+    config.mode = "window";
+    config.spatial = true;
+    config.rate_hz = 0.0;
+    config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+    config.window_3d.max_solve_ms = 1000.0;  // iterations bound the ticks, not the load
+    std::vector<Estimate> smoothed, batch;
+    ASSERT_TRUE(SmoothOffline(input, config, sim.body, &smoothed, &error)) << error;
+    config.mode = "batch";
+    BatchSummary summary;
+    ASSERT_TRUE(SmoothBatch(input, config, sim.body, &batch, &error, nullptr, &summary)) << error;
+    ExpectSeenSamplesUnchanged(input, batch);
+    EXPECT_EQ(summary.chunks, 1);
+    EXPECT_EQ(summary.solves, 2);  // the configured noise, then the estimated one
+    EXPECT_GT(summary.noise_steps, 300);
+    // The estimated marker noise is the simulated one (0.5 mm) within 20 %.
+    EXPECT_NEAR(summary.marker_noise_m, options.marker_noise_stddev_m, 0.2 * options.marker_noise_stddev_m);
+
+    const auto truth = TruthMarkers(sim);
+    const double batch_rmse = HiddenRmseM(FillFromEstimates(input, hidden, batch), hidden, truth, 3);
+    const double smoothed_rmse = HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, truth, 3);
+    const double spline_rmse = HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truth, 3);
+    std::printf("3D, %zu hidden: batch %.3f mm, two-filter %.3f mm, spline %.3f mm\n", hidden_markers.size(),
+                1e3 * batch_rmse, 1e3 * smoothed_rmse, 1e3 * spline_rmse);
+    EXPECT_LT(batch_rmse, smoothed_rmse);
+    EXPECT_LT(batch_rmse, spline_rmse);
+    // Two or three markers seen hold the body: the fill is at the marker noise.
+    EXPECT_LT(batch_rmse, 2.0 * options.marker_noise_stddev_m);
+  }
+}
+
+// The simulated truck with one marker hidden for 2 s: the batch (unicycle
+// model, and the truck model with its fitted actuators) beats the two-filter
+// smoother (unicycle) and the spline.
+TEST(BatchSmootherTest, PlanarTruckBeatsTwoFilterSmootherAndSpline) {
+  TruckSimulatorOptions options;
+  options.seed = 3;
+  options.duration_s = 12.0;
+  TruckSimulation truck;
+  std::string error;
+  ASSERT_TRUE(SimulateTruck(options, &truck, &error)) << error;
+  HiddenMask hidden(truck.markers.num_frames(), 3);
+  hidden.HideFrames(0, 500, 700);
+  const Recording input = ApplyHiddenMask(truck.markers, hidden);
+
+  EstimatorConfig config;
+  config.mode = "window";
+  config.model.kind = ProcessModelKind::kUnicycle;
+  config.rate_hz = 0.0;
+  config.marker_noise_stddev_m = options.marker_noise_m;
+  config.window.max_solve_ms = 1000.0;
+  config.window.window_ticks = 20;
+  std::vector<Estimate> smoothed, batch_unicycle, batch_truck;
+  ASSERT_TRUE(SmoothOffline(input, config, truck.body, &smoothed, &error)) << error;
+  config.mode = "batch";
+  ASSERT_TRUE(SmoothBatch(input, config, truck.body, &batch_unicycle, &error)) << error;
+  ExpectSeenSamplesUnchanged(input, batch_unicycle);
+
+  ActuatorFitOptions fit_options;
+  fit_options.allow_constant_command = true;
+  ActuatorFitResult fit;
+  ASSERT_TRUE(FitTruckActuatorModel(input, truck.body, fit_options, &fit, &error)) << error;
+  config.model.kind = ProcessModelKind::kTruck;
+  config.model.truck.actuator = fit.model;
+  ASSERT_TRUE(SmoothBatch(input, config, truck.body, &batch_truck, &error)) << error;
+  ExpectSeenSamplesUnchanged(input, batch_truck);
+
+  const double unicycle_rmse =
+      HiddenRmseM(FillFromEstimates(input, hidden, batch_unicycle), hidden, truck.marker_world_true_m, 2);
+  const double truck_rmse =
+      HiddenRmseM(FillFromEstimates(input, hidden, batch_truck), hidden, truck.marker_world_true_m, 2);
+  const double smoothed_rmse =
+      HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, truck.marker_world_true_m, 2);
+  const double spline_rmse =
+      HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truck.marker_world_true_m, 2);
+  std::printf("planar, 1 hidden 2 s: batch unicycle %.3f mm, batch truck %.3f mm, two-filter %.3f mm, "
+              "spline %.3f mm\n",
+              1e3 * unicycle_rmse, 1e3 * truck_rmse, 1e3 * smoothed_rmse, 1e3 * spline_rmse);
+  for (const double batch_rmse : {unicycle_rmse, truck_rmse}) {
+    EXPECT_LT(batch_rmse, smoothed_rmse);
+    EXPECT_LT(batch_rmse, spline_rmse);
+    EXPECT_LT(batch_rmse, 2.0 * options.marker_noise_m);
+  }
+}
+
+// Chunks of 3 s overlapping by 2 s (the default overlap) on a 10 s capture,
+// with a gap of two markers across the first seam: every frame equals the
+// unchunked solve within 0.05 mm (markers) and 0.1 mrad (orientation).
+TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
+  RigidBodySimulator3dOptions options;
+  options.seed = 11;
+  options.num_markers = 4;
+  options.duration_s = 10.0;
+  options.occlusions.push_back({{0, 1}, 1.8, 0.5});
+  SimulatedBody3d sim;
+  std::string error;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  config.batch.chunk_s = 100.0;
+  std::vector<Estimate> whole, chunked;
+  BatchSummary whole_summary, chunked_summary;
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &whole, &error, nullptr, &whole_summary)) << error;
+  config.batch.chunk_s = 3.0;
+  int progress_calls = 0;
+  const BatchProgress progress = [&progress_calls](int, int, int, int) { ++progress_calls; };
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &chunked, &error, progress, &chunked_summary))
+      << error;
+  EXPECT_EQ(whole_summary.chunks, 1);
+  ASSERT_GE(chunked_summary.chunks, 5);
+  EXPECT_EQ(progress_calls, 2 * chunked_summary.chunks);
+  ASSERT_EQ(whole.size(), chunked.size());
+  double max_marker_m = 0.0, max_rotation_rad = 0.0;
+  for (size_t f = 0; f < whole.size(); ++f) {
+    for (int m = 0; m < 4; ++m) {
+      max_marker_m = std::max(max_marker_m, (whole[f].marker_world_m[m] - chunked[f].marker_world_m[m]).norm());
+    }
+    max_rotation_rad =
+        std::max(max_rotation_rad, whole[f].q_world_body.angularDistance(chunked[f].q_world_body));
+  }
+  std::printf("chunk seams: max marker difference %.2e m, rotation %.2e rad\n", max_marker_m, max_rotation_rad);
+  EXPECT_LT(max_marker_m, 5e-5);
+  EXPECT_LT(max_rotation_rad, 1e-4);
+  // The gap across the seam is filled as well as without chunks: at the noise.
+  double sum = 0.0;
+  int n = 0;
+  for (int f = 0; f < sim.recording.num_frames(); ++f) {
+    for (int m : {0, 1}) {
+      if (sim.recording.IsSeen(f, m)) continue;
+      sum += (chunked[f].marker_world_m[m] - sim.truth[f].marker_world_m[m]).squaredNorm();
+      ++n;
+    }
+  }
+  ASSERT_EQ(n, 100);
+  EXPECT_LT(std::sqrt(sum / n), 2.0 * options.marker_noise_stddev_m);
+}
+
+TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {
+  RigidBodySimulator3dOptions options;
+  options.duration_s = 1.0;
+  SimulatedBody3d sim;
+  std::string error;
+  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  std::vector<Estimate> estimates;
+  config.batch.overlap_s = 30.0;  // not below chunk_s
+  EXPECT_FALSE(SmoothBatch(sim.recording, config, sim.body, &estimates, &error));
+  EXPECT_NE(error.find("overlap_s < chunk_s"), std::string::npos) << error;
+  config.batch = BatchOptions();
+  config.batch.noise_passes = -1;
+  EXPECT_FALSE(config.IsValid(&error));
+  EXPECT_NE(error.find("noise_passes"), std::string::npos) << error;
+  config.batch = BatchOptions();
+  // The recording of another body.
+  EXPECT_FALSE(SmoothBatch(sim.recording.SelectMarkers({0, 1, 2}), config, sim.body, &estimates, &error));
+  EXPECT_NE(error.find("markers"), std::string::npos) << error;
+  // No frame with the three markers a spatial fit needs.
+  HiddenMask hidden(sim.recording.num_frames(), 4);
+  for (int m : {0, 1}) hidden.HideFrames(m, 0, sim.recording.num_frames());
+  EXPECT_FALSE(SmoothBatch(ApplyHiddenMask(sim.recording, hidden), config, sim.body, &estimates, &error));
+  EXPECT_NE(error.find("no frame has the 3 markers"), std::string::npos) << error;
+  // Batch is not a per-tick estimator.
+  EXPECT_EQ(CreateEstimator(config, sim.body, &error), nullptr);
+  EXPECT_NE(error.find("not tick by tick"), std::string::npos) << error;
+  // The truck model without controls.
+  config.spatial = false;
+  config.model.kind = ProcessModelKind::kTruck;
+  const RigidBody truck_body = SimulatedTruckBody();
+  Recording planar({"truck:M1", "truck:M2", "truck:M3"}, 100.0);
+  for (int f = 0; f < 10; ++f) {
+    planar.AddFrame(0.01 * f);
+    for (int m = 0; m < 3; ++m) planar.SetPosition(f, m, truck_body.marker_body_m(m));
+  }
+  EXPECT_FALSE(SmoothBatch(planar, config, truck_body, &estimates, &error));
+  EXPECT_NE(error.find("controls"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace mocap
