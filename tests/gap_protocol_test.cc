@@ -116,6 +116,9 @@ TEST(GapProtocolTest, HandComputedRmseOnUniformMotion) {
       EXPECT_NEAR(row.hidden_marker_rmse_m,
                   0.005 * std::sqrt((gap_frames + 1) * (2 * gap_frames + 1) / 6.0), 1e-12)
           << row.hidden << " " << row.gap_s;
+      // Every trial has the same error: their mean is the RMSE, the interval empty.
+      EXPECT_NEAR(row.trial_rmse_mean_m, row.hidden_marker_rmse_m, 1e-12);
+      EXPECT_NEAR(row.trial_rmse_ci95_m, 0.0, 1e-12);
     } else {
       EXPECT_LT(row.hidden_marker_rmse_m, 1e-9) << row.method << " " << row.hidden;
     }
