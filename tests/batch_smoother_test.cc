@@ -40,16 +40,20 @@ void ExpectSeenSamplesUnchanged(const Recording& input, const std::vector<Estima
   }
 }
 
+// The batch's hidden-marker RMSE below the two-filter smoother's and the
+// spline's, and (the seen markers hold the body) within twice the marker noise.
+void ExpectBatchBeats(double batch_rmse_m, double smoothed_rmse_m, double spline_rmse_m, double noise_m) {
+  EXPECT_LT(batch_rmse_m, smoothed_rmse_m);
+  EXPECT_LT(batch_rmse_m, spline_rmse_m);
+  EXPECT_LT(batch_rmse_m, 2.0 * noise_m);
+}
+
 // A 4-marker body, one and then two markers hidden for 0.6 s: the batch beats
 // the two-filter smoother and the offline spline on the hidden markers.
 TEST(BatchSmootherTest, SpatialBodyBeatsTwoFilterSmootherAndSpline) {
-  RigidBodySimulator3dOptions options;
-  options.seed = 7;
-  options.num_markers = 4;
-  options.duration_s = 4.0;
-  SimulatedBody3d sim;
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  const SimulatedBody3d sim = testing_util::SeededBody3d(7, 4.0);
   std::string error;
-  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
   for (const std::vector<int>& hidden_markers : {std::vector<int>{0}, std::vector<int>{0, 1}}) {
     SCOPED_TRACE(std::to_string(hidden_markers.size()) + " hidden");
     HiddenMask hidden(sim.recording.num_frames(), 4);
@@ -79,10 +83,7 @@ TEST(BatchSmootherTest, SpatialBodyBeatsTwoFilterSmootherAndSpline) {
     const double spline_rmse = HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truth, 3);
     std::printf("3D, %zu hidden: batch %.3f mm, two-filter %.3f mm, spline %.3f mm\n", hidden_markers.size(),
                 1e3 * batch_rmse, 1e3 * smoothed_rmse, 1e3 * spline_rmse);
-    EXPECT_LT(batch_rmse, smoothed_rmse);
-    EXPECT_LT(batch_rmse, spline_rmse);
-    // Two or three markers seen hold the body: the fill is at the marker noise.
-    EXPECT_LT(batch_rmse, 2.0 * options.marker_noise_stddev_m);
+    ExpectBatchBeats(batch_rmse, smoothed_rmse, spline_rmse, options.marker_noise_stddev_m);
   }
 }
 
@@ -90,23 +91,15 @@ TEST(BatchSmootherTest, SpatialBodyBeatsTwoFilterSmootherAndSpline) {
 // model, and the truck model with its fitted actuators) beats the two-filter
 // smoother (unicycle) and the spline.
 TEST(BatchSmootherTest, PlanarTruckBeatsTwoFilterSmootherAndSpline) {
-  TruckSimulatorOptions options;
-  options.seed = 3;
-  options.duration_s = 12.0;
-  TruckSimulation truck;
+  const TruckSimulation truck = testing_util::SeededTruckDrive();
+  const double noise_m = TruckSimulatorOptions().marker_noise_m;
   std::string error;
-  ASSERT_TRUE(SimulateTruck(options, &truck, &error)) << error;
   HiddenMask hidden(truck.markers.num_frames(), 3);
   hidden.HideFrames(0, 500, 700);
   const Recording input = ApplyHiddenMask(truck.markers, hidden);
 
-  EstimatorConfig config;
-  config.mode = "window";
-  config.model.kind = ProcessModelKind::kUnicycle;
-  config.rate_hz = 0.0;
-  config.marker_noise_stddev_m = options.marker_noise_m;
-  config.window.max_solve_ms = 1000.0;
-  config.window.window_ticks = 20;
+  EstimatorConfig config = testing_util::OfflineUnicycleConfig("window");
+  config.marker_noise_stddev_m = noise_m;
   std::vector<Estimate> smoothed, batch_unicycle, batch_truck;
   ASSERT_TRUE(SmoothOffline(input, config, truck.body, &smoothed, &error)) << error;
   config.mode = "batch";
@@ -133,25 +126,17 @@ TEST(BatchSmootherTest, PlanarTruckBeatsTwoFilterSmootherAndSpline) {
   std::printf("planar, 1 hidden 2 s: batch unicycle %.3f mm, batch truck %.3f mm, two-filter %.3f mm, "
               "spline %.3f mm\n",
               1e3 * unicycle_rmse, 1e3 * truck_rmse, 1e3 * smoothed_rmse, 1e3 * spline_rmse);
-  for (const double batch_rmse : {unicycle_rmse, truck_rmse}) {
-    EXPECT_LT(batch_rmse, smoothed_rmse);
-    EXPECT_LT(batch_rmse, spline_rmse);
-    EXPECT_LT(batch_rmse, 2.0 * options.marker_noise_m);
-  }
+  ExpectBatchBeats(unicycle_rmse, smoothed_rmse, spline_rmse, noise_m);
+  ExpectBatchBeats(truck_rmse, smoothed_rmse, spline_rmse, noise_m);
 }
 
 // Chunks of 3 s overlapping by 2 s (the default overlap) on a 10 s capture,
 // with a gap of two markers across the first seam: every frame equals the
 // unchunked solve within 0.05 mm (markers) and 0.1 mrad (orientation).
 TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
-  RigidBodySimulator3dOptions options;
-  options.seed = 11;
-  options.num_markers = 4;
-  options.duration_s = 10.0;
-  options.occlusions.push_back({{0, 1}, 1.8, 0.5});
-  SimulatedBody3d sim;
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  const SimulatedBody3d sim = testing_util::SeededBody3d(11, 10.0, {{{0, 1}, 1.8, 0.5}});
   std::string error;
-  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
   EstimatorConfig config;
   config.mode = "batch";
   config.spatial = true;
@@ -169,15 +154,23 @@ TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
   ASSERT_GE(chunked_summary.chunks, 5);
   EXPECT_EQ(progress_calls, 2 * chunked_summary.chunks);
   ASSERT_EQ(whole.size(), chunked.size());
-  double max_marker_m = 0.0, max_rotation_rad = 0.0;
+  // Seen markers are copied from the input in both: compare the poses of every
+  // frame, and the markers they place (seen or not).
+  double max_position_m = 0.0, max_marker_m = 0.0, max_rotation_rad = 0.0;
   for (size_t f = 0; f < whole.size(); ++f) {
+    max_position_m = std::max(max_position_m, (whole[f].position_world_m - chunked[f].position_world_m).norm());
     for (int m = 0; m < 4; ++m) {
-      max_marker_m = std::max(max_marker_m, (whole[f].marker_world_m[m] - chunked[f].marker_world_m[m]).norm());
+      const Eigen::Vector3d& l = sim.body.marker_body_m(m);
+      const Eigen::Vector3d a = whole[f].q_world_body * l + whole[f].position_world_m;
+      const Eigen::Vector3d b = chunked[f].q_world_body * l + chunked[f].position_world_m;
+      max_marker_m = std::max(max_marker_m, (a - b).norm());
     }
     max_rotation_rad =
         std::max(max_rotation_rad, whole[f].q_world_body.angularDistance(chunked[f].q_world_body));
   }
-  std::printf("chunk seams: max marker difference %.2e m, rotation %.2e rad\n", max_marker_m, max_rotation_rad);
+  std::printf("chunk seams: max position difference %.2e m, marker %.2e m, rotation %.2e rad\n", max_position_m,
+              max_marker_m, max_rotation_rad);
+  EXPECT_LT(max_position_m, 5e-5);
   EXPECT_LT(max_marker_m, 5e-5);
   EXPECT_LT(max_rotation_rad, 1e-4);
   // The gap across the seam is filled as well as without chunks: at the noise.
@@ -195,11 +188,8 @@ TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
 }
 
 TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {
-  RigidBodySimulator3dOptions options;
-  options.duration_s = 1.0;
-  SimulatedBody3d sim;
+  const SimulatedBody3d sim = testing_util::SeededBody3d(1, 1.0);
   std::string error;
-  ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
   EstimatorConfig config;
   config.mode = "batch";
   config.spatial = true;

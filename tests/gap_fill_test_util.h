@@ -3,14 +3,19 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
+#include <utility>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
 #include <gtest/gtest.h>
 
 #include "mocap/core/recording.h"
+#include "mocap/estimation/estimator_factory.h"
 #include "mocap/eval/reference_fill.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
+#include "mocap/sim/truck_simulator.h"
 
 namespace mocap {
 namespace testing_util {
@@ -38,6 +43,42 @@ inline std::vector<std::vector<Eigen::Vector3d>> TruthMarkers(const SimulatedBod
   std::vector<std::vector<Eigen::Vector3d>> truth;
   for (const SpatialTruthFrame& frame : sim.truth) truth.push_back(frame.marker_world_m);
   return truth;
+}
+
+// A simulated 4-marker spatial body (rigid_body_simulator_3d.h defaults otherwise).
+inline SimulatedBody3d SeededBody3d(uint64_t seed, double duration_s, std::vector<Occlusion3d> occlusions = {}) {
+  RigidBodySimulator3dOptions options;
+  options.seed = seed;
+  options.num_markers = 4;
+  options.duration_s = duration_s;
+  options.occlusions = std::move(occlusions);
+  SimulatedBody3d sim;
+  std::string error;
+  EXPECT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
+  return sim;
+}
+
+// The planar gap tests' drive: the simulated truck, seed 3, 12 s (circle).
+inline TruckSimulation SeededTruckDrive() {
+  TruckSimulatorOptions options;
+  options.seed = 3;
+  options.duration_s = 12.0;
+  TruckSimulation truck;
+  std::string error;
+  EXPECT_TRUE(SimulateTruck(options, &truck, &error)) << error;
+  return truck;
+}
+
+// The offline planar configuration of those tests: the unicycle model, every
+// frame a tick, a window of 20 ticks bounded by iterations (not the load).
+inline EstimatorConfig OfflineUnicycleConfig(const std::string& mode) {
+  EstimatorConfig config;
+  config.mode = mode;
+  config.model.kind = ProcessModelKind::kUnicycle;
+  config.rate_hz = 0.0;
+  config.window.max_solve_ms = 1000.0;
+  config.window.window_ticks = 20;
+  return config;
 }
 
 }  // namespace testing_util

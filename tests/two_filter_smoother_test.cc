@@ -125,13 +125,9 @@ TEST(TwoFilterSmootherTest, FillsGapsBetterThanCausalAndSpline) {
   for (const std::string mode : {"ekf", "window"}) {
     for (const std::vector<int>& hidden_markers : {std::vector<int>{0, 1, 2}, std::vector<int>{0, 1, 2, 3}}) {
       SCOPED_TRACE(mode + ", " + std::to_string(hidden_markers.size()) + " hidden");
-      RigidBodySimulator3dOptions options;
-      options.seed = 7;
-      options.num_markers = 4;
-      options.duration_s = 4.0;
-      SimulatedBody3d sim;
+      const RigidBodySimulator3dOptions options;
+      const SimulatedBody3d sim = testing_util::SeededBody3d(7, 4.0);
       std::string error;
-      ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
       HiddenMask hidden(sim.recording.num_frames(), 4);
       for (int m : hidden_markers) hidden.HideFrames(m, 200, 260);
       const Recording input = ApplyHiddenMask(sim.recording, hidden);
@@ -238,12 +234,8 @@ TEST(TwoFilterSmootherTest, RefusesTheTruckModel) {
 }
 
 TEST(TwoFilterSmootherTest, PlanarUnicycleSmoothingBeatsCausalOnAGap) {
-  TruckSimulatorOptions options;
-  options.seed = 3;
-  options.duration_s = 12.0;
-  TruckSimulation truck;
+  const TruckSimulation truck = testing_util::SeededTruckDrive();
   std::string error;
-  ASSERT_TRUE(SimulateTruck(options, &truck, &error)) << error;
   HiddenMask hidden(truck.markers.num_frames(), 3);
   hidden.HideFrames(0, 500, 700);  // 2 s, one marker
   hidden.HideFrames(1, 800, 900);  // 1 s, all three
@@ -252,12 +244,7 @@ TEST(TwoFilterSmootherTest, PlanarUnicycleSmoothingBeatsCausalOnAGap) {
   const Recording input = ApplyHiddenMask(truck.markers, hidden);
   for (const std::string mode : {"ekf", "window"}) {
     SCOPED_TRACE(mode);
-    EstimatorConfig config;
-    config.mode = mode;
-    config.model.kind = ProcessModelKind::kUnicycle;
-    config.rate_hz = 0.0;
-    config.window.max_solve_ms = 1000.0;
-    config.window.window_ticks = 20;
+    const EstimatorConfig config = testing_util::OfflineUnicycleConfig(mode);
     std::vector<Estimate> smoothed, forward;
     ASSERT_TRUE(SmoothOffline(input, config, truck.body, &smoothed, &error)) << error;
     std::unique_ptr<Estimator> causal = CreateEstimator(config, truck.body, &error);
