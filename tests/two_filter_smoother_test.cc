@@ -15,6 +15,7 @@
 #include "mocap/model/constant_velocity_3d.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 #include "mocap/sim/truck_simulator.h"
+#include "gap_fill_test_util.h"
 
 namespace mocap {
 namespace {
@@ -114,33 +115,8 @@ TEST(TwoFilterSmootherTest, SpatialFusionInterpolatesTheRotation) {
   EXPECT_NEAR(fused.pose_covariance(3, 3), 0.005, 1e-12);
 }
 
-// Hidden-marker RMSE over frames and markers of `hidden`.
-double HiddenRmseM(const Recording& filled, const HiddenMask& hidden, const SimulatedBody3d& sim) {
-  double sum = 0.0;
-  int n = 0;
-  for (int f = 0; f < filled.num_frames(); ++f) {
-    for (int m = 0; m < filled.num_markers(); ++m) {
-      if (!hidden.IsHidden(f, m)) continue;
-      EXPECT_TRUE(filled.IsSeen(f, m)) << "frame " << f << " marker " << m << " not filled";
-      if (!filled.IsSeen(f, m)) continue;
-      sum += (filled.Position(f, m) - sim.truth[f].marker_world_m[m]).squaredNorm();
-      ++n;
-    }
-  }
-  return n > 0 ? std::sqrt(sum / n) : NAN;
-}
-
-Recording FillFromEstimates(const Recording& input, const HiddenMask& hidden,
-                            const std::vector<Estimate>& estimates) {
-  Recording filled = input;
-  for (int f = 0; f < filled.num_frames(); ++f) {
-    if (estimates[f].status == EstimateStatus::kUninitialized) continue;
-    for (int m = 0; m < filled.num_markers(); ++m) {
-      if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
-    }
-  }
-  return filled;
-}
+using testing_util::HiddenRmseM;
+using testing_util::TruthMarkers;
 
 // The body hidden in two ways over 0.6 s: three of four markers (one stays seen),
 // and all four. The smoother must beat the causal estimator clearly and the
@@ -149,13 +125,9 @@ TEST(TwoFilterSmootherTest, FillsGapsBetterThanCausalAndSpline) {
   for (const std::string mode : {"ekf", "window"}) {
     for (const std::vector<int>& hidden_markers : {std::vector<int>{0, 1, 2}, std::vector<int>{0, 1, 2, 3}}) {
       SCOPED_TRACE(mode + ", " + std::to_string(hidden_markers.size()) + " hidden");
-      RigidBodySimulator3dOptions options;
-      options.seed = 7;
-      options.num_markers = 4;
-      options.duration_s = 4.0;
-      SimulatedBody3d sim;
+      const RigidBodySimulator3dOptions options;
+      const SimulatedBody3d sim = testing_util::SeededBody3d(7, 4.0);
       std::string error;
-      ASSERT_TRUE(SimulateRigidBody3d(options, &sim, &error)) << error;
       HiddenMask hidden(sim.recording.num_frames(), 4);
       for (int m : hidden_markers) hidden.HideFrames(m, 200, 260);
       const Recording input = ApplyHiddenMask(sim.recording, hidden);
@@ -177,10 +149,10 @@ TEST(TwoFilterSmootherTest, FillsGapsBetterThanCausalAndSpline) {
       run.rate_hz = 0.0;
       ASSERT_TRUE(RunOffline(input, run, causal.get(), &forward, &error)) << error;
 
-      const double smoothed_rmse = HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, sim);
-      const double causal_rmse = HiddenRmseM(FillFromEstimates(input, hidden, forward), hidden, sim);
-      const double spline_rmse =
-          HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, sim);
+      const auto truth = TruthMarkers(sim);
+      const double smoothed_rmse = HiddenRmseM(FillFromEstimates(input, hidden, smoothed), hidden, truth);
+      const double causal_rmse = HiddenRmseM(FillFromEstimates(input, hidden, forward), hidden, truth);
+      const double spline_rmse = HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truth);
       RecordProperty(mode + "_" + std::to_string(hidden_markers.size()) + "_smoothed_mm",
                      std::to_string(1e3 * smoothed_rmse));
       std::printf("%s, %zu hidden: smoothed %.2f mm, causal %.2f mm, spline %.2f mm\n", mode.c_str(),
@@ -262,12 +234,8 @@ TEST(TwoFilterSmootherTest, RefusesTheTruckModel) {
 }
 
 TEST(TwoFilterSmootherTest, PlanarUnicycleSmoothingBeatsCausalOnAGap) {
-  TruckSimulatorOptions options;
-  options.seed = 3;
-  options.duration_s = 12.0;
-  TruckSimulation truck;
+  const TruckSimulation truck = testing_util::SeededTruckDrive();
   std::string error;
-  ASSERT_TRUE(SimulateTruck(options, &truck, &error)) << error;
   HiddenMask hidden(truck.markers.num_frames(), 3);
   hidden.HideFrames(0, 500, 700);  // 2 s, one marker
   hidden.HideFrames(1, 800, 900);  // 1 s, all three
@@ -276,12 +244,7 @@ TEST(TwoFilterSmootherTest, PlanarUnicycleSmoothingBeatsCausalOnAGap) {
   const Recording input = ApplyHiddenMask(truck.markers, hidden);
   for (const std::string mode : {"ekf", "window"}) {
     SCOPED_TRACE(mode);
-    EstimatorConfig config;
-    config.mode = mode;
-    config.model.kind = ProcessModelKind::kUnicycle;
-    config.rate_hz = 0.0;
-    config.window.max_solve_ms = 1000.0;
-    config.window.window_ticks = 20;
+    const EstimatorConfig config = testing_util::OfflineUnicycleConfig(mode);
     std::vector<Estimate> smoothed, forward;
     ASSERT_TRUE(SmoothOffline(input, config, truck.body, &smoothed, &error)) << error;
     std::unique_ptr<Estimator> causal = CreateEstimator(config, truck.body, &error);

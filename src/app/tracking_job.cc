@@ -17,6 +17,7 @@
 #include "mocap/app/live_job.h"
 #include "mocap/app/run_summary.h"
 #include "mocap/app/worker_pool.h"
+#include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/layout_bootstrap.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/estimation/two_filter_smoother.h"
@@ -33,6 +34,8 @@ namespace {
 
 bool FileExists(const std::string& path) { return std::ifstream(path).good(); }
 
+bool IsBatch(const TrackingJobOptions& options) { return options.config.mode == "batch"; }
+
 // One body of an offline run.
 struct BodyRun {
   BodySelection selection;  // its name and its markers in the input recording
@@ -48,6 +51,20 @@ struct BodyRun {
   bool ran = false;
   std::string run_error;
 };
+
+// --smooth or --mode=batch: the body's estimates of every frame at once, the
+// batch with its progress (pass, chunk) on the log.
+bool RunWholeCapture(const TrackingJobOptions& options, BodyRun* run) {
+  if (!IsBatch(options)) return SmoothOffline(run->recording, run->config, run->body, &run->estimates, &run->run_error);
+  const std::string name = run->selection.name;
+  FILE* log = options.log;
+  const BatchProgress progress = [log, name](int pass, int passes, int chunk, int chunks) {
+    std::fprintf(log, "mocap_estimator: batch: body '%s': pass %d of %d, chunk %d of %d\n", name.c_str(), pass,
+                 passes, chunk, chunks);
+    std::fflush(log);
+  };
+  return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
+}
 
 // The recordings a job reads besides the input.
 struct AuxiliaryCaptures {
@@ -202,6 +219,10 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       int code = 0;
       if (!SetUpTruckActuator(options, run, body_file, captures, &run.config, &code, error)) return code;
     }
+    if (IsBatch(options)) {  // SmoothBatch at run time: no per-tick estimator
+      runs->push_back(std::move(run));
+      continue;
+    }
     run.estimator = CreateEstimator(run.config, run.body, error);
     if (!run.estimator) return kExitUsage;
     runs->push_back(std::move(run));
@@ -262,10 +283,11 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     if (view != nullptr) view->Finish();
     return;
   }
-  if (options.smooth) {
+  const bool whole_capture = options.smooth || IsBatch(options);
+  if (whole_capture) {
     ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
       BodyRun& run = (*runs)[b];
-      run.ran = SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error);
+      run.ran = RunWholeCapture(options, &run);
     });
     for (const BodyRun& run : *runs) {
       if (!run.ran) return;
@@ -304,7 +326,7 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
     std::vector<size_t> published(runs->size());
     for (size_t b = 0; b < runs->size(); ++b) published[b] = (*runs)[b].estimates.size();
     const bool last_tick = k + 1 == ticks.size();
-    if (!options.smooth) {
+    if (!whole_capture) {
       ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
         BodyRun& run = (*runs)[b];
         Estimate e = UpdateOnTick(run.recording, ticks[k], tick_time_s[k], run.active(), &scratch[b]);
@@ -320,8 +342,8 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
       contexts[b].tick = static_cast<int64_t>(k);
       contexts[b].frames_used = static_cast<int>(ticks[k].size());
       const std::vector<Estimate>& estimates = (*runs)[b].estimates;
-      const size_t first = options.smooth ? k : published[b];
-      const size_t end = options.smooth ? k + 1 : estimates.size();
+      const size_t first = whole_capture ? k : published[b];
+      const size_t end = whole_capture ? k + 1 : estimates.size();
       for (size_t i = first; i < end; ++i) view->PublishEstimate(EstimateToWireJson(estimates[i], contexts[b]));
     }
     if (wall_s() >= next_stats_s || k + 1 == ticks.size()) {
@@ -362,8 +384,8 @@ void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
   run_options.rate_hz = options.config.rate_hz;
   ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
     BodyRun& run = (*runs)[b];
-    run.ran = options.smooth
-                  ? SmoothOffline(run.recording, run.config, run.body, &run.estimates, &run.run_error)
+    run.ran = options.smooth || IsBatch(options)
+                  ? RunWholeCapture(options, &run)
                   : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
   });
 }
@@ -540,6 +562,30 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     return kExitUsage;
   }
   const bool online_layout = options.layout_from == "online";
+  if (IsBatch(options)) {
+    if (live) {
+      *error = "--mode=batch solves the whole capture as one problem: offline input only (--input=" + input +
+               " is live; use --mode=window)";
+      return kExitUsage;
+    }
+    if (options.smooth) {
+      *error = "--mode=batch already uses the whole capture: leave --smooth out";
+      return kExitUsage;
+    }
+    if (online_layout) {
+      *error = "--mode=batch calibrates the layout from the whole capture: not with --layout_from=online";
+      return kExitUsage;
+    }
+    if (options.config.rate_hz != 0.0) {
+      *error = "--mode=batch gives one estimate per frame: leave --rate_hz out (or 0)";
+      return kExitUsage;
+    }
+    if (options.config.lag_ticks != 0) {
+      *error = "--mode=batch uses the whole capture for every frame: leave --lag_ticks out";
+      return kExitUsage;
+    }
+    if (!options.config.IsValid(error)) return kExitUsage;
+  }
   if (online_layout && (live || options.smooth)) {
     *error = std::string("--layout_from=online learns the layout from the first frames of a ") +
              "capture file: not with " + (live ? "live input (give --layout_from=CAPTURE)" : "--smooth");
@@ -646,7 +692,8 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   }
 
   // The mode as the output names it: the estimator's, marked when smoothed.
-  const std::string mode_name = runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
+  const std::string mode_name =
+      IsBatch(options) ? "batch" : runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
   if (options.serve && !StartLiveView(options,
