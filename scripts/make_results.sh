@@ -9,7 +9,7 @@
 # (default 1) the seconds of capture before each gap that every method is given;
 # MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once;
 # MOCAP_RESULTS_LAG_SEEDS (default 10) the drives per paper case of the lag study,
-# MOCAP_RESULTS_LAG_TRIALS (default 20) its gap windows per row on the real captures.
+# MOCAP_RESULTS_LAG_TRIALS (default 10) its gap windows per row on the real captures.
 # The evaluations are independent and single-threaded; the accuracy columns do not depend
 # on the load (offline ticks are bounded by iterations, not wall time), the p99 solve
 # times of the paper table do: it runs first, alone.
@@ -33,7 +33,7 @@ specs=("Vicon.c3d --body_prefix=boite"
 
 lags=0,1,2,5,10,20
 lag_seeds=${MOCAP_RESULTS_LAG_SEEDS:-10}
-lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-20}
+lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-10}
 echo "paper cases..." >&2
 "$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
 echo "lag study, paper cases ($lag_seeds seeds)..." >&2
@@ -138,7 +138,8 @@ fi
   echo
   if [ -d "$data_dir" ]; then
     echo "Real captures, the gap protocol at every frame (a tick is a frame: 0.01 s at 100 Hz), gaps"
-    echo "of 0.25-1 s, $lag_trials windows per row; each trial gets the longest lag's frames after its window."
+    echo "of 0.25-1 s, $lag_trials windows per row; each trial gets the longest lag's frames after its window;"
+    echo "a window shorter than lag + 1 ticks is lengthened to lag + 1 (the spatial default is 20)."
     echo
     for i in "${!specs[@]}"; do
       spec=${specs[$i]}

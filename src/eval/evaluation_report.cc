@@ -621,6 +621,10 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
         EstimatorConfig mode_config = config;
         mode_config.mode = mode;
         mode_config.lag_ticks = lag;
+        // A window holds lags up to its length - 1: longer lags get a longer window.
+        for (WindowOptions* window : {&mode_config.window, &mode_config.window_3d}) {
+          window->window_ticks = std::max(window->window_ticks, lag + 1);
+        }
         all.push_back({std::string(mode) + "@" + std::to_string(lag), false, EstimatorFill(mode_config, body)});
         lag_methods.push_back(all.back().name);
       }
