@@ -423,7 +423,9 @@ TEST(LiveRunnerTest, LaggedEstimatesAreSentLateAndFlushedAtTheEnd) {
   for (size_t i = 0; i < collected.estimates.size(); ++i) {
     const Estimate& e = collected.estimates[i];
     EXPECT_FALSE(e.pending);
-    if (i > 0) EXPECT_GT(e.time_s, collected.estimates[i - 1].time_s) << i;
+    if (i > 0) {
+      EXPECT_GT(e.time_s, collected.estimates[i - 1].time_s) << i;
+    }
     lagged += e.lag_ticks == kLag ? 1 : 0;
     fewer += e.lag_ticks < kLag ? 1 : 0;
   }

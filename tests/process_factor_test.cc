@@ -292,7 +292,7 @@ typename Model::StepInput TestInput() {
   return {};
 }
 template <>
-Controls TestInput<TruckModel>() {
+TruckModel::StepInput TestInput<TruckModel>() {
   return Controls{80.0, 60.0};
 }
 
