@@ -11,6 +11,8 @@
 
 #include <gtest/gtest.h>
 
+#include "paper_case_test_util.h"
+
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/estimation/window_smoother.h"
@@ -21,16 +23,7 @@
 namespace mocap {
 namespace {
 
-TruckSimulation SimulateCase(int case_number, uint64_t seed) {
-  TruckSimulatorOptions options;
-  options.seed = seed;
-  std::string error;
-  CHECK(OcclusionCase(case_number, &options.occlusions, &error)) << error;
-  options.duration_s = std::max(30.0, MinimumDurationS(options.occlusions, options.tick_rate_hz));
-  TruckSimulation sim;
-  CHECK(SimulateTruck(options, &sim, &error)) << error;
-  return sim;
-}
+using testing_util::SimulatePaperCase;
 
 std::unique_ptr<Estimator> Create(const std::string& mode, int lag_ticks, const RigidBody& body) {
   std::string error;
@@ -85,7 +78,7 @@ class LaggedEstimatesTest : public ::testing::TestWithParam<std::string> {};
 // the ticks' own.
 TEST_P(LaggedEstimatesTest, OneEstimatePerTickAtItsTime) {
   const std::string mode = GetParam();
-  const TruckSimulation sim = SimulateCase(6, 3);
+  const TruckSimulation sim = SimulatePaperCase(6, 3);
   constexpr int kLag = 5;
   std::unique_ptr<Estimator> newest = Create(mode, 0, sim.body);
   std::unique_ptr<Estimator> lagged = Create(mode, kLag, sim.body);
@@ -128,7 +121,7 @@ TEST_P(LaggedEstimatesTest, OneEstimatePerTickAtItsTime) {
 TEST_P(LaggedEstimatesTest, LaggedEstimatesAreMoreAccurateWhereMarkersAreHidden) {
   const std::string mode = GetParam();
   for (uint64_t seed : {3u, 5u}) {
-    const TruckSimulation sim = SimulateCase(7, seed);
+    const TruckSimulation sim = SimulatePaperCase(7, seed);
     double hidden_m[3], seen_m[3];
     const int lags[3] = {0, 10, 20};
     for (int l = 0; l < 3; ++l) {
@@ -156,7 +149,7 @@ TEST_P(LaggedEstimatesTest, LaggedEstimatesAreMoreAccurateWhereMarkersAreHidden)
 // C (P_s' - P_p') C^T with P_s' <= P_p'), and much smaller inside a gap.
 TEST_P(LaggedEstimatesTest, LaggedCovarianceIsBelowTheNewestOne) {
   const std::string mode = GetParam();
-  const TruckSimulation sim = SimulateCase(7, 3);
+  const TruckSimulation sim = SimulatePaperCase(7, 3);
   const std::vector<Estimate> newest = RunCase(sim, mode, 0);
   const std::vector<Estimate> lagged = RunCase(sim, mode, 20);
   ASSERT_EQ(newest.size(), lagged.size());
@@ -185,7 +178,7 @@ INSTANTIATE_TEST_SUITE_P(BothModes, LaggedEstimatesTest, ::testing::Values("wind
 // window's system: the forward-backward block elimination equals
 // ceres::Covariance over the whole window, markers seen and hidden.
 TEST(LaggedWindowTest, LaggedCovarianceMatchesCeres) {
-  const TruckSimulation sim = SimulateCase(7, 5);
+  const TruckSimulation sim = SimulatePaperCase(7, 5);
   UnicycleWindowSmoother::Options options;
   options.window_ticks = 25;
   options.lag_ticks = 8;
@@ -265,7 +258,7 @@ TEST(LaggedSpatialTest, LaggedEstimatesFillHiddenMarkersBetter) {
 }
 
 TEST(LaggedOptionsTest, LagOutOfRangeIsRefused) {
-  const TruckSimulation sim = SimulateCase(1, 3);
+  const TruckSimulation sim = SimulatePaperCase(1, 3);
   std::string error;
   UnicycleWindowSmoother::Options window;
   window.window_ticks = 10;

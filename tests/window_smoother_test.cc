@@ -10,6 +10,8 @@
 
 #include <gtest/gtest.h>
 
+#include "paper_case_test_util.h"
+
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/model/actuator_fit.h"
@@ -69,16 +71,7 @@ CaseErrors Errors(const TruckSimulation& sim, const std::vector<Estimate>& estim
   return errors;
 }
 
-TruckSimulation SimulateCase(int case_number, uint64_t seed) {
-  TruckSimulatorOptions options;
-  options.seed = seed;
-  std::string error;
-  CHECK(OcclusionCase(case_number, &options.occlusions, &error)) << error;
-  options.duration_s = std::max(30.0, MinimumDurationS(options.occlusions, options.tick_rate_hz));
-  TruckSimulation sim;
-  CHECK(SimulateTruck(options, &sim, &error)) << error;
-  return sim;
-}
+using testing_util::SimulatePaperCase;
 
 WindowSmootherOptions<TruckModel> TruckWindowOptions() {
   WindowSmootherOptions<TruckModel> options;
@@ -151,7 +144,7 @@ double LayoutErrorM(const TruckWindowSmoother& window, const RigidBody& truth) {
 TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
   std::vector<CaseErrors> window(8), ekf(8);
   for (int c = 1; c <= 7; ++c) {
-    const TruckSimulation sim = SimulateCase(c, kSeed);
+    const TruckSimulation sim = SimulatePaperCase(c, kSeed);
     window[c] = RunWindow(sim, TruckWindowOptions());
     ekf[c] = RunEkf(sim);
     std::printf("case %d: window %.3f mm %.5f rad (predicted markers %.3f mm) | ekf %.3f mm %.5f rad "
@@ -171,7 +164,7 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
 }
 
 TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
-  const TruckSimulation sim = SimulateCase(4, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(4, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   const CaseErrors full = RunWindow(sim, options);
   options.use_prior = false;
@@ -187,7 +180,7 @@ TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
 }
 
 TEST(WindowSmootherTest, AblationRobustLossAgainstMislabelledMarker) {
-  TruckSimulation sim = SimulateCase(1, kSeed);
+  TruckSimulation sim = SimulatePaperCase(1, kSeed);
   InjectMislabel(&sim, 1500, 1600);  // 10 ticks in which "M1" reports M2
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   const CaseErrors huber = RunWindow(sim, options);
@@ -195,7 +188,7 @@ TEST(WindowSmootherTest, AblationRobustLossAgainstMislabelledMarker) {
   const CaseErrors cauchy = RunWindow(sim, options);
   options.use_robust_loss = false;
   const CaseErrors plain = RunWindow(sim, options);
-  const CaseErrors clean = RunWindow(SimulateCase(1, kSeed), TruckWindowOptions());
+  const CaseErrors clean = RunWindow(SimulatePaperCase(1, kSeed), TruckWindowOptions());
   std::printf("mislabel: huber %.3f mm, cauchy %.3f mm, no robust loss %.3f mm (clean %.3f mm)\n",
               1e3 * huber.mean_position_error_m, 1e3 * cauchy.mean_position_error_m,
               1e3 * plain.mean_position_error_m, 1e3 * clean.mean_position_error_m);
@@ -208,7 +201,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
   // Where the distances matter: no prior, and marker 1 hidden for longer than
   // the window (case 3, 100 ticks, window 50): inside the window only the
   // distance factors (and the gauge) hold the hidden marker's layout.
-  const TruckSimulation sim = SimulateCase(3, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(3, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.window_ticks = 50;
   options.use_prior = false;
@@ -246,7 +239,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
 // Edge case: no marker seen for longer than the window (case 4: 150 ticks, window
 // 50). The window then holds only predicted states, tied to the past by the prior.
 TEST(WindowSmootherTest, BodyUnseenForLongerThanTheWindow) {
-  const TruckSimulation sim = SimulateCase(4, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(4, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.window_ticks = 50;
   const std::vector<Estimate> estimates = RunWindowFull(sim, options).estimates;
@@ -308,7 +301,7 @@ TEST(WindowSmootherTest, StationaryBody) {
 // process factor alone; the O(N) covariance must equal ceres::Covariance there
 // and grow like dead reckoning.
 TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
-  const TruckSimulation sim = SimulateCase(4, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(4, kSeed);
   for (int window_ticks : {2, 30}) {
     WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
     options.window_ticks = window_ticks;
@@ -341,7 +334,7 @@ TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
 }
 
 TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
-  const TruckSimulation sim = SimulateCase(1, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(1, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.max_solve_ms = 1e-6;  // nothing fits
   std::string error;
@@ -371,7 +364,7 @@ TEST(WindowSmootherTest, OverrunReturnsThePredictionAndIsCounted) {
 }
 
 TEST(WindowSmootherTest, EveryMarkerIsReportedWithItsSource) {
-  const TruckSimulation sim = SimulateCase(2, kSeed);  // M1 hidden ticks 100..149
+  const TruckSimulation sim = SimulatePaperCase(2, kSeed);  // M1 hidden ticks 100..149
   const std::vector<Estimate> estimates = RunWindowFull(sim, TruckWindowOptions()).estimates;
   ASSERT_GT(estimates.size(), 160u);
   EXPECT_EQ(estimates[50].marker_source, (std::vector<MarkerSource>(3, MarkerSource::kMeasured)));
@@ -384,7 +377,7 @@ TEST(WindowSmootherTest, EveryMarkerIsReportedWithItsSource) {
 }
 
 TEST(WindowSmootherTest, UnicycleModelTracks) {
-  const TruckSimulation sim = SimulateCase(5, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(5, kSeed);
   WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
   const CaseErrors errors = RunWindow(sim, options);
   const UnicycleEkf::Options ekf_options;
@@ -411,7 +404,7 @@ TEST(WindowSmootherTest, UnicycleModelTracks) {
 // 0.07 / 0.46 mrad) and the errors against the truth must be the same.
 TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
   for (int case_number : {4, 6}) {
-    const TruckSimulation sim = SimulateCase(case_number, kSeed);
+    const TruckSimulation sim = SimulatePaperCase(case_number, kSeed);
     WindowSmootherOptions<TruckModel> converged = TruckWindowOptions();
     converged.converged_step_norm = 0.0;
     converged.converged_relative_decrease = 0.0;
@@ -451,7 +444,7 @@ TEST(WindowSmootherTest, EarlyStopMatchesAFullyConvergedSolve) {
 // The O(N) covariance (from the Jacobians of the solve) equals ceres::Covariance
 // for the unicycle's 5-entry states too, with markers seen and hidden (case 5).
 TEST(WindowSmootherTest, UnicycleCovarianceMatchesCeres) {
-  const TruckSimulation sim = SimulateCase(5, kSeed);
+  const TruckSimulation sim = SimulatePaperCase(5, kSeed);
   WindowSmootherOptions<UnicycleModel> options = UnicycleWindowOptions();
   options.window_ticks = 20;
   std::string error;
