@@ -95,13 +95,8 @@ struct BatchOptions {
 };
 
 template <class Model>
-struct BatchSmootherOptions : BatchOptions {
-  using ModelOptions = typename Model::Options;
-  ModelOptions model;
-  bool IsValid(std::string* error) const {
-    return BatchOptions::IsValid(error) && model.IsValid(error);
-  }
-};
+using BatchSmootherOptions =
+    ModelEstimatorOptions<BatchOptions, Model, &DefaultConstructedOptions<BatchOptions>>;
 
 // What a batch run did.
 struct BatchSummary {

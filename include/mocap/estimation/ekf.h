@@ -61,6 +61,7 @@
 
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
+#include "mocap/estimation/model_options.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -119,14 +120,7 @@ template <>
 EkfOptions DefaultEkfOptions<ConstantVelocity3dModel>();
 
 template <class Model>
-struct EkfEstimatorOptions : EkfOptions {
-  EkfEstimatorOptions() : EkfOptions(DefaultEkfOptions<Model>()) {}
-  using ModelOptions = typename Model::Options;
-  ModelOptions model;
-  bool IsValid(std::string* error) const {
-    return EkfOptions::IsValid(error) && model.IsValid(error);
-  }
-};
+using EkfEstimatorOptions = ModelEstimatorOptions<EkfOptions, Model, &DefaultEkfOptions<Model>>;
 
 template <class Model>
 class EkfEstimator : public Estimator {

@@ -41,6 +41,7 @@
 
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
+#include "mocap/estimation/model_options.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -143,14 +144,8 @@ template <>
 WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>();
 
 template <class Model>
-struct WindowSmootherOptions : WindowOptions {
-  WindowSmootherOptions() : WindowOptions(DefaultWindowOptions<Model>()) {}
-  using ModelOptions = typename Model::Options;
-  ModelOptions model;
-  bool IsValid(std::string* error) const {
-    return WindowOptions::IsValid(error) && model.IsValid(error);
-  }
-};
+using WindowSmootherOptions =
+    ModelEstimatorOptions<WindowOptions, Model, &DefaultWindowOptions<Model>>;
 
 // The solver outcome of one tick.
 struct WindowTickSummary {
