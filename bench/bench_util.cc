@@ -163,10 +163,13 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
 
 std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int window_ticks,
                                          const RigidBody& body,
-                                         const TruckActuatorModel& actuator) {
+                                         const TruckActuatorModel& actuator,
+                                         bool newest_frame_only, int lag_ticks) {
   EstimatorConfig config;
   config.mode = mode;
   config.rate_hz = kTickRateHz;
+  if (mode == "window") config.newest_frame_only = newest_frame_only;
+  config.lag_ticks = lag_ticks;
   if (model == kModel3d) {
     config.spatial = true;
     config.window_3d.window_ticks = window_ticks;

@@ -70,9 +70,13 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
 
 // The estimator of `mode` ("ekf" or "window") for the model, through
 // CreateEstimator. The window is given a solve budget of 1 s so that the
-// benchmark measures the cost instead of cutting it.
+// benchmark measures the cost instead of cutting it. newest_frame_only (the
+// window; the EKF keeps its defaults): the newest frame of each tick (the default here, so that BM_WindowTick and its
+// yardstick BM_NaiveRebuildTick solve the same problem) or every frame
+// (--frames=all); lag_ticks: the lagged output (--lag_ticks).
 std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int window_ticks,
-                                         const RigidBody& body, const TruckActuatorModel& actuator);
+                                         const RigidBody& body, const TruckActuatorModel& actuator,
+                                         bool newest_frame_only = true, int lag_ticks = 0);
 
 // The truck's actuator models fitted once on a simulated calibration drive
 // (seed 2013, 120 s).

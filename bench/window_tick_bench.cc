@@ -16,6 +16,14 @@
 // (preprocess_us, linear_us, eval_us) and covariance time (cov_us).
 //
 //   build-bench/bench/mocap_bench --benchmark_filter=BM_WindowTick
+//
+// BM_WindowTickFramesLag: the same tick with the frames used (frames 0: the
+// newest of each tick, as BM_WindowTick; 1: all ten, --frames=all) and the
+// lagged output (lag 0 or 10 ticks, --lag_ticks), all markers seen, so that
+// what every frame and a lag cost is measured against the newest-frame,
+// lag-0 tick in the same run:
+//
+//   build/bench/mocap_bench --benchmark_filter=BM_WindowTickFramesLag
 #include <benchmark/benchmark.h>
 #include <glog/logging.h>
 
@@ -42,18 +50,17 @@ const WindowTickSummary* Summary(const Estimator& estimator) {
   return window != nullptr ? &window->last_summary() : nullptr;
 }
 
-void BM_WindowTick(benchmark::State& state) {
-  const int window_ticks = static_cast<int>(state.range(0));
-  const int markers = static_cast<int>(state.range(1));
-  const int hidden = static_cast<int>(state.range(2));
-  const int model = static_cast<int>(state.range(3));
+// The timed ticks of one window configuration (the body of both benchmarks).
+void TimeWindowTicks(int window_ticks, int markers, int hidden, int model, bool newest_frame_only,
+                     int lag_ticks, benchmark::State& state) {
   const TickSequence& sequence = model == kModel3d ? Spatial3dSequence(markers, kSequenceTicks)
                                                    : PlanarTruckSequence(kSequenceTicks);
   CHECK_EQ(sequence.body.num_markers(), markers);
   const int warmup_ticks = window_ticks + kWarmupExtraTicks;
   const std::vector<std::vector<Frame>> frames = WithHidden(sequence.frames, warmup_ticks, hidden);
   std::unique_ptr<Estimator> estimator =
-      MakeEstimator("window", model, window_ticks, sequence.body, sequence.actuator);
+      MakeEstimator("window", model, window_ticks, sequence.body, sequence.actuator,
+                    newest_frame_only, lag_ticks);
   int tick = 0;
   for (; tick < warmup_ticks; ++tick) estimator->Update(frames[tick], sequence.tick_time_s[tick]);
   const WindowTickSummary* summary = Summary(*estimator);
@@ -88,11 +95,37 @@ void BM_WindowTick(benchmark::State& state) {
   state.counters["linear_us"] = linear_us / ticks;
   state.counters["eval_us"] = evaluation_us / ticks;
   state.counters["cov_us"] = covariance_us / ticks;
-  state.SetLabel(std::string(ModelName(model)) + " " + HiddenName(hidden));
+  state.counters["states"] = summary->window_states;
+  state.SetLabel(std::string(ModelName(model)) + " " + HiddenName(hidden) +
+                 (newest_frame_only ? " newest frame" : " every frame") +
+                 (lag_ticks > 0 ? " lag " + std::to_string(lag_ticks) : ""));
+}
+
+void BM_WindowTick(benchmark::State& state) {
+  TimeWindowTicks(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)),
+                  static_cast<int>(state.range(2)), static_cast<int>(state.range(3)),
+                  /*newest_frame_only=*/true, /*lag_ticks=*/0, state);
+}
+
+void BM_WindowTickFramesLag(benchmark::State& state) {
+  const int window_ticks = static_cast<int>(state.range(0));
+  const bool newest_frame_only = state.range(1) == 0;
+  const int lag_ticks = static_cast<int>(state.range(2));
+  const int model = static_cast<int>(state.range(3));
+  TimeWindowTicks(window_ticks, model == kModel3d ? 4 : 3, kHiddenNone, model, newest_frame_only,
+                  lag_ticks, state);
 }
 
 BENCHMARK(BM_WindowTick)
     ->Apply(WindowSweep)
+    ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
+    ->Iterations(kTimedTicks)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+
+BENCHMARK(BM_WindowTickFramesLag)
+    ->ArgNames({"window", "frames", "lag", "model"})
+    ->ArgsProduct({{20, 100}, {0, 1}, {0, 10}, {kModelTruck, kModel3d}})
     ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
     ->Iterations(kTimedTicks)
     ->UseManualTime()

@@ -23,6 +23,8 @@
 namespace mocap {
 namespace {
 
+using testing_util::PositionRmseM;
+using testing_util::RunOfflineOrDie;
 using testing_util::SimulatePaperCase;
 
 std::unique_ptr<Estimator> Create(const std::string& mode, int lag_ticks, const RigidBody& body) {
@@ -45,30 +47,7 @@ std::unique_ptr<Estimator> Create(const std::string& mode, int lag_ticks, const 
 
 std::vector<Estimate> RunCase(const TruckSimulation& sim, const std::string& mode, int lag_ticks) {
   std::unique_ptr<Estimator> estimator = Create(mode, lag_ticks, sim.body);
-  std::vector<Estimate> estimates;
-  std::string error;
-  CHECK(RunOffline(sim.markers, OfflineRunOptions(), estimator.get(), &estimates, &error)) << error;
-  return estimates;
-}
-
-// Position error of P over the ticks where every marker is hidden (hidden)
-// or every marker is seen (!hidden), RMS, m.
-double PositionRmseM(const TruckSimulation& sim, const std::vector<Estimate>& estimates, bool hidden,
-                     int* count) {
-  double sq = 0.0;
-  *count = 0;
-  for (const Estimate& e : estimates) {
-    if (e.status == EstimateStatus::kUninitialized) continue;
-    const int f = TruthFrameAt(sim, e.time_s);
-    if (f < 0) continue;
-    int seen = 0;
-    for (int i = 0; i < sim.markers.num_markers(); ++i) seen += sim.markers.IsSeen(f, i) ? 1 : 0;
-    if (hidden ? seen != 0 : seen != sim.markers.num_markers()) continue;
-    const PlanarPose& truth = sim.T_world_body[f];
-    sq += std::pow(e.position_world_m.x() - truth.x_m, 2) + std::pow(e.position_world_m.y() - truth.y_m, 2);
-    ++*count;
-  }
-  return *count > 0 ? std::sqrt(sq / *count) : 0.0;
+  return RunOfflineOrDie(sim, estimator.get());
 }
 
 class LaggedEstimatesTest : public ::testing::TestWithParam<std::string> {};

@@ -38,9 +38,9 @@ TEST(MetricsTest, PercentileNearestRankHandExamples) {
 TEST(MetricsTest, PaperCaseHandComputed) {
   PaperCaseAccumulator acc;
   // Errors (est - truth): (+1, -2, +0.1), (-3, +2, -0.3), yaw across the wrap.
-  acc.AddPose(11.0, 18.0, 0.6, 10.0, 20.0, 0.5);
-  acc.AddPose(7.0, 2.0, -0.1, 10.0, 0.0, 0.2);
-  acc.AddPose(0.0, 0.0, kPi - 0.05, 0.0, 0.0, -kPi + 0.05);  // yaw error -0.1, not 2pi-0.1
+  acc.AddPose(11.0, 18.0, 0.6, 10.0, 20.0, 0.5, /*all_markers_seen=*/true);
+  acc.AddPose(7.0, 2.0, -0.1, 10.0, 0.0, 0.2, /*all_markers_seen=*/false);
+  acc.AddPose(0.0, 0.0, kPi - 0.05, 0.0, 0.0, -kPi + 0.05, /*all_markers_seen=*/true);  // yaw error -0.1, not 2pi-0.1
   acc.AddHiddenMarker({1, 2, 2}, {0, 0, 0});   // |e| = 3
   acc.AddHiddenMarker({0, 4, 0}, {0, 0, 0});   // |e| = 4
   for (int i = 1; i <= 200; ++i) acc.AddSolveTime(i);
@@ -53,6 +53,8 @@ TEST(MetricsTest, PaperCaseHandComputed) {
   EXPECT_NEAR(m.mean_abs_err_yaw_rad, 0.5 / 3.0, 1e-12);
   EXPECT_NEAR(m.rmse_pos_m, std::sqrt((1 + 4 + 9 + 4 + 0) / 3.0), 1e-12);
   EXPECT_NEAR(m.hidden_marker_rmse_m, std::sqrt((9.0 + 16.0) / 2.0), 1e-12);
+  // Only the first and third samples had every marker seen.
+  EXPECT_NEAR(m.rmse_pos_seen_m, std::sqrt((1 + 4 + 0) / 2.0), 1e-12);
   EXPECT_EQ(m.p99_solve_us, 198);
   EXPECT_EQ(m.num_pose_samples, 3);
   EXPECT_EQ(m.num_hidden_samples, 2);
@@ -62,13 +64,14 @@ TEST(MetricsTest, EmptyAccumulatorGivesNaNAndCsvSaysNan) {
   const PaperCaseMetrics m = PaperCaseAccumulator().Finish();
   EXPECT_TRUE(std::isnan(m.mean_err_x_m));
   EXPECT_TRUE(std::isnan(m.hidden_marker_rmse_m));
+  EXPECT_TRUE(std::isnan(m.rmse_pos_seen_m));
   EXPECT_TRUE(std::isnan(m.p99_solve_us));
   EXPECT_EQ(FormatPaperCaseCsvRow("1", "ekf", m), "1,ekf,nan,nan,nan,nan,nan,nan,nan,nan,nan");
 }
 
 TEST(MetricsTest, CsvRowsHaveTheHeaderColumns) {
   PaperCaseAccumulator acc;
-  acc.AddPose(1.5, 0.0, 0.0, 1.0, 0.0, 0.0);
+  acc.AddPose(1.5, 0.0, 0.0, 1.0, 0.0, 0.0, /*all_markers_seen=*/true);
   acc.AddSolveTime(250.0);
   EXPECT_EQ(FormatPaperCaseCsvRow("4", "window", acc.Finish()),
             "4,window,0.5,0,0,0.5,0,0,0.5,nan,250");

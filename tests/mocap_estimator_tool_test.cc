@@ -190,6 +190,38 @@ TEST_F(ToolTest, LaggedOutputHasOneRowPerTickAtTheTicksTimes) {
   EXPECT_NE(output.find("--lag_ticks and --smooth"), std::string::npos) << output;
 }
 
+// --frames=all|newest: the same ticks either way, other estimates with every
+// frame (the nine earlier frames of each tick fused); bad values refused.
+TEST_F(ToolTest, FramesFlagUsesEveryFrameOrTheNewest) {
+  for (const std::string mode : {"window", "ekf"}) {
+    std::vector<std::vector<mocap::EstimateCsvRow>> runs;
+    for (const std::string frames : {"newest", "all"}) {
+      const std::string output = dir_ + "/tool_frames_" + mode + frames + ".csv";
+      ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output +
+                           " --model=unicycle --window=20 --max_solve_ms=1000 --mode=" + mode +
+                           " --frames=" + frames),
+                0) << mode << " " << frames;
+      std::vector<std::string> labels;
+      std::vector<mocap::EstimateCsvRow> rows;
+      std::string error;
+      ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+      runs.push_back(rows);
+    }
+    ASSERT_EQ(runs[1].size(), runs[0].size()) << mode;
+    int differ = 0;
+    for (size_t k = 0; k < runs[0].size(); ++k) {
+      EXPECT_DOUBLE_EQ(runs[1][k].time_s, runs[0][k].time_s) << mode << " row " << k;
+      differ += std::abs(runs[1][k].x_m - runs[0][k].x_m) > 1e-6 ? 1 : 0;
+    }
+    EXPECT_GT(differ, 300) << mode;
+  }
+  std::string output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --frames=some", &output), 2);
+  EXPECT_NE(output.find("--frames=some: expected all or newest"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --mode=batch --frames=all", &output), 2);
+  EXPECT_NE(output.find("--frames and --mode=batch"), std::string::npos) << output;
+}
+
 // Several bodies and gap-filled C3D output, on the simulated two-body capture
 // of two_body_capture.h (A and B: 4 markers each, both with gaps).
 class MultiBodyToolTest : public ::testing::Test {

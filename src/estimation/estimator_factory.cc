@@ -22,6 +22,7 @@ std::unique_ptr<Estimator> CreateWith(const EstimatorConfig& config, const Share
   options.marker_noise_stddev_m = config.marker_noise_stddev_m;
   options.lost_timeout_s = config.lost_timeout_s;
   options.lag_ticks = config.lag_ticks;
+  if (config.newest_frame_only) options.newest_frame_only = *config.newest_frame_only;
   if constexpr (std::is_same_v<SharedOptions, EkfOptions>) {
     if (config.gate_chi2) options.gate_chi2 = *config.gate_chi2;
   }

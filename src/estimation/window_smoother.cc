@@ -332,6 +332,9 @@ struct WindowSmoother<Model>::State {
   ceres::ResidualBlockId process_to_next = nullptr;
   bool has_frame = false;
   Frame frame;
+  // The state of a tick's newest frame (every state with newest_frame_only);
+  // the others are the states of the earlier frames of a tick.
+  bool ends_tick = false;
   double last_used_before_s = 0.0;  // the newest time a marker was used before this state
 };
 
@@ -614,8 +617,10 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   lin.gradient.setZero(dim);
   const bool relinearize = !lin.current;
   if (prior_id_ != nullptr) {
-    AccumulateResidualBlock(*problem_, prior_id_, layout, relinearize, &lin.information,
-                            &lin.gradient, &lin.blocks);
+    // A prior made since the last solve (every frame: a tick's states leave
+    // one after the other) has no linearisation copy yet: evaluate it.
+    AccumulateResidualBlock(*problem_, prior_id_, layout, relinearize || prior_unevaluated_,
+                            &lin.information, &lin.gradient, &lin.blocks);
   }
   for (ceres::ResidualBlockId id : oldest.observation_ids) {
     AccumulateResidualBlock(*problem_, id, layout, relinearize, &lin.information, &lin.gradient,
@@ -643,7 +648,9 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   prior_id_ = problem_->AddResidualBlock(
       Linearized(new MarginalizationPrior<Model>(next.x, extra_sizes, x0_extra, jacobian, r0)),
       nullptr, blocks);
-  // The new prior has no linearisation yet: it is evaluated by the next solve.
+  // The new prior has no linearisation yet: it is evaluated by the next solve
+  // (or by the next marginalization, if that comes first).
+  prior_unevaluated_ = true;
 }
 
 template <class Model>
@@ -828,12 +835,31 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
 }
 
 template <class Model>
+int WindowSmoother<Model>::TickStateIndex(int ticks_back) const {
+  if (ticks_back < 0) return -1;
+  int ticks = 0;
+  for (int index = static_cast<int>(states_.size()) - 1; index >= 0; --index) {
+    if (!states_[index]->ends_tick) continue;
+    if (ticks == ticks_back) return index;
+    ++ticks;
+  }
+  return -1;
+}
+
+template <class Model>
 bool WindowSmoother<Model>::StateCovarianceByCeres(int ticks_back, TangentMatrix* covariance) const {
-  if (ticks_back < 0 || ticks_back >= static_cast<int>(states_.size())) return false;
+  const int index = TickStateIndex(ticks_back);
+  if (index < 0) return false;
   ceres::Covariance::Options options;
   options.algorithm_type = ceres::DENSE_SVD;
+  // The window's information spans many decades (the layout gauge at 1e-5 m,
+  // states 10 ms apart tied by their process factors, velocities seen only
+  // through differences), beyond Ceres' default 1e-14 check on the whole
+  // system's reciprocal condition number; the marginal of one state is
+  // still well determined (the tests compare it with the elimination).
+  options.min_reciprocal_condition_number = 1e-24;
   ceres::Covariance ceres_covariance(options);
-  const double* state = states_[states_.size() - 1 - ticks_back]->x;
+  const double* state = states_[index]->x;
   const std::vector<std::pair<const double*, const double*>> blocks = {{state, state}};
   if (!ceres_covariance.Compute(blocks, problem_.get())) return false;
   Eigen::Matrix<double, kTangentSize, kTangentSize, Eigen::RowMajor> block;
@@ -904,8 +930,8 @@ template <class Model>
 Estimate WindowSmoother<Model>::MakeLaggedEstimate(const LaggedTick& tick, bool overrun,
                                                    WindowTickSummary* summary) {
   if (!tick.has_state) return tick.newest;
-  // The states are in time order; the tick's state is among the newest
-  // lag_ticks + 1 (lag_ticks < window_ticks, and a tick adds at most one).
+  // The states are in time order; the tick's state is among those of the
+  // newest lag_ticks + 1 ticks (lag_ticks < window_ticks).
   for (int index = static_cast<int>(states_.size()) - 1; index >= 0; --index) {
     if (states_[index]->time_s == tick.state_time_s) {
       return MakeEstimate(index, states_[index]->x, overrun, true, summary);
@@ -955,10 +981,26 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
       });
     }
     AddState(time_s, frame);
+    states_.back()->ends_tick = true;
+    ticks_in_window_ = 1;
     last_used_time_s_ = time_s;
   } else if (time_s > states_.back()->time_s + kMinStepS) {
+    // With every frame: a state per earlier frame of the tick, in time order.
+    if (!options_.newest_frame_only) {
+      for (size_t f = 0; f + 1 < frames.size(); ++f) {
+        const double frame_time_s = frames[f].time_s;
+        if (frame_time_s > states_.back()->time_s + kMinStepS &&
+            frame_time_s < time_s - kMinStepS) {
+          AddState(frame_time_s, &frames[f]);
+        }
+      }
+    }
     AddState(time_s, frame);
-    while (static_cast<int>(states_.size()) > options_.window_ticks) {
+    states_.back()->ends_tick = true;
+    ++ticks_in_window_;
+    // Slide by whole ticks: the states of the oldest tick leave together.
+    while (ticks_in_window_ > options_.window_ticks) {
+      if (states_.front()->ends_tick) --ticks_in_window_;
       if (options_.use_prior) {
         MarginalizeOldest();
       } else {
@@ -1008,6 +1050,7 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   const bool usable = solver_summary.IsSolutionUsable();
   // A usable solve leaves every factor's copy at the solution (LinearizedFactor).
   linearization_->current = usable;
+  if (usable) prior_unevaluated_ = false;
   if (!usable) {
     // Keep the warm start (previous solution plus prediction) for the next tick.
     size_t index = 0;

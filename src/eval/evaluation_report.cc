@@ -227,6 +227,12 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   if (request.window_ticks > 0) options.estimator.window.window_ticks = request.window_ticks;
   if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
   if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
+  if (!request.frames.empty()) {
+    if (request.frames != "all" && request.frames != "newest") {
+      return Fail(2, "--frames='" + request.frames + "': expected all or newest", exit_code, error);
+    }
+    options.estimator.newest_frame_only = request.frames == "newest";
+  }
   if (!options.IsValid(error)) return Fail(2, *error, exit_code, error);
   if (request.format != "table" && request.format != "csv") {
     return Fail(2, "--format='" + request.format + "': expected table or csv", exit_code, error);
@@ -330,9 +336,10 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
   TruckActuatorModel actuator;
   if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
   // [case][method] -> per-seed samples.
-  std::map<int, std::vector<std::vector<double>>> position, hidden;
+  std::map<int, std::vector<std::vector<double>>> position, seen, hidden;
   for (int c : cases) {
     position[c].assign(methods.size(), {});
+    seen[c].assign(methods.size(), {});
     hidden[c].assign(methods.size(), {});
   }
   const int runs = static_cast<int>(cases.size()) * request.seeds;
@@ -348,35 +355,42 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
       if (!RunPaperCase(c, options, actuator, methods, &result, error)) return Fail(1, *error, exit_code, error);
       for (size_t i = 0; i < methods.size(); ++i) {
         position[c][i].push_back(result.runs[i].metrics.rmse_pos_m);
+        seen[c][i].push_back(result.runs[i].metrics.rmse_pos_seen_m);
         hidden[c][i].push_back(result.runs[i].metrics.hidden_marker_rmse_m);
       }
     }
   }
   if (request.progress) std::fprintf(stderr, "\n");
   const double tick_s = 1.0 / options.estimator.rate_hz;
+  const std::string frames = request.frames.empty() ? "default" : request.frames;
   if (request.format == "csv") {
-    std::fprintf(out, "case,mode,lag_ticks,latency_s,seeds,rmse_pos_m,rmse_pos_ci95_m,hidden_marker_rmse_m,"
-                      "hidden_marker_rmse_ci95_m\n");
+    std::fprintf(out, "case,mode,frames,lag_ticks,latency_s,seeds,rmse_pos_m,rmse_pos_ci95_m,rmse_pos_seen_m,"
+                      "rmse_pos_seen_ci95_m,hidden_marker_rmse_m,hidden_marker_rmse_ci95_m\n");
   } else {
     std::fprintf(out, "Accuracy against lag: %d seeds per case (seeds %llu..%llu), mean +- 95%% interval, mm. "
-                      "latency = lag x %.2f s.\n",
+                      "latency = lag x %.2f s. frames: %s.\n",
                  request.seeds, static_cast<unsigned long long>(request.seed),
-                 static_cast<unsigned long long>(request.seed + request.seeds - 1), tick_s);
-    std::fprintf(out, "%-4s %-6s %4s %9s %22s %22s\n", "case", "mode", "lag", "latency_s", "RMSE_pos_mm",
-                 "hidden_RMSE_mm");
+                 static_cast<unsigned long long>(request.seed + request.seeds - 1), tick_s,
+                 request.frames.empty() ? "each estimator's default (newest)"
+                                        : request.frames.c_str());
+    std::fprintf(out, "%-4s %-6s %4s %9s %22s %22s %22s\n", "case", "mode", "lag", "latency_s", "RMSE_pos_mm",
+                 "seen_RMSE_pos_mm", "hidden_RMSE_mm");
   }
   for (int c : cases) {
     for (size_t i = 0; i < methods.size(); ++i) {
       int lag = 0;
       const std::string mode = MethodWithoutLag(methods[i], &lag);
       const MeanInterval p = MeanWithInterval95(position[c][i]);
+      const MeanInterval v = MeanWithInterval95(seen[c][i]);
       const MeanInterval h = MeanWithInterval95(hidden[c][i]);
       if (request.format == "csv") {
-        std::fprintf(out, "%d,%s,%d,%.3f,%d,%.9g,%.9g,%.9g,%.9g\n", c, mode.c_str(), lag, lag * tick_s, p.n,
-                     p.mean, p.half_width_95, h.mean, h.half_width_95);
+        std::fprintf(out, "%d,%s,%s,%d,%.3f,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", c, mode.c_str(), frames.c_str(),
+                     lag, lag * tick_s, p.n, p.mean, p.half_width_95, v.mean, v.half_width_95, h.mean,
+                     h.half_width_95);
       } else {
-        std::fprintf(out, "%-4d %-6s %4d %9.2f %22s %22s\n", c, mode.c_str(), lag, lag * tick_s,
-                     FormatInterval(p, 1e3).c_str(), FormatInterval(h, 1e3).c_str());
+        std::fprintf(out, "%-4d %-6s %4d %9.2f %22s %22s %22s\n", c, mode.c_str(), lag, lag * tick_s,
+                     FormatInterval(p, 1e3).c_str(), FormatInterval(v, 1e3).c_str(),
+                     FormatInterval(h, 1e3).c_str());
       }
     }
   }

@@ -48,7 +48,8 @@ double PercentileNearestRank(std::vector<double> values, double percentile) {
 }
 
 void PaperCaseAccumulator::AddPose(double est_x_m, double est_y_m, double est_yaw_rad,
-                                   double true_x_m, double true_y_m, double true_yaw_rad) {
+                                   double true_x_m, double true_y_m, double true_yaw_rad,
+                                   bool all_markers_seen) {
   const double ex = est_x_m - true_x_m;
   const double ey = est_y_m - true_y_m;
   const double eyaw = WrapAngleRad(est_yaw_rad - true_yaw_rad);
@@ -60,6 +61,10 @@ void PaperCaseAccumulator::AddPose(double est_x_m, double est_y_m, double est_ya
   sum_abs_yaw_ += std::abs(eyaw);
   sum_sq_pos_ += ex * ex + ey * ey;
   ++num_pose_;
+  if (all_markers_seen) {
+    sum_sq_pos_seen_ += ex * ex + ey * ey;
+    ++num_pose_seen_;
+  }
 }
 
 void PaperCaseAccumulator::AddHiddenMarker(const Eigen::Vector3d& est_world_m,
@@ -80,6 +85,7 @@ PaperCaseMetrics PaperCaseAccumulator::Finish() const {
   m.mean_abs_err_yaw_rad = MeanOrNaN(sum_abs_yaw_, num_pose_);
   m.rmse_pos_m = std::sqrt(MeanOrNaN(sum_sq_pos_, num_pose_));
   m.hidden_marker_rmse_m = std::sqrt(MeanOrNaN(sum_sq_hidden_, num_hidden_));
+  m.rmse_pos_seen_m = std::sqrt(MeanOrNaN(sum_sq_pos_seen_, num_pose_seen_));
   m.p99_solve_us = PercentileNearestRank(solve_us_, 99.0);
   m.num_pose_samples = num_pose_;
   m.num_hidden_samples = num_hidden_;

@@ -40,10 +40,19 @@ EstimatorConfig ConfigFor(const std::string& lagged_method, const EstimatorConfi
 
 Eigen::Vector3d Planar(const Eigen::Vector3d& p) { return Eigen::Vector3d(p.x(), p.y(), 0.0); }
 
+// Every marker of the simulated body seen in frame f.
+bool AllSeen(const Recording& markers, int f) {
+  for (int m = 0; m < markers.num_markers(); ++m) {
+    if (!markers.IsSeen(f, m)) return false;
+  }
+  return true;
+}
+
 void AddPoseSample(const PlanarPose& estimate, const PlanarPose& truth, double time_s,
-                   PaperCaseAccumulator* accumulator, PaperMethodRun* run) {
+                   bool all_markers_seen, PaperCaseAccumulator* accumulator,
+                   PaperMethodRun* run) {
   accumulator->AddPose(estimate.x_m, estimate.y_m, estimate.yaw_rad, truth.x_m, truth.y_m,
-                       truth.yaw_rad);
+                       truth.yaw_rad, all_markers_seen);
   run->time_s.push_back(time_s);
   run->estimate.push_back(estimate);
   run->truth.push_back(truth);
@@ -66,7 +75,8 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
     const int f = TruthFrameAt(sim, estimate.time_s);
     if (f < 0) continue;
     PlanarPose pose{estimate.position_world_m.x(), estimate.position_world_m.y(), estimate.yaw_rad};
-    AddPoseSample(pose, sim.T_world_body[f], estimate.time_s, &accumulator, run);
+    AddPoseSample(pose, sim.T_world_body[f], estimate.time_s, AllSeen(sim.markers, f),
+                  &accumulator, run);
     const bool has_cov = estimate.covariance_valid && estimate.pose_covariance.rows() >= 3;
     run->stddev_x_m.push_back(has_cov ? std::sqrt(estimate.pose_covariance(0, 0)) : kNaN);
     run->stddev_y_m.push_back(has_cov ? std::sqrt(estimate.pose_covariance(1, 1)) : kNaN);
@@ -118,7 +128,8 @@ bool RunReferenceMethod(const std::string& method, const PaperCaseOptions& optio
     PlanarPose pose;
     std::string fit_error;
     if (!FitPlanarPose(sim.body, frame, &pose, &fit_error)) continue;  // nothing filled yet
-    AddPoseSample(pose, sim.T_world_body[f], markers.time_s(f), &accumulator, run);
+    AddPoseSample(pose, sim.T_world_body[f], markers.time_s(f), AllSeen(sim.markers, f),
+                  &accumulator, run);
     run->stddev_x_m.push_back(kNaN);
     run->stddev_y_m.push_back(kNaN);
     run->stddev_yaw_rad.push_back(kNaN);

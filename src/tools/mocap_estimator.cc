@@ -32,6 +32,10 @@ DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2; 
 DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
              "the newer ticks (window: its lagged state, at most --window - 1; ekf: the fixed-lag "
              "Rauch-Tung-Striebel smoother); the latency is the lag; 0 = the newest state");
+DEFINE_string(frames, "", "frames of a tick the estimator uses: all (window: one state per "
+              "frame, solved once per tick; ekf: an update per frame) or newest (the paper's "
+              "decimation: the newest frame of each tick); default: newest, except all for the "
+              "spatial ekf (docs/RESULTS.md, \"Every frame\")");
 DEFINE_double(max_solve_ms, 5.0, "window: budget of a whole tick (solve and covariance), ms; a "
               "tick over budget returns the prediction, flagged 'overrun', and is counted");
 DEFINE_int32(max_iterations, 4, "window: Levenberg-Marquardt iterations per tick (>= 1)");
@@ -193,6 +197,16 @@ int main(int argc, char** argv) {
                                    "the whole capture; give one of them");
   }
   config.lag_ticks = FLAGS_lag_ticks;
+  if (FlagGiven("frames")) {
+    if (FLAGS_frames != "all" && FLAGS_frames != "newest") {
+      return Fail(mocap::kExitUsage, "--frames=" + FLAGS_frames + ": expected all or newest");
+    }
+    if (config.mode == "batch") {
+      return Fail(mocap::kExitUsage, "--frames and --mode=batch: the batch smoother has a state "
+                                     "per frame; leave --frames out");
+    }
+    config.newest_frame_only = FLAGS_frames == "newest";
+  }
   // The window flags over each model family's own defaults (the planar ones
   // are the flags' defaults; spatial bodies keep theirs unless a flag is given).
   mocap::RobustLossType loss_type;

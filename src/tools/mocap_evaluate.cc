@@ -38,6 +38,9 @@ DEFINE_int32(window, 0, "window: length, ticks (0: the mode's default, 100 plana
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");
+DEFINE_string(frames, "", "--cases: frames of a tick both estimators use: all or newest "
+              "(default: each estimator's: the newest, every frame for the spatial ekf); with "
+              "--lags, the frames study of RESULTS.md");
 DEFINE_string(lags, "", "lag study: comma-separated lags in ticks (for example 0,1,2,5,10,20): both "
               "estimators' lagged estimates (--lag_ticks) at each lag, instead of --methods; on "
               "--input a tick is a frame and each trial gets as many frames after its window as "
@@ -97,6 +100,7 @@ int main(int argc, char** argv) {
   request.window_ticks = FLAGS_window;
   request.max_solve_ms = FLAGS_max_solve_ms;
   request.max_iterations = FLAGS_max_iterations;
+  request.frames = FLAGS_frames;
   request.lags = FLAGS_lags;
   request.seeds = FLAGS_seeds;
   request.progress = !FLAGS_quiet;

@@ -37,6 +37,10 @@ struct EstimatorConfig {
   // Fixed-lag output, ticks (estimator.h): the window's lagged state, the
   // EKF's fixed-lag Rauch-Tung-Striebel smoother. 0: the newest state.
   int lag_ticks = 0;
+  // The frames of a tick used (--frames=newest|all): true, the newest only
+  // (the paper's decimation); false, every frame. Unset: each estimator's
+  // default (the newest, except for the spatial EKF: every frame).
+  std::optional<bool> newest_frame_only;
 
   EkfOptions ekf = DefaultEkfOptions<TruckModel>();  // planar models
   WindowOptions window = DefaultWindowOptions<TruckModel>();  // planar models

@@ -67,6 +67,17 @@ struct WindowOptions {
   // newest state. At most window_ticks - 1 (estimator.h: the first lag_ticks
   // ticks return pending estimates, Flush the last ones).
   int lag_ticks = 0;
+  // The frames of a tick the window uses (--frames). true (newest, the
+  // default): one state per tick at its newest frame, the others dropped (the
+  // paper's decimation). false (all): one state per frame captured since the
+  // last tick, joined by the process factors, solved once per tick (states at
+  // capture rate, solved at the tick rate; docs/formulation.md, "Every
+  // frame"); window_ticks and lag_ticks still count ticks. The default is
+  // measured (RESULTS.md, "Every frame"): every frame lowers the error where
+  // markers are seen by a few percent and with one marker hidden by a quarter,
+  // but costs about ten times per tick, and a window short enough for that
+  // cost loses on long total occlusions.
+  bool newest_frame_only = true;
   // Budget of a whole tick (sliding, solve and covariance), ms, and the
   // Levenberg-Marquardt iterations per tick (the solver is interruptible only
   // between iterations, so both bound a tick).
@@ -216,7 +227,7 @@ class WindowSmoother : public WindowEstimator {
   // The model's persistent parameters (the truck's h, m, k, n).
   ParamVector params() const { return params_; }
 
-  // Covariance of the state ticks_back ticks before the newest (0: the newest)
+  // Covariance of the state of the tick ticks_back ticks before the newest (0: the newest)
   // in the model's tangent by ceres::Covariance over the whole window (slow;
   // for tests of the O(N) elimination). False when Ceres fails or the window
   // holds no such state.
@@ -240,6 +251,9 @@ class WindowSmoother : public WindowEstimator {
   void AddInitialPrior(State* state);
   void MarginalizeOldest();
   void RemoveOldest();
+  // The index in states_ of the state of the tick ticks_back ticks before the
+  // newest (the newest frame of that tick); -1 when the window holds none.
+  int TickStateIndex(int ticks_back) const;
   // The marginal covariance of states_[index] from the window's system.
   bool ComputeStateCovariance(int index, TangentMatrix* covariance) const;
   // The estimate of states_[index] at x (its solution, or the prediction on an
@@ -264,12 +278,14 @@ class WindowSmoother : public WindowEstimator {
   std::vector<MarkerVector> layout_m_;  // parameter blocks, never reallocated
   ParamVector params_;                  // parameter block (kParamSize > 0)
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
+  bool prior_unevaluated_ = false;  // prior_id_ made since the last usable solve
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, parameter prior
 
   // Reused buffers of the linearisation (marginalization and covariance).
   std::unique_ptr<Linearization> linearization_;
 
   LaggedTicks<LaggedTick> lagged_;  // with lag_ticks > 0
+  int ticks_in_window_ = 0;         // states that end a tick (State::ends_tick)
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;
   WindowTickSummary last_summary_;

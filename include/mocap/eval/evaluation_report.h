@@ -27,6 +27,9 @@ struct EvaluationRequest {
   int window_ticks = 0;
   double max_solve_ms = 0.0;
   int max_iterations = 0;
+  // Frames of a tick both estimators use (--frames): "all", "newest", or
+  // empty for each estimator's default (estimator_factory.h).
+  std::string frames;
   // Lag study (--lags=0,1,2,5,10,20): the estimators' lagged estimates
   // (--lag_ticks) at each lag instead of the methods; with --cases over
   // `seeds` drives (seeds seed .. seed + seeds - 1, mean and 95% interval).

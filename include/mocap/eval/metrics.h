@@ -47,6 +47,8 @@ struct PaperCaseMetrics {
   double mean_abs_err_yaw_rad = 0.0;
   double rmse_pos_m = 0.0;             // sqrt(mean(ex^2 + ey^2)) over the pose samples
   double hidden_marker_rmse_m = 0.0;   // sqrt(mean |marker error|^2) over the hidden samples
+  // rmse_pos_m over the ticks where every marker is seen (NaN when none).
+  double rmse_pos_seen_m = 0.0;
   double p99_solve_us = 0.0;
   int num_pose_samples = 0;
   int num_hidden_samples = 0;
@@ -56,9 +58,11 @@ struct PaperCaseMetrics {
 // Collects one (case, method) run tick by tick.
 class PaperCaseAccumulator {
  public:
-  // One tick's planar pose: estimate and truth (yaw error wrapped).
+  // One tick's planar pose: estimate and truth (yaw error wrapped);
+  // all_markers_seen: every marker of the body was seen in the tick's frame
+  // (the sample then also counts in rmse_pos_seen_m).
   void AddPose(double est_x_m, double est_y_m, double est_yaw_rad, double true_x_m,
-               double true_y_m, double true_yaw_rad);
+               double true_y_m, double true_yaw_rad, bool all_markers_seen);
   // One hidden marker sample: its estimated and true position (planar bodies: z = 0).
   void AddHiddenMarker(const Eigen::Vector3d& est_world_m, const Eigen::Vector3d& true_world_m);
   void AddSolveTime(double solve_us);
@@ -69,6 +73,8 @@ class PaperCaseAccumulator {
   double sum_abs_x_ = 0.0, sum_abs_y_ = 0.0, sum_abs_yaw_ = 0.0;
   double sum_sq_pos_ = 0.0;
   int num_pose_ = 0;
+  double sum_sq_pos_seen_ = 0.0;
+  int num_pose_seen_ = 0;
   double sum_sq_hidden_ = 0.0;
   int num_hidden_ = 0;
   std::vector<double> solve_us_;
