@@ -56,6 +56,9 @@ struct BodyRun {
 // batch with its progress (pass, chunk) on the log.
 bool RunWholeCapture(const TrackingJobOptions& options, BodyRun* run) {
   if (!IsBatch(options)) return SmoothOffline(run->recording, run->config, run->body, &run->estimates, &run->run_error);
+  if (!options.log_batch_progress) {
+    return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error);
+  }
   const std::string name = run->selection.name;
   FILE* log = options.log;
   const BatchProgress progress = [log, name](int pass, int passes, int chunk, int chunks) {
@@ -736,6 +739,8 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   PrintSummary(options, mode_name, runs, paced, to_c3d ? &gap_fill : nullptr);
   if (result != nullptr) {
     result->mode_name = mode_name;
+    result->frames = recording.num_frames();
+    result->gap_fill = to_c3d ? gap_fill : GapFillSummary();
     result->bodies.clear();
     result->estimates.clear();
     for (BodyRun& run : runs) {

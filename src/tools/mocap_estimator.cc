@@ -1,18 +1,24 @@
 // mocap_estimator: tracks rigid bodies through a capture file (or a live
 // stream) and writes the estimate CSV (one row per tick and body) or a
-// gap-filled C3D. With no arguments it runs the main job on the bundled
-// data/truck_markers.csv and prints a summary. See --help. This main only
-// checks the flags and translates them into mocap::TrackingJobOptions; the job
-// itself is mocap::RunTrackingJob (src/app/tracking_job.cc).
+// gap-filled C3D; with --output_dir it gap-fills many files into a folder.
+// With no arguments it runs the main job on the bundled data/truck_markers.csv
+// and prints a summary. See --help. This main only checks the flags and
+// translates them into mocap::TrackingJobOptions; the job itself is
+// mocap::RunTrackingJob (src/app/tracking_job.cc), the many-files batch
+// mocap::RunBatchFiles (src/app/batch_files.cc).
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <string>
 
+#include <unistd.h>
+
 #include <gflags/gflags.h>
 
 #include "flag_check.h"
 
+#include "mocap/app/batch_files.h"
 #include "mocap/app/tracking_job.h"
 #include "mocap/app/worker_pool.h"
 
@@ -42,12 +48,22 @@ DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no 
               "bundled data/truck_markers.csv); live: udp://HOST:PORT (one JSON frame per "
               "datagram), natnet://SERVER[:PORT] (OptiTrack Motive's NatNet 2.x/3.x stream; "
               "docs/live_input.md) or - (one per line on stdin), see docs/wire_format.md; live needs "
-              "--layout_from or --body_def");
+              "--layout_from or --body_def; with --output_dir: several C3D captures, A.c3d,B.c3d or a "
+              "FOLDER (its *.c3d)");
 DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
               "FILE.c3d (C3D input only): a copy of the input with every selected body's missing "
               "samples filled by the estimate, residual word 0, all else bit-identical (README "
               "'Gap-filled C3D'); live: FILE.csv, - (one JSON estimate per tick and line) or "
               "udp://HOST:PORT");
+DEFINE_string(output_dir, "", "many files: gap-fill every capture that --input names (A.c3d,B.c3d "
+              "or a FOLDER: its *.c3d, sorted by name) as --output=FILE.c3d would, into "
+              "DIR/<name>.c3d, and write DIR/report.csv (one line per input: input, output, status "
+              "ok|failed, frames, bodies, filled and missing samples, seconds, error); a file that "
+              "fails is reported and skipped (no output for it), the others still run; DIR is "
+              "created when its parent exists; exit status 1 when any file failed; not with "
+              "--output or live input (README 'Many files')");
+DEFINE_int32(jobs, 1, "with --output_dir: files filled at once, 1..64 (the outputs do not depend on "
+             "it); --threads then defaults to the cores / jobs");
 DEFINE_double(lost_after_s, 1.0, "live: status lost after this long without a frame, s");
 DEFINE_double(stats_every_s, 0.0, "live: also print the statistics to stderr this often, s "
               "(0: only at exit)");
@@ -144,7 +160,10 @@ int main(int argc, char** argv) {
       "measured and predicted markers, axes, the 95% position ellipse and a trail, a panel per body\n"
       "(status, markers, tick-time histogram) and the frame counters; a file input is replayed at\n"
       "--speed (default 1 with --serve). README 'Live view in a browser'.\n"
-      "exit status: 0 done, 1 input or output failed, 2 bad flags");
+      "many files (--input=A.c3d,B.c3d|FOLDER --output_dir=DIR [--jobs=N]): each capture gap-filled\n"
+      "as above into DIR/<name>.c3d, one line per input in DIR/report.csv, the files and frames done\n"
+      "on stderr; a file that fails is reported and skipped, and the exit status is then 1.\n"
+      "exit status: 0 done, 1 input or output failed (with --output_dir: any file failed), 2 bad flags");
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {
       gflags::ShowUsageWithFlagsRestrict(argv[0], "mocap_estimator.cc");
@@ -160,7 +179,19 @@ int main(int argc, char** argv) {
   mocap::TrackingJobOptions job;
   mocap::EstimatorConfig& config = job.config;
   // A gap-filled C3D is filled by the batch smoother unless a mode (or --smooth) is asked for.
-  const bool to_c3d = mocap::IsC3dPath(FLAGS_output);
+  const bool many_files = FlagGiven("output_dir");
+  if (!many_files && mocap::IsManyFilesInput(FLAGS_input)) {
+    return Fail(mocap::kExitUsage, "--input=" + FLAGS_input + " names several captures (a list or a folder): "
+                                   "give --output_dir=DIR for their gap-filled copies");
+  }
+  if (!many_files && FlagGiven("jobs")) {
+    return Fail(mocap::kExitUsage, "--jobs fills the files of --output_dir in parallel: give --output_dir "
+                                   "(the bodies of one file: --threads)");
+  }
+  if (many_files && FLAGS_input.empty()) {
+    return Fail(mocap::kExitUsage, "--output_dir needs --input=A.c3d,B.c3d or a folder (see --help)");
+  }
+  const bool to_c3d = mocap::IsC3dPath(FLAGS_output) || many_files;
   config.mode = to_c3d && !FlagGiven("mode") && !FLAGS_smooth ? "batch" : FLAGS_mode;
   const bool batch = config.mode == "batch";
   // A gap-filled C3D fills every frame: one tick per frame unless --rate_hz is given.
@@ -260,6 +291,19 @@ int main(int argc, char** argv) {
   }
   // A file served to a browser is replayed at its own rate unless --speed says otherwise.
   job.speed = FlagGiven("speed") || !job.serve || mocap::IsLiveInput(job.input) ? FLAGS_speed : 1.0;
+  if (many_files) {
+    mocap::BatchFilesOptions batch;
+    batch.input = FLAGS_input;
+    batch.output_dir = FLAGS_output_dir;
+    batch.jobs = FLAGS_jobs;
+    // The files share the cores: the bodies of each file get its share unless --threads says.
+    if (!FlagGiven("threads")) job.threads = std::max(1, mocap::DefaultThreadCount() / std::max(1, FLAGS_jobs));
+    batch.job = job;
+    batch.progress = stderr;
+    batch.progress_in_place = ::isatty(::fileno(stderr)) != 0;
+    const int status = mocap::RunBatchFiles(batch, /*result=*/nullptr, &error);
+    return status == 0 ? 0 : Fail(status, error);
+  }
   const int status = mocap::RunTrackingJob(job, /*result=*/nullptr, &error);
   return status == 0 ? 0 : Fail(status, error);
 }

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "mocap/app/body_selection.h"
+#include "mocap/app/gap_fill.h"
 #include "mocap/core/estimate.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/model/actuator_fit.h"
@@ -71,6 +72,9 @@ struct TrackingJobOptions {
   // stdout (stderr when the estimates go to stdout).
   FILE* log = stderr;
   FILE* summary = nullptr;
+  // --mode=batch: print each body's progress (pass, chunk) to `log`; off when
+  // many files run at once (their progress is files and frames done).
+  bool log_batch_progress = true;
 };
 
 // What an offline job estimated: the bodies tracked (those skipped under
@@ -79,6 +83,10 @@ struct TrackingJobResult {
   std::string mode_name;  // as the output names it (ekf, window, window_smoothed, ...)
   std::vector<BodySelection> bodies;
   std::vector<std::vector<Estimate>> estimates;
+  int frames = 0;  // frames of the input
+  // The gap-filled C3D output (--output=*.c3d): the samples filled, per body
+  // and in all; empty otherwise.
+  GapFillSummary gap_fill;
 };
 
 // Runs the job. Returns the exit status: 0 done, kExitFailure when the input
