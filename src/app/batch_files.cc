@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <system_error>
@@ -89,25 +90,49 @@ class CapturedStream {
 };
 
 // The progress of the batch on one stream, from any worker thread: each file's
-// warnings and failure as lines, and the files and frames done, redrawn in
-// place on a terminal, else a line per file done.
+// warnings and failure as lines, and the files and frames done (the files done
+// and the running files' share of their solves), redrawn in place on a
+// terminal (at most every kRedrawS), else a line per file done and one at
+// least every kPlainLineS while a long file runs.
 class BatchProgressPrinter {
  public:
-  BatchProgressPrinter(FILE* out, bool in_place, int total_files, int64_t total_frames)
-      : out_(out), in_place_(in_place), total_files_(total_files), total_frames_(total_frames) {}
+  BatchProgressPrinter(FILE* out, bool in_place, const std::vector<int64_t>& frames)
+      : out_(out), in_place_(in_place), frames_(frames), running_(frames.size()) {
+    for (int64_t n : frames_) total_frames_ += n;
+  }
 
-  void FileDone(const BatchFileResult& file, int64_t frames) {
+  // Body `body` of `bodies` of file `file` has done `fraction` of its solves.
+  void FileProgress(int file, int body, int bodies, double fraction) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::vector<double>& done = running_[file];
+    if (done.size() != static_cast<size_t>(bodies)) done.assign(bodies, 0.0);
+    done[body] = std::max(done[body], fraction);
+    const double now_s = Now();
+    if (in_place_ && now_s - last_draw_s_ >= kRedrawS) {
+      std::fputs("\r\033[K", out_);
+      DrawBar();
+    } else if (!in_place_ && now_s - last_draw_s_ >= kPlainLineS) {
+      DrawBar();
+      std::fputs("\n", out_);
+    } else {
+      return;
+    }
+    std::fflush(out_);
+  }
+
+  void FileDone(int index, const BatchFileResult& file) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++files_done_;
     failed_ += file.ok ? 0 : 1;
-    frames_done_ += frames;
+    frames_done_ += frames_[index];
+    running_[index].clear();
     if (in_place_) std::fputs("\r\033[K", out_);
     PrintLog(file);
     if (in_place_) {
       if (!file.ok) std::fprintf(out_, "mocap_estimator: failed: %s\n", file.error.c_str());
       DrawBar();
     } else {
-      std::fprintf(out_, "mocap_estimator: [%d/%d files, %lld/%lld frames] ", files_done_, total_files_,
+      std::fprintf(out_, "mocap_estimator: [%d/%zu files, %lld/%lld frames] ", files_done_, frames_.size(),
                    static_cast<long long>(frames_done_), static_cast<long long>(total_frames_));
       if (file.ok) {
         std::fprintf(out_, "%s: ok, %d bod%s, %d of %d missing samples filled, %.1f s\n", file.input.c_str(),
@@ -116,6 +141,7 @@ class BatchProgressPrinter {
       } else {
         std::fprintf(out_, "failed: %s\n", file.error.c_str());  // the error names the file
       }
+      last_draw_s_ = Now();
     }
     std::fflush(out_);
   }
@@ -134,6 +160,11 @@ class BatchProgressPrinter {
   }
 
  private:
+  static constexpr double kRedrawS = 0.2;
+  static constexpr double kPlainLineS = 10.0;
+
+  double Now() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
   // The job's notes and warnings, each line naming the file.
   void PrintLog(const BatchFileResult& file) {
     const std::string prefix = "mocap_estimator: ";
@@ -149,26 +180,44 @@ class BatchProgressPrinter {
     }
   }
 
+  // The frames done: those of the files done and the running files' share.
+  int64_t FramesDone() const {
+    double running = 0.0;
+    for (size_t i = 0; i < running_.size(); ++i) {
+      if (running_[i].empty()) continue;
+      double sum = 0.0;
+      for (double fraction : running_[i]) sum += fraction;
+      running += static_cast<double>(frames_[i]) * sum / running_[i].size();
+    }
+    return frames_done_ + static_cast<int64_t>(running);
+  }
+
   void DrawBar() {
     constexpr int kWidth = 30;
-    const double fraction = total_frames_ > 0 ? static_cast<double>(frames_done_) / total_frames_
-                            : total_files_ > 0 ? static_cast<double>(files_done_) / total_files_
+    const int64_t frames_done = FramesDone();
+    const size_t total_files = frames_.size();
+    const double fraction = total_frames_ > 0 ? static_cast<double>(frames_done) / total_frames_
+                            : total_files > 0  ? static_cast<double>(files_done_) / total_files
                                                : 1.0;
     const int filled = std::min(kWidth, static_cast<int>(fraction * kWidth));
-    std::fprintf(out_, "mocap_estimator: [%s%s] %d/%d files (%d failed), %lld/%lld frames",
+    std::fprintf(out_, "mocap_estimator: [%s%s] %d/%zu files (%d failed), %lld/%lld frames",
                  std::string(filled, '#').c_str(), std::string(kWidth - filled, '.').c_str(), files_done_,
-                 total_files_, failed_, static_cast<long long>(frames_done_),
-                 static_cast<long long>(total_frames_));
+                 total_files, failed_, static_cast<long long>(frames_done), static_cast<long long>(total_frames_));
+    last_draw_s_ = Now();
   }
 
   std::mutex mutex_;
   FILE* out_;
   const bool in_place_;
-  const int total_files_;
-  const int64_t total_frames_;
+  const std::vector<int64_t> frames_;  // per file
+  int64_t total_frames_ = 0;
+  // Per running file, each body's fraction of its solves done (empty: not running).
+  std::vector<std::vector<double>> running_;
   int files_done_ = 0;
   int failed_ = 0;
-  int64_t frames_done_ = 0;
+  int64_t frames_done_ = 0;  // of the files done
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  double last_draw_s_ = 0.0;
 };
 
 // The checks before any file runs; kExitUsage with *error when they fail.
@@ -204,8 +253,8 @@ int CheckBatchOptions(const BatchFilesOptions& options, std::string* error) {
 }
 
 // One file's gap fill, as the single-file run does it, with its prints captured.
-BatchFileResult RunOneFile(const BatchFilesOptions& options, const std::string& input,
-                           const std::string& output) {
+BatchFileResult RunOneFile(const BatchFilesOptions& options, const std::string& input, const std::string& output,
+                           const std::function<void(int body, int bodies, double fraction)>& on_progress) {
   BatchFileResult file;
   file.input = input;
   CapturedStream log, summary;
@@ -221,7 +270,7 @@ BatchFileResult RunOneFile(const BatchFilesOptions& options, const std::string& 
     job.output = output;
     job.log = log.file();
     job.summary = summary.file();
-    job.log_batch_progress = false;
+    job.on_batch_progress = on_progress;
     status = RunTrackingJob(job, &result, &error);
   }
   file.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -370,15 +419,17 @@ int RunBatchFiles(const BatchFilesOptions& options, BatchFilesResult* result, st
   for (int64_t n : frames) total_frames += n;
   std::fprintf(options.progress, "mocap_estimator: gap filling %d file(s), %lld frames, into %s, %d at once\n",
                num_files, static_cast<long long>(total_frames), options.output_dir.c_str(), options.jobs);
-  BatchProgressPrinter progress(options.progress, options.progress_in_place, num_files, total_frames);
+  BatchProgressPrinter progress(options.progress, options.progress_in_place, frames);
   progress.Start();
 
   BatchFilesResult batch;
   batch.files.resize(inputs.size());
   ParallelFor(num_files, options.jobs, [&](int i) {
-    batch.files[i] = RunOneFile(options, inputs[i], outputs[i]);
+    batch.files[i] = RunOneFile(options, inputs[i], outputs[i], [&progress, i](int body, int bodies, double fraction) {
+      progress.FileProgress(i, body, bodies, fraction);
+    });
     if (!batch.files[i].ok) batch.files[i].frames = static_cast<int>(frames[i]);
-    progress.FileDone(batch.files[i], frames[i]);
+    progress.FileDone(i, batch.files[i]);
   });
   progress.Finish();
   for (const BatchFileResult& file : batch.files) (file.ok ? batch.ok : batch.failed) += 1;

@@ -53,11 +53,16 @@ struct BodyRun {
 };
 
 // --smooth or --mode=batch: the body's estimates of every frame at once, the
-// batch with its progress (pass, chunk) on the log.
-bool RunWholeCapture(const TrackingJobOptions& options, BodyRun* run) {
+// batch with its progress (pass, chunk) on the log or to on_batch_progress
+// (body `index` of `num_bodies`).
+bool RunWholeCapture(const TrackingJobOptions& options, int index, int num_bodies, BodyRun* run) {
   if (!IsBatch(options)) return SmoothOffline(run->recording, run->config, run->body, &run->estimates, &run->run_error);
-  if (!options.log_batch_progress) {
-    return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error);
+  if (options.on_batch_progress) {
+    const auto& report = options.on_batch_progress;
+    const BatchProgress progress = [&report, index, num_bodies](int pass, int passes, int chunk, int chunks) {
+      report(index, num_bodies, static_cast<double>((pass - 1) * chunks + chunk - 1) / (passes * chunks));
+    };
+    return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
   }
   const std::string name = run->selection.name;
   FILE* log = options.log;
@@ -290,7 +295,7 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
   if (whole_capture) {
     ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
       BodyRun& run = (*runs)[b];
-      run.ran = RunWholeCapture(options, &run);
+      run.ran = RunWholeCapture(options, b, static_cast<int>(runs->size()), &run);
     });
     for (const BodyRun& run : *runs) {
       if (!run.ran) return;
@@ -388,7 +393,7 @@ void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
   ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
     BodyRun& run = (*runs)[b];
     run.ran = options.smooth || IsBatch(options)
-                  ? RunWholeCapture(options, &run)
+                  ? RunWholeCapture(options, b, static_cast<int>(runs->size()), &run)
                   : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
   });
 }

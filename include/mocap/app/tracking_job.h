@@ -72,9 +72,12 @@ struct TrackingJobOptions {
   // stdout (stderr when the estimates go to stdout).
   FILE* log = stderr;
   FILE* summary = nullptr;
-  // --mode=batch: print each body's progress (pass, chunk) to `log`; off when
-  // many files run at once (their progress is files and frames done).
-  bool log_batch_progress = true;
+  // --mode=batch: each body's progress. When set, it is called from the body's
+  // worker (several bodies may call at once) before each chunk's solve, with
+  // the body's index, the number of bodies and the fraction of the body's
+  // solves done (0 <= fraction < 1), and `log` gets no progress lines; else
+  // each chunk's solve prints "batch: body 'NAME': pass P of Q, chunk C of D".
+  std::function<void(int body, int bodies, double fraction_done)> on_batch_progress;
 };
 
 // What an offline job estimated: the bodies tracked (those skipped under
