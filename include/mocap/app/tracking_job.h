@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "mocap/app/body_selection.h"
+#include "mocap/app/gap_fill.h"
 #include "mocap/core/estimate.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/model/actuator_fit.h"
@@ -71,6 +72,12 @@ struct TrackingJobOptions {
   // stdout (stderr when the estimates go to stdout).
   FILE* log = stderr;
   FILE* summary = nullptr;
+  // --mode=batch: each body's progress. When set, it is called from the body's
+  // worker (several bodies may call at once) before each chunk's solve, with
+  // the body's index, the number of bodies and the fraction of the body's
+  // solves done (0 <= fraction < 1), and `log` gets no progress lines; else
+  // each chunk's solve prints "batch: body 'NAME': pass P of Q, chunk C of D".
+  std::function<void(int body, int bodies, double fraction_done)> on_batch_progress;
 };
 
 // What an offline job estimated: the bodies tracked (those skipped under
@@ -79,6 +86,10 @@ struct TrackingJobResult {
   std::string mode_name;  // as the output names it (ekf, window, window_smoothed, ...)
   std::vector<BodySelection> bodies;
   std::vector<std::vector<Estimate>> estimates;
+  int frames = 0;  // frames of the input
+  // The gap-filled C3D output (--output=*.c3d): the samples filled, per body
+  // and in all; empty otherwise.
+  GapFillSummary gap_fill;
 };
 
 // Runs the job. Returns the exit status: 0 done, kExitFailure when the input
