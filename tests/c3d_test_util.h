@@ -1,9 +1,12 @@
-// Helpers shared by the C3D reader tests (c3d_reader_test, c3d_quirks_test):
-// the shared real captures of ../shared/data (found through MOCAP_SHARED_DATA_DIR)
-// and hand-built C3D byte images for the three processor types, made here
+// Helpers shared by the C3D reader tests (c3d_reader_test, c3d_quirks_test,
+// c3d_header_test, tools_test): the shared real captures of ../shared/data (found
+// through MOCAP_SHARED_DATA_DIR), hand-built C3D byte images for the three processor
+// types, and byte patches of a file's header words and parameter values, made here
 // independently of the project's reader and writer.
 #pragma once
 
+#include <algorithm>
+#include <cstddef>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -197,6 +200,60 @@ class C3dBuilder {
     records.insert(records.end(), body.begin(), body.end());
   }
 };
+
+// ---------------------------------------------------------------------------
+// Byte patches (of a file the project's writer wrote, say).
+
+// Sets header word `word` (1-based, at offset 2 (word - 1)) to the 16-bit `value`.
+inline void PatchHeaderWord(int processor, int word, int value, std::vector<uint8_t>* file) {
+  std::vector<uint8_t> bytes;
+  Encoder{processor}.U16(value, &bytes);
+  ASSERT_GE(file->size(), static_cast<size_t>(2 * word));
+  std::copy(bytes.begin(), bytes.end(), file->begin() + 2 * (word - 1));
+}
+
+// The file offset of the data of parameter GROUP:NAME, found by walking the
+// parameter records from header byte 1 (name length, group id, name, offset to the
+// next record, then type, dimension count, dimensions, data); 0 when not found.
+inline size_t ParameterDataOffset(const std::vector<uint8_t>& file, const std::string& group,
+                                  const std::string& name) {
+  if (file.empty() || file[0] == 0) return 0;
+  const size_t section = (static_cast<size_t>(file[0]) - 1) * 512;
+  if (section + 4 > file.size()) return 0;
+  const int processor = file[section + 3];
+  auto u16 = [&](size_t at) {
+    return processor == 86 ? (file[at] << 8) | file[at + 1] : file[at] | (file[at + 1] << 8);
+  };
+  int group_id = 0;
+  for (size_t at = section + 4; at + 4 <= file.size();) {
+    const int name_length = std::abs(static_cast<int8_t>(file[at]));
+    const int id = static_cast<int8_t>(file[at + 1]);
+    if (name_length == 0 || at + 4 + name_length > file.size()) return 0;
+    const std::string record_name(reinterpret_cast<const char*>(&file[at + 2]), name_length);
+    const size_t link = at + 2 + name_length;
+    if (id < 0 && record_name == group) group_id = -id;
+    if (id > 0 && id == group_id && record_name == name) {
+      if (link + 4 > file.size()) return 0;
+      return link + 4 + file[link + 3];  // past the type, the dimension count and the dimensions
+    }
+    const int offset = u16(link);
+    if (offset == 0) return 0;
+    at = link + offset;
+  }
+  return 0;
+}
+
+// Sets the 16-bit values of parameter GROUP:NAME from its first value on.
+inline void PatchParameterWords(const std::string& group, const std::string& name,
+                                const std::vector<int>& values, std::vector<uint8_t>* file) {
+  const size_t at = ParameterDataOffset(*file, group, name);
+  ASSERT_NE(at, 0u) << group << ":" << name << " not found";
+  const int processor = (*file)[(static_cast<size_t>((*file)[0]) - 1) * 512 + 3];
+  std::vector<uint8_t> bytes;
+  for (int value : values) Encoder{processor}.U16(value, &bytes);
+  ASSERT_LE(at + bytes.size(), file->size());
+  std::copy(bytes.begin(), bytes.end(), file->begin() + static_cast<std::ptrdiff_t>(at));
+}
 
 }  // namespace c3d_test_util
 }  // namespace mocap

@@ -6,11 +6,15 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
+#include "c3d_test_util.h"
+#include "mocap/io/c3d.h"
 #include "mocap/io/marker_csv.h"
 
 namespace mocap {
@@ -249,6 +253,46 @@ TEST_F(ToolsTest, InspectViconBox) {
   EXPECT_TRUE(Contains(r.out, "\nboite:avant_gauche           0 ")) << r.out;
   EXPECT_TRUE(Contains(r.out, "frames by number of markers missing (body boite, 8 markers):"))
       << r.out;
+}
+
+// A C3D file whose header disagrees with its parameters (written by the project's
+// writer, then header words 4-5 patched): the report lists one warning per header
+// field, and the frames are those of the parameters.
+TEST_F(ToolsTest, InspectShowsHeaderDisagreements) {
+  Recording recording({"car:M1", "car:M2"}, 100.0);
+  recording.first_frame_number = 10;
+  for (int f = 0; f < 20; ++f) {
+    recording.AddFrame(f / 100.0);
+    recording.SetPosition(f, 0, Eigen::Vector3d(1.0 + 0.01 * f, 2.0, 3.0));
+    if (f % 4 != 0) recording.SetPosition(f, 1, Eigen::Vector3d(4.0, 5.0 - 0.01 * f, 6.0));
+  }
+  const std::string path = Temp("header.c3d");
+  std::string error;
+  ASSERT_TRUE(WriteC3d(recording, path, C3dWriteOptions(), &error)) << error;
+  std::vector<uint8_t> bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  c3d_test_util::PatchHeaderWord(84, 4, 12, &bytes);
+  c3d_test_util::PatchHeaderWord(84, 5, 31, &bytes);
+  {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(bytes.data()),
+              static_cast<std::streamsize>(bytes.size()));
+  }
+  const RunResult r = RunTool("mocap_inspect", "'" + path + "'");
+  std::remove(path.c_str());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "frames    20 (frames 10..29)\n")) << r.out;
+  EXPECT_TRUE(Contains(r.out,
+                       "\nwarnings  2 (what the reader recovered from in the file)\n"
+                       "  " + path + ": header word 4 (first frame) = 12 disagrees with "
+                       "TRIAL:ACTUAL_START_FIELD = 10: TRIAL:ACTUAL_START_FIELD is used\n"
+                       "  " + path + ": header word 5 (last frame) = 31 disagrees with "
+                       "TRIAL:ACTUAL_END_FIELD = 29: TRIAL:ACTUAL_END_FIELD is used\n"))
+      << r.out;
+  EXPECT_TRUE(Contains(r.out, "\ncar:M2         5 ")) << r.out;  // frames 0, 4, 8, 12, 16
 }
 
 // The shared quirk files (../shared/data/c3d_quirks) are read, each warning on

@@ -878,6 +878,7 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
   int64_t first_frame = header_first;
   // TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD: 32-bit frame numbers as two 16-bit words.
   int64_t trial_start = -1;
+  int64_t trial_end = -1;
   int64_t trial_frames = -1;
   const Parameter* start_field = parameters.Find("TRIAL", "ACTUAL_START_FIELD");
   const Parameter* end_field = parameters.Find("TRIAL", "ACTUAL_END_FIELD");
@@ -893,6 +894,7 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     const int64_t end = field(*end_field);
     if (end >= start) {
       trial_start = start;
+      trial_end = end;
       trial_frames = end - start + 1;
     }
   }
@@ -923,7 +925,10 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
                                                  : header_frames_text) +
                      " give and the file holds: " + N(num_frames) + " are read");
   } else if (header_frames != num_frames && num_frames == stated_frames &&
-             header_first + num_frames - 1 <= 65535 && frames_param != nullptr) {
+             header_first + num_frames - 1 <= 65535 && frames_param != nullptr &&
+             !(trial_frames == num_frames && trial_end > 65535)) {
+    // (Frames that the TRIAL fields number past 65535 cannot be described by the
+    // 16-bit header words.)
     diagnostics.Warn(header_frames_text + " disagree with POINT:FRAMES = " + N(num_frames) +
                      ": POINT:FRAMES is used");
   }
@@ -935,6 +940,27 @@ bool Parse(const uint8_t* data, size_t size, const std::string& file, Recording*
     return Fail(file, N(num_frames) + " frames" + do_not_fit +
                           ": the data section is truncated or POINT:FRAMES is wrong",
                 error);
+  }
+  // The header's 16-bit first and last frame against the 32-bit TRIAL fields. A last
+  // frame past 65535 does not fit in the header, where writers then put 1..65535 (or
+  // 65535 twice): no disagreement.
+  if (trial_start >= 0 && trial_end <= 65535) {
+    const bool trial_read = first_frame == trial_start && num_frames == trial_frames;
+    const std::string outcome =
+        trial_read ? std::string()
+                   : "; the TRIAL fields give " + N(trial_frames) + " frames, not the " +
+                         N(num_frames) + " read, and are not used (the frames are numbered "
+                         "from header word 4)";
+    if (header_first != trial_start) {
+      diagnostics.Warn("header word 4 (first frame) = " + N(header_first) +
+                       " disagrees with TRIAL:ACTUAL_START_FIELD = " + N(trial_start) +
+                       (trial_read ? ": TRIAL:ACTUAL_START_FIELD is used" : outcome));
+    }
+    if (header_last != trial_end) {
+      diagnostics.Warn("header word 5 (last frame) = " + N(header_last) +
+                       " disagrees with TRIAL:ACTUAL_END_FIELD = " + N(trial_end) +
+                       (trial_read ? ": TRIAL:ACTUAL_END_FIELD is used" : outcome));
+    }
   }
 
   // Labels: POINT:LABELS, then LABELS2, LABELS3, ... until POINT:USED are known.

@@ -12,6 +12,14 @@
 //   (two 16-bit words each, low word first) describe more frames that fit in the file, the
 //   larger count is used; when POINT:FRAMES describes more frames than the file holds and
 //   the header's first/last frame describe what it holds, the header's.
+// - Where the header and the parameters disagree, a warning names the header field and
+//   the parameter with both values, and says which one is used: header word 2 (number
+//   of points) against POINT:USED, words 4-5 (first..last frame) against POINT:FRAMES,
+//   word 4 (first frame) against TRIAL:ACTUAL_START_FIELD and word 5 (last frame)
+//   against TRIAL:ACTUAL_END_FIELD. The header's frame numbers are 16-bit: a frame
+//   count or a TRIAL frame number past 65535 that the header cannot hold (writers then
+//   put 1..65535 or 65535 there) is no disagreement, nor is POINT:FRAMES = 65535 (the
+//   specification's "more than a 16-bit count holds").
 // - Files as labs have them are read with a warning (Recording::read_warnings, each
 //   naming the file and the offset, parameter or label) instead of refused:
 //   - several points with one label: every point is read; the second and later get
