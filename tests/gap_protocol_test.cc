@@ -112,6 +112,11 @@ TEST(GapProtocolTest, HandComputedRmseOnUniformMotion) {
     EXPECT_EQ(row.n, 60);
     EXPECT_EQ(row.unfilled_samples, 0);
     EXPECT_EQ(row.file, "synthetic.csv");
+    // The plain method name; only the spline uses frames after the gap.
+    EXPECT_EQ(row.offline, row.method == "spline") << row.method;
+    EXPECT_TRUE(row.method == "hold" || row.method == "cv" || row.method == "rigid" ||
+                row.method == "spline")
+        << row.method;
     if (row.method == "hold") {
       EXPECT_NEAR(row.hidden_marker_rmse_m,
                   0.005 * std::sqrt((gap_frames + 1) * (2 * gap_frames + 1) / 6.0), 1e-12)

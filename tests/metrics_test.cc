@@ -9,12 +9,15 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// Issue 5's columns, with the column offline after the method (issue 15).
 TEST(MetricsTest, CsvHeadersAreThoseOfIssue5) {
   EXPECT_STREQ(kPaperCaseCsvHeader,
-               "case,method,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,"
+               "case,method,offline,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,"
                "mean_abs_err_y_m,mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,"
                "p99_solve_us");
-  EXPECT_STREQ(kGapProtocolCsvHeader, "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m,trial_rmse_mean_m,trial_rmse_ci95_m");
+  EXPECT_STREQ(kGapProtocolCsvHeader,
+               "file,body,hidden,gap_s,method,offline,n,hidden_marker_rmse_m,trial_rmse_mean_m,"
+               "trial_rmse_ci95_m");
 }
 
 TEST(MetricsTest, PercentileNearestRankHandExamples) {
@@ -63,28 +66,38 @@ TEST(MetricsTest, EmptyAccumulatorGivesNaNAndCsvSaysNan) {
   EXPECT_TRUE(std::isnan(m.mean_err_x_m));
   EXPECT_TRUE(std::isnan(m.hidden_marker_rmse_m));
   EXPECT_TRUE(std::isnan(m.p99_solve_us));
-  EXPECT_EQ(FormatPaperCaseCsvRow("1", "ekf", m), "1,ekf,nan,nan,nan,nan,nan,nan,nan,nan,nan");
+  EXPECT_EQ(FormatPaperCaseCsvRow("1", "ekf", false, m),
+            "1,ekf,0,nan,nan,nan,nan,nan,nan,nan,nan,nan");
 }
 
 TEST(MetricsTest, CsvRowsHaveTheHeaderColumns) {
   PaperCaseAccumulator acc;
   acc.AddPose(1.5, 0.0, 0.0, 1.0, 0.0, 0.0);
   acc.AddSolveTime(250.0);
-  EXPECT_EQ(FormatPaperCaseCsvRow("4", "window", acc.Finish()),
-            "4,window,0.5,0,0,0.5,0,0,0.5,nan,250");
+  EXPECT_EQ(FormatPaperCaseCsvRow("4", "window", false, acc.Finish()),
+            "4,window,0,0.5,0,0,0.5,0,0,0.5,nan,250");
+  // An offline method: its plain name, offline = 1.
+  EXPECT_EQ(FormatPaperCaseCsvRow("4", "spline", true, acc.Finish()),
+            "4,spline,1,0.5,0,0,0.5,0,0,0.5,nan,250");
   GapResultRow row;
   row.file = "Vicon.c3d";
   row.body = "boite";
   row.hidden = 2;
   row.gap_s = 0.25;
   row.method = "spline";
+  row.offline = true;
   row.n = 60;
   row.hidden_marker_rmse_m = 0.0014;
   row.trial_rmse_mean_m = 0.0012;
   row.trial_rmse_ci95_m = 0.0002;
-  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,boite,2,0.25,spline,60,0.0014,0.0012,0.0002");
+  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,boite,2,0.25,spline,1,60,0.0014,0.0012,0.0002");
   row.body = "L_HDF,L_HDB";
-  EXPECT_EQ(FormatGapCsvRow(row), "Vicon.c3d,\"L_HDF,L_HDB\",2,0.25,spline,60,0.0014,0.0012,0.0002");
+  EXPECT_EQ(FormatGapCsvRow(row),
+            "Vicon.c3d,\"L_HDF,L_HDB\",2,0.25,spline,1,60,0.0014,0.0012,0.0002");
+  row.method = "rigid";
+  row.offline = false;
+  EXPECT_EQ(FormatGapCsvRow(row),
+            "Vicon.c3d,\"L_HDF,L_HDB\",2,0.25,rigid,0,60,0.0014,0.0012,0.0002");
   RmseAccumulator rmse;
   EXPECT_TRUE(std::isnan(rmse.Rmse()));
   rmse.Add({3, 0, 0}, {0, 0, 0});

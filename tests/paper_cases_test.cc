@@ -1,6 +1,9 @@
 #include "mocap/eval/paper_cases.h"
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -62,25 +65,48 @@ TEST(PaperCasesTest, RejectsUnknownMethodsAndCases) {
   EXPECT_FALSE(RunPaperCase(8, PaperCaseOptions(), Actuator(), {"ekf"}, &result, &error));
 }
 
-TEST(EvaluationReportTest, CsvHeaderAndBadRequests) {
-  EvaluationRequest request;
-  request.cases = "1";
-  request.methods = "hold";
-  request.format = "csv";
-  request.progress = false;
+// RunEvaluation's output for `request`; empty (and a failed test) when it fails.
+std::string Evaluate(const EvaluationRequest& request) {
   char* buffer = nullptr;
   size_t size = 0;
   std::FILE* out = open_memstream(&buffer, &size);
-  ASSERT_NE(out, nullptr);
+  EXPECT_NE(out, nullptr);
+  if (out == nullptr) return "";
   int exit_code = -1;
   std::string error;
-  ASSERT_TRUE(RunEvaluation(request, out, &exit_code, &error)) << error;
+  EXPECT_TRUE(RunEvaluation(request, out, &exit_code, &error)) << error;
   std::fclose(out);
   const std::string text(buffer, size);
   std::free(buffer);
   EXPECT_EQ(exit_code, 0);
-  EXPECT_EQ(text.rfind(std::string(kPaperCaseCsvHeader) + "\n1,hold,", 0), 0u) << text;
+  return text;
+}
 
+// The CSV names a method by its plain name with offline 0/1 (easy to filter);
+// the table keeps "spline (offline)".
+TEST(EvaluationReportTest, CsvMethodsArePlainTokensWithAnOfflineColumn) {
+  EvaluationRequest request;
+  request.cases = "1";
+  request.methods = "hold,spline";
+  request.format = "csv";
+  request.progress = false;
+  const std::string csv = Evaluate(request);
+  EXPECT_EQ(csv.rfind(std::string(kPaperCaseCsvHeader) + "\n1,hold,0,", 0), 0u) << csv;
+  EXPECT_NE(csv.find("\n1,spline,1,"), std::string::npos) << csv;
+  EXPECT_EQ(csv.find("offline)"), std::string::npos) << csv;
+  request.format = "table";
+  const std::string table = Evaluate(request);
+  EXPECT_NE(table.find("\n1    spline (offline) "), std::string::npos) << table;
+  EXPECT_NE(table.find("\n1    hold "), std::string::npos) << table;
+}
+
+// Requests that cannot run are refused with exit code 2.
+TEST(EvaluationReportTest, BadRequests) {
+  EvaluationRequest request;
+  request.methods = "hold";
+  request.progress = false;
+  int exit_code = -1;
+  std::string error;
   request.cases = "9";
   EXPECT_FALSE(RunEvaluation(request, stdout, &exit_code, &error));
   EXPECT_EQ(exit_code, 2);

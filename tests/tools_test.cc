@@ -295,6 +295,35 @@ TEST_F(ToolsTest, InspectShowsHeaderDisagreements) {
   EXPECT_TRUE(Contains(r.out, "\ncar:M2         5 ")) << r.out;  // frames 0, 4, 8, 12, 16
 }
 
+// mocap_evaluate --format=csv on a shared capture: the method column holds the
+// plain name (as --methods takes it), the column offline says 0 or 1; the table
+// keeps the human form "spline (offline)".
+TEST_F(ToolsTest, EvaluateCsvHasPlainMethodNamesAndAnOfflineColumn) {
+  ASSERT_TRUE(FileExists(ToolPath("mocap_evaluate"))) << "build the target mocap_evaluate";
+  const char* env = std::getenv("MOCAP_SHARED_DATA_DIR");
+  const std::string path = std::string(env != nullptr ? env : MOCAP_SHARED_DATA_DIR) + "/Vicon.c3d";
+  if (!FileExists(path)) GTEST_SKIP() << path << " not found; set MOCAP_SHARED_DATA_DIR";
+  const std::string args = "--input='" + path +
+                           "' --body_prefix=boite --methods=hold,spline --gaps_s=0.25 "
+                           "--max_trials=3 --quiet";
+  const RunResult csv = RunTool("mocap_evaluate", args + " --format=csv");
+  EXPECT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_EQ(csv.out.rfind("file,body,hidden,gap_s,method,offline,n,hidden_marker_rmse_m,"
+                          "trial_rmse_mean_m,trial_rmse_ci95_m\n",
+                          0),
+            0u)
+      << csv.out;
+  for (int hidden = 1; hidden <= 7; ++hidden) {
+    const std::string row = "\nVicon.c3d,boite," + std::to_string(hidden) + ",0.25,";
+    EXPECT_TRUE(Contains(csv.out, row + "hold,0,3,")) << csv.out;
+    EXPECT_TRUE(Contains(csv.out, row + "spline,1,3,")) << csv.out;
+  }
+  EXPECT_FALSE(Contains(csv.out, "(offline)")) << csv.out;
+  const RunResult table = RunTool("mocap_evaluate", args);
+  EXPECT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_TRUE(Contains(table.out, "spline (offline)")) << table.out;
+}
+
 // The shared quirk files (../shared/data/c3d_quirks) are read, each warning on
 // stderr (convert) or in the report (inspect), naming the file.
 TEST_F(ToolsTest, QuirkFilesAreReadWithTheirWarnings) {

@@ -62,6 +62,8 @@ bool MakeDirectory(const std::string& dir, std::string* error) {
   return false;
 }
 
+// A method as the tables and figures show it; the CSV has the plain name and a
+// column offline.
 std::string MethodLabel(const std::string& method, bool offline) {
   return offline ? method + " (offline)" : method;
 }
@@ -259,8 +261,8 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     for (const PaperCaseResult& result : results) {
       for (const PaperMethodRun& run : result.runs) {
         std::fprintf(out, "%s\n",
-                     FormatPaperCaseCsvRow(std::to_string(result.case_number),
-                                           MethodLabel(run.method, run.offline), run.metrics)
+                     FormatPaperCaseCsvRow(std::to_string(result.case_number), run.method,
+                                           run.offline, run.metrics)
                          .c_str());
       }
     }
@@ -692,12 +694,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
   }
   if (request.format == "csv") {
     std::fprintf(out, "%s\n", kGapProtocolCsvHeader);
-    for (GapResultRow row : rows) {
-      for (size_t i = 0; i < names.size(); ++i) {
-        if (names[i] == row.method) row.method = MethodLabel(row.method, offline[i]);
-      }
-      std::fprintf(out, "%s\n", FormatGapCsvRow(row).c_str());
-    }
+    for (const GapResultRow& row : rows) std::fprintf(out, "%s\n", FormatGapCsvRow(row).c_str());
   } else {
     PrintGapTable(rows, names, offline, out);
   }

@@ -250,6 +250,7 @@ bool RunGapProtocol(const Recording& body, const std::string& file_name,
           row.hidden = k;
           row.gap_s = gap_s;
           row.method = method.name;
+          row.offline = method.offline;
           row.n = static_cast<int>(trials.size());
           row.hidden_marker_rmse_m = rmse.Rmse();
           row.unfilled_samples = unfilled;

@@ -88,9 +88,9 @@ PaperCaseMetrics PaperCaseAccumulator::Finish() const {
 }
 
 std::string FormatPaperCaseCsvRow(const std::string& case_name, const std::string& method,
-                                  const PaperCaseMetrics& m) {
+                                  bool offline, const PaperCaseMetrics& m) {
   std::ostringstream out;
-  out << CsvField(case_name) << ',' << CsvField(method);
+  out << CsvField(case_name) << ',' << CsvField(method) << ',' << (offline ? 1 : 0);
   for (double value : {m.mean_err_x_m, m.mean_err_y_m, m.mean_err_yaw_rad, m.mean_abs_err_x_m,
                        m.mean_abs_err_y_m, m.mean_abs_err_yaw_rad, m.rmse_pos_m,
                        m.hidden_marker_rmse_m, m.p99_solve_us}) {
@@ -102,7 +102,8 @@ std::string FormatPaperCaseCsvRow(const std::string& case_name, const std::strin
 std::string FormatGapCsvRow(const GapResultRow& row) {
   std::ostringstream out;
   out << CsvField(row.file) << ',' << CsvField(row.body) << ',' << row.hidden << ','
-      << FormatNumber(row.gap_s) << ',' << CsvField(row.method) << ',' << row.n << ','
+      << FormatNumber(row.gap_s) << ',' << CsvField(row.method) << ',' << (row.offline ? 1 : 0)
+      << ',' << row.n << ','
       << FormatNumber(row.hidden_marker_rmse_m) << ',' << FormatNumber(row.trial_rmse_mean_m) << ','
       << FormatNumber(row.trial_rmse_ci95_m);
   return out.str();

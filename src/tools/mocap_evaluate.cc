@@ -24,7 +24,8 @@ DEFINE_string(methods, "", "comma-separated methods (default: all for --cases; t
               "plus ekf, window, ekf_smoothed, window_smoothed and batch for --input). Known: ekf, window, "
               "window_no_distance, window_no_prior, window_no_robust, hold, cv, rigid, spline "
               "(offline); --input only: ekf_smoothed, window_smoothed, batch (offline)");
-DEFINE_string(format, "table", "output: table (aligned text) or csv");
+DEFINE_string(format, "table", "output: table (aligned text) or csv (the method's plain name and a "
+              "column offline, 1 or 0)");
 DEFINE_string(plots, "", "folder to write SVG figures to (created if absent)");
 DEFINE_uint64(seed, 1, "seed of the simulated drives and of the random gap draw");
 DEFINE_string(path, "circle", "simulated drive: circle (the paper's), figure8 or random");
@@ -66,7 +67,8 @@ int main(int argc, char** argv) {
       "spline uses frames after the gap (offline) and is marked so in every table, as are\n"
       "ekf_smoothed and window_smoothed: the estimator run forward and over the time-reversed\n"
       "capture, fused frame by frame (two-filter smoother), given the same frames as spline,\n"
-      "and batch: the whole capture as one Ceres problem (docs/formulation_batch.md).");
+      "and batch: the whole capture as one Ceres problem (docs/formulation_batch.md). The CSV\n"
+      "names each method plainly (spline) and gives the column offline, 1 or 0.");
   gflags::SetVersionString("0.1.0");
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-help") == 0) {

@@ -16,13 +16,17 @@
 
 namespace mocap {
 
+// CSV rows name a method by its plain name (`spline`, as --methods takes it) and
+// give in the column `offline` 1 when the method uses frames after the one it
+// fills (spline, the smoothers, batch), else 0; the tables write "spline (offline)".
 // Header of `mocap_evaluate --cases=paper --format=csv`.
 inline constexpr const char kPaperCaseCsvHeader[] =
-    "case,method,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,mean_abs_err_y_m,"
-    "mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,p99_solve_us";
+    "case,method,offline,mean_err_x_m,mean_err_y_m,mean_err_yaw_rad,mean_abs_err_x_m,"
+    "mean_abs_err_y_m,mean_abs_err_yaw_rad,rmse_pos_m,hidden_marker_rmse_m,p99_solve_us";
 // Header of `mocap_evaluate --input=FILE --format=csv`.
 inline constexpr const char kGapProtocolCsvHeader[] =
-    "file,body,hidden,gap_s,method,n,hidden_marker_rmse_m,trial_rmse_mean_m,trial_rmse_ci95_m";
+    "file,body,hidden,gap_s,method,offline,n,hidden_marker_rmse_m,trial_rmse_mean_m,"
+    "trial_rmse_ci95_m";
 
 // Nearest-rank percentile (see above) of the values, p in [0, 100]; NaN when empty.
 double PercentileNearestRank(std::vector<double> values, double percentile);
@@ -74,10 +78,10 @@ class PaperCaseAccumulator {
   std::vector<double> solve_us_;
 };
 
-// "case,method,..." row for kPaperCaseCsvHeader (no newline). Numbers with up
-// to 9 significant digits; NaN as "nan".
+// "case,method,offline,..." row for kPaperCaseCsvHeader (no newline). Numbers
+// with up to 9 significant digits; NaN as "nan"; offline as 1 or 0.
 std::string FormatPaperCaseCsvRow(const std::string& case_name, const std::string& method,
-                                  const PaperCaseMetrics& metrics);
+                                  bool offline, const PaperCaseMetrics& metrics);
 
 // One row of the real-capture gap protocol.
 struct GapResultRow {
@@ -85,7 +89,8 @@ struct GapResultRow {
   std::string body;
   int hidden = 0;       // markers hidden
   double gap_s = 0.0;   // nominal gap length
-  std::string method;
+  std::string method;   // the plain name ("spline")
+  bool offline = false; // the method uses frames after the gap
   int n = 0;            // trials (drawn gap windows)
   double hidden_marker_rmse_m = 0.0;  // over all hidden samples of all trials
   // Hidden samples the method left unfilled (not finite); they are excluded
