@@ -6,11 +6,15 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
+#include "c3d_test_util.h"
+#include "mocap/io/c3d.h"
 #include "mocap/io/marker_csv.h"
 
 namespace mocap {
@@ -249,6 +253,75 @@ TEST_F(ToolsTest, InspectViconBox) {
   EXPECT_TRUE(Contains(r.out, "\nboite:avant_gauche           0 ")) << r.out;
   EXPECT_TRUE(Contains(r.out, "frames by number of markers missing (body boite, 8 markers):"))
       << r.out;
+}
+
+// A C3D file whose header disagrees with its parameters (written by the project's
+// writer, then header words 4-5 patched): the report lists one warning per header
+// field, and the frames are those of the parameters.
+TEST_F(ToolsTest, InspectShowsHeaderDisagreements) {
+  Recording recording({"car:M1", "car:M2"}, 100.0);
+  recording.first_frame_number = 10;
+  for (int f = 0; f < 20; ++f) {
+    recording.AddFrame(f / 100.0);
+    recording.SetPosition(f, 0, Eigen::Vector3d(1.0 + 0.01 * f, 2.0, 3.0));
+    if (f % 4 != 0) recording.SetPosition(f, 1, Eigen::Vector3d(4.0, 5.0 - 0.01 * f, 6.0));
+  }
+  const std::string path = Temp("header.c3d");
+  std::string error;
+  ASSERT_TRUE(WriteC3d(recording, path, C3dWriteOptions(), &error)) << error;
+  std::vector<uint8_t> bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  c3d_test_util::PatchHeaderWord(84, 4, 12, &bytes);
+  c3d_test_util::PatchHeaderWord(84, 5, 31, &bytes);
+  {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(reinterpret_cast<const char*>(bytes.data()),
+              static_cast<std::streamsize>(bytes.size()));
+  }
+  const RunResult r = RunTool("mocap_inspect", "'" + path + "'");
+  std::remove(path.c_str());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(Contains(r.out, "frames    20 (frames 10..29)\n")) << r.out;
+  EXPECT_TRUE(Contains(r.out,
+                       "\nwarnings  2 (what the reader recovered from in the file)\n"
+                       "  " + path + ": header word 4 (first frame) = 12 disagrees with "
+                       "TRIAL:ACTUAL_START_FIELD = 10: TRIAL:ACTUAL_START_FIELD is used\n"
+                       "  " + path + ": header word 5 (last frame) = 31 disagrees with "
+                       "TRIAL:ACTUAL_END_FIELD = 29: TRIAL:ACTUAL_END_FIELD is used\n"))
+      << r.out;
+  EXPECT_TRUE(Contains(r.out, "\ncar:M2         5 ")) << r.out;  // frames 0, 4, 8, 12, 16
+}
+
+// mocap_evaluate --format=csv on a shared capture: the method column holds the
+// plain name (as --methods takes it), the column offline says 0 or 1; the table
+// keeps the human form "spline (offline)".
+TEST_F(ToolsTest, EvaluateCsvHasPlainMethodNamesAndAnOfflineColumn) {
+  ASSERT_TRUE(FileExists(ToolPath("mocap_evaluate"))) << "build the target mocap_evaluate";
+  const char* env = std::getenv("MOCAP_SHARED_DATA_DIR");
+  const std::string path = std::string(env != nullptr ? env : MOCAP_SHARED_DATA_DIR) + "/Vicon.c3d";
+  if (!FileExists(path)) GTEST_SKIP() << path << " not found; set MOCAP_SHARED_DATA_DIR";
+  const std::string args = "--input='" + path +
+                           "' --body_prefix=boite --methods=hold,spline --gaps_s=0.25 "
+                           "--max_trials=3 --quiet";
+  const RunResult csv = RunTool("mocap_evaluate", args + " --format=csv");
+  EXPECT_EQ(csv.exit_code, 0) << csv.err;
+  EXPECT_EQ(csv.out.rfind("file,body,hidden,gap_s,method,offline,n,hidden_marker_rmse_m,"
+                          "trial_rmse_mean_m,trial_rmse_ci95_m\n",
+                          0),
+            0u)
+      << csv.out;
+  for (int hidden = 1; hidden <= 7; ++hidden) {
+    const std::string row = "\nVicon.c3d,boite," + std::to_string(hidden) + ",0.25,";
+    EXPECT_TRUE(Contains(csv.out, row + "hold,0,3,")) << csv.out;
+    EXPECT_TRUE(Contains(csv.out, row + "spline,1,3,")) << csv.out;
+  }
+  EXPECT_FALSE(Contains(csv.out, "(offline)")) << csv.out;
+  const RunResult table = RunTool("mocap_evaluate", args);
+  EXPECT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_TRUE(Contains(table.out, "spline (offline)")) << table.out;
 }
 
 // The shared quirk files (../shared/data/c3d_quirks) are read, each warning on
