@@ -274,7 +274,6 @@ WindowOptions DefaultWindowOptions<UnicycleModel>() {
 template <>
 WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
   WindowOptions options;
-  options.window_ticks = 20;
   options.max_solve_ms = 10.0;
   options.refine_layout = false;
   options.init = ConstantVelocity3dModel::DefaultInitialUncertainty();

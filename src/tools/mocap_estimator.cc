@@ -33,8 +33,8 @@ DEFINE_double(batch_overlap_s, 2.0, "batch: overlap of consecutive chunks, s (>=
               "frame is at least half of it from a chunk end)");
 DEFINE_int32(batch_noise_passes, 1, "batch: re-estimations of the motion prior's intensity from the "
              "seen frames, each followed by a solve (0..10; 0: the model's configured noise)");
-DEFINE_int32(window, 100, "window: length of the fixed-lag window, ticks (>= 2; spatial bodies "
-             "default to 20 unless given)");
+DEFINE_int32(window, 20, "window: length of the fixed-lag window, ticks (>= 2, and > "
+             "--lag_ticks; 20 ties 50 and 100 in accuracy at lags up to 10: docs/RESULTS.md)");
 DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
              "the newer ticks (window: its lagged state, at most --window - 1; ekf: the fixed-lag "
              "Rauch-Tung-Striebel smoother); the latency is the lag; 0 = the newest state");

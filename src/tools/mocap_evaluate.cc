@@ -35,7 +35,7 @@ DEFINE_string(gaps_s, "0.25,0.5,1,2", "--input: gap lengths, s");
 DEFINE_int32(max_trials, 60, "--input: gap windows drawn per (hidden count, gap length)");
 DEFINE_double(history_s, 2.0, "--input: seconds of capture before each gap given to every "
               "method when estimators are compared (bounds their run time)");
-DEFINE_int32(window, 0, "window: length, ticks (0: the mode's default, 100 planar, 20 spatial)");
+DEFINE_int32(window, 0, "window: length, ticks (0: the default, 20)");
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");

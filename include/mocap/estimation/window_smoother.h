@@ -59,8 +59,11 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
 // models'; WindowSmootherOptions<ConstantVelocity3dModel> starts from the
 // spatial defaults (DefaultWindowOptions).
 struct WindowOptions {
-  // Window length in ticks (states kept in the problem).
-  int window_ticks = 100;
+  // Window length in ticks (the states of this many ticks are kept in the
+  // problem). 20, measured (RESULTS.md, "Window length"): at lags 0 and 10
+  // windows of 20, 50 and 100 ticks tie on every paper case, and 20 costs a
+  // quarter of 100 per tick; a lag of L needs at least L + 1.
+  int window_ticks = 20;
   // Fixed-lag output (--lag_ticks): each tick returns the estimate of the
   // state lag_ticks ticks back, smoothed with the newer ticks (pose, its
   // covariance from the window's system, markers filled from it); 0 = the
@@ -140,7 +143,7 @@ struct WindowOptions {
 };
 
 // The defaults of a model's window: the planar ones above for the planar
-// models; for spatial bodies a window of 20 ticks, a 10 ms budget, a tighter
+// models; for spatial bodies a 10 ms budget, a tighter
 // initial position and rotation, looser initial velocities, re-anchoring at
 // 2 cm, the relative-decrease stop (converged_relative_decrease 0.99) and the
 // layout held at its calibration (a layout calibrated from
