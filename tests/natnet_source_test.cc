@@ -12,10 +12,7 @@
 
 #include <gtest/gtest.h>
 
-#include "mocap/estimation/estimator_factory.h"
-#include "mocap/estimation/offline_run.h"
-#include "mocap/io/recording_file.h"
-#include "mocap/model/rigid_body.h"
+#include "protocol_test_util.h"
 
 namespace mocap {
 namespace {
@@ -75,20 +72,8 @@ TEST(NatNetMarkerSetsTest, LabelsBecomeMarkerSets) {
   EXPECT_NE(error.find("'loose' is not SET:MARKER"), std::string::npos) << error;
 }
 
-// A recording of two bodies with gaps, seeded.
-Recording TwoBodies(int frames) {
-  Recording recording({"truck:M1", "truck:M2", "truck:M3", "cone:A"}, 100.0);
-  std::mt19937 rng(42);
-  std::uniform_real_distribution<double> coordinate(-2.0, 2.0);
-  for (int f = 0; f < frames; ++f) {
-    recording.AddFrame(0.01 * f + 3.0);
-    for (int m = 0; m < recording.num_markers(); ++m) {
-      const Eigen::Vector3d p(coordinate(rng), coordinate(rng), coordinate(rng));
-      if ((f + m) % 7 != 0) recording.SetPosition(f, m, p);  // every seventh sample missing
-    }
-  }
-  return recording;
-}
+using protocol_test::ProtocolErrors;
+using protocol_test::TwoBodies;
 
 struct Loopback {
   std::unique_ptr<NatNetServer> server;
@@ -147,13 +132,6 @@ struct Loopback {
         natnet::EncodeFrameOfData(ToNatNetFrame(frame, definitions, set_and_index), version));
   }
 };
-
-int64_t ProtocolErrors(const FrameSourceStats& stats, const std::string& kind) {
-  for (const auto& [name, count] : stats.protocol_errors) {
-    if (name == kind) return count;
-  }
-  return 0;
-}
 
 class NatNetLoopbackTest : public ::testing::TestWithParam<natnet::Version> {};
 
@@ -351,18 +329,9 @@ TEST(NatNetLoopbackFaultTest, AnUnsupportedVersionIsRefusedWithAClearMessage) {
 // comparison does not depend on the wall clock: the tool-level run over
 // loopback is tests/live_integration_test.cc.)
 TEST(NatNetEstimatesTest, EqualTheEstimatesFromTheCsvUpToFloat32) {
-  Recording csv;
-  std::string error;
-  ASSERT_TRUE(ReadRecording(std::string(MOCAP_SOURCE_DIR) + "/data/truck_markers.csv", &csv, &error))
-      << error;
   constexpr int kFrames = 400;
-  Recording head(csv.labels(), csv.rate_hz());
-  for (int f = 0; f < kFrames; ++f) {
-    head.AddFrame(csv.time_s(f));
-    for (int m = 0; m < csv.num_markers(); ++m) {
-      if (csv.IsSeen(f, m)) head.SetPosition(f, m, csv.Position(f, m));
-    }
-  }
+  const Recording head = protocol_test::TruckHead(kFrames);
+  ASSERT_EQ(head.num_frames(), kFrames);
   const natnet::Version version{3, 1, 0, 0};
   Loopback loop;
   FrameSourceOptions options;
@@ -381,64 +350,14 @@ TEST(NatNetEstimatesTest, EqualTheEstimatesFromTheCsvUpToFloat32) {
     received.insert(received.end(), got.begin(), got.end());
   }
   ASSERT_EQ(received.size(), static_cast<size_t>(kFrames)) << loop.log.str();
-  Recording natnet_recording(head.labels(), head.rate_hz());
   double max_input_difference_m = 0.0;
-  for (int f = 0; f < kFrames; ++f) {
-    ASSERT_EQ(received[f].frame_index, f + 1);
-    natnet_recording.AddFrame(received[f].time_s);
-    for (int m = 0; m < head.num_markers(); ++m) {
-      ASSERT_EQ(received[f].marker_world_m[m].has_value(), head.IsSeen(f, m));
-      if (!received[f].marker_world_m[m]) continue;
-      natnet_recording.SetPosition(f, m, *received[f].marker_world_m[m]);
-      max_input_difference_m = std::max(
-          max_input_difference_m, (*received[f].marker_world_m[m] - head.Position(f, m)).norm());
-    }
-  }
+  const Recording natnet_recording =
+      protocol_test::ReceivedRecording(head, received, &max_input_difference_m);
   // The inputs differ (float32), by at most its rounding of coordinates below 4 m.
   EXPECT_GT(max_input_difference_m, 0.0);
   EXPECT_LT(max_input_difference_m, 4.0 * 1e-7);
-
-  RigidBody body;
-  ASSERT_TRUE(RigidBody::Calibrate(head, RigidBodyCalibrationOptions(), &body, &error)) << error;
-  for (const std::string mode : {"ekf", "window"}) {
-    SCOPED_TRACE(mode);
-    EstimatorConfig config;
-    config.mode = mode;
-    config.model.kind = ProcessModelKind::kUnicycle;
-    config.window.max_solve_ms = 1000.0;  // no budget fallback: the comparison is of the solutions
-    std::vector<Estimate> from_csv, from_natnet;
-    for (auto* run : {&from_csv, &from_natnet}) {
-      std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
-      ASSERT_NE(estimator, nullptr) << error;
-      ASSERT_TRUE(RunOffline(run == &from_csv ? head : natnet_recording, OfflineRunOptions(),
-                             estimator.get(), run, &error))
-          << error;
-    }
-    ASSERT_EQ(from_csv.size(), from_natnet.size());
-    ASSERT_GE(from_csv.size(), 39u);
-    int tracking = 0;
-    double max_position_difference_m = 0.0, max_yaw_difference_rad = 0.0;
-    for (size_t t = 0; t < from_csv.size(); ++t) {
-      SCOPED_TRACE(t);
-      EXPECT_EQ(from_natnet[t].status, from_csv[t].status);
-      EXPECT_EQ(from_natnet[t].time_s, from_csv[t].time_s);
-      tracking += from_csv[t].status == EstimateStatus::kTracking;
-      max_position_difference_m =
-          std::max(max_position_difference_m,
-                   (from_natnet[t].position_world_m - from_csv[t].position_world_m).norm());
-      max_yaw_difference_rad =
-          std::max(max_yaw_difference_rad, std::abs(from_natnet[t].yaw_rad - from_csv[t].yaw_rad));
-    }
-    std::ostringstream differences;
-    differences << std::scientific << max_position_difference_m << " m, " << max_yaw_difference_rad
-                << " rad";
-    RecordProperty(mode + "_max_differences", differences.str());
-    // Float32 inputs (rounding up to 1.2e-7 m here) move the estimates by the same order
-    // (measured: 2.4e-8 m and 1.5e-7 rad in both modes).
-    EXPECT_LT(max_position_difference_m, 2.5e-7);
-    EXPECT_LT(max_yaw_difference_rad, 2.5e-6);
-    EXPECT_GE(tracking, 30);
-  }
+  // A double time stamp on the wire (2.7 and later): equal.
+  protocol_test::ExpectEstimatesEqualUpToFloat32(head, natnet_recording, 0.0);
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "mocap/io/atomic_file.h"
+#include "mocap/io/xml_text.h"
 
 namespace mocap {
 namespace {
@@ -13,20 +14,7 @@ namespace {
 const char* const kPalette[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e",
                                 "#9467bd", "#8c564b", "#e377c2", "#17becf"};
 
-std::string Escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
+std::string Escape(const std::string& text) { return XmlEscape(text); }
 
 std::string Num(double value) {
   std::ostringstream out;

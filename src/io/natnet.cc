@@ -7,48 +7,11 @@ namespace mocap {
 namespace natnet {
 namespace {
 
-// Little-endian reads with bounds checks; the first failure is kept, with the
-// field's name and byte offset, and every later read fails too.
-class Reader {
+// The shared bounds-checked reader and writer (mocap/io/packet_codec.h), with
+// NatNet's vectors and names of at most kNameBytes bytes; little-endian.
+class Reader : public PacketReader {
  public:
-  explicit Reader(const std::string& bytes) : bytes_(bytes) {}
-
-  bool ok() const { return ok_; }
-  size_t offset() const { return offset_; }
-  size_t remaining() const { return bytes_.size() - offset_; }
-  ErrorKind kind() const { return kind_; }
-  const std::string& error() const { return error_; }
-
-  void Fail(ErrorKind kind, const std::string& message) {
-    if (!ok_) return;
-    ok_ = false;
-    kind_ = kind;
-    error_ = message;
-  }
-
-  uint64_t Unsigned(size_t size, const char* field) {
-    if (!Need(size, field)) return 0;
-    uint64_t value = 0;
-    for (size_t i = 0; i < size; ++i) {
-      value |= static_cast<uint64_t>(static_cast<unsigned char>(bytes_[offset_ + i])) << (8 * i);
-    }
-    offset_ += size;
-    return value;
-  }
-  int32_t Int32(const char* field) { return static_cast<int32_t>(Unsigned(4, field)); }
-  int16_t Int16(const char* field) { return static_cast<int16_t>(Unsigned(2, field)); }
-  float Float(const char* field) {
-    const uint32_t raw = static_cast<uint32_t>(Unsigned(4, field));
-    float value;
-    std::memcpy(&value, &raw, 4);
-    return value;
-  }
-  double Double(const char* field) {
-    const uint64_t raw = Unsigned(8, field);
-    double value;
-    std::memcpy(&value, &raw, 8);
-    return value;
-  }
+  explicit Reader(const std::string& bytes) : PacketReader(bytes) {}
   Vector3f Vector(const char* field) {
     Vector3f v;
     v.x = Float(field);
@@ -56,111 +19,22 @@ class Reader {
     v.z = Float(field);
     return v;
   }
-  void Skip(size_t size, const char* field) {
-    if (Need(size, field)) offset_ += size;
-  }
-  // A NUL-terminated string of at most kNameBytes bytes.
-  std::string Name(const char* field) {
-    if (!ok_) return "";
-    const size_t end = bytes_.find('\0', offset_);
-    if (end == std::string::npos || end - offset_ >= kNameBytes) {
-      Fail(end == std::string::npos ? ErrorKind::kTruncated : ErrorKind::kBadValue,
-           std::string(field) + " at byte " + std::to_string(offset_) +
-               (end == std::string::npos ? ": the name has no terminating NUL"
-                                         : ": the name is longer than 255 bytes"));
-      return "";
-    }
-    std::string name = bytes_.substr(offset_, end - offset_);
-    offset_ = end + 1;
-    return name;
-  }
-  // A count of items of at least min_item_bytes each: negative or more than the
-  // rest of the packet could hold is an error.
-  int Count(const char* field, size_t min_item_bytes) {
-    const size_t at = offset_;
-    const int32_t count = Int32(field);
-    if (!ok_) return 0;
-    if (count < 0 || static_cast<uint64_t>(count) * min_item_bytes > remaining()) {
-      Fail(count < 0 ? ErrorKind::kBadValue : ErrorKind::kTruncated,
-           std::string(field) + " at byte " + std::to_string(at) + ": " + std::to_string(count) +
-               (count < 0 ? " is negative"
-                          : " items do not fit in the " + std::to_string(remaining()) +
-                                " bytes that remain"));
-      return 0;
-    }
-    return count;
-  }
-  // After the last field: bytes left over are an error (the layout was misread).
-  void ExpectEnd(const char* what) {
-    if (ok_ && remaining() != 0) {
-      Fail(ErrorKind::kOversized, std::string(what) + ": " + std::to_string(remaining()) +
-                                      " bytes after the last field (at byte " +
-                                      std::to_string(offset_) + ")");
-    }
-  }
-
- private:
-  bool Need(size_t size, const char* field) {
-    if (!ok_) return false;
-    if (remaining() < size) {
-      Fail(ErrorKind::kTruncated, std::string(field) + " at byte " + std::to_string(offset_) +
-                                      ": needs " + std::to_string(size) + " bytes, " +
-                                      std::to_string(remaining()) + " remain");
-      return false;
-    }
-    return true;
-  }
-
-  const std::string& bytes_;
-  size_t offset_ = 0;
-  bool ok_ = true;
-  ErrorKind kind_ = ErrorKind::kTruncated;
-  std::string error_;
+  std::string Name(const char* field) { return PacketReader::Name(field, kNameBytes); }
 };
 
-class Writer {
+class Writer : public PacketWriter {
  public:
-  void Unsigned(uint64_t value, size_t size) {
-    for (size_t i = 0; i < size; ++i) bytes_.push_back(static_cast<char>((value >> (8 * i)) & 0xff));
-  }
-  void Int32(int32_t value) { Unsigned(static_cast<uint32_t>(value), 4); }
-  void Int16(int16_t value) { Unsigned(static_cast<uint16_t>(value), 2); }
-  void Float(float value) {
-    uint32_t raw;
-    std::memcpy(&raw, &value, 4);
-    Unsigned(raw, 4);
-  }
-  void Double(double value) {
-    uint64_t raw;
-    std::memcpy(&raw, &value, 8);
-    Unsigned(raw, 8);
-  }
   void Vector(const Vector3f& v) {
     Float(v.x);
     Float(v.y);
     Float(v.z);
   }
-  void Name(const std::string& name) {
-    bytes_.append(name.substr(0, kNameBytes - 1));
-    bytes_.push_back('\0');
-  }
-  // A fixed-size, NUL-padded name (sSender).
-  void FixedName(const std::string& name) {
-    std::string field = name.substr(0, kNameBytes - 1);
-    field.resize(kNameBytes, '\0');
-    bytes_.append(field);
-  }
-  std::string& bytes() { return bytes_; }
-
- private:
-  std::string bytes_;
+  void Name(const std::string& name) { PacketWriter::Name(name, kNameBytes); }
+  void FixedName(const std::string& name) { PacketWriter::FixedName(name, kNameBytes); }
 };
 
 bool Finish(const Reader& reader, ErrorKind* kind, std::string* error) {
-  if (reader.ok()) return true;
-  if (kind != nullptr) *kind = reader.kind();
-  if (error != nullptr) *error = reader.error();
-  return false;
+  return reader.Finish(kind, error);
 }
 
 bool CheckVersion(const Version& version, ErrorKind* kind, std::string* error) {
@@ -225,19 +99,6 @@ void SkipAnalogChannels(Reader* in, const char* what) {
 }
 
 }  // namespace
-
-const char* ToString(ErrorKind kind) {
-  switch (kind) {
-    case ErrorKind::kTruncated: return "truncated";
-    case ErrorKind::kOversized: return "oversized";
-    case ErrorKind::kUnsupportedVersion: return "unsupported_version";
-    case ErrorKind::kUnknownMessage: return "unknown_message";
-    case ErrorKind::kBadValue: return "bad_value";
-    case ErrorKind::kUnknownModel: return "unknown_model";
-    case ErrorKind::kSilentServer: return "silent_server";
-  }
-  return "unknown";
-}
 
 std::string Version::ToString() const {
   return std::to_string(major) + "." + std::to_string(minor) + "." + std::to_string(build) + "." +

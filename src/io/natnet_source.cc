@@ -37,37 +37,10 @@ double MonotonicSeconds() {
       .count();
 }
 
-bool ResolveIpv4(const std::string& host, int port, sockaddr_in* address, std::string* error) {
-  addrinfo hints{};
-  hints.ai_family = AF_INET;
-  hints.ai_socktype = SOCK_DGRAM;
-  addrinfo* result = nullptr;
-  const int status =
-      ::getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &result);
-  if (status != 0 || result == nullptr) {
-    *error = "cannot resolve IPv4 host '" + host + "': " + ::gai_strerror(status);
-    return false;
-  }
-  std::memcpy(address, result->ai_addr, sizeof(sockaddr_in));
-  ::freeaddrinfo(result);
-  return true;
-}
-
 std::string PeerText(const sockaddr_in& address) {
   char text[INET_ADDRSTRLEN] = {};
   ::inet_ntop(AF_INET, &address.sin_addr, text, sizeof(text));
   return std::string(text) + ":" + std::to_string(ntohs(address.sin_port));
-}
-
-// A port of a natnet:// address: 1..65535 (0 would pick a port at random).
-bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
-                      int* port, std::string* error) {
-  if (!ParsePortNumber(text, url, what, port, error)) return false;
-  if (*port == 0) {
-    *error = "'" + url + "': " + what + " 0: give a port in 1..65535";
-    return false;
-  }
-  return true;
 }
 
 }  // namespace
@@ -80,13 +53,9 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
     return false;
   }
   *address = NatNetAddress();
-  std::string rest = url.substr(9);
-  std::string query;
-  const size_t question = rest.find('?');
-  if (question != std::string::npos) {
-    query = rest.substr(question + 1);
-    rest = rest.substr(0, question);
-  }
+  std::string rest;
+  std::vector<std::pair<std::string, std::string>> options;
+  SplitUrlOptions(url.substr(9), &rest, &options);
   const size_t colon = rest.find(':');
   address->host = rest.substr(0, colon);
   if (address->host.empty()) {
@@ -97,13 +66,7 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
       !ParseNonZeroPort(rest.substr(colon + 1), "command port", url, &address->command_port, error)) {
     return false;
   }
-  size_t start = 0;
-  while (!query.empty() && start <= query.size()) {
-    const size_t amp = query.find('&', start);
-    const std::string item = query.substr(start, amp == std::string::npos ? amp : amp - start);
-    const size_t equals = item.find('=');
-    const std::string key = item.substr(0, equals);
-    const std::string value = equals == std::string::npos ? "" : item.substr(equals + 1);
+  for (const auto& [key, value] : options) {
     if (key == "multicast") {
       in_addr group{};
       if (::inet_pton(AF_INET, value.c_str(), &group) != 1 ||
@@ -126,8 +89,6 @@ bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string*
       *error = "'" + url + "': unknown option '" + key + "' (known: multicast=GROUP, interface=ADDRESS, data_port=N)";
       return false;
     }
-    if (amp == std::string::npos) break;
-    start = amp + 1;
   }
   if (!address->multicast_group.empty() && address->data_port == 0) {
     address->data_port = natnet::kDefaultDataPort;

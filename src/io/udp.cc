@@ -249,4 +249,49 @@ bool UdpSender::Send(const std::string& payload, std::string* error) {
   return true;
 }
 
+bool ResolveIpv4(const std::string& host, int port, sockaddr_in* address, std::string* error) {
+  addrinfo hints{};
+  hints.ai_family = AF_INET;
+  hints.ai_socktype = SOCK_DGRAM;
+  addrinfo* result = nullptr;
+  const int status =
+      ::getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &result);
+  if (status != 0 || result == nullptr) {
+    *error = "cannot resolve IPv4 host '" + host + "': " + ::gai_strerror(status);
+    return false;
+  }
+  std::memcpy(address, result->ai_addr, sizeof(sockaddr_in));
+  ::freeaddrinfo(result);
+  return true;
+}
+
+bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
+                      int* port, std::string* error) {
+  if (!ParsePortNumber(text, url, what, port, error)) return false;
+  if (*port == 0) {
+    *error = "'" + url + "': " + what + " 0: give a port in 1..65535";
+    return false;
+  }
+  return true;
+}
+
+void SplitUrlOptions(const std::string& after_scheme, std::string* address,
+                     std::vector<std::pair<std::string, std::string>>* options) {
+  options->clear();
+  const size_t question = after_scheme.find('?');
+  *address = after_scheme.substr(0, question);
+  if (question == std::string::npos) return;
+  const std::string query = after_scheme.substr(question + 1);
+  size_t start = 0;
+  while (!query.empty() && start <= query.size()) {
+    const size_t amp = query.find('&', start);
+    const std::string item = query.substr(start, amp == std::string::npos ? amp : amp - start);
+    const size_t equals = item.find('=');
+    options->emplace_back(item.substr(0, equals),
+                          equals == std::string::npos ? "" : item.substr(equals + 1));
+    if (amp == std::string::npos) break;
+    start = amp + 1;
+  }
+}
+
 }  // namespace mocap

@@ -9,7 +9,8 @@ add_library(mocap_parsers STATIC
   ${PROJECT_SOURCE_DIR}/src/io/atomic_file.cc
   ${PROJECT_SOURCE_DIR}/src/io/c3d.cc
   ${PROJECT_SOURCE_DIR}/src/io/marker_csv.cc
-  ${PROJECT_SOURCE_DIR}/src/io/natnet.cc)
+  ${PROJECT_SOURCE_DIR}/src/io/natnet.cc
+  ${PROJECT_SOURCE_DIR}/src/io/packet_codec.cc)
 # Only the core and io include roots (CMakeLists.txt at the top): the parsers
 # cannot reach the estimation or any other layer.
 target_include_directories(mocap_parsers PUBLIC ${MOCAP_core_INCLUDE_ROOT} ${MOCAP_io_INCLUDE_ROOT})

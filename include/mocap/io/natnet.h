@@ -20,6 +20,8 @@
 #include <string>
 #include <vector>
 
+#include "mocap/io/packet_codec.h"
+
 namespace mocap {
 namespace natnet {
 
@@ -48,18 +50,10 @@ constexpr size_t kHeaderBytes = 4;
 constexpr size_t kNameBytes = 256;
 constexpr size_t kSenderBytes = kNameBytes + 4 + 4;
 
-// Why a packet was rejected. The client counts rejections by kind.
-enum class ErrorKind {
-  kTruncated,           // shorter than its header or one of its fields
-  kOversized,           // bytes after the declared payload or after the last field
-  kUnsupportedVersion,  // a NatNet version other than 2.0 .. 3.1
-  kUnknownMessage,      // a message id the client does not expect
-  kBadValue,            // a negative or impossible count, an unterminated name, an unknown description type
-  kUnknownModel,        // a frame's marker set that the model definitions do not describe
-  kSilentServer,        // (the client) nothing from the server for a while: connecting again
-};
-constexpr int kNumErrorKinds = 7;
-const char* ToString(ErrorKind kind);
+// Why a packet was rejected (the kinds shared by the protocol decoders,
+// mocap/io/packet_codec.h). The client counts rejections by kind.
+using ErrorKind = PacketErrorKind;
+using ::mocap::ToString;
 
 struct Version {
   int major = 0, minor = 0, build = 0, revision = 0;

@@ -5,6 +5,10 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
+
+struct sockaddr_in;
 
 namespace mocap {
 
@@ -28,6 +32,18 @@ bool ParseHostPort(const std::string& address, const std::string& quoted, const 
 // `quoted` and names the port `what` ("port", "data_port").
 bool ParsePortNumber(const std::string& text, const std::string& quoted, const std::string& what,
                      int* port, std::string* error);
+
+// Resolves an IPv4 host name or address (getaddrinfo) with the port.
+bool ResolveIpv4(const std::string& host, int port, sockaddr_in* address, std::string* error);
+// A port of an address URL: 1..65535 (0 would pick a port at random).
+bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
+                      int* port, std::string* error);
+
+// "HOST[:PORT][?KEY=VALUE[&KEY=VALUE...]]" (what follows a URL's scheme):
+// *address is the part before '?', *options the key/value pairs in order (a
+// key without '=' has an empty value).
+void SplitUrlOptions(const std::string& after_scheme, std::string* address,
+                     std::vector<std::pair<std::string, std::string>>* options);
 
 class UdpReceiver {
  public:
