@@ -1,6 +1,7 @@
 # libFuzzer targets: tests/fuzz/<name>_fuzz.cc becomes <name>_fuzz. They link
 # only the parsers they exercise (the C3D and CSV readers and writers, the
-# Recording and the atomic file writer, the NatNet depacketizer), built with the fuzzer's sanitizers.
+# Recording and the atomic file writer, the NatNet and QTM RT depacketizers), built with the
+# fuzzer's sanitizers.
 if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "MOCAP_BUILD_FUZZERS needs clang (-DCMAKE_CXX_COMPILER=clang++)")
 endif()
@@ -10,7 +11,9 @@ add_library(mocap_parsers STATIC
   ${PROJECT_SOURCE_DIR}/src/io/c3d.cc
   ${PROJECT_SOURCE_DIR}/src/io/marker_csv.cc
   ${PROJECT_SOURCE_DIR}/src/io/natnet.cc
-  ${PROJECT_SOURCE_DIR}/src/io/packet_codec.cc)
+  ${PROJECT_SOURCE_DIR}/src/io/packet_codec.cc
+  ${PROJECT_SOURCE_DIR}/src/io/qtm.cc
+  ${PROJECT_SOURCE_DIR}/src/io/xml_text.cc)
 # Only the core and io include roots (CMakeLists.txt at the top): the parsers
 # cannot reach the estimation or any other layer.
 target_include_directories(mocap_parsers PUBLIC ${MOCAP_core_INCLUDE_ROOT} ${MOCAP_io_INCLUDE_ROOT})
