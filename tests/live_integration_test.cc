@@ -189,4 +189,37 @@ TEST_P(NatNetLiveIntegrationTest, ReplayServesNatNetWithFaultsIntoTheLiveEstimat
 
 INSTANTIATE_TEST_SUITE_P(BothModes, NatNetLiveIntegrationTest, ::testing::Values("ekf", "window"));
 
+// The same over the Qualisys RT protocol: mocap_replay serves the recording as
+// a QTM RT server (TCP, the labels truck:M1 ... as QTM labels, millimetres in
+// float32) with faults on (loss, reordering, duplicates, jitter and malformed
+// packets), the live estimator connects to it, negotiates the version, reads
+// the labels and streams 3D. The estimates must track and stay as accurate as
+// the offline run on the CSV; every protocol fault is counted, none is fatal.
+// (Equality with the CSV estimates up to float32, on the same ticks, is
+// QtmEstimatesTest in tests/qtm_source_test.cc.)
+class QtmLiveIntegrationTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(QtmLiveIntegrationTest, ReplayServesQtmWithFaultsIntoTheLiveEstimator) {
+  const std::string mode = GetParam();
+  const std::string tag = ::testing::TempDir() + "/qtm_" + mode + "_" + std::to_string(::getpid());
+  const int port = 20000 + (::getpid() * 2 + (mode == "ekf" ? 0 : 1)) % 12000;  // TCP, below the ephemeral ports
+  const std::string url = "qtm://127.0.0.1:" + std::to_string(port);
+  const std::string body_flags =
+      " --layout_from=" + kData + "/truck_markers.csv --model=unicycle --mode=" + mode;
+  LiveRun run;
+  ASSERT_NO_FATAL_FAILURE(RunOfflineAndLive(tag, body_flags, url, url,
+                                            std::string(kFaultFlags) + " --wait_for_client_s=20",
+                                            &run));
+  const std::string& log = run.estimator_log;
+  EXPECT_NE(log.find("RT protocol 1.24, 3 labelled markers: truck:M1 truck:M2 truck:M3"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("protocol faults: "), std::string::npos) << log;
+  EXPECT_NE(log.find("truncated"), std::string::npos) << log;
+  EXPECT_NE(log.find("unknown_message"), std::string::npos) << log;
+  ExpectLiveTracksLikeOffline(run, "qtm");
+}
+
+INSTANTIATE_TEST_SUITE_P(BothModes, QtmLiveIntegrationTest, ::testing::Values("ekf", "window"));
+
 }  // namespace

@@ -24,6 +24,7 @@
 #include "mocap/io/body_definition.h"
 #include "mocap/io/estimate_csv.h"
 #include "mocap/io/natnet_source.h"
+#include "mocap/io/qtm_source.h"
 #include "mocap/io/recording_file.h"
 #include "mocap/io/udp.h"
 #include "mocap/io/wire_format.h"
@@ -504,7 +505,7 @@ bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::
 }
 
 bool IsLiveInput(const std::string& input) {
-  return input == "-" || IsUdpUrl(input) || IsNatNetUrl(input);
+  return input == "-" || IsUdpUrl(input) || IsNatNetUrl(input) || IsQtmUrl(input);
 }
 
 bool IsC3dPath(const std::string& path) {

@@ -8,6 +8,7 @@
 #include <ostream>
 
 #include "mocap/io/natnet_source.h"
+#include "mocap/io/qtm_source.h"
 
 #include <poll.h>
 #include <unistd.h>
@@ -288,8 +289,16 @@ bool OpenFrameSource(const std::string& input, FrameSourceOptions options,
     *source = std::move(natnet);
     return true;
   }
+  if (IsQtmUrl(input)) {
+    QtmAddress address;
+    if (!ParseQtmUrl(input, &address, error)) return false;
+    auto qtm = std::make_unique<QtmFrameSource>(std::move(options));
+    if (!qtm->Connect(address, error)) return false;
+    *source = std::move(qtm);
+    return true;
+  }
   *error = "live input '" + input +
-           "' is neither udp://HOST:PORT, natnet://SERVER[:PORT] nor - (stdin)";
+           "' is neither udp://HOST:PORT, natnet://SERVER[:PORT], qtm://HOST[:PORT] nor - (stdin)";
   return false;
 }
 

@@ -1,7 +1,8 @@
-// mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|- [--speed=1.0] [faults]
+// mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|qtm://HOST[:PORT]|-
+//              [--speed=1.0] [faults]
 // Streams a C3D or marker CSV in the live wire format (docs/wire_format.md), one
-// JSON object per datagram or line, or as an OptiTrack NatNet server
-// (docs/live_input.md), at the capture rate, so that a recording can be played
+// JSON object per datagram or line, or as an OptiTrack NatNet server or a
+// Qualisys QTM RT server (docs/live_input.md), at the capture rate, so that a recording can be played
 // into a live mocap_estimator as if from a capture system. Optional seeded
 // fault injection: loss, reordering, duplicates, malformed messages, jitter and
 // a pause of the sender.
@@ -24,6 +25,8 @@
 #include "mocap/io/recording_file.h"
 #include "mocap/io/natnet.h"
 #include "mocap/io/natnet_source.h"
+#include "mocap/io/qtm.h"
+#include "mocap/io/qtm_source.h"
 #include "mocap/io/udp.h"
 #include "mocap/io/wire_format.h"
 
@@ -33,12 +36,17 @@ DEFINE_string(input, "", "recording to stream: a C3D file (.c3d) or a marker CSV
 DEFINE_string(output, "", "where to send: udp://HOST:PORT (one datagram per frame), "
               "natnet://HOST[:PORT][?multicast=GROUP] (a NatNet server on that command port, "
               "default 1510: frames to every client that connected, or to the group's data port "
-              "1511) or - (one line per frame on stdout)");
+              "1511), qtm://HOST[:PORT][?byte_order=big] (a Qualisys QTM RT server on that TCP "
+              "port, default 22223: frames to every client that sent StreamFrames) or - (one line "
+              "per frame on stdout)");
+DEFINE_string(qtm_version, "1.25", "qtm output: the newest RT protocol version the emulated QTM "
+              "accepts (1.8 and later; a client asking for a newer one gets an error packet)");
 DEFINE_string(natnet_version, "3.1", "natnet output: the NatNet version announced and framed, "
               "2.0 .. 3.1 (another MAJOR.MINOR is announced, framed as 3.1: a client must refuse "
               "it)");
 DEFINE_double(wait_for_client_s, 30.0, "natnet output (unicast): wait this long for a client's "
-              "NAT_CONNECT before streaming, s; 0: stream at once");
+              "NAT_CONNECT before streaming; qtm output: for a client's StreamFrames, s; 0: stream "
+              "at once");
 DEFINE_double(speed, 1.0, "time scale: 2 plays twice as fast; 0 sends as fast as possible");
 DEFINE_string(body_prefix, "", "send only the markers labelled NAME:* (default: every marker)");
 DEFINE_string(markers, "", "send only these markers, comma-separated labels, in this order");
@@ -49,7 +57,8 @@ DEFINE_bool(duplicate, false, "fault: send a frame twice, the copy up to 50 ms l
 DEFINE_bool(garbage, false, "fault: after a frame, send a malformed message (probability "
             "--fault_rate; JSON: not JSON, truncated, NaN, bad types, negative frame, binary; "
             "natnet: truncated, oversized, wrong byte count, unknown message id, unknown marker "
-            "set, random bytes)");
+            "set, random bytes; qtm: a cut component, bytes after the components, an unknown "
+            "packet type, a 3D component of one marker too few, an error packet, random bytes)");
 DEFINE_double(fault_rate, 0.05, "probability per frame of each of --reorder, --duplicate and "
               "--garbage, 0..1");
 DEFINE_double(jitter_ms, 0.0, "fault: delay each message by a uniform random 0..N ms (wall "
@@ -76,6 +85,7 @@ struct Message {
   std::string text;
   bool is_frame = true;
   bool swap_with_next_frame = false;  // --reorder
+  int qtm_frame = -1;  // qtm output: the recording frame, encoded per client when sent
 };
 
 // Malformed messages of several kinds, in turn.
@@ -123,6 +133,31 @@ std::string NatNetGarbage(int index, const std::string& valid, const mocap::natn
   }
 }
 
+// Malformed QTM RT packets of several kinds, in turn. `valid` is a data packet
+// (header and payload) of all three components.
+std::string QtmGarbage(int index, const std::string& valid, const mocap::qtm::DataPacket& frame,
+                       mocap::ByteOrder order, std::mt19937_64* rng) {
+  namespace qtm = mocap::qtm;
+  const std::string payload = valid.substr(qtm::kHeaderBytes);
+  switch (index % 6) {
+    case 0: return qtm::MakePacket(qtm::kData, payload.substr(0, payload.size() - 6), order);
+    case 1: return qtm::MakePacket(qtm::kData, payload + std::string(8, '\x7f'), order);
+    case 2: return qtm::MakeTextPacket(77, "unknown packet type", order);
+    case 3: {  // one marker fewer than the labels
+      qtm::DataPacket fewer = frame;
+      if (!fewer.markers_mm.empty()) fewer.markers_mm.pop_back();
+      fewer.has_3d_no_labels = fewer.has_6d = false;
+      return qtm::MakePacket(qtm::kData, qtm::EncodeData(fewer, order), order);
+    }
+    case 4: return qtm::MakeTextPacket(qtm::kError, "emulated fault: error packet", order);
+    default: {
+      std::string bytes(16 + (*rng)() % 48, '\0');
+      for (char& c : bytes) c = static_cast<char>((*rng)() % 256);
+      return qtm::MakePacket(qtm::kData, bytes, order);
+    }
+  }
+}
+
 bool ParseNatNetVersion(const std::string& text, mocap::natnet::Version* version) {
   int major = -1, minor = -1;
   char end = 0;
@@ -141,10 +176,12 @@ bool InUnitInterval(double value) { return value >= 0.0 && value <= 1.0; }
 
 int main(int argc, char** argv) {
   gflags::SetUsageMessage(
-      "streams a recording in the live wire format, or as an OptiTrack NatNet server, at its\n"
-      "capture rate.\n"
-      "Usage: mocap_replay --input=FILE --output=udp://HOST:PORT|natnet://HOST[:PORT]|-\n"
-      "                    [--speed=1.0] [--natnet_version=3.1] [--wait_for_client_s=30]\n"
+      "streams a recording in the live wire format, or as an OptiTrack NatNet server or a\n"
+      "Qualisys QTM RT server, at its capture rate.\n"
+      "Usage: mocap_replay --input=FILE\n"
+      "                    --output=udp://HOST:PORT|natnet://HOST[:PORT]|qtm://HOST[:PORT]|-\n"
+      "                    [--speed=1.0] [--natnet_version=3.1] [--qtm_version=1.25]\n"
+      "                    [--wait_for_client_s=30]\n"
       "                    [--body_prefix=NAME | --markers=A,B,C]\n"
       "                    [--drop=0.2] [--reorder] [--duplicate] [--garbage] [--fault_rate=0.05]\n"
       "                    [--jitter_ms=N] [--pause_at_s=T --pause_s=D] [--seed=S]\n"
@@ -159,6 +196,10 @@ int main(int argc, char** argv) {
       "markers not seen are sent as (0, 0, 0); docs/live_input.md):\n"
       "  mocap_replay --input=FILE --output=natnet://127.0.0.1:1510\n"
       "  mocap_estimator --input=natnet://127.0.0.1:1510 --layout_from=FILE ... --output=-\n"
+      "As a Qualisys QTM RT server (TCP; the labels as they are, GetParameters 3D; millimetres,\n"
+      "float32, NaN = not seen; time stamps in microseconds; docs/live_input.md):\n"
+      "  mocap_replay --input=FILE --output=qtm://127.0.0.1:22223\n"
+      "  mocap_estimator --input=qtm://127.0.0.1:22223 --layout_from=FILE ... --output=-\n"
       "Faults are seeded (--seed), so a run can be repeated. Prints what it sent to\n"
       "stderr. Exit status 0 when done (also when the reader of stdout goes away),\n"
       "1 on unreadable input or a send error, 2 on bad flags.");
@@ -174,7 +215,8 @@ int main(int argc, char** argv) {
   if (FLAGS_input.empty()) return Fail(kExitUsage, "--input=FILE is required (see --help)");
   if (FLAGS_output.empty()) {
     return Fail(kExitUsage,
-                "--output=udp://HOST:PORT, natnet://HOST[:PORT] or - is required (see --help)");
+                "--output=udp://HOST:PORT, natnet://HOST[:PORT], qtm://HOST[:PORT] or - is "
+                "required (see --help)");
   }
   if (!std::isfinite(FLAGS_speed) || FLAGS_speed < 0.0) {
     return Fail(kExitUsage, "--speed=" + std::to_string(FLAGS_speed) +
@@ -202,18 +244,30 @@ int main(int argc, char** argv) {
                                 "': expected MAJOR.MINOR, for example 3.1");
   }
 
+  mocap::qtm::Version qtm_version;
+  if (!mocap::qtm::ParseVersion(FLAGS_qtm_version, &qtm_version) ||
+      !qtm_version.AtLeast(mocap::qtm::kMinVersion.major, mocap::qtm::kMinVersion.minor)) {
+    return Fail(kExitUsage, "--qtm_version='" + FLAGS_qtm_version +
+                                "': expected MAJOR.MINOR of 1.8 or later, for example 1.25");
+  }
+
   std::string error;
   const bool to_stdout = FLAGS_output == "-";
   const bool to_natnet = mocap::IsNatNetUrl(FLAGS_output);
+  const bool to_qtm = mocap::IsQtmUrl(FLAGS_output);
+  mocap::QtmAddress qtm_address;
+  if (to_qtm && !mocap::ParseQtmUrl(FLAGS_output, &qtm_address, &error)) {
+    return Fail(kExitUsage, "--output: " + error);
+  }
   mocap::NatNetAddress natnet_address;
   if (to_natnet && !mocap::ParseNatNetUrl(FLAGS_output, &natnet_address, &error)) {
     return Fail(kExitUsage, "--output: " + error);
   }
   mocap::UdpSender sender;
-  if (!to_stdout && !to_natnet) {
+  if (!to_stdout && !to_natnet && !to_qtm) {
     mocap::UdpEndpoint endpoint;
     if (!mocap::ParseUdpUrl(FLAGS_output, &endpoint, &error)) {
-      return Fail(kExitUsage, "--output: " + error + "; or natnet://HOST[:PORT], or - for stdout");
+      return Fail(kExitUsage, "--output: " + error + "; or natnet://HOST[:PORT], qtm://HOST[:PORT], or - for stdout");
     }
     if (!sender.Open(endpoint, &error)) return Fail(kExitFailure, "--output: " + error);
   }
@@ -244,7 +298,23 @@ int main(int argc, char** argv) {
     server = std::make_unique<mocap::NatNetServer>(natnet_version, definitions);
     if (!server->Bind(natnet_address, &error)) return Fail(kExitFailure, "--output: " + error);
   }
+  // QTM: the labels as they are, served by an emulated QTM RT server.
+  std::unique_ptr<mocap::QtmServer> qtm_server;
+  if (to_qtm) {
+    qtm_server = std::make_unique<mocap::QtmServer>(qtm_version, recording.labels(),
+                                                    qtm_address.byte_order, recording.rate_hz());
+    if (!qtm_server->Bind(qtm_address.host, qtm_address.port, &error)) {
+      return Fail(kExitFailure, "--output: " + error);
+    }
+  }
   auto encode = [&](const mocap::Frame& frame) {
+    if (to_qtm) {
+      return mocap::qtm::MakePacket(
+          mocap::qtm::kData,
+          mocap::qtm::EncodeData(mocap::ToQtmData(frame, recording.labels()),
+                                 qtm_address.byte_order),
+          qtm_address.byte_order);
+    }
     if (!to_natnet) return mocap::FrameToWireJson(frame, recording.labels(), recording.planar);
     return mocap::natnet::MakePacket(
         mocap::natnet::kFrameOfData,
@@ -283,16 +353,20 @@ int main(int argc, char** argv) {
     frame.frame_index = recording.first_frame_number + f;
     const std::string text = encode(frame);
     const double send_s = speed > 0.0 ? recording_s / speed + jitter_s : 0.0;
-    messages.push_back({send_s, text, true, reorder});
+    // QTM: the frame is encoded when sent, with the components each client asked for.
+    messages.push_back({send_s, to_qtm ? std::string() : text, true, reorder, to_qtm ? f : -1});
     ++sent_frames;
     if (duplicate) {
-      messages.push_back({send_s + (speed > 0.0 ? duplicate_delay_s : 0.0), text, true, false});
+      messages.push_back({send_s + (speed > 0.0 ? duplicate_delay_s : 0.0),
+                          to_qtm ? std::string() : text, true, false, to_qtm ? f : -1});
       ++duplicated;
     }
     if (add_garbage) {
       const int kind = static_cast<int>(garbage);
       messages.push_back({send_s + 1e-4,
                           to_natnet ? NatNetGarbage(kind, text, natnet_version, &rng)
+                          : to_qtm  ? QtmGarbage(kind, text, mocap::ToQtmData(frame, recording.labels()),
+                                                 qtm_address.byte_order, &rng)
                                     : Garbage(kind, text, &rng),
                           false, false});
       ++garbage;
@@ -304,8 +378,10 @@ int main(int argc, char** argv) {
   for (size_t i = 0; i < messages.size(); ++i) {
     if (!messages[i].swap_with_next_frame) continue;
     for (size_t j = i + 1; j < messages.size(); ++j) {
-      if (messages[j].is_frame && messages[j].text != messages[i].text) {
+      if (messages[j].is_frame && (messages[j].text != messages[i].text ||
+                                   messages[j].qtm_frame != messages[i].qtm_frame)) {
         std::swap(messages[i].text, messages[j].text);
+        std::swap(messages[i].qtm_frame, messages[j].qtm_frame);
         ++reordered;
         break;
       }
@@ -330,23 +406,49 @@ int main(int argc, char** argv) {
       if (!server->Serve(0.02, &error)) return Fail(kExitFailure, FLAGS_output + ": " + error);
     }
   }
+  if (to_qtm && FLAGS_wait_for_client_s > 0.0) {
+    std::fprintf(stderr, "mocap_replay: QTM RT server on %s:%d (protocol up to %s), waiting up to "
+                 "%.0f s for a client's StreamFrames\n", qtm_address.host.c_str(),
+                 qtm_server->port(), qtm_version.ToString().c_str(), FLAGS_wait_for_client_s);
+    const auto wait_end = std::chrono::steady_clock::now() +
+                          std::chrono::duration<double>(FLAGS_wait_for_client_s);
+    while (qtm_server->num_streaming_clients() == 0 && std::chrono::steady_clock::now() < wait_end) {
+      if (!qtm_server->Serve(0.05, &error)) return Fail(kExitFailure, FLAGS_output + ": " + error);
+    }
+    if (qtm_server->num_streaming_clients() == 0) {
+      return Fail(kExitFailure, FLAGS_output + ": no client streaming within --wait_for_client_s");
+    }
+  }
   const auto start = std::chrono::steady_clock::now();
   int64_t sent_messages = 0;
   bool reader_gone = false;
   for (const Message& message : messages) {
     const auto send_at = start + std::chrono::duration_cast<std::chrono::nanoseconds>(
                                      std::chrono::duration<double>(message.send_s));
-    // A NatNet server answers its clients' requests while it waits.
-    while (to_natnet && std::chrono::steady_clock::now() < send_at) {
+    // A NatNet or QTM server answers its clients' requests while it waits.
+    while ((to_natnet || to_qtm) && std::chrono::steady_clock::now() < send_at) {
       const double wait_s =
           std::chrono::duration<double>(send_at - std::chrono::steady_clock::now()).count();
-      if (!server->Serve(std::min(wait_s, 0.01), &error)) {
+      if (!(to_natnet ? server->Serve(std::min(wait_s, 0.01), &error)
+                      : qtm_server->Serve(std::min(wait_s, 0.01), &error))) {
         return Fail(kExitFailure, FLAGS_output + ": " + error);
       }
     }
     if (speed > 0.0) std::this_thread::sleep_until(send_at);
     if (to_natnet) {
       if (!server->Serve(0.0, &error) || !server->Broadcast(message.text, &error)) {
+        return Fail(kExitFailure, FLAGS_output + ": " + error);
+      }
+    } else if (to_qtm) {
+      mocap::Frame frame;
+      if (message.qtm_frame >= 0) {
+        frame = recording.FrameAt(message.qtm_frame);
+        frame.frame_index = recording.first_frame_number + message.qtm_frame;
+      }
+      if (!qtm_server->Serve(0.0, &error) ||
+          !(message.qtm_frame >= 0
+                ? qtm_server->SendFrame(mocap::ToQtmData(frame, recording.labels()), &error)
+                : qtm_server->SendRaw(message.text, &error))) {
         return Fail(kExitFailure, FLAGS_output + ": " + error);
       }
     } else if (to_stdout) {

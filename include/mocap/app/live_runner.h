@@ -74,7 +74,7 @@ struct LiveStats {
   int64_t frames_malformed = 0;  // messages the source rejected
   std::array<int64_t, kNumWireErrorKinds> malformed_by_kind{};
   int64_t unknown_labels = 0;
-  // Faults of the protocol under the frames (NatNet), by kind (FrameSourceStats).
+  // Faults of the protocol under the frames (NatNet, QTM), by kind (FrameSourceStats).
   std::vector<std::pair<std::string, int64_t>> protocol_errors;
   std::array<int64_t, kNumEstimateStatuses> ticks_by_status{};  // indexed by EstimateStatus
   // Estimate::solve_us over all ticks.

@@ -26,7 +26,7 @@ struct FrameSourceStats {
   std::array<int64_t, kNumWireErrorKinds> malformed_by_kind{};
   int64_t unknown_labels = 0;     // marker labels not of the body, summed over frames
   int64_t before_body_known = 0;  // messages dropped while waiting to learn a body's labels
-  // Faults of a binary protocol under the messages (NatNet packets), by kind
+  // Faults of a binary protocol under the messages (NatNet, QTM packets), by kind
   // in order of first occurrence; their sum in protocol_errors_total.
   std::vector<std::pair<std::string, int64_t>> protocol_errors;
   int64_t protocol_errors_total = 0;
@@ -154,7 +154,8 @@ class IstreamLineFrameSource : public FrameSource {
 };
 
 // The source for --input: "udp://HOST:PORT" (bound), "natnet://SERVER[:PORT]"
-// (connected, mocap/io/natnet_source.h) or "-" (stdin). Any other text is an
+// (connected, mocap/io/natnet_source.h), "qtm://HOST[:PORT]" (connecting,
+// mocap/io/qtm_source.h) or "-" (stdin). Any other text is an
 // error naming the accepted forms.
 bool OpenFrameSource(const std::string& input, FrameSourceOptions options,
                      std::unique_ptr<FrameSource>* source, std::string* error);
