@@ -48,22 +48,10 @@ std::string PeerText(const sockaddr_in& address) {
 bool IsNatNetUrl(const std::string& text) { return text.rfind("natnet://", 0) == 0; }
 
 bool ParseNatNetUrl(const std::string& url, NatNetAddress* address, std::string* error) {
-  if (!IsNatNetUrl(url)) {
-    *error = "'" + url + "' is not a NatNet address (expected natnet://SERVER[:PORT])";
-    return false;
-  }
   *address = NatNetAddress();
-  std::string rest;
   std::vector<std::pair<std::string, std::string>> options;
-  SplitUrlOptions(url.substr(9), &rest, &options);
-  const size_t colon = rest.find(':');
-  address->host = rest.substr(0, colon);
-  if (address->host.empty()) {
-    *error = "'" + url + "': the server host is empty (expected natnet://SERVER[:PORT])";
-    return false;
-  }
-  if (colon != std::string::npos &&
-      !ParseNonZeroPort(rest.substr(colon + 1), "command port", url, &address->command_port, error)) {
+  if (!ParseServerUrl(url, "natnet://", "NatNet", "natnet://SERVER[:PORT]", "server host",
+                      "command port", &address->host, &address->command_port, &options, error)) {
     return false;
   }
   for (const auto& [key, value] : options) {

@@ -84,22 +84,10 @@ bool SendSome(int fd, const std::string& bytes, size_t* sent) {
 bool IsQtmUrl(const std::string& text) { return text.rfind("qtm://", 0) == 0; }
 
 bool ParseQtmUrl(const std::string& url, QtmAddress* address, std::string* error) {
-  if (!IsQtmUrl(url)) {
-    *error = "'" + url + "' is not a QTM address (expected qtm://HOST[:PORT])";
-    return false;
-  }
   *address = QtmAddress();
-  std::string rest;
   std::vector<std::pair<std::string, std::string>> options;
-  SplitUrlOptions(url.substr(6), &rest, &options);
-  const size_t colon = rest.find(':');
-  address->host = rest.substr(0, colon);
-  if (address->host.empty()) {
-    *error = "'" + url + "': the host is empty (expected qtm://HOST[:PORT])";
-    return false;
-  }
-  if (colon != std::string::npos &&
-      !ParseNonZeroPort(rest.substr(colon + 1), "port", url, &address->port, error)) {
+  if (!ParseServerUrl(url, "qtm://", "QTM", "qtm://HOST[:PORT]", "host", "port", &address->host,
+                      &address->port, &options, error)) {
     return false;
   }
   for (const auto& [key, value] : options) {

@@ -275,13 +275,29 @@ bool ParseNonZeroPort(const std::string& text, const std::string& what, const st
   return true;
 }
 
-void SplitUrlOptions(const std::string& after_scheme, std::string* address,
-                     std::vector<std::pair<std::string, std::string>>* options) {
+bool ParseServerUrl(const std::string& url, const std::string& scheme, const std::string& system,
+                    const std::string& form, const std::string& host_part,
+                    const std::string& port_part, std::string* host, int* port,
+                    std::vector<std::pair<std::string, std::string>>* options, std::string* error) {
   options->clear();
+  if (url.rfind(scheme, 0) != 0) {
+    *error = "'" + url + "' is not a " + system + " address (expected " + form + ")";
+    return false;
+  }
+  const std::string after_scheme = url.substr(scheme.size());
   const size_t question = after_scheme.find('?');
-  *address = after_scheme.substr(0, question);
-  if (question == std::string::npos) return;
-  const std::string query = after_scheme.substr(question + 1);
+  const std::string address = after_scheme.substr(0, question);
+  const size_t colon = address.find(':');
+  *host = address.substr(0, colon);
+  if (host->empty()) {
+    *error = "'" + url + "': the " + host_part + " is empty (expected " + form + ")";
+    return false;
+  }
+  if (colon != std::string::npos &&
+      !ParseNonZeroPort(address.substr(colon + 1), port_part, url, port, error)) {
+    return false;
+  }
+  const std::string query = question == std::string::npos ? "" : after_scheme.substr(question + 1);
   size_t start = 0;
   while (!query.empty() && start <= query.size()) {
     const size_t amp = query.find('&', start);
@@ -292,6 +308,7 @@ void SplitUrlOptions(const std::string& after_scheme, std::string* address,
     if (amp == std::string::npos) break;
     start = amp + 1;
   }
+  return true;
 }
 
 }  // namespace mocap

@@ -39,11 +39,16 @@ bool ResolveIpv4(const std::string& host, int port, sockaddr_in* address, std::s
 bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
                       int* port, std::string* error);
 
-// "HOST[:PORT][?KEY=VALUE[&KEY=VALUE...]]" (what follows a URL's scheme):
-// *address is the part before '?', *options the key/value pairs in order (a
-// key without '=' has an empty value).
-void SplitUrlOptions(const std::string& after_scheme, std::string* address,
-                     std::vector<std::pair<std::string, std::string>>* options);
+// A capture system's address "SCHEME://HOST[:PORT][?KEY=VALUE[&KEY=VALUE...]]"
+// (scheme "natnet://", system "NatNet", form "natnet://SERVER[:PORT]" for the
+// messages; host_part "server host", port_part "command port"): *host (not
+// empty), *port when one is given (1..65535; else left as it is) and the
+// options in order (a key without '=' has an empty value). False with *error
+// naming the part at fault.
+bool ParseServerUrl(const std::string& url, const std::string& scheme, const std::string& system,
+                    const std::string& form, const std::string& host_part,
+                    const std::string& port_part, std::string* host, int* port,
+                    std::vector<std::pair<std::string, std::string>>* options, std::string* error);
 
 class UdpReceiver {
  public:
