@@ -10,6 +10,9 @@
 #include <string>
 #include <vector>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
@@ -286,6 +289,89 @@ TEST(QtmLoopbackFaultTest, ASilentServerIsCountedAndConnectedToAgain) {
   const std::vector<Frame> got = loop.Send({recording.FrameAt(1)});
   ASSERT_EQ(got.size(), 1u) << loop.log.str();
   EXPECT_EQ(loop.source->connections(), 2);
+}
+
+// The emulator's server as a raw TCP client sees it: the greeting, the answers
+// to each command, and StreamFrames FrequencyDivisor:2 sending every second frame.
+TEST(QtmServerTest, AnswersTheCommandsAndHonoursTheFrequencyDivisor) {
+  const Recording recording = TwoBodies(10);
+  QtmServer server({1, 25}, recording.labels(), ByteOrder::kLittleEndian);
+  std::string error;
+  ASSERT_TRUE(server.Bind("127.0.0.1", 0, &error)) << error;
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(server.port()));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof(address)), 0);
+  std::string buffer;
+  // Serves until `count` packets have arrived (at most 2 s); their types and texts.
+  auto receive = [&](size_t count) {
+    std::vector<std::pair<uint32_t, std::string>> packets;
+    for (int i = 0; i < 200 && packets.size() < count; ++i) {
+      EXPECT_TRUE(server.Serve(0.005, &error)) << error;
+      char chunk[4096];
+      const ssize_t n = ::recv(fd, chunk, sizeof(chunk), MSG_DONTWAIT);
+      if (n > 0) buffer.append(chunk, static_cast<size_t>(n));
+      while (true) {
+        bool complete = false;
+        uint32_t type = 0;
+        std::string payload;
+        qtm::ErrorKind kind;
+        EXPECT_TRUE(qtm::TakePacket(&buffer, ByteOrder::kLittleEndian, &complete, &type, &payload,
+                                    &kind, &error));
+        if (!complete) break;
+        packets.emplace_back(type, type == qtm::kData ? payload : qtm::PayloadText(payload));
+      }
+    }
+    return packets;
+  };
+  auto command = [&](const std::string& text) {
+    const std::string packet = qtm::MakeTextPacket(qtm::kCommand, text, ByteOrder::kLittleEndian);
+    EXPECT_EQ(::send(fd, packet.data(), packet.size(), 0), static_cast<ssize_t>(packet.size()));
+    return receive(1);
+  };
+  using Answers = std::vector<std::pair<uint32_t, std::string>>;
+  EXPECT_EQ(receive(1), (Answers{{qtm::kCommand, "QTM RT Interface connected"}}));
+  EXPECT_EQ(command("Version 1.30"), (Answers{{qtm::kError, "Version NOT supported"}}));
+  EXPECT_EQ(command("Version 1.7"), (Answers{{qtm::kError, "Version NOT supported"}}));
+  EXPECT_EQ(command("Version 1.19"), (Answers{{qtm::kCommand, "Version set to 1.19"}}));
+  EXPECT_EQ(command("ByteOrder"), (Answers{{qtm::kCommand, "Byte order is little endian"}}));
+  const Answers parameters = command("GetParameters 3D");
+  ASSERT_EQ(parameters.size(), 1u);
+  EXPECT_EQ(parameters[0].first, qtm::kXml);
+  std::vector<std::string> labels;
+  ASSERT_TRUE(qtm::Parse3dLabels(parameters[0].second, &labels, &error)) << error;
+  EXPECT_EQ(labels, recording.labels());
+  EXPECT_EQ(command("StreamFrames FrequencyDivisor:2 Analog")[0].first, qtm::kError);
+  EXPECT_EQ(command("Calibrate")[0].first, qtm::kError);
+  const std::string start = qtm::MakeTextPacket(qtm::kCommand, "StreamFrames FrequencyDivisor:2 3D 6D",
+                                                ByteOrder::kLittleEndian);
+  ASSERT_EQ(::send(fd, start.data(), start.size(), 0), static_cast<ssize_t>(start.size()));
+  for (int i = 0; i < 20 && server.num_streaming_clients() == 0; ++i) server.Serve(0.01, &error);
+  ASSERT_EQ(server.num_streaming_clients(), 1u);
+  for (int f = 0; f < 10; ++f) {
+    Frame frame = recording.FrameAt(f);
+    frame.frame_index = f;
+    ASSERT_TRUE(server.SendFrame(ToQtmData(frame, recording.labels()), &error)) << error;
+  }
+  const Answers data = receive(5);
+  ASSERT_EQ(data.size(), 5u);
+  for (size_t i = 0; i < data.size(); ++i) {
+    ASSERT_EQ(data[i].first, qtm::kData);
+    qtm::DataPacket packet;
+    qtm::ErrorKind kind;
+    ASSERT_TRUE(qtm::DecodeData(data[i].second, ByteOrder::kLittleEndian, &packet, &kind, &error)) << error;
+    EXPECT_EQ(packet.frame_number, 2 * i);  // frames 0, 2, 4, 6, 8
+    EXPECT_TRUE(packet.has_3d && packet.has_6d && !packet.has_3d_no_labels);
+    ASSERT_EQ(packet.bodies.size(), 2u);  // truck and cone
+    EXPECT_EQ(packet.markers_mm.size(), 4u);
+  }
+  const std::string stop = qtm::MakeTextPacket(qtm::kCommand, "StreamFrames Stop", ByteOrder::kLittleEndian);
+  ASSERT_EQ(::send(fd, stop.data(), stop.size(), 0), static_cast<ssize_t>(stop.size()));
+  for (int i = 0; i < 20 && server.num_streaming_clients() == 1; ++i) server.Serve(0.01, &error);
+  EXPECT_EQ(server.num_streaming_clients(), 0u);
+  ::close(fd);
 }
 
 // The bundled truck recording's first 400 frames through the emulator's server
