@@ -5,6 +5,10 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
+
+struct sockaddr_in;
 
 namespace mocap {
 
@@ -28,6 +32,23 @@ bool ParseHostPort(const std::string& address, const std::string& quoted, const 
 // `quoted` and names the port `what` ("port", "data_port").
 bool ParsePortNumber(const std::string& text, const std::string& quoted, const std::string& what,
                      int* port, std::string* error);
+
+// Resolves an IPv4 host name or address (getaddrinfo) with the port.
+bool ResolveIpv4(const std::string& host, int port, sockaddr_in* address, std::string* error);
+// A port of an address URL: 1..65535 (0 would pick a port at random).
+bool ParseNonZeroPort(const std::string& text, const std::string& what, const std::string& url,
+                      int* port, std::string* error);
+
+// A capture system's address "SCHEME://HOST[:PORT][?KEY=VALUE[&KEY=VALUE...]]"
+// (scheme "natnet://", system "NatNet", form "natnet://SERVER[:PORT]" for the
+// messages; host_part "server host", port_part "command port"): *host (not
+// empty), *port when one is given (1..65535; else left as it is) and the
+// options in order (a key without '=' has an empty value). False with *error
+// naming the part at fault.
+bool ParseServerUrl(const std::string& url, const std::string& scheme, const std::string& system,
+                    const std::string& form, const std::string& host_part,
+                    const std::string& port_part, std::string* host, int* port,
+                    std::vector<std::pair<std::string, std::string>>* options, std::string* error);
 
 class UdpReceiver {
  public:
