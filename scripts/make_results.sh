@@ -37,8 +37,24 @@ lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-10}
 echo "paper cases..." >&2
 "$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
 echo "lag study, paper cases ($lag_seeds seeds)..." >&2
-"$build"/mocap_evaluate --cases=paper --lags=$lags --seeds="$lag_seeds" --plots="$figures" --quiet \
+# Lags up to 20 need a window of at least 21 ticks (the default is 20).
+"$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --plots="$figures" --quiet \
   >"$work/lag_paper.txt"
+# Every frame against the newest (the default window), and the window length.
+for frames in newest all; do
+  echo "frames study: --frames=$frames ($lag_seeds seeds)..." >&2
+  "$build"/mocap_evaluate --cases=paper --lags=0,10 --seeds="$lag_seeds" --frames=$frames --quiet \
+    >"$work/frames_$frames.txt"
+done
+window_cases=4,6,7
+for window in 50 100; do
+  echo "window length study: --window=$window ($lag_seeds seeds)..." >&2
+  "$build"/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds="$lag_seeds" --frames=newest --window=$window \
+    --quiet >"$work/window_newest_$window.txt"
+done
+echo "window length study: --window=50 --frames=all ($lag_seeds seeds)..." >&2
+"$build"/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds="$lag_seeds" --frames=all --window=50 --quiet \
+  >"$work/window_all_50.txt"
 if [ -d "$data_dir" ]; then
   for i in "${!specs[@]}"; do
     spec=${specs[$i]}
@@ -125,9 +141,9 @@ fi
   echo "its lagged state; the EKF: the fixed-lag Rauch-Tung-Striebel smoother; docs/formulation.md,"
   echo "\"Lagged estimates\"). The latency a user pays is L ticks (0.1 s each at 10 Hz)."
   echo
-  echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --seeds=$lag_seeds --plots=$figures\`"
-  echo "(as the paper table, over $lag_seeds drives per case; mean +- 95% interval over the drives;"
-  echo "intervals that overlap are a tie)."
+  echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds=$lag_seeds --plots=$figures\`"
+  echo "(as the paper table, over $lag_seeds drives per case, with a window of 30 ticks to hold the lag of 20;"
+  echo "mean +- 95% interval over the drives; intervals that overlap are a tie)."
   echo
   echo '```'
   cat "$work/lag_paper.txt"
@@ -153,6 +169,45 @@ fi
       echo
     done
   fi
+  echo "## Every frame (\`--frames\`)"
+  echo
+  echo "The capture runs at 100 Hz, the estimators at 10 Hz ticks. \`--frames=newest\` (the paper's"
+  echo "decimation, the default) uses the newest frame of each tick; \`--frames=all\` uses all ten: the"
+  echo "window keeps a state per frame and solves once per tick, the EKF fuses every frame"
+  echo "(docs/formulation.md, \"Every frame\"). seen_RMSE_pos: the position error over the ticks where"
+  echo "every marker is seen; hidden_RMSE: the hidden markers' error. Default window (20 ticks)."
+  echo
+  for frames in newest all; do
+    echo "\`$build/mocap_evaluate --cases=paper --lags=0,10 --seeds=$lag_seeds --frames=$frames\`"
+    echo
+    echo '```'
+    cat "$work/frames_$frames.txt"
+    echo '```'
+    echo
+  done
+  echo "What every frame costs per tick is measured by \`BM_WindowTickFramesLag\` (bench/README.md): a"
+  echo "benchmark, not this script, since it depends on the machine."
+  echo
+  echo "## Window length"
+  echo
+  echo "The cases where the window's length could matter (hidden markers: $window_cases), at lags 0 and"
+  echo "10; the default window of 20 ticks is the first table of the section above (\`--frames=newest\`)"
+  echo "and the second (\`--frames=all\`)."
+  echo
+  for window in 50 100; do
+    echo "\`$build/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds=$lag_seeds --frames=newest --window=$window\`"
+    echo
+    echo '```'
+    cat "$work/window_newest_$window.txt"
+    echo '```'
+    echo
+  done
+  echo "\`$build/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds=$lag_seeds --frames=all --window=50\`"
+  echo
+  echo '```'
+  cat "$work/window_all_50.txt"
+  echo '```'
+  echo
   if [ -f docs/results_discussion.md ]; then
     echo
     cat docs/results_discussion.md
