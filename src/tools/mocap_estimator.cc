@@ -18,6 +18,7 @@
 
 #include "flag_check.h"
 
+#include "mocap/app/allocator_tuning.h"
 #include "mocap/app/batch_files.h"
 #include "mocap/app/tracking_job.h"
 #include "mocap/app/worker_pool.h"
@@ -198,6 +199,9 @@ int main(int argc, char** argv) {
   const bool to_c3d = mocap::IsC3dPath(FLAGS_output) || many_files;
   config.mode = to_c3d && !FlagGiven("mode") && !FLAGS_smooth ? "batch" : FLAGS_mode;
   const bool batch = config.mode == "batch";
+  // The batch's Ceres solves reuse megabyte-sized arrays every iteration:
+  // keep them in the heap (measured in bench/README.md, BM_BatchSmoothCapture).
+  if (batch) mocap::KeepLargeAllocationsInHeap();
   // A gap-filled C3D fills every frame: one tick per frame unless --rate_hz is given.
   config.rate_hz = (to_c3d || FLAGS_smooth || batch) && !FlagGiven("rate_hz") ? 0.0 : FLAGS_rate_hz;
   config.batch.chunk_s = FLAGS_batch_chunk_s;
