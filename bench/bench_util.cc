@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <utility>
@@ -12,6 +13,10 @@
 #include "mocap/estimation/offline_run.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 #include "mocap/sim/truck_simulator.h"
+
+#ifndef MOCAP_SHARED_DATA_DIR
+#define MOCAP_SHARED_DATA_DIR ""
+#endif
 
 namespace mocap {
 namespace bench {
@@ -55,6 +60,11 @@ TruckActuatorModel FittedTruckActuator() {
 namespace {
 std::mutex cache_mutex;
 }  // namespace
+
+std::string SharedDataDir() {
+  const char* env = std::getenv("MOCAP_SHARED_DATA_DIR");
+  return env != nullptr && *env != '\0' ? env : MOCAP_SHARED_DATA_DIR;
+}
 
 double Percentile(std::vector<double> values, double fraction) {
   if (values.empty()) return 0.0;

@@ -87,5 +87,19 @@ TruckActuatorModel FittedTruckActuator();
 // windows 10..200, each occlusion.
 void WindowSweep(benchmark::internal::Benchmark* b);
 
+// The folder of the shared real captures: the environment variable
+// MOCAP_SHARED_DATA_DIR when set, else the one given at configure time (empty
+// when neither is).
+std::string SharedDataDir();
+
+// mocap_bench started as `mocap_bench kMeasureChildFlag RESULT LOG PROGRAM
+// ARGS...` (by BM_BatchSmoothCapture, batch_smoother_bench.cc) is a small
+// launcher: it runs PROGRAM ARGS with stdout and stderr to LOG, waits for it,
+// writes "status wall_s cpu_s max_rss_bytes" to RESULT and exits (0 when it
+// could write them). bench_main.cc dispatches to it before Google Benchmark
+// sees the arguments.
+inline constexpr char kMeasureChildFlag[] = "--mocap_bench_measure_child";
+int MeasureChildMain(int argc, char** argv);
+
 }  // namespace bench
 }  // namespace mocap

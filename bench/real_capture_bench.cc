@@ -12,7 +12,6 @@
 //
 //   build-bench/bench/mocap_bench --benchmark_filter=BM_RealCaptureTick
 #include <chrono>
-#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -29,10 +28,6 @@ namespace mocap {
 namespace bench {
 namespace {
 
-#ifndef MOCAP_SHARED_DATA_DIR
-#define MOCAP_SHARED_DATA_DIR ""
-#endif
-
 constexpr int kWarmupExtraTicks = 10;
 
 struct RealSequence {
@@ -44,8 +39,7 @@ struct RealSequence {
 const RealSequence& ViconBox() {
   static const RealSequence real = [] {
     RealSequence r;
-    const char* env = std::getenv("MOCAP_SHARED_DATA_DIR");
-    const std::string dir = env != nullptr && *env != '\0' ? env : MOCAP_SHARED_DATA_DIR;
+    const std::string dir = SharedDataDir();
     const std::string path = dir + "/Vicon.c3d";
     if (dir.empty() || !std::filesystem::exists(path)) {
       r.error = "no real capture: " + path + " not found (set MOCAP_SHARED_DATA_DIR)";
