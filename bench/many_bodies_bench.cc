@@ -127,7 +127,7 @@ void Replay(std::vector<TrackedBody>* bodies, int worker, int threads) {
       const Clock::time_point start = Clock::now();
       const Estimate estimate = body->estimator->Update(body->ticks[t], body->tick_time_s[t]);
       body->tick_us[t] = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
-      if (estimate.status != EstimateStatus::kUninitialized) {
+      if (HasPose(estimate.status)) {
         body->position_m[t] = estimate.position_world_m;
         body->has_estimate[t] = 1;
       }

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -49,7 +50,7 @@ std::vector<Estimate> RunFrames(Estimator* estimator, const Recording& recording
 // First estimate index after the calibration.
 int FirstCalibrated(const std::vector<Estimate>& estimates) {
   for (size_t f = 0; f < estimates.size(); ++f) {
-    if (estimates[f].status != EstimateStatus::kUninitialized) return static_cast<int>(f);
+    if (estimates[f].status != EstimateStatus::kCalibrating) return static_cast<int>(f);
   }
   return -1;
 }
@@ -88,7 +89,7 @@ TEST(LayoutBootstrapTest, UninitializedUntilCalibratedThenTracks3d) {
     EXPECT_EQ(first, options.complete_frames - 1) << mode;
     EXPECT_EQ(bootstrap->calibration_frames(), options.complete_frames);
     for (int f = 0; f < first; ++f) {
-      EXPECT_EQ(estimates[f].status, EstimateStatus::kUninitialized) << mode << " frame " << f;
+      EXPECT_EQ(estimates[f].status, EstimateStatus::kCalibrating) << mode << " frame " << f;
       EXPECT_FALSE(estimates[f].covariance_valid);
       EXPECT_EQ(estimates[f].marker_source[0], MarkerSource::kMeasured);  // seen markers pass through
     }
@@ -196,7 +197,7 @@ TEST(LayoutBootstrapTest, PlanarUnicycleStartsFromTheFirstFrames) {
     ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
     const int first = FirstCalibrated(estimates);
     EXPECT_EQ(first, 19) << mode;  // the tick that brings the 200th complete frame
-    for (int k = 0; k < first; ++k) EXPECT_EQ(estimates[k].status, EstimateStatus::kUninitialized);
+    for (int k = 0; k < first; ++k) EXPECT_EQ(estimates[k].status, EstimateStatus::kCalibrating);
     // The layout from 2 s is the truth's within 2 mm (x along the heading).
     for (int i = 0; i < 3; ++i) {
       EXPECT_LT((bootstrap->initial_body().marker_body_m(i).head<2>() - drive.body.marker_body_m(i).head<2>()).norm(),
@@ -210,9 +211,53 @@ TEST(LayoutBootstrapTest, PlanarUnicycleStartsFromTheFirstFrames) {
   }
 }
 
+// The calibration is frame by frame: ticks of 7 frames (as a live run groups
+// them by arrival) learn the same layout from the same 200 frames as ticks of
+// one frame, calibrating in the middle of a tick; the inner estimator then
+// takes that tick's later frames.
+TEST(LayoutBootstrapTest, CalibrationDoesNotDependOnTheTicks) {
+  TruckSimulatorOptions truck;
+  truck.seed = 46;
+  truck.duration_s = 4.0;
+  TruckSimulation drive;
+  std::string error;
+  ASSERT_TRUE(SimulateTruck(truck, &drive, &error)) << error;
+  LayoutBootstrapOptions options;
+  options.config.mode = "ekf";
+  options.config.model.kind = ProcessModelKind::kUnicycle;
+  options.config.rate_hz = 0.0;
+  options.complete_frames = 200;
+  options.max_wait_s = 5.0;
+  std::vector<std::unique_ptr<LayoutBootstrapEstimator>> runs;
+  for (int frames_per_tick : {1, 7}) {
+    auto bootstrap = LayoutBootstrapEstimator::Create(options, drive.markers.labels(), &error);
+    ASSERT_NE(bootstrap, nullptr) << error;
+    for (int f0 = 0; f0 < drive.markers.num_frames(); f0 += frames_per_tick) {
+      std::vector<Frame> frames;
+      for (int f = f0; f < std::min(f0 + frames_per_tick, drive.markers.num_frames()); ++f) {
+        frames.push_back(drive.markers.FrameAt(f));
+      }
+      const bool before = bootstrap->calibrated();
+      const Estimate e = bootstrap->Update(frames, frames.back().time_s);
+      if (before) continue;
+      EXPECT_EQ(e.status, bootstrap->calibrated() ? EstimateStatus::kTracking : EstimateStatus::kCalibrating)
+          << frames_per_tick << " frames per tick, frame " << f0;
+      if (bootstrap->calibrated()) EXPECT_DOUBLE_EQ(e.time_s, frames.back().time_s);
+    }
+    ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
+    EXPECT_EQ(bootstrap->calibration_frames(), 200) << frames_per_tick;
+    EXPECT_DOUBLE_EQ(bootstrap->calibration_time_s(), drive.markers.time_s(199)) << frames_per_tick;
+    runs.push_back(std::move(bootstrap));
+  }
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT((runs[0]->initial_body().marker_body_m(i) - runs[1]->initial_body().marker_body_m(i)).norm(), 1e-12)
+        << "marker " << i;
+  }
+}
+
 // (d) The calibration errors reach the caller: a marker never seen keeps the
-// estimator uninitialized and the message names the marker.
-TEST(LayoutBootstrapTest, MarkerNeverSeenStaysUninitializedWithAClearMessage) {
+// estimator calibrating and the message names the marker.
+TEST(LayoutBootstrapTest, MarkerNeverSeenStaysCalibratingWithAClearMessage) {
   RigidBodySimulator3dOptions sim_options;
   sim_options.seed = 45;
   sim_options.duration_s = 1.5;
@@ -223,7 +268,7 @@ TEST(LayoutBootstrapTest, MarkerNeverSeenStaysUninitializedWithAClearMessage) {
   ASSERT_NE(bootstrap, nullptr) << error;
   const std::vector<Estimate> estimates = RunFrames(bootstrap.get(), sim.recording);
   EXPECT_FALSE(bootstrap->calibrated());
-  for (const Estimate& e : estimates) ASSERT_EQ(e.status, EstimateStatus::kUninitialized);
+  for (const Estimate& e : estimates) ASSERT_EQ(e.status, EstimateStatus::kCalibrating);
   EXPECT_NE(bootstrap->last_calibration_error().find("marker 'Sim3d:M4' is never seen"), std::string::npos)
       << bootstrap->last_calibration_error();
 }

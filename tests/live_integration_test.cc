@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -13,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mocap/io/body_definition.h"
 #include "mocap/io/estimate_csv.h"
 
 namespace {
@@ -221,5 +223,117 @@ TEST_P(QtmLiveIntegrationTest, ReplayServesQtmWithFaultsIntoTheLiveEstimator) {
 }
 
 INSTANTIATE_TEST_SUITE_P(BothModes, QtmLiveIntegrationTest, ::testing::Values("ekf", "window"));
+
+// No body file and no capture: the live estimator learns the layout from the
+// first frames of the stream (status `calibrating` until then, the progress on
+// stderr), then tracks. mocap_replay plays the first 8 s of the bundled
+// recording as JSON lines into the estimator's stdin (the wire format keeps
+// every double), the unicycle EKF with an update per frame. The same file
+// offline with --layout_from=online must give the same layout (both written
+// with --save_body_def) and, on the frames both estimated, the same estimates.
+TEST(LiveCalibrationTest, NoBodyFileNoCaptureCalibratesOnlineThenTracks) {
+  const std::string tag = ::testing::TempDir() + "/livecal_" + std::to_string(::getpid());
+  const std::string frames = tag + "_frames.csv";
+  ASSERT_EQ(RunShell("head -n " + std::to_string(kFrames + 1) + " " + kData + "/truck_markers.csv > " + frames), 0);
+  const std::string flags = " --body_prefix=truck --model=unicycle --mode=ekf --frames=all";
+  ASSERT_EQ(RunShell(kTools + "/mocap_estimator --input=" + frames + flags + " --layout_from=online --rate_hz=0" +
+                     " --output=" + tag + "_offline.csv --save_body_def=" + tag + "_offline.json > " + tag +
+                     "_offline.log 2>&1"),
+            0)
+      << ReadText(tag + "_offline.log");
+  // Live: no --layout_from, no --body_def.
+  ASSERT_EQ(RunShell(kTools + "/mocap_replay --input=" + frames + " --output=- 2> " + tag + "_replay.log | " +
+                     kTools + "/mocap_estimator --input=-" + flags + " --rate_hz=10 --output=" + tag +
+                     "_live.csv --save_body_def=" + tag + "_live.json 2> " + tag + "_live.log"),
+            0)
+      << ReadText(tag + "_live.log");
+  const std::string log = ReadText(tag + "_live.log");
+  EXPECT_NE(log.find("calibrating the layout online"), std::string::npos) << log;
+  EXPECT_NE(log.find("calibrating body 'truck': "), std::string::npos) << log;
+  EXPECT_NE(log.find(" of 50 complete frames"), std::string::npos) << log;
+  EXPECT_NE(log.find("body 'truck': layout calibrated from 50 frames at 0.490 s"), std::string::npos) << log;
+  EXPECT_NE(log.find("written to " + tag + "_live.json"), std::string::npos) << log;
+
+  // The same layout as offline, up to the text of the numbers.
+  mocap::BodyDefinition offline_body, live_body;
+  std::string error;
+  ASSERT_TRUE(mocap::ReadBodyDefinition(tag + "_offline.json", &offline_body, &error)) << error;
+  ASSERT_TRUE(mocap::ReadBodyDefinition(tag + "_live.json", &live_body, &error)) << error;
+  EXPECT_EQ(live_body.name, "truck");
+  ASSERT_EQ(live_body.labels, offline_body.labels);
+  ASSERT_EQ(live_body.labels, (std::vector<std::string>{"truck:M1", "truck:M2", "truck:M3"}));
+  for (size_t i = 0; i < live_body.labels.size(); ++i) {
+    EXPECT_LT((live_body.markers_body_m[i] - offline_body.markers_body_m[i]).norm(), 1e-9) << live_body.labels[i];
+  }
+
+  std::vector<std::string> labels;
+  std::vector<mocap::EstimateCsvRow> offline, live;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_offline.csv", &labels, &offline, &error)) << error;
+  ASSERT_TRUE(mocap::ReadEstimateCsv(tag + "_live.csv", &labels, &live, &error)) << error;
+  ASSERT_EQ(labels.size(), 3u);
+  // Calibrating first (a few ticks: 50 frames are 0.5 s), then tracking to the end.
+  ASSERT_GE(live.size(), 70u);
+  size_t first_tracking = 0;
+  while (first_tracking < live.size() && live[first_tracking].status == "calibrating") ++first_tracking;
+  EXPECT_GE(first_tracking, 1u);
+  EXPECT_LE(first_tracking, 15u);
+  ASSERT_LT(first_tracking, live.size());
+  int tracking = 0;
+  for (size_t k = first_tracking; k < live.size(); ++k) tracking += live[k].status == "tracking" ? 1 : 0;
+  EXPECT_GE(tracking, static_cast<int>(live.size() - first_tracking) - 2);
+  // Offline: one row per frame, the first 49 calibrating.
+  ASSERT_EQ(offline.size(), static_cast<size_t>(kFrames));
+  EXPECT_EQ(offline[48].status, "calibrating");
+  EXPECT_EQ(offline[49].status, "tracking");
+  // Every live estimate is the offline one of the same frame (an EKF update
+  // per frame in both; only the grouping into ticks differs).
+  int compared = 0;
+  double worst_m = 0.0, worst_yaw_rad = 0.0;
+  for (size_t k = first_tracking; k < live.size(); ++k) {
+    if (live[k].status != "tracking") continue;
+    const long f = std::lround(live[k].time_s * 100.0);
+    ASSERT_TRUE(f >= 0 && f < kFrames) << live[k].time_s;
+    ASSERT_NEAR(offline[f].time_s, live[k].time_s, 1e-6);
+    worst_m = std::max(worst_m, std::hypot(live[k].x_m - offline[f].x_m, live[k].y_m - offline[f].y_m));
+    worst_yaw_rad = std::max(worst_yaw_rad, std::abs(std::remainder(live[k].yaw_rad - offline[f].yaw_rad, 2 * M_PI)));
+    ++compared;
+  }
+  ::testing::Test::RecordProperty("worst_position_difference_m", std::to_string(worst_m));
+  EXPECT_GE(compared, 60);
+  EXPECT_LT(worst_m, 1e-5);
+  EXPECT_LT(worst_yaw_rad, 1e-5);
+  // And accurate: the mean error against the truth as offline's.
+  const std::vector<TruthRow> truth = ReadTruth(kData + "/truck_truth.csv");
+  int offline_tracking = 0, live_tracking = 0;
+  const double offline_error_m = MeanPositionError(offline, truth, &offline_tracking);
+  const double live_error_m = MeanPositionError(live, truth, &live_tracking);
+  EXPECT_LT(live_error_m, offline_error_m + 0.0005) << "offline " << offline_error_m;
+}
+
+// What a live calibration cannot serve is refused before listening, naming the way out.
+TEST(LiveCalibrationTest, RefusesWhatItCannotCalibrate) {
+  const std::string tag = ::testing::TempDir() + "/livecal_refuse_" + std::to_string(::getpid());
+  const std::string estimator = kTools + "/mocap_estimator --input=- ";
+  // The truck model needs its actuator fit, which needs the layout first.
+  EXPECT_EQ(RunShell(estimator + "--body_prefix=truck < /dev/null > " + tag + "_1.log 2>&1"), 2);
+  std::string log = ReadText(tag + "_1.log");
+  EXPECT_NE(log.find("with no --body_def or --layout_from calibrates the layout online, and the truck model's "
+                     "actuator fit needs the layout first; use --model=unicycle"),
+            std::string::npos)
+      << log;
+  // The body must be named: the stream may carry several.
+  EXPECT_EQ(RunShell(estimator + "--model=unicycle < /dev/null > " + tag + "_2.log 2>&1"), 2);
+  log = ReadText(tag + "_2.log");
+  EXPECT_NE(log.find("name its markers with --body_prefix=NAME"), std::string::npos) << log;
+  EXPECT_EQ(RunShell(estimator + "--model=unicycle --bodies=all < /dev/null > " + tag + "_3.log 2>&1"), 2);
+  log = ReadText(tag + "_3.log");
+  EXPECT_NE(log.find("not with --bodies=all"), std::string::npos) << log;
+  // A stream that ends before the body appears: an error, not an empty success.
+  EXPECT_EQ(RunShell(estimator + "--model=unicycle --body_prefix=truck --output=" + tag +
+                     "_never.csv < /dev/null > " + tag + "_4.log 2>&1"),
+            1);
+  log = ReadText(tag + "_4.log");
+  EXPECT_NE(log.find("never named the markers of body 'truck'"), std::string::npos) << log;
+}
 
 }  // namespace

@@ -515,14 +515,16 @@ TEST_F(MultiBodyToolTest, OnlineLayoutIsLearnedFromTheFirstFrames) {
   ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
   ASSERT_EQ(rows.size(), static_cast<size_t>(capture_.recording.num_frames()));
   int uninitialized = 0;
-  for (const mocap::EstimateCsvRow& row : rows) uninitialized += row.status == "uninitialized" ? 1 : 0;
+  for (const mocap::EstimateCsvRow& row : rows) uninitialized += row.status == "calibrating" ? 1 : 0;
   // The first 50 frames (all markers of A seen at the start) are buffered.
   EXPECT_GE(uninitialized, 49);
   EXPECT_LE(uninitialized, 51);
   EXPECT_EQ(rows.back().status, "tracking");
+  // Live input calibrates online too (tests/live_integration_test.cc); a
+  // stream that ends before the body's markers appear is an error.
   EXPECT_EQ(RunCapture(Estimator() + " --input=- --layout_from=online --body_prefix=A --model=constant_velocity_3d"
-                       " </dev/null", &log), 2);
-  EXPECT_NE(log.find("not with live input"), std::string::npos) << log;
+                       " </dev/null", &log), 1);
+  EXPECT_NE(log.find("never named the markers of body 'A'"), std::string::npos) << log;
   EXPECT_EQ(RunCapture(Spatial("ekf") + " --input=" + two_bodies_ + " --body_prefix=A --layout_from=online --smooth",
                        &log), 2);
   EXPECT_NE(log.find("not with --smooth"), std::string::npos) << log;

@@ -249,7 +249,7 @@ bool LiveRunner::Tick(double wall_s, std::string* error) {
     newest_used_arrival_wall_s_ = newest_arrival_s;
     last_used_wall_s_ = wall_s;
     stats_.frames_used += static_cast<int64_t>(frames.size());
-  } else if (estimate.lag_ticks == 0 && estimate.status != EstimateStatus::kUninitialized &&
+  } else if (estimate.lag_ticks == 0 && HasPose(estimate.status) &&
              estimate.status != EstimateStatus::kOverrun) {
     // (A lagged estimate is of an older tick, whose frames it has.)
     const double silent_s = wall_s - (have_used_frame_ ? last_used_wall_s_ : 0.0);

@@ -22,7 +22,7 @@ BodyRunSummary SummarizeBodyRun(const Estimate* estimates, size_t count, int num
   solve_us.reserve(count);
   for (size_t i = 0; i < count; ++i) {
     const Estimate& e = estimates[i];
-    if (e.status == EstimateStatus::kUninitialized) {
+    if (!HasPose(e.status)) {
       ++out.uninitialized;
     } else {
       ++out.ticks_by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),

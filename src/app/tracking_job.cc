@@ -488,6 +488,85 @@ void PrintSummary(const TrackingJobOptions& options, const std::string& mode_nam
   }
 }
 
+// The live job's options from the tracking job's, and the live view (--serve)
+// started. False with *error when the view cannot listen.
+bool SetUpLiveJob(const TrackingJobOptions& options, LiveJobOptions* live_options,
+                  std::unique_ptr<LiveViewServer>* view, std::string* error) {
+  live_options->input = options.input;
+  live_options->output = options.output;
+  live_options->runner.rate_hz = options.live_rate_hz;
+  live_options->runner.lost_after_s = options.lost_after_s;
+  live_options->runner.stats_every_s = options.stats_every_s;
+  LiveStats before_first_tick;
+  before_first_tick.period_s = 1.0 / options.live_rate_hz;
+  if (options.serve && !StartLiveView(options, LiveStatsToJson(before_first_tick), view, error)) return false;
+  live_options->view = view->get();
+  return true;
+}
+
+// --save_body_def: the body's layout to options.save_body_def, with a note.
+bool SaveBodyDefinition(const TrackingJobOptions& options, const std::string& name, const RigidBody& body,
+                        std::string* error) {
+  BodyDefinition definition;
+  definition.name = name;
+  definition.labels = body.labels();
+  definition.markers_body_m = body.markers_body_m();
+  if (!WriteBodyDefinition(options.save_body_def, definition, error)) return false;
+  std::fprintf(options.log, "mocap_estimator: body '%s' (%zu markers) written to %s\n",
+               definition.name.c_str(), definition.labels.size(), options.save_body_def.c_str());
+  std::fflush(options.log);
+  return true;
+}
+
+// Live input with the layout calibrated online: one body, named by
+// --body_prefix (its markers "NAME:*" of the stream) or --markers.
+int RunLiveCalibration(const TrackingJobOptions& options, std::string* error) {
+  const BodySelectionOptions& selection = options.selection;
+  const std::string how = options.layout_from.empty()
+                              ? "--input=" + options.input + " (live) with no --body_def or --layout_from"
+                              : std::string("--layout_from=online with live input");
+  if (selection.all()) {
+    *error = how + " calibrates one body online: not with --bodies=all";
+    return kExitUsage;
+  }
+  if (selection.body_prefix.find(',') != std::string::npos || selection.markers.find('/') != std::string::npos) {
+    *error = "live mode tracks one body; --body_prefix/--markers name several (several bodies: offline, from a file)";
+    return kExitUsage;
+  }
+  if (selection.body_prefix.empty() && selection.markers.empty()) {
+    *error = how + " learns the body's layout from the stream: name its markers with --body_prefix=NAME "
+             "(the labels NAME:*) or --markers=A,B,C (or give --body_def=FILE.json or --layout_from=CAPTURE)";
+    return kExitUsage;
+  }
+  const std::string body_name = selection.body_prefix.empty() ? "body" : selection.body_prefix;
+  if (!(options.live_rate_hz > 0.0)) {
+    *error = "live mode needs --rate_hz > 0";
+    return kExitUsage;
+  }
+  LiveCalibrationOptions calibration;
+  calibration.body_prefix = selection.body_prefix;
+  if (!selection.markers.empty()) calibration.labels = SplitCommaList(selection.markers);
+  calibration.bootstrap.config = options.config;
+  {
+    // The options as the tick rate of the run; checked before listening.
+    std::string bootstrap_error;
+    if (!calibration.bootstrap.IsValid(&bootstrap_error)) {
+      *error = bootstrap_error;
+      return kExitUsage;
+    }
+  }
+  if (!options.save_body_def.empty()) {
+    const TrackingJobOptions* job = &options;
+    calibration.on_calibrated = [job, body_name](const RigidBody& body, std::string* save_error) {
+      return SaveBodyDefinition(*job, body_name, body, save_error);
+    };
+  }
+  LiveJobOptions live_options;
+  std::unique_ptr<LiveViewServer> view;
+  if (!SetUpLiveJob(options, &live_options, &view, error)) return kExitFailure;
+  return RunLiveCalibrationJob(live_options, body_name, calibration, error);
+}
+
 }  // namespace
 
 bool ParseActuatorHmkn(const std::string& text, TruckActuatorModel* model, std::string* error) {
@@ -570,7 +649,9 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     *error = "--serve: " + *error;
     return kExitUsage;
   }
-  const bool online_layout = options.layout_from == "online";
+  // Live input with neither a body file nor a layout capture calibrates online.
+  const bool online_by_default = live && options.layout_from.empty() && options.body_def.empty();
+  const bool online_layout = options.layout_from == "online" || online_by_default;
   if (IsBatch(options)) {
     if (live) {
       *error = "--mode=batch solves the whole capture as one problem: offline input only (--input=" + input +
@@ -595,19 +676,12 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     }
     if (!options.config.IsValid(error)) return kExitUsage;
   }
-  if (online_layout && (live || options.smooth)) {
-    *error = std::string("--layout_from=online learns the layout from the first frames of a ") +
-             "capture file: not with " + (live ? "live input (give --layout_from=CAPTURE)" : "--smooth");
+  if (online_layout && options.smooth && !live) {
+    *error = "--layout_from=online learns the layout from the first frames, causally: not with --smooth";
     return kExitUsage;
   }
-  if (live && options.layout_from.empty() && options.body_def.empty()) {
-    *error = "--input=" + input + " (live) needs --layout_from=CAPTURE, a capture of the body that "
-             "gives its marker labels and layout, or --body_def=FILE.json";
-    return kExitUsage;
-  }
-  if (online_layout && (!options.body_def.empty() || !options.save_body_def.empty())) {
-    *error = "--layout_from=online learns the layout while running: not with --body_def or "
-             "--save_body_def";
+  if (online_layout && !options.body_def.empty()) {
+    *error = "--layout_from=online learns the layout while running: not with --body_def (which gives it)";
     return kExitUsage;
   }
   AuxiliaryCaptures captures;
@@ -623,6 +697,19 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     *error = "--smooth needs the whole capture: offline input only";
     return kExitUsage;
   }
+  const EstimatorConfig& config = options.config;
+  const bool truck = !config.spatial && config.model.kind == ProcessModelKind::kTruck;
+  if (truck && online_layout) {
+    *error = online_by_default
+                 ? "--input=" + input + " (live) with no --body_def or --layout_from calibrates the layout "
+                   "online, and the truck model's actuator fit needs the layout first; use "
+                   "--model=unicycle (or constant_velocity_3d), --body_def=FILE.json or "
+                   "--layout_from=CAPTURE"
+                 : "--layout_from=online: the truck model's actuator fit needs the layout first; use "
+                   "--model=unicycle or a layout capture";
+    return kExitUsage;
+  }
+  if (live && online_layout) return RunLiveCalibration(options, error);
   // Live with only a body definition: its labels stand for the capture.
   const bool from_definition = live && options.layout_from.empty();
   const std::string body_file = !live ? input : from_definition ? options.body_def : options.layout_from;
@@ -652,13 +739,6 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   } else if (!options.layout_from.empty() && !online_layout) {
     captures.layout = recording;  // the live body file, read (and warned about) above
   }
-  const EstimatorConfig& config = options.config;
-  const bool truck = !config.spatial && config.model.kind == ProcessModelKind::kTruck;
-  if (truck && online_layout) {
-    *error = "--layout_from=online: the truck model's actuator fit needs the layout first; use "
-             "--model=unicycle or a layout capture";
-    return kExitUsage;
-  }
   if (truck && options.actuator_hmkn.empty() && !options.actuator_from.empty()) {
     if (!ReadRecording(options.actuator_from, &captures.actuator, error)) return kExitFailure;
     PrintReadWarnings(captures.actuator.read_warnings, "mocap_estimator", options.log);
@@ -673,29 +753,16 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
                " are selected (choose one with --body_prefix or --markers)";
       return kExitUsage;
     }
-    BodyDefinition definition;
-    definition.name = runs.front().selection.name;
-    definition.labels = runs.front().body.labels();
-    definition.markers_body_m = runs.front().body.markers_body_m();
-    if (!WriteBodyDefinition(options.save_body_def, definition, error)) return kExitFailure;
-    std::fprintf(options.log, "mocap_estimator: body '%s' (%zu markers) written to %s\n",
-                 definition.name.c_str(), definition.labels.size(), options.save_body_def.c_str());
+    // --layout_from=online: written after the run, once calibrated.
+    if (!online_layout && !SaveBodyDefinition(options, runs.front().selection.name, runs.front().body, error)) {
+      return kExitFailure;
+    }
   }
   std::unique_ptr<LiveViewServer> view;
   if (live) {
     BodyRun& run = runs.front();
     LiveJobOptions live_options;
-    live_options.input = input;
-    live_options.output = options.output;
-    live_options.runner.rate_hz = options.live_rate_hz;
-    live_options.runner.lost_after_s = options.lost_after_s;
-    live_options.runner.stats_every_s = options.stats_every_s;
-    LiveStats before_first_tick;
-    before_first_tick.period_s = 1.0 / options.live_rate_hz;
-    if (options.serve && !StartLiveView(options, LiveStatsToJson(before_first_tick), &view, error)) {
-      return kExitFailure;
-    }
-    live_options.view = view.get();
+    if (!SetUpLiveJob(options, &live_options, &view, error)) return kExitFailure;
     return RunLiveJob(live_options, run.selection.name, run.body.labels(), run.recording.planar,
                       run.estimator.get(), error);
   }
@@ -719,6 +786,10 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   }
   const int checked = CheckBodyRuns(options, ticks.size(), runs, error);
   if (checked != 0) return checked;
+  if (online_layout && !options.save_body_def.empty() &&
+      !SaveBodyDefinition(options, runs.front().selection.name, runs.front().bootstrap->initial_body(), error)) {
+    return kExitFailure;
+  }
 
   GapFillSummary gap_fill;
   if (to_c3d) {

@@ -19,6 +19,7 @@ const char* ToString(EstimateStatus status) {
     case EstimateStatus::kPredicted: return "predicted";
     case EstimateStatus::kLost: return "lost";
     case EstimateStatus::kOverrun: return "overrun";
+    case EstimateStatus::kCalibrating: return "calibrating";
   }
   return "unknown";
 }

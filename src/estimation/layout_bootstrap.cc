@@ -115,7 +115,10 @@ Estimate LayoutBootstrapEstimator::Update(const std::vector<Frame>& frames, doub
   if (inner_ != nullptr) return inner_->Update(frames, tick_time_s);
   const Clock::time_point start = Clock::now();
   const int m = static_cast<int>(labels_.size());
-  for (const Frame& frame : frames) {
+  // Frame by frame, so that the calibration does not depend on how the frames
+  // are grouped into ticks.
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const Frame& frame = frames[k];
     CHECK_EQ(static_cast<int>(frame.marker_world_m.size()), m)
         << "frame " << frame.frame_index << " does not hold the body's markers";
     buffer_.push_back(frame);
@@ -125,27 +128,26 @@ Estimate LayoutBootstrapEstimator::Update(const std::vector<Frame>& frames, doub
       if (IsComplete(buffer_.front())) --buffered_complete_;
       buffer_.pop_front();
     }
-  }
-  if (!frames.empty()) {
     const bool enough_complete = buffered_complete_ >= options_.complete_frames;
     const bool waited = buffer_.back().time_s - buffer_.front().time_s >= options_.max_wait_s;
     const bool retry = !attempted_ || frames_since_attempt_ >= options_.retry_frames;
-    if ((enough_complete || waited) && retry) {
-      attempted_ = true;
-      frames_since_attempt_ = 0;
-      if (TryCalibrate()) {
-        // The inner estimator starts at this tick's newest frame; the buffered
-        // ones went into the calibration.
-        // solve_us then covers the calibration too.
-        Estimate e = inner_->Update({frames.back()}, tick_time_s);
-        e.solve_us = MicrosecondsSince(start);
-        return e;
-      }
+    if (!(enough_complete || waited) || !retry) continue;
+    attempted_ = true;
+    frames_since_attempt_ = 0;
+    if (TryCalibrate()) {
+      // The inner estimator starts at the frame that completed the
+      // calibration (its newest) and takes the tick's frames after it; the
+      // earlier buffered ones went into the calibration only. solve_us then
+      // covers the calibration too.
+      const std::vector<Frame> rest(frames.begin() + static_cast<std::ptrdiff_t>(k), frames.end());
+      Estimate e = inner_->Update(rest, tick_time_s);
+      e.solve_us = MicrosecondsSince(start);
+      return e;
     }
   }
   Estimate e;
   e.time_s = frames.empty() ? tick_time_s : frames.back().time_s;
-  e.status = EstimateStatus::kUninitialized;
+  e.status = EstimateStatus::kCalibrating;
   SetMarkersSeenOnly(frames.empty() ? nullptr : &frames.back(), m, &e);
   e.solve_us = MicrosecondsSince(start);
   return e;

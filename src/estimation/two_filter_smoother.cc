@@ -14,7 +14,7 @@
 namespace mocap {
 namespace {
 
-bool HasPose(const Estimate& e) { return e.status != EstimateStatus::kUninitialized; }
+bool HasPose(const Estimate& e) { return mocap::HasPose(e.status); }
 
 bool UsableCovariance(const Estimate& e, int size) {
   return e.covariance_valid && e.pose_covariance.rows() == size && e.pose_covariance.cols() == size &&

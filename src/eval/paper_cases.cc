@@ -71,7 +71,7 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
 
   PaperCaseAccumulator accumulator;
   for (const Estimate& estimate : estimates) {
-    if (estimate.status == EstimateStatus::kUninitialized) continue;
+    if (!HasPose(estimate.status)) continue;
     const int f = TruthFrameAt(sim, estimate.time_s);
     if (f < 0) continue;
     PlanarPose pose{estimate.position_world_m.x(), estimate.position_world_m.y(), estimate.yaw_rad};

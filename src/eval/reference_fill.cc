@@ -69,7 +69,7 @@ Recording FillFromEstimates(const Recording& input, const HiddenMask& hidden,
   Recording filled = input;
   const int frames = std::min<int>(filled.num_frames(), static_cast<int>(estimates.size()));
   for (int f = 0; f < frames; ++f) {
-    if (estimates[f].status == EstimateStatus::kUninitialized) continue;
+    if (!HasPose(estimates[f].status)) continue;
     for (int m = 0; m < filled.num_markers(); ++m) {
       if (hidden.IsHidden(f, m)) filled.SetPosition(f, m, estimates[f].marker_world_m[m]);
     }

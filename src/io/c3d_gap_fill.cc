@@ -110,7 +110,7 @@ void CollectBodyGapFills(const Recording& recording, const std::vector<int>& bod
   for (size_t k = 0; k < estimates.size(); ++k) {
     const Estimate& estimate = estimates[k];
     const int frame = estimate_frames[k];
-    if (frame < 0 || estimate.status == EstimateStatus::kUninitialized) continue;
+    if (frame < 0 || !HasPose(estimate.status)) continue;
     CHECK_LT(frame, recording.num_frames());
     CHECK_EQ(estimate.marker_world_m.size(), body_points.size());
     for (size_t j = 0; j < body_points.size(); ++j) {

@@ -320,7 +320,7 @@ std::string EstimateToWireJson(const Estimate& estimate, const EstimateWireConte
 bool ParseEstimateStatus(const std::string& name, EstimateStatus* status) {
   for (EstimateStatus candidate :
        {EstimateStatus::kUninitialized, EstimateStatus::kTracking, EstimateStatus::kPredicted,
-        EstimateStatus::kLost, EstimateStatus::kOverrun}) {
+        EstimateStatus::kLost, EstimateStatus::kOverrun, EstimateStatus::kCalibrating}) {
     if (name == ToString(candidate)) {
       *status = candidate;
       return true;

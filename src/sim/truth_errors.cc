@@ -22,7 +22,7 @@ PoseErrorStats ComputePoseErrors(const TruckSimulation& simulation, const std::v
   PoseErrorStats s;
   int nees_ticks = 0;
   for (const Estimate& e : estimates) {
-    if (e.status == EstimateStatus::kUninitialized) continue;
+    if (!HasPose(e.status)) continue;
     const int f = TruthFrameAt(simulation, e.time_s);
     if (f < 0) continue;
     const bool any_predicted =

@@ -54,7 +54,8 @@ DEFINE_string(input, "", "capture to read: .c3d or marker .csv (default with no 
               "datagram), natnet://SERVER[:PORT] (OptiTrack Motive's NatNet 2.x/3.x stream; "
               "docs/live_input.md), qtm://HOST[:PORT][?udp=N] (Qualisys QTM's RT protocol, "
               "labelled 3D, port 22223 by default; docs/live_input.md) or - (one per line on "
-              "stdin), see docs/wire_format.md; live needs --layout_from or --body_def; with "
+              "stdin), see docs/wire_format.md; live without --layout_from or --body_def calibrates "
+              "the layout online (--layout_from=online); with "
               "--output_dir: several C3D captures, A.c3d,B.c3d or a FOLDER (its *.c3d)");
 DEFINE_string(output, "", "estimate CSV to write, or - for stdout; empty: only the summary; "
               "FILE.c3d (C3D input only): a copy of the input with every selected body's missing "
@@ -91,13 +92,17 @@ DEFINE_double(rate_hz, 10.0, "tick rate, Hz (the paper's 10; 0 = every frame); t
 DEFINE_string(layout_from, "", "capture to calibrate the marker layout from (default: the input; "
               "frames where every body marker is seen, else frames where enough are); online: "
               "learned while running from the first frames (50 complete ones, or 0.5 s of frames "
-              "where enough markers are seen), then refined by the window; not with the truck "
-              "model, --smooth or live input");
+              "where enough markers are seen; status 'calibrating' until then), then refined by the "
+              "window; not with the truck model or --smooth. Live input with neither --layout_from "
+              "nor --body_def calibrates online by default: the body's markers come from the stream "
+              "(--body_prefix=NAME: the labels NAME:*, or --markers=A,B,C), the progress goes to "
+              "stderr, and --save_body_def writes the layout once learned");
 DEFINE_string(body_def, "", "FILE.json: the body's layout (name, marker labels, body-frame "
-              "coordinates in m) instead of a calibration; live input then needs no "
-              "--layout_from (docs/live_input.md)");
-DEFINE_string(save_body_def, "", "FILE.json: write the body's layout (from any calibration or "
-              "--body_def) there, for --body_def later; one body");
+              "coordinates in m) instead of a calibration; for live input, tracking then starts at "
+              "the first frame (docs/live_input.md)");
+DEFINE_string(save_body_def, "", "FILE.json: write the body's layout (from any calibration, "
+              "--layout_from=online included, once learned, or --body_def) there, for --body_def "
+              "later; one body");
 DEFINE_string(actuator_from, "", "truck: capture with controls to fit h, m, k, n from (default: "
               "the input's frames with >= 2 markers seen)");
 DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h u_throttle + m "

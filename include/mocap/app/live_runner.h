@@ -17,8 +17,8 @@
 //
 // Status: the estimator's status on ticks with frames. On a tick without new
 // frames the status is `predicted`, and `lost` once no frame has been used for
-// lost_after_s of wall time (an `uninitialized`, `lost` or `overrun` status from
-// the estimator is kept). Frames arriving again re-acquire the body.
+// lost_after_s of wall time (an `uninitialized`, `calibrating`, `lost` or
+// `overrun` status from the estimator is kept). Frames arriving again re-acquire the body.
 //
 // Stops on the stop flag (set from a signal handler), at the end of the input
 // (after a last tick with the frames still pending), or at max_ticks /
@@ -61,7 +61,7 @@ struct LiveTick {
 using EstimateSink =
     std::function<bool(const Estimate& estimate, const LiveTick& tick, std::string* error)>;
 
-constexpr int kNumEstimateStatuses = 5;  // the values of EstimateStatus
+constexpr int kNumEstimateStatuses = 6;  // the values of EstimateStatus
 
 struct LiveStats {
   double elapsed_s = 0.0;  // wall time since Run started

@@ -18,7 +18,7 @@ constexpr double kLiveViewStatsPeriodS = 0.5;
 
 struct BodyRunSummary {
   int64_t ticks = 0;
-  int64_t uninitialized = 0;
+  int64_t uninitialized = 0;  // ticks without a pose: uninitialized or calibrating
   int64_t lost = 0;
   int64_t overruns = 0;  // ticks over the window's solve budget
   // [k]: initialised ticks with k markers predicted, k = 0 .. number of markers.

@@ -21,8 +21,15 @@ const char* ToString(MarkerSource source);
 // kLost: no marker has been seen for longer than the estimator's lost timeout.
 // kOverrun: the solver did not finish within its budget; the pose is the prediction.
 // kUninitialized: no pose yet (the body has not been seen well enough to start).
-enum class EstimateStatus { kUninitialized, kTracking, kPredicted, kLost, kOverrun };
+// kCalibrating: no pose yet: the body's layout is still being learned from the
+// first frames (--layout_from=online, LayoutBootstrapEstimator).
+enum class EstimateStatus { kUninitialized, kTracking, kPredicted, kLost, kOverrun, kCalibrating };
 const char* ToString(EstimateStatus status);
+
+// False for the statuses without a pose (kUninitialized, kCalibrating).
+inline bool HasPose(EstimateStatus status) {
+  return status != EstimateStatus::kUninitialized && status != EstimateStatus::kCalibrating;
+}
 
 // The status rule every estimator shares for an initialised body: kTracking when
 // a marker was used this tick, kLost when none has been for longer than
@@ -72,7 +79,7 @@ struct Estimate {
   bool pending = false;
 };
 
-// Every body marker for an estimate without a pose (kUninitialized): the ones
+// Every body marker for an estimate without a pose (!HasPose): the ones
 // seen in `frame` as measured, the others NaN and predicted. frame may be null.
 void SetMarkersSeenOnly(const Frame* frame, int num_markers, Estimate* estimate);
 

@@ -1,6 +1,6 @@
 // Online (causal) start of an estimator whose body layout is not known in
 // advance: an Estimator decorator that buffers the first frames, returns
-// kUninitialized estimates (the seen markers as measured, the others NaN) until
+// kCalibrating estimates (the seen markers as measured, the others NaN) until
 // it has enough of them, calibrates the layout from those frames only
 // (RigidBody::Calibrate: from the complete frames, else from the partially
 // seen ones), builds the inner estimator with CreateEstimator and feeds it
@@ -11,13 +11,17 @@
 // 3D with WindowSmoother3dOptions::refine_layout) then refines the layout while
 // running.
 //
-// When calibrate: at the first tick where either
+// When calibrate: at the first frame (in capture order, however the frames
+// are grouped into ticks) where either
 //   - the buffer holds at least `complete_frames` frames with every marker seen, or
 //   - the buffered frames span at least `max_wait_s` and a calibration succeeds
 //     (complete frames when there are min_complete_frames of them, else the
 //     partially seen ones);
 // a failed attempt is retried after `retry_frames` more frames. The buffer keeps
-// at most `max_buffer_frames` (the oldest are dropped).
+// at most `max_buffer_frames` (the oldest are dropped). The inner estimator's
+// first update gets that frame and the tick's frames after it. So a live run,
+// whose ticks group the frames by arrival, learns the same layout from the same
+// frames as an offline run of the same capture.
 //
 // The truck model's actuator fit stays offline: the inner configuration's
 // actuator values are used as given.
@@ -77,6 +81,15 @@ class LayoutBootstrapEstimator : public Estimator {
   // buffered frames it had (valid once calibrated()).
   double calibration_time_s() const { return calibration_time_s_; }
   int calibration_frames() const { return calibration_frames_; }
+  // Progress before the calibration: the frames buffered, how many of them
+  // have every marker seen (of options().complete_frames needed), and the
+  // capture time they span (of options().max_wait_s).
+  int buffered_frames() const { return static_cast<int>(buffer_.size()); }
+  int buffered_complete_frames() const { return buffered_complete_; }
+  double buffered_span_s() const {
+    return buffer_.empty() ? 0.0 : buffer_.back().time_s - buffer_.front().time_s;
+  }
+  const LayoutBootstrapOptions& options() const { return options_; }
   // The message of the last failed calibration attempt (empty when none failed).
   const std::string& last_calibration_error() const { return last_error_; }
   // The inner estimator (nullptr before the calibration).

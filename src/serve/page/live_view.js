@@ -32,6 +32,8 @@ const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a
 const norm = (a) => Math.sqrt(dot(a, a));
 const unit = (a) => scale(a, 1 / (norm(a) || 1));
 const finite = (v) => Array.isArray(v) && v.length >= 2 && v.every((x) => typeof x === 'number');
+// The statuses without a pose: still starting, or learning the layout (--layout_from=online).
+const hasPose = (status) => status !== 'uninitialized' && status !== 'calibrating';
 const point3 = (v) => [v[0], v[1], v.length > 2 ? v[2] : 0];
 
 // Columns of the rotation of the unit quaternion q = [w, x, y, z].
@@ -169,7 +171,7 @@ function onEstimate(estimate) {
   body.estimate = estimate;
   const pose = estimate.pose || {};
   const position = [pose.x_m, pose.y_m, pose.z_m];
-  if (estimate.status !== 'uninitialized' && position.every((x) => typeof x === 'number')) {
+  if (hasPose(estimate.status) && position.every((x) => typeof x === 'number')) {
     body.trail.push(position);
     if (body.trail.length > TRAIL_POINTS) body.trail.shift();
   }
@@ -195,7 +197,7 @@ function updatePanel(body) {
   const seen = markers.filter((m) => m.source === 'measured').length;
   q('.markers').textContent = `${seen} seen, ${markers.length - seen} predicted (of ${markers.length})`;
   const pose = e.pose || {};
-  q('.position').textContent = e.status === 'uninitialized' || typeof pose.x_m !== 'number' ? '-'
+  q('.position').textContent = !hasPose(e.status) || typeof pose.x_m !== 'number' ? '-'
     : `${pose.x_m.toFixed(3)}, ${pose.y_m.toFixed(3)}${body.planar ? '' : ', ' + pose.z_m.toFixed(3)} m`;
   const cov = positionCovariance(e.covariance, body.planar);
   if (cov) {
@@ -231,7 +233,7 @@ function frameScene() {
   const points = [], current = [];
   for (const body of bodies.values()) {
     points.push(...body.trail);
-    if (body.trail.length > 0 && body.estimate && body.estimate.status !== 'uninitialized') {
+    if (body.trail.length > 0 && body.estimate && hasPose(body.estimate.status)) {
       current.push(body.trail[body.trail.length - 1]);
     }
     for (const m of Object.values((body.estimate || {}).markers || {})) {
@@ -316,7 +318,7 @@ function drawBody(context, project, body) {
   const pose = e.pose || {};
   const centre = [pose.x_m, pose.y_m, pose.z_m];
   const markers = Object.values(e.markers || {}).filter((m) => finite(m.position_m));
-  const initialised = e.status !== 'uninitialized' && centre.every((x) => typeof x === 'number');
+  const initialised = hasPose(e.status) && centre.every((x) => typeof x === 'number');
   if (initialised) {
     // Body axes, as long as the body is large.
     const size = Math.max(0.03, ...markers.map((m) => norm(sub(point3(m.position_m), centre))));
