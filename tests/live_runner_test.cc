@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 
 #include "mocap/estimation/lagged_ticks.h"
+#include "mocap/estimation/layout_bootstrap.h"
 
 #include "mocap/io/frame_source.h"
 #include "mocap/io/udp.h"
@@ -464,6 +465,64 @@ TEST(LiveRunnerTest, StopFlagEndsASilentRunAndEveryTickHasAnEstimate) {
   EXPECT_EQ(stats.ticks, static_cast<int64_t>(collected.estimates.size()));
   // Never seen: uninitialized, never "lost" or "predicted".
   EXPECT_EQ(stats.TicksWith(EstimateStatus::kUninitialized), stats.ticks);
+}
+
+// Live calibration through the runner: the ticks before the first frame and
+// while the layout bootstrap buffers are `calibrating` (kept, not turned into
+// predicted or lost by the silence), then the body is tracked; afterwards a
+// silence is predicted, then lost, as for any initialised body.
+TEST(LiveRunnerTest, CalibratingTicksStayCalibratingThenTrack) {
+  // A resting spatial body, 60 frames at 100 Hz released from 0.3 s on as
+  // they are captured, then 0.5 s of silence before the input ends.
+  std::vector<ScriptedSource::Item> items;
+  for (int f = 0; f < 60; ++f) {
+    char text[256];
+    std::snprintf(text, sizeof(text),
+                  R"({"frame": %d, "time_s": %.2f, "markers": {"M1": [1.0, 2.0, 0.5], "M2": [1.2, 2.0, 0.5], )"
+                  R"("M3": [1.0, 2.3, 0.6]}})",
+                  f, 0.01 * f);
+    items.push_back({0.3 + 0.01 * f, text});
+  }
+  items.push_back({1.4, "not json"});  // keeps the input open through the silence
+  ScriptedSource source(std::move(items), /*end_when_done=*/true);
+  LayoutBootstrapOptions bootstrap_options;
+  bootstrap_options.config.mode = "ekf";
+  bootstrap_options.config.spatial = true;
+  bootstrap_options.config.rate_hz = 20.0;
+  std::string error;
+  auto bootstrap = LayoutBootstrapEstimator::Create(bootstrap_options, kLabels, &error);
+  ASSERT_NE(bootstrap, nullptr) << error;
+  Collected collected;
+  LiveRunnerOptions options;
+  options.rate_hz = 20.0;
+  options.lost_after_s = 0.15;
+  LiveRunner runner(options, &source, bootstrap.get(), CollectInto(&collected));
+  ASSERT_TRUE(runner.Run(nullptr, &error)) << error;
+  ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
+  EXPECT_EQ(bootstrap->calibration_frames(), 50);
+  const std::vector<EstimateStatus> order = [&] {
+    std::vector<EstimateStatus> out;
+    for (const Estimate& e : collected.estimates) {
+      if (out.empty() || out.back() != e.status) out.push_back(e.status);
+    }
+    return out;
+  }();
+  ASSERT_GE(order.size(), 3u);
+  EXPECT_EQ(order[0], EstimateStatus::kCalibrating);
+  EXPECT_EQ(order[1], EstimateStatus::kTracking);
+  EXPECT_EQ(order.back(), EstimateStatus::kLost);
+  const LiveStats stats = runner.stats();
+  // 0.3 s of silence at 20 Hz before the first frame, then 50 frames (0.5 s).
+  EXPECT_GE(stats.TicksWith(EstimateStatus::kCalibrating), 8);
+  EXPECT_EQ(stats.TicksWith(EstimateStatus::kUninitialized), 0);
+  EXPECT_GE(stats.TicksWith(EstimateStatus::kTracking), 1);
+  EXPECT_NE(stats.ToString().find("calibrating "), std::string::npos) << stats.ToString();
+  // Tracking at the resting pose: every marker where it was seen.
+  for (const Estimate& e : collected.estimates) {
+    if (e.status != EstimateStatus::kTracking) continue;
+    ASSERT_EQ(e.marker_world_m.size(), 3u);
+    EXPECT_LT((e.marker_world_m[0] - Eigen::Vector3d(1.0, 2.0, 0.5)).norm(), 1e-3);
+  }
 }
 
 TEST(LiveRunnerTest, SolveTimePercentilesPeriodicStatsAndLimits) {

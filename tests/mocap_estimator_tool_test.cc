@@ -498,8 +498,8 @@ TEST_F(MultiBodyToolTest, SmoothedGapFillIsMoreAccurateThanCausal) {
   EXPECT_NE(log.find("offline input only"), std::string::npos) << log;
 }
 
-// --layout_from=online: the layout is learned from the first 0.5 s (uninitialised
-// until then), then the body is tracked; the combinations it cannot serve are refused.
+// --layout_from=online: the layout is learned from the first 0.5 s (status
+// calibrating until then), then the body is tracked; the combinations it cannot serve are refused.
 TEST_F(MultiBodyToolTest, OnlineLayoutIsLearnedFromTheFirstFrames) {
   const std::string output = dir_ + "/tool_online.csv";
   std::string log;
@@ -514,11 +514,11 @@ TEST_F(MultiBodyToolTest, OnlineLayoutIsLearnedFromTheFirstFrames) {
   std::string error;
   ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
   ASSERT_EQ(rows.size(), static_cast<size_t>(capture_.recording.num_frames()));
-  int uninitialized = 0;
-  for (const mocap::EstimateCsvRow& row : rows) uninitialized += row.status == "calibrating" ? 1 : 0;
+  int calibrating = 0;
+  for (const mocap::EstimateCsvRow& row : rows) calibrating += row.status == "calibrating" ? 1 : 0;
   // The first 50 frames (all markers of A seen at the start) are buffered.
-  EXPECT_GE(uninitialized, 49);
-  EXPECT_LE(uninitialized, 51);
+  EXPECT_GE(calibrating, 49);
+  EXPECT_LE(calibrating, 51);
   EXPECT_EQ(rows.back().status, "tracking");
   // Live input calibrates online too (tests/live_integration_test.cc); a
   // stream that ends before the body's markers appear is an error.

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -289,6 +290,26 @@ TEST(WireFormatTest, EstimateRoundTrip) {
   EXPECT_EQ(back_context.labels, kLabels);
   EXPECT_EQ(back_context.tick, 42);
   EXPECT_EQ(back_context.frames_used, 10);
+}
+
+// Every status goes out by its name and comes back (calibrating: the layout
+// is still being learned, --layout_from=online).
+TEST(WireFormatTest, EveryStatusRoundTrips) {
+  const std::pair<EstimateStatus, const char*> statuses[] = {
+      {EstimateStatus::kUninitialized, "uninitialized"}, {EstimateStatus::kTracking, "tracking"},
+      {EstimateStatus::kPredicted, "predicted"},         {EstimateStatus::kLost, "lost"},
+      {EstimateStatus::kOverrun, "overrun"},             {EstimateStatus::kCalibrating, "calibrating"}};
+  for (const auto& [status, name] : statuses) {
+    Estimate estimate;
+    estimate.status = status;
+    EstimateWireContext context;
+    const std::string text = EstimateToWireJson(estimate, context);
+    EXPECT_NE(text.find(std::string(R"("status":")") + name + "\""), std::string::npos) << text;
+    Estimate back;
+    std::string error;
+    ASSERT_TRUE(ParseWireEstimate(text, &back, nullptr, &error)) << error;
+    EXPECT_EQ(back.status, status) << name;
+  }
 }
 
 TEST(WireFormatTest, EstimateWithoutCovarianceAndNonFiniteValues) {

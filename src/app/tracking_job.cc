@@ -539,16 +539,12 @@ int RunLiveCalibration(const TrackingJobOptions& options, std::string* error) {
     return kExitUsage;
   }
   const std::string body_name = selection.body_prefix.empty() ? "body" : selection.body_prefix;
-  if (!(options.live_rate_hz > 0.0)) {
-    *error = "live mode needs --rate_hz > 0";
-    return kExitUsage;
-  }
   LiveCalibrationOptions calibration;
   calibration.body_prefix = selection.body_prefix;
   if (!selection.markers.empty()) calibration.labels = SplitCommaList(selection.markers);
   calibration.bootstrap.config = options.config;
   {
-    // The options as the tick rate of the run; checked before listening.
+    // Checked before listening, not only once the stream names the body.
     std::string bootstrap_error;
     if (!calibration.bootstrap.IsValid(&bootstrap_error)) {
       *error = bootstrap_error;
