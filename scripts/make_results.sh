@@ -35,6 +35,7 @@ lags=0,1,2,5,10,20
 lag_seeds=${MOCAP_RESULTS_LAG_SEEDS:-10}
 lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-10}
 echo "paper cases..." >&2
+paper_load=$(cut -d' ' -f1-3 /proc/loadavg)
 "$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
 echo "lag study, paper cases ($lag_seeds seeds)..." >&2
 # Lags up to 20 need a window of at least 21 ticks (the default is 20).
@@ -102,7 +103,8 @@ fi
   echo "ticks, actuator models fitted once on a separate calibration drive). ME = mean error,"
   echo "MAE = mean absolute error (estimate - truth), m and rad; hidden_RMSE over the hidden"
   echo "markers; p99_us = 99th percentile of the per-tick solve time (estimators only; the"
-  echo "reference fills are not timed). spline is offline (it uses frames after the gap)."
+  echo "reference fills are not timed; load average when the table was made: $paper_load, the"
+  echo "p99 means little above 1 on 2 cores). spline is offline (it uses frames after the gap)."
   echo
   echo '```'
   cat "$work/paper.txt"
