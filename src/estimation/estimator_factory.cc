@@ -40,6 +40,15 @@ std::unique_ptr<Estimator> CreateFor(const EstimatorConfig& config, const EkfOpt
 
 }  // namespace
 
+bool ParseFramesOption(const std::string& text, bool* newest_frame_only, std::string* error) {
+  if (text != "all" && text != "newest") {
+    *error = "expected all or newest";
+    return false;
+  }
+  *newest_frame_only = text == "newest";
+  return true;
+}
+
 bool EstimatorConfig::IsValid(std::string* error) const {
   if (mode != "ekf" && mode != "window" && mode != "batch") {
     *error = "unknown mode '" + mode + "' (expected ekf, window or batch)";

@@ -230,10 +230,11 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
   if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
   if (!request.frames.empty()) {
-    if (request.frames != "all" && request.frames != "newest") {
-      return Fail(2, "--frames='" + request.frames + "': expected all or newest", exit_code, error);
+    bool newest_frame_only = false;
+    if (!ParseFramesOption(request.frames, &newest_frame_only, error)) {
+      return Fail(2, "--frames=" + request.frames + ": " + *error, exit_code, error);
     }
-    options.estimator.newest_frame_only = request.frames == "newest";
+    options.estimator.newest_frame_only = newest_frame_only;
   }
   if (!options.IsValid(error)) return Fail(2, *error, exit_code, error);
   if (request.format != "table" && request.format != "csv") {

@@ -242,14 +242,15 @@ int main(int argc, char** argv) {
   }
   config.lag_ticks = FLAGS_lag_ticks;
   if (FlagGiven("frames")) {
-    if (FLAGS_frames != "all" && FLAGS_frames != "newest") {
-      return Fail(mocap::kExitUsage, "--frames=" + FLAGS_frames + ": expected all or newest");
+    bool newest_frame_only = false;
+    if (!mocap::ParseFramesOption(FLAGS_frames, &newest_frame_only, &error)) {
+      return Fail(mocap::kExitUsage, "--frames=" + FLAGS_frames + ": " + error);
     }
     if (config.mode == "batch") {
       return Fail(mocap::kExitUsage, "--frames and --mode=batch: the batch smoother has a state "
                                      "per frame; leave --frames out");
     }
-    config.newest_frame_only = FLAGS_frames == "newest";
+    config.newest_frame_only = newest_frame_only;
   }
   // The window flags over each model family's own defaults (the planar ones
   // are the flags' defaults; spatial bodies keep theirs unless a flag is given).

@@ -55,6 +55,10 @@ struct EstimatorConfig {
   bool IsValid(std::string* error) const;
 };
 
+// The --frames value: "newest" (*newest_frame_only true) or "all" (false);
+// anything else false with *error.
+bool ParseFramesOption(const std::string& text, bool* newest_frame_only, std::string* error);
+
 // nullptr with *error for an unknown mode or invalid options.
 std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const RigidBody& body,
                                            std::string* error);
