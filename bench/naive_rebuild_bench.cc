@@ -68,7 +68,6 @@
 #include "cost_functions/marker_distance_factor.h"
 #include "cost_functions/marker_observation_factor.h"
 #include "cost_functions/process_factor.h"
-#include "cost_functions/spatial_marker_distance_factor.h"
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "mocap/estimation/estimator_factory.h"
@@ -270,13 +269,9 @@ class NaiveRebuildSmoother {
       }
       std::vector<double*> layout_blocks;
       for (int i = 0; i < m; ++i) layout_blocks.push_back(layout_[i].data());
-      ceres::CostFunction* gauge = nullptr;
-      if constexpr (kMarkerDim == 2) {
-        gauge = LayoutGaugeFactor::Create(layout0_, options_.layout_gauge_stddev_m);
-      } else {
-        gauge = SpatialLayoutGaugeFactor::Create(layout0_, options_.layout_gauge_stddev_m);
-      }
-      problem->AddResidualBlock(gauge, nullptr, layout_blocks);
+      problem->AddResidualBlock(
+          LayoutGaugeFactorOf<kMarkerDim>::Create(layout0_, options_.layout_gauge_stddev_m), nullptr,
+          layout_blocks);
     }
     if constexpr (kParamSize > 0) {
       problem->AddParameterBlock(params_.data(), kParamSize);

@@ -133,7 +133,15 @@ TEST(BatchSmootherTest, PlanarTruckBeatsTwoFilterSmootherAndSpline) {
 // Chunks of 3 s overlapping by 2 s (the default overlap) on a 10 s capture,
 // with a gap of two markers across the first seam: every frame equals the
 // unchunked solve within 0.05 mm (markers) and 0.1 mrad (orientation).
-TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
+// With the layout held, the chunking alone is compared; with it refined (the
+// default) the unchunked solve refines it jointly in both passes and the chunked
+// one holds the mean of its chunks' layouts in the last pass, so the two differ
+// by that estimate too: the markers still agree within 0.05 mm and the
+// orientation within 0.3 mrad (0.03 mm at the body's 0.1 m radius).
+class BatchSeamTest : public ::testing::TestWithParam<bool> {};
+
+TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
+  const bool refine_layout = GetParam();
   const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
   const SimulatedBody3d sim = testing_util::SeededBody3d(11, 10.0, {{{0, 1}, 1.8, 0.5}});
   std::string error;
@@ -141,6 +149,7 @@ TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
   config.mode = "batch";
   config.spatial = true;
   config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  config.batch.refine_layout = refine_layout;
   config.batch.chunk_s = 100.0;
   std::vector<Estimate> whole, chunked;
   BatchSummary whole_summary, chunked_summary;
@@ -172,7 +181,9 @@ TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
               max_marker_m, max_rotation_rad);
   EXPECT_LT(max_position_m, 5e-5);
   EXPECT_LT(max_marker_m, 5e-5);
-  EXPECT_LT(max_rotation_rad, 1e-4);
+  EXPECT_LT(max_rotation_rad, refine_layout ? 3e-4 : 1e-4);
+  EXPECT_EQ(whole_summary.layout_refined, refine_layout);
+  EXPECT_EQ(chunked_summary.layout_refined, refine_layout);
   // The gap across the seam is filled as well as without chunks: at the noise.
   double sum = 0.0;
   int n = 0;
@@ -185,6 +196,79 @@ TEST(BatchSmootherTest, ChunkSeamsMatchOneUnchunkedSolve) {
   }
   ASSERT_EQ(n, 100);
   EXPECT_LT(std::sqrt(sum / n), 2.0 * options.marker_noise_stddev_m);
+}
+
+// A calibration with one marker 3 mm off (as from few or noisy frames): held,
+// the batch places that marker 3 mm off wherever it is hidden; refined with
+// the markers of every frame (refine_layout, the default), the layout returns
+// to the truth and the fill to the noise. In one chunk and in several.
+
+INSTANTIATE_TEST_SUITE_P(LayoutHeldAndRefined, BatchSeamTest, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return std::string(info.param ? "Refined" : "Held");
+                         });
+
+TEST(BatchSmootherTest, RefinedLayoutUndoesABadCalibration) {
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  const SimulatedBody3d sim = testing_util::SeededBody3d(7, 8.0);
+  std::vector<Eigen::Vector3d> layout = sim.body.markers_body_m();
+  const Eigen::Vector3d offset_m(0.002, -0.002, 0.001);  // 3 mm
+  layout[0] += offset_m;
+  RigidBody miscalibrated;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout(sim.body.labels(), layout, &miscalibrated, &error)) << error;
+  HiddenMask hidden(sim.recording.num_frames(), 4);
+  hidden.HideFrames(0, 200, 260);
+  hidden.HideFrames(0, 600, 660);
+  const Recording input = ApplyHiddenMask(sim.recording, hidden);
+  const auto truth = TruthMarkers(sim);
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  for (const double chunk_s : {100.0, 3.0}) {
+    SCOPED_TRACE("chunk " + std::to_string(chunk_s) + " s");
+    config.batch.chunk_s = chunk_s;
+    std::vector<Estimate> held, refined;
+    BatchSummary held_summary, refined_summary;
+    config.batch.refine_layout = false;
+    ASSERT_TRUE(SmoothBatch(input, config, miscalibrated, &held, &error, nullptr, &held_summary)) << error;
+    config.batch.refine_layout = true;
+    ASSERT_TRUE(SmoothBatch(input, config, miscalibrated, &refined, &error, nullptr, &refined_summary)) << error;
+    EXPECT_FALSE(held_summary.layout_refined);
+    EXPECT_EQ(held_summary.layout_change_m, 0.0);
+    EXPECT_TRUE(refined_summary.layout_refined);
+    ExpectSeenSamplesUnchanged(input, refined);
+    const double held_rmse = HiddenRmseM(FillFromEstimates(input, hidden, held), hidden, truth, 3);
+    const double refined_rmse = HiddenRmseM(FillFromEstimates(input, hidden, refined), hidden, truth, 3);
+    std::printf("chunk %.0f s (%d chunks): hidden marker held %.3f mm, refined %.3f mm, layout moved %.3f mm\n",
+                chunk_s, refined_summary.chunks, 1e3 * held_rmse, 1e3 * refined_rmse,
+                1e3 * refined_summary.layout_change_m);
+    // Held: the 3 mm calibration error, less what the pose absorbs (the other
+    // three markers hold the pose; the gauge shares the error over the body).
+    EXPECT_GT(held_rmse, 1.5e-3);
+    EXPECT_LT(refined_rmse, 2.0 * options.marker_noise_stddev_m);
+    // The refined layout has the true shape: every inter-marker distance within
+    // 0.1 mm of the truth (the calibration was 3 mm off in some). The gauge
+    // shares the correction over the markers, so each moves by less than 3 mm.
+    ASSERT_EQ(refined_summary.layout_body_m.size(), 4u);
+    double held_distance_error_m = 0.0, refined_distance_error_m = 0.0;
+    for (int i = 0; i < 4; ++i) {
+      for (int j = i + 1; j < 4; ++j) {
+        const double truth_m = sim.body.distance_m(i, j);
+        held_distance_error_m = std::max(held_distance_error_m, std::abs(miscalibrated.distance_m(i, j) - truth_m));
+        refined_distance_error_m = std::max(
+            refined_distance_error_m,
+            std::abs((refined_summary.layout_body_m[i] - refined_summary.layout_body_m[j]).norm() - truth_m));
+      }
+    }
+    std::printf("largest distance error: calibration %.3f mm, refined %.3f mm\n", 1e3 * held_distance_error_m,
+                1e3 * refined_distance_error_m);
+    EXPECT_GT(held_distance_error_m, 2e-3);
+    EXPECT_LT(refined_distance_error_m, 1e-4);
+    EXPECT_GT(refined_summary.layout_change_m, 0.0);
+    EXPECT_LT(refined_summary.layout_change_m, offset_m.norm());
+  }
 }
 
 TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {
@@ -201,6 +285,10 @@ TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {
   config.batch.noise_passes = -1;
   EXPECT_FALSE(config.IsValid(&error));
   EXPECT_NE(error.find("noise_passes"), std::string::npos) << error;
+  config.batch = BatchOptions();
+  config.batch.distance_stddev_m = 0.0;
+  EXPECT_FALSE(config.IsValid(&error));
+  EXPECT_NE(error.find("distance_stddev_m"), std::string::npos) << error;
   config.batch = BatchOptions();
   // The recording of another body.
   EXPECT_FALSE(SmoothBatch(sim.recording.SelectMarkers({0, 1, 2}), config, sim.body, &estimates, &error));

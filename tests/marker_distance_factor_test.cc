@@ -15,7 +15,7 @@ using testing_util::EvaluateNanFilled;
 using testing_util::GradientsMatch;
 
 TEST(MarkerDistanceFactorTest, HandCheckedResidualAndJacobian) {
-  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactor::Create(0.45, 0.001));
+  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactorOf<2>::Create(0.45, 0.001));
   const double a[2] = {0.3, 0.0};
   const double b[2] = {0.0, 0.4};  // |a - b| = 0.5
   const auto eval = EvaluateNanFilled(*cost, {a, b});
@@ -29,7 +29,7 @@ TEST(MarkerDistanceFactorTest, HandCheckedResidualAndJacobian) {
 }
 
 TEST(MarkerDistanceFactorTest, GradientsAtRandomPoints) {
-  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactor::Create(0.2, 0.002));
+  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactorOf<2>::Create(0.2, 0.002));
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> uniform(-0.3, 0.3);
   for (int trial = 0; trial < 20; ++trial) {
@@ -40,7 +40,7 @@ TEST(MarkerDistanceFactorTest, GradientsAtRandomPoints) {
 }
 
 TEST(MarkerDistanceFactorTest, CoincidentMarkersStayFinite) {
-  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactor::Create(0.2, 0.002));
+  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactorOf<2>::Create(0.2, 0.002));
   const double a[2] = {0.1, -0.1};
   const auto eval = EvaluateNanFilled(*cost, {a, a});
   ASSERT_TRUE(eval.ok);
@@ -58,7 +58,7 @@ TEST(MarkerDistanceFactorTest, CoincidentMarkersStayFinite) {
 
 TEST(LayoutGaugeFactorTest, ZeroAtCalibrationAndMeasuresTranslationAndRotation) {
   const std::vector<Eigen::Vector2d> layout = {{0.2, 0.0}, {-0.1, 0.1}, {-0.1, -0.1}};
-  std::unique_ptr<ceres::CostFunction> cost(LayoutGaugeFactor::Create(layout, 1e-4));
+  std::unique_ptr<ceres::CostFunction> cost(LayoutGaugeFactorOf<2>::Create(layout, 1e-4));
   ASSERT_EQ(cost->num_residuals(), 3);
   ASSERT_EQ(cost->parameter_block_sizes().size(), 3u);
   auto evaluate = [&](const std::vector<Eigen::Vector2d>& l) {
@@ -84,7 +84,8 @@ TEST(LayoutGaugeFactorTest, ZeroAtCalibrationAndMeasuresTranslationAndRotation) 
   const auto rotation_eval = evaluate(rotated);
   ASSERT_TRUE(rotation_eval.ok);
   const double rms_radius = std::sqrt((0.04 + 0.02 + 0.02) / 3.0);
-  EXPECT_NEAR(rotation_eval.residuals[2], rms_radius * angle / 1e-4, 1e-6);
+  // rho0 I0^-1 sum a_i x (R a_i) = rho0 sin(angle) (linear in the layout).
+  EXPECT_NEAR(rotation_eval.residuals[2], rms_radius * std::sin(angle) / 1e-4, 1e-6);
   EXPECT_NEAR(rotation_eval.residuals[0], 0.0, 1e-9);
 
   // A change of shape only (no rigid motion) is not the gauge's business.
@@ -94,6 +95,9 @@ TEST(LayoutGaugeFactorTest, ZeroAtCalibrationAndMeasuresTranslationAndRotation) 
 
   EXPECT_TRUE(GradientsMatch(*cost, {nullptr, nullptr, nullptr},
                              {rotated[0].data(), rotated[1].data(), rotated[2].data()}));
+  EXPECT_TRUE(LayoutGaugeFactorOf<2>::CanHold(layout));
+  EXPECT_FALSE(LayoutGaugeFactorOf<2>::CanHold({{0.1, 0.2}, {0.1, 0.2}}));  // coincident
+  EXPECT_FALSE(LayoutGaugeFactorOf<2>::CanHold({{0.1, 0.2}}));
 }
 
 }  // namespace

@@ -14,7 +14,7 @@
 
 #include "cost_functions/marker_observation_factor.h"
 #include "cost_functions/process_factor.h"
-#include "cost_functions/spatial_marker_distance_factor.h"
+#include "cost_functions/marker_distance_factor.h"
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "factor_test_util.h"
@@ -586,12 +586,12 @@ TEST(SpatialAnalyticJacobiansTest, MarkerObservationFactorEqualsAutoDiff) {
   }
 }
 
-// ---- Layout factors (spatial_marker_distance_factor.h) ----
+// ---- Layout factors (marker_distance_factor.h) ----
 
 TEST(SpatialDistanceAndGaugeFactorTest, DistanceFactorHandCheckedAndGradients) {
   // a - b = (0.2, 0.3, 0.6): |a - b| = 0.7 exactly (4 + 9 + 36 = 49).
   const Eigen::Vector3d a(0.3, 0.1, 0.5), b(0.1, -0.2, -0.1);
-  std::unique_ptr<ceres::CostFunction> cost(SpatialMarkerDistanceFactor::Create(0.65, 0.001));
+  std::unique_ptr<ceres::CostFunction> cost(MarkerDistanceFactorOf<3>::Create(0.65, 0.001));
   const auto e = EvaluateNanFilled(*cost, {a.data(), b.data()});
   ASSERT_TRUE(e.ok);
   ASSERT_TRUE(e.AllFinite());
@@ -627,11 +627,11 @@ TEST(SpatialDistanceAndGaugeFactorTest, DistanceFactorHandCheckedAndGradients) {
 TEST(SpatialDistanceAndGaugeFactorTest, GaugeHoldsTheRigidMotionOfTheLayout) {
   const std::vector<Eigen::Vector3d> l0 = {
       {0.1, 0.0, 0.01}, {-0.03, 0.08, -0.02}, {-0.04, -0.07, 0.0}, {0.01, 0.02, 0.06}};
-  EXPECT_TRUE(SpatialLayoutGaugeFactor::CanHold(l0));
-  EXPECT_FALSE(SpatialLayoutGaugeFactor::CanHold({{0, 0, 0}, {0.1, 0, 0}, {0.2, 0, 0}}));
-  EXPECT_FALSE(SpatialLayoutGaugeFactor::CanHold({{0, 0, 0}, {0.1, 0, 0}}));
+  EXPECT_TRUE(LayoutGaugeFactorOf<3>::CanHold(l0));
+  EXPECT_FALSE(LayoutGaugeFactorOf<3>::CanHold({{0, 0, 0}, {0.1, 0, 0}, {0.2, 0, 0}}));
+  EXPECT_FALSE(LayoutGaugeFactorOf<3>::CanHold({{0, 0, 0}, {0.1, 0, 0}}));
   constexpr double kStddevM = 1e-3;
-  std::unique_ptr<ceres::CostFunction> cost(SpatialLayoutGaugeFactor::Create(l0, kStddevM));
+  std::unique_ptr<ceres::CostFunction> cost(LayoutGaugeFactorOf<3>::Create(l0, kStddevM));
   ASSERT_EQ(cost->num_residuals(), 6);
   ASSERT_EQ(cost->parameter_block_sizes().size(), 4u);
   // Centroid (0.01, 0.0075, 0.0125) and rms radius by hand.

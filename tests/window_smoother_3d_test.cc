@@ -10,7 +10,7 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
-#include "cost_functions/spatial_marker_distance_factor.h"
+#include "cost_functions/marker_distance_factor.h"
 #include "factor_test_util.h"
 #include "layout_test_util.h"
 #include "mocap/estimation/ekf.h"

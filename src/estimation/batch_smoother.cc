@@ -10,6 +10,7 @@
 #include <glog/logging.h>
 
 #include "cost_functions/marginalization_prior.h"
+#include "cost_functions/marker_distance_factor.h"
 #include "cost_functions/marker_observation_factor.h"
 #include "cost_functions/process_factor.h"
 #include "cost_functions/state_manifold.h"
@@ -26,6 +27,11 @@ bool BatchOptions::IsValid(std::string* error) const {
   }
   if (!Positive(marker_noise_stddev_m) || !Positive(loss_scale_m) || !Positive(outlier_gate_m)) {
     *error = "batch: marker noise, loss scale and outlier gate must be > 0 m";
+    return false;
+  }
+  if (!Positive(distance_stddev_m) || !Positive(layout_gauge_stddev_m)) {
+    *error = "batch: distance_stddev_m and layout_gauge_stddev_m must be > 0 m, got " +
+             std::to_string(distance_stddev_m) + " and " + std::to_string(layout_gauge_stddev_m);
     return false;
   }
   if (noise_passes < 0 || noise_passes > 10) {
@@ -95,7 +101,7 @@ std::vector<typename BatchSmoother<Model>::Chunk> BatchSmoother<Model>::MakeChun
 }
 
 template <class Model>
-bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& chunk,
+bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& chunk, bool refine_layout,
                                       std::vector<StateVector>* states) {
   ceres::Problem::Options problem_options;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -116,7 +122,23 @@ bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& c
 
   for (auto& marker : layout_m_) {
     problem.AddParameterBlock(marker.data(), kMarkerDim);
-    problem.SetParameterBlockConstant(marker.data());
+    if (!refine_layout) problem.SetParameterBlockConstant(marker.data());
+  }
+  if (refine_layout) {
+    const std::vector<Eigen::Matrix<double, kMarkerDim, 1>> layout0 = body_.LayoutHead<kMarkerDim>();
+    const int m = static_cast<int>(layout_m_.size());
+    for (int i = 0; i < m; ++i) {
+      for (int j = i + 1; j < m; ++j) {
+        problem.AddResidualBlock(
+            MarkerDistanceFactorOf<kMarkerDim>::Create((layout0[i] - layout0[j]).norm(),
+                                                       options_.distance_stddev_m),
+            nullptr, layout_m_[i].data(), layout_m_[j].data());
+      }
+    }
+    std::vector<double*> blocks;
+    for (auto& marker : layout_m_) blocks.push_back(marker.data());
+    problem.AddResidualBlock(LayoutGaugeFactorOf<kMarkerDim>::Create(layout0, options_.layout_gauge_stddev_m),
+                             nullptr, blocks);
   }
   if constexpr (kParamSize > 0) {
     problem.AddParameterBlock(params_.data(), kParamSize);
@@ -250,6 +272,7 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
   summary_ = BatchSummary();
   noise_scale_.setOnes();
   marker_noise_m_ = options_.marker_noise_stddev_m;
+  layout_m_ = body_.LayoutHead<kMarkerDim>();
   const int n = recording.num_frames();
   if (recording.num_markers() != body_.num_markers()) {
     *error = "batch: the recording has " + std::to_string(recording.num_markers()) +
@@ -316,22 +339,55 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
   summary_.frames = n;
   summary_.chunks = static_cast<int>(chunks.size());
   const int passes = options_.noise_passes + 1;
+  const bool can_refine =
+      options_.refine_layout && LayoutGaugeFactorOf<kMarkerDim>::CanHold(body_.LayoutHead<kMarkerDim>());
+  const bool one_chunk = chunks.size() == 1;
   std::vector<StateVector> solution(n);
   for (int pass = 1; pass <= passes; ++pass) {
+    // One chunk: refined in every solve. Several: refined in the passes before
+    // the last, each chunk from the same layout, then their mean held.
+    const bool refine = can_refine && (one_chunk || pass < passes);
+    const std::vector<Eigen::Matrix<double, kMarkerDim, 1>> pass_layout = layout_m_;
+    std::vector<Eigen::Matrix<double, kMarkerDim, 1>> layout_sum(layout_m_.size(),
+                                                                 Eigen::Matrix<double, kMarkerDim, 1>::Zero());
+    std::vector<double> layout_weight(layout_m_.size(), 0.0);
     for (size_t c = 0; c < chunks.size(); ++c) {
       if (progress) progress(pass, passes, static_cast<int>(c) + 1, static_cast<int>(chunks.size()));
       std::vector<StateVector> states = initial;  // each chunk from the initialisation
-      if (!SolveChunk(recording, chunks[c], &states)) {
+      layout_m_ = pass_layout;
+      if (!SolveChunk(recording, chunks[c], refine, &states)) {
         *error = "batch: the solve of chunk " + std::to_string(c + 1) + " of " + std::to_string(chunks.size()) +
                  " failed";
         return false;
+      }
+      if (refine && !one_chunk) {
+        for (size_t i = 0; i < layout_m_.size(); ++i) {
+          int seen = 0;
+          for (int f = chunks[c].first; f < chunks[c].end; ++f) seen += recording.IsSeen(f, static_cast<int>(i));
+          layout_sum[i] += seen * layout_m_[i];
+          layout_weight[i] += seen;
+        }
       }
       // Frames of the chunk up to the middle of its overlap with the next.
       const int from = c == 0 ? chunks[c].first : (chunks[c].first + chunks[c - 1].end) / 2;
       const int to = c + 1 == chunks.size() ? chunks[c].end : (chunks[c + 1].first + chunks[c].end) / 2;
       for (int f = from; f < to; ++f) solution[f] = states[f];
     }
+    if (refine && !one_chunk) {
+      for (size_t i = 0; i < layout_m_.size(); ++i) {
+        layout_m_[i] = layout_weight[i] > 0.0 ? Eigen::Matrix<double, kMarkerDim, 1>(layout_sum[i] / layout_weight[i])
+                                              : pass_layout[i];
+      }
+    }
+    summary_.layout_refined = summary_.layout_refined || refine;
     if (pass < passes) EstimateNoiseScale(recording, solution);
+  }
+  summary_.layout_body_m = body_.markers_body_m();
+  for (size_t i = 0; i < layout_m_.size(); ++i) {
+    summary_.layout_body_m[i].template head<kMarkerDim>() = layout_m_[i];
+    summary_.layout_change_m =
+        std::max(summary_.layout_change_m,
+                 (layout_m_[i] - body_.marker_body_m(static_cast<int>(i)).template head<kMarkerDim>()).norm());
   }
   summary_.process_noise_scale = noise_scale_;
   summary_.marker_noise_m = marker_noise_m_;

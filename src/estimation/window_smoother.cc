@@ -12,7 +12,6 @@
 #include "cost_functions/marker_distance_factor.h"
 #include "cost_functions/marker_observation_factor.h"
 #include "cost_functions/process_factor.h"
-#include "cost_functions/spatial_marker_distance_factor.h"
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "mocap/core/math.h"
@@ -228,18 +227,6 @@ class ConvergedStepCallback : public ceres::IterationCallback {
   const double min_relative_decrease_;
 };
 
-// The layout gauge of either dimension (marker_distance_factor.h for planar
-// layouts, spatial_marker_distance_factor.h for spatial ones).
-template <int kDim>
-ceres::CostFunction* CreateLayoutGauge(const std::vector<Eigen::Matrix<double, kDim, 1>>& layout,
-                                       double stddev_m) {
-  if constexpr (kDim == 2) {
-    return LayoutGaugeFactor::Create(layout, stddev_m);
-  } else {
-    return SpatialLayoutGaugeFactor::Create(layout, stddev_m);
-  }
-}
-
 }  // namespace
 
 const char* ToString(RobustLossType type) {
@@ -395,11 +382,10 @@ std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Optio
   if (!CheckBodyAndModel<Model>("the window smoother", body, options.model, error)) {
     return nullptr;
   }
-  if constexpr (kMarkerDim == 3) {
-    if (options.refine_layout && !SpatialLayoutGaugeFactor::CanHold(body.markers_body_m())) {
-      *error = "window: refine_layout needs a layout whose markers are not collinear";
-      return nullptr;
-    }
+  if (options.refine_layout && !LayoutGaugeFactorOf<kMarkerDim>::CanHold(body.LayoutHead<kMarkerDim>())) {
+    *error = kMarkerDim == 3 ? "window: refine_layout needs a layout whose markers are not collinear"
+                             : "window: refine_layout needs a layout of distinct markers";
+    return nullptr;
   }
   return std::unique_ptr<WindowSmoother>(new WindowSmoother(options, body));
 }
@@ -450,7 +436,7 @@ void WindowSmoother<Model>::AddLayoutAndParamBlocks() {
     std::vector<double*> layout_blocks;
     for (int i = 0; i < m; ++i) layout_blocks.push_back(layout_m_[i].data());
     global_factor_ids_.push_back(problem_->AddResidualBlock(
-        Linearized(CreateLayoutGauge<kMarkerDim>(layout0, options_.layout_gauge_stddev_m)),
+        Linearized(LayoutGaugeFactorOf<kMarkerDim>::Create(layout0, options_.layout_gauge_stddev_m)),
         nullptr, layout_blocks));
   }
 

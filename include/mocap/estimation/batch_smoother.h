@@ -15,8 +15,18 @@
 //   - a weak prior on the first state of each chunk (MarginalizationPrior's
 //     Initial form, at the initialisation) so that a chunk without markers
 //     stays well posed.
-// The layout is the calibration the tracking job made, held constant (one
-// kMarkerDim block per marker); the truck's actuator model is held at its fit.
+// The layout (one kMarkerDim block per marker) starts at the calibration the
+// tracking job made and is refined with refine_layout (the default), as the
+// window refines it: the markers of every frame, a distance factor per marker
+// pair at the calibrated distance (distance_stddev_m) and the layout gauge that
+// holds the body frame to the calibration (marker_distance_factor.h). With one
+// chunk it is refined in every solve; with several, in each pass but the last,
+// after which it is set to the mean of the chunks' layouts (each marker weighted
+// by its seen samples per chunk) and held in the last pass, so that every chunk
+// of the output uses the same layout and the seams do not show (several chunks
+// and noise_passes = 0: held at the calibration). A 3D layout that cannot hold
+// the gauge (collinear markers) is held at the calibration. The truck's
+// actuator model is held at its fit.
 //
 // Process intensity: a first solve with the model's configured noise; then,
 // over the steps between two frames where every marker is seen (if there are
@@ -83,6 +93,11 @@ struct BatchOptions {
   // With each re-estimation also estimate the marker noise from the residuals
   // of the seen markers (else marker_noise_stddev_m throughout).
   bool estimate_marker_noise = true;
+  // Refine the layout (see above); else it is held at the calibration.
+  bool refine_layout = true;
+  // The calibrated inter-marker distances' uncertainty and the gauge's, m.
+  double distance_stddev_m = 0.0005;
+  double layout_gauge_stddev_m = 1e-5;
   // Levenberg-Marquardt iterations per solve.
   int max_iterations = 50;
   // Prior of each chunk's first state around its initialisation: the model's
@@ -111,6 +126,11 @@ struct BatchSummary {
   int noise_steps = 0;          // the steps it was estimated from
   double marker_noise_m = 0.0;  // the marker noise of the last solve, m
   bool converged = true;        // every solve ended with a usable solution
+  bool layout_refined = false;  // the output's layout was refined (see refine_layout)
+  // The largest move of a marker of the layout from the calibration, m, and
+  // the layout of the output (body frame; planar: the calibration's height).
+  double layout_change_m = 0.0;
+  std::vector<Eigen::Vector3d> layout_body_m;
 };
 
 // Called before each chunk's solve: pass (1 .. noise_passes + 1), chunk (1 .. chunks).
@@ -149,8 +169,10 @@ class BatchSmoother {
   };
   std::vector<Chunk> MakeChunks(const Recording& recording) const;
   // Solves frames [chunk.first, chunk.end) from states (initialisation in,
-  // solution out, indexed by frame).
-  bool SolveChunk(const Recording& recording, const Chunk& chunk, std::vector<StateVector>* states);
+  // solution out, indexed by frame), the layout refined (layout_m_ in and out)
+  // or held.
+  bool SolveChunk(const Recording& recording, const Chunk& chunk, bool refine_layout,
+                  std::vector<StateVector>* states);
   void EstimateNoiseScale(const Recording& recording, const std::vector<StateVector>& states);
   Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x) const;
 

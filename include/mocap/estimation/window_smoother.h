@@ -12,8 +12,7 @@
 // refined online with a prior at the fitted values). Factors: the model's
 // process factor between consecutive states (process_factor.h), marker
 // observations with a robust loss (marker_observation_factor.h), inter-marker
-// distances and the layout gauge (marker_distance_factor.h,
-// spatial_marker_distance_factor.h), the parameter prior, and the
+// distances and the layout gauge (marker_distance_factor.h), the parameter prior, and the
 // marginalization prior of the states that left the window
 // (marginalization_prior.h).
 //

@@ -94,6 +94,15 @@ class RigidBody {
   const std::vector<std::string>& labels() const { return labels_; }
   const Eigen::Vector3d& marker_body_m(int i) const { return marker_body_m_[i]; }
   const std::vector<Eigen::Vector3d>& markers_body_m() const { return marker_body_m_; }
+  // The layout as a model's marker blocks hold it: the first kDim coordinates
+  // of each marker in the body frame (kDim 2: planar bodies, x and y), m.
+  template <int kDim>
+  std::vector<Eigen::Matrix<double, kDim, 1>> LayoutHead() const {
+    std::vector<Eigen::Matrix<double, kDim, 1>> layout;
+    layout.reserve(marker_body_m_.size());
+    for (const Eigen::Vector3d& m : marker_body_m_) layout.push_back(m.template head<kDim>());
+    return layout;
+  }
   double distance_m(int i, int j) const { return (marker_body_m_[i] - marker_body_m_[j]).norm(); }
   // Planar direction of marker j seen from marker i in the body frame (the
   // paper's fixed body angle), rad.
