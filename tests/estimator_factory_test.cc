@@ -127,18 +127,15 @@ TEST(EstimatorFactoryTest, MarkerNoiseReachesEveryModel) {
   }
 }
 
-TEST(EstimatorFactoryTest, GateReachesEveryEkfAndIsRefusedForTheWindow) {
+// The gate of both modes (the window's: WindowOptions::use_gate, the same
+// chi-square meaning as the EKF's) reaches every model.
+TEST(EstimatorFactoryTest, GateReachesEveryEstimator) {
   for (const Combination& c : AllCombinations()) {
     SCOPED_TRACE(Name(c));
     const RigidBody body = Body(c.model);
     std::string error;
     EstimatorConfig config = Config(c);
     config.gate_chi2 = 1e4;  // wide: a 2 cm misfit passes
-    if (c.mode == "window") {
-      EXPECT_EQ(CreateEstimator(config, body, &error), nullptr);
-      EXPECT_NE(error.find("gate_chi2"), std::string::npos) << error;
-      continue;
-    }
     std::unique_ptr<Estimator> wide = CreateEstimator(config, body, &error);
     ASSERT_NE(wide, nullptr) << error;
     // Narrow: the innovation covariance is dominated by the process noise of a

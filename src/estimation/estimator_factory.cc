@@ -23,8 +23,9 @@ std::unique_ptr<Estimator> CreateWith(const EstimatorConfig& config, const Share
   options.lost_timeout_s = config.lost_timeout_s;
   options.lag_ticks = config.lag_ticks;
   if (config.newest_frame_only) options.newest_frame_only = *config.newest_frame_only;
-  if constexpr (std::is_same_v<SharedOptions, EkfOptions>) {
-    if (config.gate_chi2) options.gate_chi2 = *config.gate_chi2;
+  if (config.gate_chi2) {
+    options.gate_chi2 = *config.gate_chi2;
+    if constexpr (std::is_same_v<SharedOptions, WindowOptions>) options.use_gate = true;
   }
   return EstimatorT::Create(options, body, error);
 }
@@ -68,11 +69,6 @@ bool EstimatorConfig::IsValid(std::string* error) const {
     return false;
   }
   if (gate_chi2) {
-    if (mode == "window") {
-      *error = "gate_chi2 is the EKF's chi-square gate; the window rejects markers by "
-               "outlier_gate_m and its robust loss (use --mode=ekf, or leave gate_chi2 unset)";
-      return false;
-    }
     if (!Positive(*gate_chi2)) {
       *error = "gate_chi2 must be > 0, got " + std::to_string(*gate_chi2);
       return false;

@@ -16,6 +16,7 @@
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "mocap/core/math.h"
+#include "mocap/model/tangent_linearization.h"
 #include "model_checks.h"
 
 namespace mocap {
@@ -279,6 +280,7 @@ WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
   options.init = ConstantVelocity3dModel::DefaultInitialUncertainty();
   options.reanchor_distance_m = 0.02;
   options.converged_relative_decrease = 0.99;
+  options.gate_chi2 = 16.27;  // 3 dof, as the spatial EKF's
   return options;
 }
 
@@ -315,9 +317,15 @@ bool WindowOptions::IsValid(std::string* error) const {
           {"layout_gauge_stddev_m", layout_gauge_stddev_m},
           {"reanchor_distance_m", reanchor_distance_m},
           {"lost_timeout_s", lost_timeout_s},
+          {"gate_chi2", gate_chi2},
+          {"gate_agree_fit_rms_m", gate_agree_fit_rms_m},
       },
       "", error);
   if (!positive) return false;
+  if (gate_readmit_after_ticks < 1) {
+    *error = "gate_readmit_after_ticks must be >= 1, got " + std::to_string(gate_readmit_after_ticks);
+    return false;
+  }
   return init.IsValid(error);
 }
 
@@ -328,6 +336,7 @@ struct WindowSmoother<Model>::State {
   double predicted[kStateSize] = {};  // the warm start
   std::vector<ceres::ResidualBlockId> observation_ids;
   std::vector<int> observed_markers;
+  std::vector<int> gated_markers;  // seen but kept out of the problem by the gate
   ceres::ResidualBlockId process_to_next = nullptr;
   bool has_frame = false;
   Frame frame;
@@ -546,6 +555,7 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
   std::string error;
   const bool fitted = frame != nullptr && frame->NumSeen() >= Model::kMinMarkersForFit &&
                       Model::FitPose(layout(), *frame, fit, &fit_rms_m, &error);
+  bool reanchored = false;
   if (states_.empty()) {
     CHECK(fitted) << error;
     std::copy(fit, fit + kStateSize, state->x);
@@ -558,6 +568,7 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
     if (fitted && fit_rms_m < options_.outlier_gate_m &&
         Model::PositionDistanceM(fit, state->x) > options_.reanchor_distance_m) {
       Model::SetPose(fit, state->x);
+      reanchored = true;
     }
   }
   std::copy(state->x, state->x + kStateSize, state->predicted);
@@ -578,23 +589,157 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
     }
   }
 
-  // Observation factors for the markers seen.
+  // Observation factors for the markers seen (and admitted by the gate).
   if (frame != nullptr) {
-    const typename MarkerObservationFactor<Model>::SqrtInformation sqrt_information =
-        MarkerObservationFactor<Model>::SqrtInformation::Identity() /
-        options_.marker_noise_stddev_m;
-    for (int i = 0; i < body_.num_markers(); ++i) {
-      const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
-      if (!seen || !seen->allFinite()) continue;
-      state->observation_ids.push_back(problem_->AddResidualBlock(
-          Linearized(MarkerObservationFactor<Model>::Create(seen->template head<kMarkerDim>(),
-                                                            sqrt_information)),
-          loss_.get(), state->x, layout_m_[i].data()));
-      state->observed_markers.push_back(i);
+    std::vector<int> admitted;
+    if (options_.use_gate && !states_.empty()) {
+      admitted = GateMarkers(*states_.back(), state.get(), *frame, fitted, fit_rms_m, reanchored);
+    } else {
+      for (int i = 0; i < body_.num_markers(); ++i) {
+        const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
+        if (seen && seen->allFinite()) admitted.push_back(i);
+      }
     }
+    for (int i : admitted) AddObservation(state.get(), i);
   }
   states_.push_back(std::move(state));
   if (states_.size() == 1) AddInitialPrior(states_.back().get());
+}
+
+template <class Model>
+void WindowSmoother<Model>::AddObservation(State* state, int marker) {
+  const typename MarkerObservationFactor<Model>::SqrtInformation sqrt_information =
+      MarkerObservationFactor<Model>::SqrtInformation::Identity() / options_.marker_noise_stddev_m;
+  const Eigen::Vector3d& seen = *state->frame.marker_world_m[marker];
+  state->observation_ids.push_back(problem_->AddResidualBlock(
+      Linearized(MarkerObservationFactor<Model>::Create(seen.template head<kMarkerDim>(),
+                                                        sqrt_information)),
+      loss_.get(), state->x, layout_m_[marker].data()));
+  state->observed_markers.push_back(marker);
+}
+
+template <class Model>
+std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State* state,
+                                                    const Frame& frame, bool fitted,
+                                                    double fit_rms_m, bool reanchored) {
+  using MarkerMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
+  using MarkerJacobian = Eigen::Matrix<double, kMarkerDim, kTangentSize>;
+  std::vector<int> seen;
+  for (int i = 0; i < body_.num_markers(); ++i) {
+    if (frame.marker_world_m[i] && frame.marker_world_m[i]->allFinite()) seen.push_back(i);
+  }
+  // The predicted covariance of the new state: F P F^T + Q from the previous
+  // one's (the same process step as the EKF's and the window's factor).
+  const bool have_covariance =
+      gate_covariance_valid_ && std::abs(gate_covariance_time_s_ - previous.time_s) < kMinStepS;
+  gate_covariance_valid_ = false;
+  if (!have_covariance) return seen;  // nothing to gate against: admit all
+  const double dt_s = state->time_s - previous.time_s;
+  double next[kStateSize];
+  TangentMatrix F, Q;
+  TangentLinearization<Model>::Step(previous.x, params_.data(),
+                                    Model::InputAt(controls_, options_.model, previous.time_s),
+                                    options_.model, dt_s, next, &F, &Q);
+  TangentMatrix P = F * gate_covariance_ * F.transpose() + Q;
+  const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
+  const MarkerMatrix R = r * MarkerMatrix::Identity();
+  std::vector<int> admitted;
+  // Gated at the prediction without the warm start (`next`: the process model's mean).
+  for (int i : seen) {
+    MarkerVector z;
+    MarkerJacobian H;
+    TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
+    const MarkerVector innovation = frame.marker_world_m[i]->template head<kMarkerDim>() - z;
+    const MarkerMatrix S = H * P * H.transpose() + R;
+    const double d2 = innovation.dot(S.ldlt().solve(innovation));
+    if (d2 <= options_.gate_chi2) {
+      admitted.push_back(i);
+    } else {
+      state->gated_markers.push_back(i);
+    }
+  }
+  const bool some_gated = !state->gated_markers.empty();
+  const bool all_gated = some_gated && admitted.empty();
+  consecutive_all_gated_ticks_ = all_gated ? consecutive_all_gated_ticks_ + 1 : 0;
+  // The markers agree with each other but not with the prediction (the state
+  // drifted, as the EKF's re-anchoring), or the model lost them: admit all.
+  const bool agree = fitted && fit_rms_m < options_.gate_agree_fit_rms_m;
+  if (some_gated && (reanchored || agree ||
+                     consecutive_all_gated_ticks_ >= options_.gate_readmit_after_ticks)) {
+    ++total_gate_reanchors_;
+    consecutive_all_gated_ticks_ = 0;
+    state->gated_markers.clear();
+    admitted = seen;
+  }
+  total_gated_ += static_cast<int>(state->gated_markers.size());
+  // The covariance of the new state after the admitted markers (the filter's
+  // update, for a further state of the same tick; a solve replaces it).
+  for (int i : admitted) {
+    MarkerVector z;
+    MarkerJacobian H;
+    TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
+    const MarkerMatrix S = H * P * H.transpose() + R;
+    const Eigen::Matrix<double, kTangentSize, kMarkerDim> K =
+        S.ldlt().solve(H * P).transpose();
+    P = (P - K * H * P).eval();
+  }
+  gate_covariance_ = 0.5 * (P + P.transpose());
+  gate_covariance_valid_ = true;
+  gate_covariance_time_s_ = state->time_s;
+  return admitted;
+}
+
+template <class Model>
+bool WindowSmoother<Model>::RevisitGate() {
+  if (!options_.use_gate || !options_.gate_revisit || !gate_covariance_valid_ ||
+      states_.empty() ||
+      std::abs(gate_covariance_time_s_ - states_.back()->time_s) >= kMinStepS) {
+    return false;
+  }
+  using MarkerMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
+  using MarkerJacobian = Eigen::Matrix<double, kMarkerDim, kTangentSize>;
+  const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
+  const MarkerMatrix R = r * MarkerMatrix::Identity();
+  // d2 of marker i of `state` at its current solution, against the newest
+  // state's covariance (an older state's smoothed one is not larger).
+  auto distance2 = [&](const State& state, int i) {
+    MarkerVector z;
+    MarkerJacobian H;
+    TangentLinearization<Model>::Marker(state.x, layout_m_[i].data(), &z, &H);
+    const MarkerVector residual = state.frame.marker_world_m[i]->template head<kMarkerDim>() - z;
+    const MarkerMatrix S = H * gate_covariance_ * H.transpose() + R;
+    return residual.dot(S.ldlt().solve(residual));
+  };
+  bool changed = false;
+  for (const auto& state_ptr : states_) {
+    State& state = *state_ptr;
+    // Admitted ones that now fail: out (keeping at least the markers that pass).
+    for (size_t j = 0; j < state.observed_markers.size();) {
+      if (distance2(state, state.observed_markers[j]) <= options_.gate_chi2) {
+        ++j;
+        continue;
+      }
+      problem_->RemoveResidualBlock(state.observation_ids[j]);
+      state.gated_markers.push_back(state.observed_markers[j]);
+      state.observation_ids.erase(state.observation_ids.begin() + j);
+      state.observed_markers.erase(state.observed_markers.begin() + j);
+      ++total_dropped_;
+      changed = true;
+    }
+    // Gated ones that now pass: in.
+    for (size_t j = 0; j < state.gated_markers.size();) {
+      const int i = state.gated_markers[j];
+      if (distance2(state, i) > options_.gate_chi2) {
+        ++j;
+        continue;
+      }
+      AddObservation(&state, i);
+      state.gated_markers.erase(state.gated_markers.begin() + j);
+      ++total_readmitted_;
+      changed = true;
+    }
+  }
+  return changed;
 }
 
 template <class Model>
@@ -888,7 +1033,9 @@ Estimate WindowSmoother<Model>::MakeEstimate(int index, const double* x, bool ov
     if (frame == nullptr || !frame->marker_world_m[i]) continue;
     const Eigen::Vector3d& seen = *frame->marker_world_m[i];
     if (!seen.allFinite()) continue;
-    if ((seen.head<kMarkerDim>() - predicted.head<kMarkerDim>()).norm() >
+    if (std::find(state.gated_markers.begin(), state.gated_markers.end(), i) !=
+            state.gated_markers.end() ||
+        (seen.head<kMarkerDim>() - predicted.head<kMarkerDim>()).norm() >
         options_.outlier_gate_m) {
       ++e.markers_rejected;
       continue;
@@ -909,6 +1056,11 @@ Estimate WindowSmoother<Model>::MakeEstimate(int index, const double* x, bool ov
     const Clock::time_point covariance_start = Clock::now();
     TangentMatrix covariance;
     if (ComputeStateCovariance(index, &covariance)) {
+      if (newest) {  // the gate's, for the next state
+        gate_covariance_ = covariance;
+        gate_covariance_valid_ = true;
+        gate_covariance_time_s_ = state.time_s;
+      }
       constexpr int kPose = Model::kPoseTangentSize;
       e.pose_covariance = covariance.template topLeftCorner<kPose, kPose>();
       e.covariance_valid = true;
@@ -984,6 +1136,10 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     ticks_in_window_ = 1;
     last_used_time_s_ = time_s;
   } else if (time_s > states_.back()->time_s + kMinStepS) {
+    // The gate judged again at the last solution (before the new states are
+    // gated against its newest covariance); factors added or taken out have
+    // no linearisation copy yet: evaluate on use.
+    if (linearization_->current && RevisitGate()) linearization_->current = false;
     // With every frame: a state per earlier frame of the tick, in time order.
     if (!options_.newest_frame_only) {
       for (size_t f = 0; f + 1 < frames.size(); ++f) {
@@ -1071,6 +1227,13 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
 
   const double* x = overrun ? newest.predicted : newest.x;
   const int newest_index = static_cast<int>(states_.size()) - 1;
+  // The gate's covariance of the newest state, when the estimate does not
+  // compute it (MakeEstimate keeps it when it does).
+  const bool lagged_output = options_.lag_ticks > 0;
+  if (options_.use_gate && (lagged_output || !options_.compute_covariance)) {
+    gate_covariance_valid_ = ComputeStateCovariance(newest_index, &gate_covariance_);
+    gate_covariance_time_s_ = newest.time_s;
+  }
   // With a lag, the newest estimate is kept (without its covariance) for the
   // output lag_ticks later; the output is the estimate of the tick due.
   const bool lagged = options_.lag_ticks > 0;

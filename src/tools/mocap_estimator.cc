@@ -110,9 +110,9 @@ DEFINE_string(actuator_hmkn, "", "truck: the actuator models as 'h,m,k,n' (v = h
 DEFINE_int32(throttle_delay_ticks, 4, "truck: throttle transport delay, 10 Hz ticks");
 DEFINE_int32(steering_delay_ticks, 2, "truck: steering transport delay, 10 Hz ticks");
 DEFINE_double(marker_noise_m, 0.001, "marker noise, standard deviation per axis, m");
-DEFINE_double(gate_chi2, 13.8, "ekf: gate, the squared Mahalanobis distance of a marker above "
-              "which it is rejected (planar: 2 dof, default 13.8; spatial: 3 dof, default 16.27 "
-              "unless given); refused with --mode=window");
+DEFINE_double(gate_chi2, 13.8, "ekf and window: gate, the squared Mahalanobis distance of a "
+              "marker's innovation above which it is rejected (planar: 2 dof, default 13.8; "
+              "spatial: 3 dof, default 16.27 unless given; docs/formulation.md, \"Gate\")");
 DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused marker, s");
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
@@ -226,9 +226,9 @@ int main(int argc, char** argv) {
   // --gate_chi2 and --lost_timeout_s reach every model (the factory copies them);
   // an unset gate keeps each EKF's own (2 dof planar, 3 dof spatial).
   if (FlagGiven("gate_chi2")) {
-    if (config.mode != "ekf") {
-      return Fail(mocap::kExitUsage, "--gate_chi2 is the EKF's gate (--mode=ekf); the window "
-                                     "rejects markers by its residual and robust loss");
+    if (config.mode == "batch") {
+      return Fail(mocap::kExitUsage, "--gate_chi2 is the gate of --mode=ekf and --mode=window; "
+                                     "the batch rejects markers by its robust loss");
     }
     config.gate_chi2 = FLAGS_gate_chi2;
   }

@@ -30,9 +30,9 @@ struct EstimatorConfig {
   double marker_noise_stddev_m = 0.001;
   // No marker used for longer than this: status lost, s.
   double lost_timeout_s = 5.0;
-  // The EKF's per-marker chi-square gate (2 dof planar, 3 dof spatial); unset:
-  // each EKF's default (the 0.999 quantile of its dof). The window has no
-  // chi-square gate: a value with mode "window" is refused.
+  // The per-marker chi-square gate of both modes (2 dof planar, 3 dof
+  // spatial; the window's is WindowOptions::use_gate, and a value here turns
+  // it on); unset: each estimator's default (the 0.999 quantile of its dof).
   std::optional<double> gate_chi2;
   // Fixed-lag output, ticks (estimator.h): the window's lagged state, the
   // EKF's fixed-lag Rauch-Tung-Striebel smoother. 0: the newest state.

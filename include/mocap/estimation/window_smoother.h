@@ -116,6 +116,30 @@ struct WindowOptions {
   // rejected (markers_rejected) and its position as predicted, m.
   double outlier_gate_m = 0.02;
 
+  // The chi-square gate, consistent with the EKF's (ekf.h; docs/formulation.md,
+  // "Gate"): before a new state's observations enter the problem, each seen
+  // marker's innovation against the prediction from the newest solved state
+  // is gated by its squared Mahalanobis distance against the predicted marker
+  // covariance plus the marker noise, H (F P F^T + Q) H^T + sigma^2 I
+  // (kMarkerDim dof, the same value as the EKF's gate_chi2: its 0.999
+  // quantile, 13.8 for 2 dof, 16.27 for 3 dof). A gated marker is kept out of
+  // the problem, counted in markers_rejected and output as predicted. Like
+  // the EKF, all seen markers are admitted when they agree with each other but
+  // not with the prediction (the rigid fit of them all has an RMS residual
+  // below gate_agree_fit_rms_m, or the state was warm-started at their fit,
+  // reanchor_distance_m), and when every seen marker was gated for
+  // gate_readmit_after_ticks consecutive ticks (the model lost them).
+  // What a smoother adds (gate_revisit): at every tick, before the new state,
+  // the gated markers of the window's states are tested again at the current
+  // solution and admitted when they now pass, and admitted ones that now fail
+  // are taken out (a marker admitted early, judged again with the later
+  // states), both against the newest state's covariance.
+  bool use_gate = true;
+  double gate_chi2 = 13.8;
+  double gate_agree_fit_rms_m = 0.003;
+  int gate_readmit_after_ticks = 3;
+  bool gate_revisit = true;
+
   // The layout as parameter blocks refined online, anchored by the
   // inter-marker distance factors and held in its frame by the gauge; false
   // holds it at the calibration.
@@ -229,6 +253,14 @@ class WindowSmoother : public WindowEstimator {
   RigidBody layout() const override;
   // The model's persistent parameters (the truck's h, m, k, n).
   ParamVector params() const { return params_; }
+  // The chi-square gate's counts over the run: markers gated when their
+  // state was added, gated ones admitted again later (gate_revisit), admitted
+  // ones taken out later (gate_revisit), and ticks whose gated markers were
+  // all admitted because they agree with each other (or the model lost them).
+  int total_markers_gated() const { return total_gated_; }
+  int total_markers_readmitted() const { return total_readmitted_; }
+  int total_markers_dropped() const { return total_dropped_; }
+  int total_gate_reanchors() const { return total_gate_reanchors_; }
 
   // Covariance of the state of the tick ticks_back ticks before the newest (0: the newest)
   // in the model's tangent by ceres::Covariance over the whole window (slow;
@@ -252,6 +284,18 @@ class WindowSmoother : public WindowEstimator {
   void AddLayoutAndParamBlocks();
   void AddState(double time_s, const Frame* frame);
   void AddInitialPrior(State* state);
+  // The gate of a new state (WindowOptions::use_gate): the seen markers of
+  // `frame` to admit (the others are state->gated_markers), from the
+  // prediction state->x off `previous`; `reanchored`: the state was
+  // warm-started at the markers' fit. Propagates gate_covariance_ to it.
+  std::vector<int> GateMarkers(const State& previous, State* state, const Frame& frame,
+                               bool fitted, double fit_rms_m, bool reanchored);
+  // Adds the observation factor of marker i of the state's frame.
+  void AddObservation(State* state, int marker);
+  // gate_revisit: the window's gated markers tested again at the current
+  // solution (admitted when they pass), the admitted ones too (taken out when
+  // they fail). True when the problem changed.
+  bool RevisitGate();
   void MarginalizeOldest();
   void RemoveOldest();
   // The index in states_ of the state of the tick ticks_back ticks before the
@@ -292,6 +336,16 @@ class WindowSmoother : public WindowEstimator {
   double last_used_time_s_ = 0.0;
   int total_overruns_ = 0;
   WindowTickSummary last_summary_;
+  // The gate: the covariance of the newest state (the solved one, or its
+  // prediction while a tick adds several states) and that state's time.
+  TangentMatrix gate_covariance_ = TangentMatrix::Zero();
+  bool gate_covariance_valid_ = false;
+  double gate_covariance_time_s_ = 0.0;
+  int consecutive_all_gated_ticks_ = 0;
+  int total_gated_ = 0;
+  int total_readmitted_ = 0;
+  int total_dropped_ = 0;
+  int total_gate_reanchors_ = 0;
 };
 
 using TruckWindowSmoother = WindowSmoother<TruckModel>;
