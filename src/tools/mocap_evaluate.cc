@@ -13,6 +13,7 @@
 
 #include "flag_check.h"
 #include "mocap/eval/evaluation_report.h"
+#include "mocap/eval/fault_study.h"
 
 DEFINE_string(cases, "", "simulated truck cases: 'paper' (the seven cases of the paper's Table "
               "IV) or a comma-separated list of case numbers 1..7");
@@ -49,6 +50,13 @@ DEFINE_string(lags, "", "lag study: comma-separated lags in ticks (for example 0
 DEFINE_int32(seeds, 1, "--cases with --lags: drives per case (seeds --seed .. --seed + N - 1), "
              "reported as mean and 95% interval");
 DEFINE_bool(quiet, false, "no progress on stderr");
+DEFINE_string(faults, "", "fault study (src/eval/fault_study.h): comma-separated faults among "
+              "swap, ghost, jump, reacquire, injected at seeded random times into the simulated "
+              "paper drive (--seeds drives) or into --input's body; per fault and method (default "
+              "ekf, window, ekf@10, window@10) the marker and position error against the "
+              "unfaulted run during and after the fault, the recovery time and the rejected "
+              "markers");
+DEFINE_int32(fault_trials, 6, "--faults: faults of each kind per drive or capture");
 
 int main(int argc, char** argv) {
   gflags::SetUsageMessage(
@@ -67,6 +75,11 @@ int main(int argc, char** argv) {
       "  mocap_evaluate --cases=paper --lags=0,1,2,5,10,20 --seeds=10 [--plots=DIR]\n"
       "      accuracy against lag: position and hidden-marker RMSE of ekf and window at each\n"
       "      lag (mean and 95% interval over the seeds; figures lag_*_rmse.svg).\n"
+      "  mocap_evaluate --faults=swap,ghost,jump,reacquire [--seeds=3] [--fault_trials=6]\n"
+      "  mocap_evaluate --faults=... --input=FILE --body_prefix=NAME|--markers=A,B,C\n"
+      "      marker faults injected at seeded random times (src/eval/fault_study.h): per fault\n"
+      "      and method the error against the method's unfaulted run during the fault and in\n"
+      "      the 0.5 s after it, the ticks to recover and the markers rejected.\n"
       "spline uses frames after the gap (offline) and is marked so in every table, as are\n"
       "ekf_smoothed and window_smoothed: the estimator run forward and over the time-reversed\n"
       "capture, fused frame by frame (two-filter smoother), given the same frames as spline,\n"
@@ -84,6 +97,25 @@ int main(int argc, char** argv) {
   if (argc > 1) {
     std::fprintf(stderr, "mocap_evaluate: unexpected argument '%s' (see --help)\n", argv[1]);
     return 2;
+  }
+  if (!FLAGS_faults.empty()) {
+    mocap::FaultStudyRequest faults;
+    faults.faults = FLAGS_faults;
+    faults.input = FLAGS_input;
+    faults.body_prefix = FLAGS_body_prefix;
+    faults.markers = FLAGS_markers;
+    faults.model = FLAGS_model;
+    faults.methods = FLAGS_methods;
+    faults.seed = FLAGS_seed;
+    faults.seeds = FLAGS_seeds;
+    faults.trials = FLAGS_fault_trials;
+    faults.progress = !FLAGS_quiet;
+    std::string error;
+    int exit_code = 0;
+    if (!mocap::RunFaultStudyRequest(faults, stdout, &exit_code, &error)) {
+      std::fprintf(stderr, "mocap_evaluate: %s\n", error.c_str());
+    }
+    return exit_code;
   }
   mocap::EvaluationRequest request;
   request.cases = FLAGS_cases;
