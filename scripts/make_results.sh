@@ -216,4 +216,63 @@ fi
   fi
 } > "$out.tmp"
 mv "$out.tmp" "$out"
+
+# ---- Bad markers: the fault study (issue 13), appended to $out.
+# MOCAP_RESULTS_FAULT_SEEDS (default 3) simulated drives, MOCAP_RESULTS_FAULT_TRIALS
+# (default 6) faults of each kind per drive or capture. The captures must hold a
+# 1 s swap with 1 s either side (Qualisys.c3d, 1.7 s, does not).
+fault_seeds=${MOCAP_RESULTS_FAULT_SEEDS:-3}
+fault_trials=${MOCAP_RESULTS_FAULT_TRIALS:-6}
+faults=swap,ghost,jump,reacquire
+fault_specs=("Vicon.c3d --body_prefix=boite"
+             "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3")
+echo "fault study: simulated paper drive ($fault_seeds seeds, $fault_trials trials)..." >&2
+"$build"/mocap_evaluate --faults=$faults --seeds="$fault_seeds" --fault_trials="$fault_trials" \
+  --quiet >"$work/faults_sim.txt"
+if [ -d "$data_dir" ]; then
+  for i in "${!fault_specs[@]}"; do
+    spec=${fault_specs[$i]}
+    file=${spec%% *}
+    selection=${spec#* }
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 1; done
+    echo "fault study: $file $selection ($fault_trials trials)..." >&2
+    # shellcheck disable=SC2086
+    ( "$build"/mocap_evaluate --faults=$faults --input="$data_dir/$file" $selection \
+        --fault_trials="$fault_trials" --quiet >"$work/faults_real$i.txt" 2>"$work/faults_real$i.err" \
+      || echo $? >"$work/faults_real$i.failed" ) &
+  done
+  wait
+  for i in "${!fault_specs[@]}"; do
+    if [ -f "$work/faults_real$i.failed" ]; then
+      cat "$work/faults_real$i.err" >&2
+      exit 1
+    fi
+  done
+fi
+{
+  echo
+  echo "## Bad markers: the fault study"
+  echo
+  echo "Faults injected at seeded random times (src/eval/fault_study.h): two markers swapped for"
+  echo "1 s, a ghost 2 cm from a marker for 0.5 s, a marker jumping 5 cm for 3 frames, a marker"
+  echo "hidden 0.5 s and re-acquired 1 cm off for 1 s. Every error is against the same method's"
+  echo "run on the unfaulted recording (RMSE of all marker outputs; position of the body point)."
+  echo "Both modes gate each marker by chi-square (docs/formulation.md, \"Gate\")."
+  echo
+  echo "\`$build/mocap_evaluate --faults=$faults --seeds=$fault_seeds --fault_trials=$fault_trials\`"
+  echo
+  cat "$work/faults_sim.txt"
+  echo
+  if [ -d "$data_dir" ]; then
+    for i in "${!fault_specs[@]}"; do
+      spec=${fault_specs[$i]}
+      file=${spec%% *}
+      selection=${spec#* }
+      echo "\`$build/mocap_evaluate --faults=$faults --input=$file $selection --fault_trials=$fault_trials\`"
+      echo
+      cat "$work/faults_real$i.txt"
+      echo
+    done
+  fi
+} >>"$out"
 echo "wrote $out and $figures/"
