@@ -224,7 +224,7 @@ int main(int argc, char** argv) {
   }
   config.marker_noise_stddev_m = FLAGS_marker_noise_m;
   // --gate_chi2 and --lost_timeout_s reach every model (the factory copies them);
-  // an unset gate keeps each EKF's own (2 dof planar, 3 dof spatial).
+  // an unset gate keeps each estimator's own (2 dof planar, 3 dof spatial).
   if (FlagGiven("gate_chi2")) {
     if (config.mode == "batch") {
       return Fail(mocap::kExitUsage, "--gate_chi2 is the gate of --mode=ekf and --mode=window; "
