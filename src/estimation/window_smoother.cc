@@ -318,6 +318,11 @@ bool WindowOptions::IsValid(std::string* error) const {
       },
       "", error);
   if (!positive) return false;
+  if (!(layout_random_walk_m_per_sqrt_s >= 0.0) || !std::isfinite(layout_random_walk_m_per_sqrt_s)) {
+    *error = "layout_random_walk_m_per_sqrt_s must be >= 0, got " +
+             std::to_string(layout_random_walk_m_per_sqrt_s);
+    return false;
+  }
   return init.IsValid(error);
 }
 
@@ -632,6 +637,8 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   Eigen::MatrixXd information_kept;
   Eigen::VectorXd gradient_kept;
   SchurComplement(lin.information, lin.gradient, n, &information_kept, &gradient_kept);
+  AddGlobalRandomWalk(next.time_s - oldest.time_s, &information_kept, &gradient_kept);
+  prior_global_information_ = information_kept.bottomRightCorner(lin.num_global, lin.num_global);
   RemoveOldest();  // the old prior goes with the oldest state
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd r0;
@@ -650,6 +657,67 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   // The new prior has no linearisation yet: it is evaluated by the next solve
   // (or by the next marginalization, if that comes first).
   prior_unevaluated_ = true;
+}
+
+template <class Model>
+void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* information,
+                                                Eigen::VectorXd* gradient) const {
+  // The kept system is over [s, g] (g the globals, at their current values,
+  // which are also the new prior's linearisation point). A random walk
+  // g' = g + w, w ~ N(0, S), S = diag(q^2) dt, is the factor
+  // S^-1/2 (g' - g) with a zero residual there; the old g of the walking
+  // coordinates is then eliminated (Schur complement) from
+  //   [g_old | s, g'] : [[H_gg + S^-1, (H_g,rest ; -S^-1)], ...],
+  // which leaves the covariance of g' = that of g plus S (docs/formulation.md,
+  // "Random walk of the persistent blocks").
+  const Linearization& lin = *linearization_;
+  const int k = static_cast<int>(information->rows());
+  const int first_global = k - lin.num_global;
+  Eigen::VectorXd variance_rate = Eigen::VectorXd::Zero(k);  // q^2 per kept coordinate
+  const double layout_q2 = options_.layout_random_walk_m_per_sqrt_s *
+                           options_.layout_random_walk_m_per_sqrt_s;
+  for (int offset : lin.layout_offset) {
+    if (offset < 0) continue;
+    variance_rate.segment(first_global + offset, kMarkerDim).setConstant(layout_q2);
+  }
+  if constexpr (kParamSize > 0) {
+    if (lin.param_offset >= 0) {
+      variance_rate.segment(first_global + lin.param_offset, kParamSize) =
+          Model::ParamsRandomWalk(options_.model).array().square().matrix();
+    }
+  }
+  std::vector<int> walking;
+  for (int i = 0; i < k; ++i) {
+    if (variance_rate[i] > 0.0) walking.push_back(i);
+  }
+  if (walking.empty() || !(dt_s > 0.0)) return;
+  const int r = static_cast<int>(walking.size());
+  Eigen::MatrixXd big = Eigen::MatrixXd::Zero(r + k, r + k);
+  Eigen::VectorXd big_gradient = Eigen::VectorXd::Zero(r + k);
+  // The kept coordinates: the walking ones are now g' (only the walk's
+  // information); the others keep theirs.
+  big.bottomRightCorner(k, k) = *information;
+  big_gradient.tail(k) = *gradient;
+  for (int a = 0; a < r; ++a) {
+    const int i = walking[a];
+    const double inverse_variance = 1.0 / (variance_rate[i] * dt_s);
+    big_gradient[a] = (*gradient)[i];
+    big_gradient[r + i] = 0.0;
+    for (int b = 0; b < r; ++b) big(a, b) = (*information)(i, walking[b]);
+    big(a, a) += inverse_variance;
+    for (int j = 0; j < k; ++j) {
+      big(a, r + j) = big(r + j, a) = (*information)(i, j);
+      big(r + i, r + j) = big(r + j, r + i) = 0.0;
+    }
+  }
+  for (int a = 0; a < r; ++a) {
+    const int i = walking[a];
+    for (int b = 0; b < r; ++b) big(a, r + walking[b]) = big(r + walking[b], a) = 0.0;
+    const double inverse_variance = 1.0 / (variance_rate[i] * dt_s);
+    big(a, r + i) = big(r + i, a) = -inverse_variance;
+    big(r + i, r + i) = inverse_variance;
+  }
+  SchurComplement(big, big_gradient, r, information, gradient);
 }
 
 template <class Model>

@@ -64,6 +64,17 @@ bool TruckModelOptions::IsValid(std::string* error) const {
       },
       "truck actuator prior: ", error);
   if (!positive) return false;
+  const ActuatorPriorOptions& p = actuator_prior;
+  if (!CheckNonNegative(p.throttle_gain_random_walk_per_sqrt_s,
+                        "truck actuator prior: throttle_gain_random_walk_per_sqrt_s", error) ||
+      !CheckNonNegative(p.throttle_offset_random_walk_mps_per_sqrt_s,
+                        "truck actuator prior: throttle_offset_random_walk_mps_per_sqrt_s", error) ||
+      !CheckNonNegative(p.steering_gain_random_walk_per_sqrt_s,
+                        "truck actuator prior: steering_gain_random_walk_per_sqrt_s", error) ||
+      !CheckNonNegative(p.steering_offset_random_walk_radps_per_sqrt_s,
+                        "truck actuator prior: steering_offset_random_walk_radps_per_sqrt_s", error)) {
+    return false;
+  }
   return CheckNonNegative(speed_noise_m_per_sqrt_s, "truck speed_noise_m_per_sqrt_s", error) &&
          CheckNonNegative(yaw_rate_noise_rad_per_sqrt_s, "truck yaw_rate_noise_rad_per_sqrt_s",
                           error) &&

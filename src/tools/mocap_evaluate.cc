@@ -13,6 +13,7 @@
 
 #include "flag_check.h"
 #include "mocap/eval/evaluation_report.h"
+#include "mocap/eval/nees_study.h"
 
 DEFINE_string(cases, "", "simulated truck cases: 'paper' (the seven cases of the paper's Table "
               "IV) or a comma-separated list of case numbers 1..7");
@@ -48,6 +49,11 @@ DEFINE_string(lags, "", "lag study: comma-separated lags in ticks (for example 0
               "the longest lag");
 DEFINE_int32(seeds, 1, "--cases with --lags: drives per case (seeds --seed .. --seed + N - 1), "
              "reported as mean and 95% interval");
+DEFINE_string(nees, "", "model or fitted: pose NEES study (mocap/eval/nees_study.h): ekf and window (or --methods, "
+            "lags as ekf@5) on --cases (paper: 1..7; default 1,4,6) over --seeds drives (default 20 "
+            "with --nees) from --seed: ANEES, fraction of ticks in the chi-square 95% band, mean NEES; "
+              "the estimators with their own process noise (model) or with the one fitted on the "
+              "calibration drive (fitted)");
 DEFINE_bool(quiet, false, "no progress on stderr");
 
 int main(int argc, char** argv) {
@@ -84,6 +90,17 @@ int main(int argc, char** argv) {
   if (argc > 1) {
     std::fprintf(stderr, "mocap_evaluate: unexpected argument '%s' (see --help)\n", argv[1]);
     return 2;
+  }
+  if (!FLAGS_nees.empty()) {
+    std::string error;
+    const bool seeds_default = gflags::GetCommandLineFlagInfoOrDie("seeds").is_default;
+    if (!mocap::RunNeesStudyFlags(FLAGS_nees, FLAGS_cases, FLAGS_methods, FLAGS_seed,
+                                  seeds_default ? 20 : FLAGS_seeds, !FLAGS_quiet, stdout,
+                                  &error)) {
+      std::fprintf(stderr, "mocap_evaluate: --nees: %s\n", error.c_str());
+      return 2;
+    }
+    return 0;
   }
   mocap::EvaluationRequest request;
   request.cases = FLAGS_cases;

@@ -124,6 +124,15 @@ struct WindowOptions {
   double distance_stddev_m = 0.0005;
   // Gauge of the layout (centroid and rotation held to the calibrated layout), m.
   double layout_gauge_stddev_m = 1e-5;
+  // Random walk of the refined layout's markers (each axis), m/sqrt(s): when
+  // a state leaves the window the marginalization prior's covariance of the
+  // layout grows by this^2 * dt (MarginalizeOldest; docs/formulation.md,
+  // "Random walk of the persistent blocks"), so that its information stays
+  // bounded over a long run. 0: none (it then grows without bound). The
+  // default, stated: a drift of 1 mm in about 3 hours (the body is rigid; the
+  // walk only bounds the information). The model's own blocks have theirs in
+  // the model options (the truck's ActuatorPriorOptions).
+  double layout_random_walk_m_per_sqrt_s = 1e-5;
 
   // Prior of the first state (initialised from a pose fit, at rest).
   InitialUncertainty init;
@@ -235,6 +244,12 @@ class WindowSmoother : public WindowEstimator {
   // for tests of the O(N) elimination). False when Ceres fails or the window
   // holds no such state.
   bool StateCovarianceByCeres(int ticks_back, TangentMatrix* covariance) const;
+  // The information of the persistent blocks held by the marginalization
+  // prior (the prior's J^T J over the globals, after the random walk of the
+  // last marginalization): the refined layout's markers in label order, then
+  // the model's parameters; empty before the first marginalization. For the
+  // tests that the random walk bounds it.
+  const Eigen::MatrixXd& prior_global_information() const { return prior_global_information_; }
 
  private:
   struct State;
@@ -254,6 +269,10 @@ class WindowSmoother : public WindowEstimator {
   void AddInitialPrior(State* state);
   void MarginalizeOldest();
   void RemoveOldest();
+  // The random walk of the persistent blocks over dt_s (layout_random_walk_m_per_sqrt_s,
+  // the model's ParamsRandomWalk) applied to the kept system [next state, globals].
+  void AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* information,
+                           Eigen::VectorXd* gradient) const;
   // The index in states_ of the state of the tick ticks_back ticks before the
   // newest (the newest frame of that tick); -1 when the window holds none.
   int TickStateIndex(int ticks_back) const;
@@ -283,6 +302,7 @@ class WindowSmoother : public WindowEstimator {
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
   bool prior_unevaluated_ = false;  // prior_id_ made since the last usable solve
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, parameter prior
+  Eigen::MatrixXd prior_global_information_;  // see prior_global_information()
 
   // Reused buffers of the linearisation (marginalization and covariance).
   std::unique_ptr<Linearization> linearization_;

@@ -25,6 +25,18 @@ struct ActuatorPriorOptions {
   double throttle_offset_stddev_mps = 0.1;
   double steering_gain_stddev = 0.002;
   double steering_offset_stddev_radps = 0.1;
+  // Random walk of the block in the window (window_smoother.h,
+  // MarginalizeOldest): when a state leaves, the marginalization prior's
+  // covariance of (h, m, k, n) grows by diag(q^2) * dt, so that the
+  // information gathered over a long run stays bounded and the block can follow
+  // a slowly changing truck. Units: the block's units per sqrt(s). 0: constant
+  // (the information then grows without bound). Defaults: a drift of a tenth of
+  // the prior's stddev over 100 s for the offsets, half of it for the gains;
+  // stated, not fitted.
+  double throttle_gain_random_walk_per_sqrt_s = 1e-4;
+  double throttle_offset_random_walk_mps_per_sqrt_s = 1e-3;
+  double steering_gain_random_walk_per_sqrt_s = 1e-4;
+  double steering_offset_random_walk_radps_per_sqrt_s = 1e-3;
 };
 
 struct TruckModelOptions {

@@ -83,6 +83,14 @@ struct TruckModel : PlanarModelBase<kTruckStateSize> {
     return Eigen::Vector4d(p.throttle_gain_stddev, p.throttle_offset_stddev_mps,
                            p.steering_gain_stddev, p.steering_offset_stddev_radps);
   }
+  // Random-walk intensities of the block (units per sqrt(s)), window only.
+  static Eigen::Matrix<double, kParamSize, 1> ParamsRandomWalk(const Options& options) {
+    const ActuatorPriorOptions& p = options.actuator_prior;
+    return Eigen::Vector4d(p.throttle_gain_random_walk_per_sqrt_s,
+                           p.throttle_offset_random_walk_mps_per_sqrt_s,
+                           p.steering_gain_random_walk_per_sqrt_s,
+                           p.steering_offset_random_walk_radps_per_sqrt_s);
+  }
   static bool EstimateParams(const Options& options) { return options.actuator_prior.estimate; }
 
   template <typename T>
