@@ -9,7 +9,8 @@
 # (default 1) the seconds of capture before each gap that every method is given;
 # MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once;
 # MOCAP_RESULTS_LAG_SEEDS (default 10) the drives per paper case of the lag study,
-# MOCAP_RESULTS_LAG_TRIALS (default 10) its gap windows per row on the real captures.
+# MOCAP_RESULTS_LAG_TRIALS (default 10) its gap windows per row on the real captures;
+# MOCAP_RESULTS_NEES_SEEDS (default 20) the drives per case of the NEES study.
 # The evaluations are independent and single-threaded; the accuracy columns do not depend
 # on the load (offline ticks are bounded by iterations, not wall time), the p99 solve
 # times of the paper table do: it runs first, alone.
@@ -56,6 +57,11 @@ done
 echo "window length study: --window=50 --frames=all ($lag_seeds seeds)..." >&2
 "$build"/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds="$lag_seeds" --frames=all --window=50 --quiet \
   >"$work/window_all_50.txt"
+nees_seeds=${MOCAP_RESULTS_NEES_SEEDS:-20}
+for noise in model fitted; do
+  echo "NEES study: --nees=$noise ($nees_seeds seeds)..." >&2
+  "$build"/mocap_evaluate --nees=$noise --seeds="$nees_seeds" --quiet >"$work/nees_$noise.txt"
+done
 if [ -d "$data_dir" ]; then
   for i in "${!specs[@]}"; do
     spec=${specs[$i]}
@@ -210,6 +216,24 @@ fi
   cat "$work/window_all_50.txt"
   echo '```'
   echo
+  echo "## Pose NEES (consistency of the reported covariance)"
+  echo
+  echo "Per tick the pose NEES (x, y, yaw; wrapped yaw; the estimate's pose_covariance) against the"
+  echo "simulator's truth, averaged over $nees_seeds seeds (ANEES), on paper cases 1, 4 (all markers"
+  echo "hidden 15 s) and 6 (two hidden, 2 s x 3); seen: ticks with every marker seen, hidden: at"
+  echo "least one hidden. A consistent estimator reads 3 with 95% of the ticks inside the band."
+  echo "\`--nees=fitted\`: the same with the process noise fitted on the calibration drive"
+  echo "(mocap/model/process_noise_fit.h); the last lines give the dead-reckoning NEES per horizon"
+  echo "on that drive for the estimators' noise and for the fitted one."
+  echo
+  for noise in model fitted; do
+    echo "\`$build/mocap_evaluate --nees=$noise --seeds=$nees_seeds\`"
+    echo
+    echo '```'
+    cat "$work/nees_$noise.txt"
+    echo '```'
+    echo
+  done
   if [ -f docs/results_discussion.md ]; then
     echo
     cat docs/results_discussion.md
