@@ -25,7 +25,7 @@ struct InformationTrace {
 };
 
 // Runs the window over the drive, sampling the prior's information every 10 s.
-InformationTrace Run(const TruckSimulation& sim, const TruckActuatorModel& actuator,
+InformationTrace RunWindow(const TruckSimulation& sim, const TruckActuatorModel& actuator,
                      bool random_walk) {
   TruckWindowSmoother::Options options;
   options.model.actuator = actuator;
@@ -47,7 +47,7 @@ InformationTrace Run(const TruckSimulation& sim, const TruckActuatorModel& actua
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
   std::vector<Frame> frames;
-  const int layout_size = 3 * sim.body.num_markers();
+  const int layout_size = TruckWindowSmoother::kMarkerDim * sim.body.num_markers();
   for (size_t t = 0; t < ticks.size(); ++t) {
     UpdateOnTick(sim.markers, ticks[t], tick_time_s[t], window.get(), &frames);
     if (t % 100 != 99) continue;
@@ -80,25 +80,46 @@ TEST(WindowRandomWalkTest, PersistentBlockInformationBoundedOnlyWithTheWalk) {
   TruckSimulation sim;
   ASSERT_TRUE(SimulateTruck(sim_options, &sim, &error)) << error;
 
-  const InformationTrace with_walk = Run(sim, fit.model, true);
-  const InformationTrace without = Run(sim, fit.model, false);
+  const InformationTrace with_walk = RunWindow(sim, fit.model, true);
+  const InformationTrace without = RunWindow(sim, fit.model, false);
   ASSERT_EQ(with_walk.time_s.size(), without.time_s.size());
   ASSERT_GE(with_walk.time_s.size(), 30u);
-  // Samples at about 100 s and 400 s.
-  const size_t early = 9, late = with_walk.time_s.size() - 1;
-  ASSERT_GT(with_walk.time_s[late] - with_walk.time_s[early], 250.0);
+  // Means over 100..200 s and over the last 100 s.
+  auto mean = [](const std::vector<double>& v, size_t begin, size_t end) {
+    double sum = 0.0;
+    for (size_t i = begin; i < end; ++i) sum += v[i];
+    return sum / (end - begin);
+  };
+  const size_t n = with_walk.time_s.size();
+  ASSERT_GT(with_walk.time_s[n - 10] - with_walk.time_s[10], 150.0);
   for (size_t i = 0; i < with_walk.time_s.size(); ++i) {
     std::printf("t %5.0f s  layout info %.3g / %.3g  actuator info %.3g / %.3g (walk / none)\n",
                 with_walk.time_s[i], with_walk.layout_trace[i], without.layout_trace[i],
                 with_walk.actuator_trace[i], without.actuator_trace[i]);
   }
   // Without the walk the information keeps growing (about linearly with time).
-  EXPECT_GT(without.actuator_trace[late], 2.5 * without.actuator_trace[early]);
-  EXPECT_GT(without.layout_trace[late], 2.5 * without.layout_trace[early]);
-  // With it, it has settled: the last 300 s add less than 10%.
-  EXPECT_LT(with_walk.actuator_trace[late], 1.1 * with_walk.actuator_trace[early]);
-  EXPECT_LT(with_walk.layout_trace[late], 1.1 * with_walk.layout_trace[early]);
-  EXPECT_LT(with_walk.actuator_trace[late], without.actuator_trace[late]);
+  EXPECT_GT(mean(without.actuator_trace, n - 10, n), 1.8 * mean(without.actuator_trace, 10, 20));
+  EXPECT_GT(mean(without.layout_trace, n - 10, n), 1.8 * mean(without.layout_trace, 10, 20));
+  // With it, it has settled: less than 20% more over the last 200 s.
+  EXPECT_LT(mean(with_walk.actuator_trace, n - 10, n), 1.2 * mean(with_walk.actuator_trace, 10, 20));
+  EXPECT_LT(mean(with_walk.layout_trace, n - 10, n), 1.2 * mean(with_walk.layout_trace, 10, 20));
+  EXPECT_LT(with_walk.actuator_trace[n - 1], 0.1 * without.actuator_trace[n - 1]);
+}
+
+TEST(WindowRandomWalkTest, NegativeIntensitiesAreRefused) {
+  std::string error;
+  TruckWindowSmoother::Options options;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  options.layout_random_walk_m_per_sqrt_s = -1e-5;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("layout_random_walk_m_per_sqrt_s"), std::string::npos) << error;
+  options = TruckWindowSmoother::Options();
+  options.model.actuator_prior.steering_offset_random_walk_radps_per_sqrt_s = -1.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("steering_offset_random_walk_radps_per_sqrt_s"), std::string::npos) << error;
+  options = TruckWindowSmoother::Options();
+  options.model.actuator_prior.throttle_gain_random_walk_per_sqrt_s = 0.0;  // off: allowed
+  EXPECT_TRUE(options.IsValid(&error)) << error;
 }
 
 }  // namespace

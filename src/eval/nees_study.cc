@@ -64,6 +64,7 @@ struct TickSamples {
   double time_s = 0.0;
   bool all_seen = true;
   std::vector<double> nees;
+  std::vector<double> position_error2_m2;  // per seed, NaN where none
 };
 
 NeesSplit Summarize(const std::map<long, TickSamples>& ticks, bool seen_split, int seeds,
@@ -72,8 +73,15 @@ NeesSplit Summarize(const std::map<long, TickSamples>& ticks, bool seen_split, i
   std::vector<double> seed_sum(seeds, 0.0);
   std::vector<int> seed_count(seeds, 0);
   int in_band = 0;
+  double error2_sum = 0.0;
+  int error2_count = 0;
   for (const auto& [index, tick] : ticks) {
     if (tick.all_seen != seen_split) continue;
+    for (double e2 : tick.position_error2_m2) {
+      if (!std::isfinite(e2)) continue;
+      error2_sum += e2;
+      ++error2_count;
+    }
     double sum = 0.0;
     int count = 0;
     for (int s = 0; s < seeds; ++s) {
@@ -101,6 +109,7 @@ NeesSplit Summarize(const std::map<long, TickSamples>& ticks, bool seen_split, i
     per_seed.push_back(seed_count[s] > 0 ? seed_sum[s] / seed_count[s] : kNaN);
   }
   split.mean_nees = MeanWithInterval95(per_seed);
+  split.position_rmse_m = error2_count > 0 ? std::sqrt(error2_sum / error2_count) : kNaN;
   return split;
 }
 
@@ -231,14 +240,16 @@ bool RunNeesStudy(const NeesStudyOptions& options, NeesStudyResult* result, std:
           TickSamples& tick = ticks[m][index];
           if (tick.nees.empty()) {
             tick.nees.assign(options.seeds, kNaN);
+            tick.position_error2_m2.assign(options.seeds, kNaN);
             tick.time_s = e.time_s;
             tick.all_seen = AllSeen(sim.markers, f);
           }
-          if (!e.covariance_valid || e.pose_covariance.rows() != kPoseDof) continue;
           const PlanarPose& truth = sim.T_world_body[f];
           const Eigen::Vector3d err(e.position_world_m.x() - truth.x_m,
                                     e.position_world_m.y() - truth.y_m,
                                     WrapAngleRad(e.yaw_rad - truth.yaw_rad));
+          tick.position_error2_m2[s] = err.head<2>().squaredNorm();
+          if (!e.covariance_valid || e.pose_covariance.rows() != kPoseDof) continue;
           tick.nees[s] = err.dot(e.pose_covariance.ldlt().solve(err));
         }
       }
@@ -271,23 +282,26 @@ void PrintNeesStudy(const NeesStudyResult& result, std::FILE* out) {
                "Pose NEES (x, y, yaw; 3 dof), %d seeds per case. ANEES: per tick the mean over the "
                "seeds; 95%% band for %d seeds: [%.3f, %.3f] (consistent: 3.0, 95%% of ticks in "
                "band). mean NEES: per-seed mean over the split, mean +- 95%% interval over the "
-               "seeds. seen: every marker seen; hidden: at least one hidden.\n",
+               "seeds. seen: every marker seen; hidden: at least one hidden. RMSE_mm: position error over "
+               "the split's ticks of every seed.\n",
                result.seeds, result.seeds, result.band_low, result.band_high);
   if (result.fitted_process_noise) {
     std::fprintf(out, "The estimators ran with the process noise fitted on the calibration drive.\n");
   }
-  std::fprintf(out, "%-5s %-10s | %6s %8s %7s %15s | %6s %8s %7s %15s\n", "case", "method",
-               "ticks", "ANEES", "inband", "mean NEES", "ticks", "ANEES", "inband", "mean NEES");
+  std::fprintf(out, "%-5s %-10s | %-48s | %-48s\n", "", "", "markers seen", "markers hidden");
+  std::fprintf(out, "%-5s %-10s | %6s %8s %7s %15s %8s | %6s %8s %7s %15s %8s\n", "case",
+               "method", "ticks", "ANEES", "inband", "mean NEES", "RMSE_mm", "ticks", "ANEES",
+               "inband", "mean NEES", "RMSE_mm");
   auto cell = [](const NeesSplit& s) {
-    char text[96];
+    char text[128];
     if (s.ticks == 0) {
-      std::snprintf(text, sizeof(text), "%6s %8s %7s %15s", "0", "-", "-", "-");
+      std::snprintf(text, sizeof(text), "%6s %8s %7s %15s %8s", "0", "-", "-", "-", "-");
     } else {
       char interval[32];
       std::snprintf(interval, sizeof(interval), "%.3g +- %.2g", s.mean_nees.mean,
                     s.mean_nees.half_width_95);
-      std::snprintf(text, sizeof(text), "%6d %8.3f %6.0f%% %15s", s.ticks, s.mean_anees,
-                    100.0 * s.fraction_in_band, interval);
+      std::snprintf(text, sizeof(text), "%6d %8.3f %6.0f%% %15s %8.2f", s.ticks, s.mean_anees,
+                    100.0 * s.fraction_in_band, interval, 1e3 * s.position_rmse_m);
     }
     return std::string(text);
   };

@@ -52,6 +52,7 @@ struct NeesSplit {
   double mean_anees = 0.0;  // mean over those ticks of the per-tick ANEES
   double fraction_in_band = 0.0;  // of those ticks, ANEES inside the 95% band
   MeanInterval mean_nees;   // per-seed mean NEES over the split, over the seeds
+  double position_rmse_m = 0.0;  // RMSE of the position over the split's ticks and seeds
 };
 
 struct NeesStudyRow {
