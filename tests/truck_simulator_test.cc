@@ -131,6 +131,133 @@ TEST(TruckSimulatorTest, ThrottleStepReachesTheTruckAfterTheTransportDelay) {
   EXPECT_GT(std::abs(sim.speed_mps[change + 60] - sim.speed_mps[change - 1]), 0.005);
 }
 
+// The first throttle change of the seed-2 calibration drive (a 10 Hz tick).
+int FirstThrottleChange(const TruckSimulation& sim) {
+  for (int f = 1; f < sim.markers.num_frames(); ++f) {
+    if (sim.markers.controls(f)->u_throttle != sim.markers.controls(f - 1)->u_throttle) return f;
+  }
+  return -1;
+}
+
+TEST(TruckSimulatorTest, FractionalDelayIsNotRoundedToTicks) {
+  TruckSimulatorOptions options;
+  options.path = DrivePath::kCalibration;
+  options.seed = 2;
+  options.throttle_delay_s = 0.37;  // 37 capture frames, 3.7 ticks
+  TruckSimulation sim;
+  std::string error;
+  ASSERT_TRUE(SimulateTruck(options, &sim, &error)) << error;
+  const int change = FirstThrottleChange(sim);
+  ASSERT_GT(change, 0);
+  // The new command acts from t_change + 0.37 s: the frame 0.38 s after the
+  // change is the first one integrated with it.
+  EXPECT_NEAR(sim.speed_mps[change + 37], sim.speed_mps[change - 1], 1e-12);
+  EXPECT_GT(std::abs(sim.speed_mps[change + 38] - sim.speed_mps[change - 1]), 1e-5);
+  // A 0.4 s delay (the default) still holds the old speed there.
+  options.throttle_delay_s = 0.4;
+  TruckSimulation whole;
+  ASSERT_TRUE(SimulateTruck(options, &whole, &error)) << error;
+  EXPECT_NEAR(whole.speed_mps[change + 38], sim.speed_mps[change - 1], 1e-12);
+  EXPECT_GT(std::abs(whole.speed_mps[change + 41] - whole.speed_mps[change - 1]), 1e-5);
+}
+
+TEST(TruckSimulatorTest, DelaysMustBeWholeCapturePeriods) {
+  TruckSimulatorOptions options;
+  std::string error;
+  options.steering_delay_s = 0.235;  // 23.5 frames at 100 Hz
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("steering_delay_s"), std::string::npos) << error;
+  EXPECT_NE(error.find("whole number of capture"), std::string::npos) << error;
+  options.steering_delay_s = 0.23;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  options.throttle_delay_s = -0.1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("throttle_delay_s"), std::string::npos) << error;
+}
+
+// Per-axis marker errors of a simulation against its noise-free markers.
+std::vector<double> MarkerErrorsM(const TruckSimulation& sim) {
+  std::vector<double> errors;
+  for (int f = 0; f < sim.markers.num_frames(); ++f) {
+    for (int m = 0; m < 3; ++m) {
+      const Eigen::Vector3d e = sim.markers.Position(f, m) - sim.marker_world_true_m[f][m];
+      errors.push_back(e.x());
+      errors.push_back(e.y());
+    }
+  }
+  return errors;
+}
+
+TEST(TruckSimulatorTest, HeavierTailedNoiseMix) {
+  TruckSimulatorOptions options;
+  options.marker_outlier_noise_m = 0.01;
+  std::string error;
+  TruckSimulation plain, zero_fraction, mixed;
+  ASSERT_TRUE(SimulateTruck(TruckSimulatorOptions(), &plain, &error)) << error;
+  // A fraction of 0 draws nothing from the outlier stream: the default output.
+  ASSERT_TRUE(SimulateTruck(options, &zero_fraction, &error)) << error;
+  EXPECT_EQ(MarkerErrorsM(plain), MarkerErrorsM(zero_fraction));
+  options.marker_outlier_fraction = 0.1;
+  ASSERT_TRUE(SimulateTruck(options, &mixed, &error)) << error;
+  const std::vector<double> errors = MarkerErrorsM(mixed);
+  double sum2 = 0.0;
+  int beyond_5mm = 0;
+  for (double e : errors) {
+    sum2 += e * e;
+    beyond_5mm += std::abs(e) > 0.005 ? 1 : 0;
+  }
+  // Variance 0.9 (1 mm)^2 + 0.1 (10 mm)^2 = (3.30 mm)^2; P(|e| > 5 mm) =
+  // 0.1 P(|N(0, 10 mm)| > 5 mm) = 0.0617 (a 1 mm Gaussian: 6e-7). 36006 samples.
+  EXPECT_NEAR(std::sqrt(sum2 / errors.size()), 0.00330, 0.00015);
+  EXPECT_NEAR(static_cast<double>(beyond_5mm) / errors.size(), 0.0617, 0.006);
+  options.marker_outlier_fraction = 1.5;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("marker_outlier_fraction"), std::string::npos) << error;
+}
+
+TEST(TruckSimulatorTest, MarkerCentroidOffTheRearAxle) {
+  TruckSimulatorOptions options;
+  options.marker_centroid_x_m = 0.03;
+  options.marker_centroid_y_m = -0.02;
+  TruckSimulation sim, above;
+  std::string error;
+  ASSERT_TRUE(SimulateTruck(options, &sim, &error)) << error;
+  ASSERT_TRUE(SimulateTruck(TruckSimulatorOptions(), &above, &error)) << error;
+  EXPECT_LT((sim.body.Centroid() - Eigen::Vector3d(0.03, -0.02, 0.0)).norm(), 1e-12);
+  EXPECT_LT(above.body.Centroid().norm(), 1e-12);
+  // Same drive (the truth is the axle), the markers moved by the offset.
+  const Eigen::Vector3d offset_body_m(0.03, -0.02, 0.0);
+  for (int f = 0; f < sim.markers.num_frames(); f += 101) {
+    EXPECT_EQ(sim.T_world_body[f].x_m, above.T_world_body[f].x_m);
+    const PlanarPose centroid = PoseOfBodyPoint(sim.T_world_body[f], offset_body_m);
+    const Eigen::Vector3d true_centroid =
+        (sim.marker_world_true_m[f][0] + sim.marker_world_true_m[f][1] + sim.marker_world_true_m[f][2]) / 3.0;
+    EXPECT_NEAR(centroid.x_m, true_centroid.x(), 1e-12);
+    EXPECT_NEAR(centroid.y_m, true_centroid.y(), 1e-12);
+  }
+  // While turning, the centroid 3 cm ahead of the axle slides sideways at
+  // w * 0.03 m (the axle's velocity is along the heading, up to the slip).
+  double lateral_difference_mps = 0.0, expected_mps = 0.0;
+  int n = 0;
+  for (int f = 1000; f < 5000; ++f) {
+    const PlanarPose& a0 = sim.T_world_body[f];
+    const PlanarPose& a1 = sim.T_world_body[f + 1];
+    const PlanarPose c0 = PoseOfBodyPoint(a0, offset_body_m), c1 = PoseOfBodyPoint(a1, offset_body_m);
+    const double dt_s = 0.01;
+    const double left_x = -std::sin(a0.yaw_rad), left_y = std::cos(a0.yaw_rad);
+    const double axle_lateral = ((a1.x_m - a0.x_m) * left_x + (a1.y_m - a0.y_m) * left_y) / dt_s;
+    const double centroid_lateral = ((c1.x_m - c0.x_m) * left_x + (c1.y_m - c0.y_m) * left_y) / dt_s;
+    lateral_difference_mps += centroid_lateral - axle_lateral;
+    expected_mps += sim.yaw_rate_radps[f] * 0.03;
+    ++n;
+  }
+  EXPECT_GT(expected_mps / n, 0.005);  // the circle turns at about 0.22 rad/s
+  EXPECT_NEAR(lateral_difference_mps / n, expected_mps / n, 1e-4);
+  options.marker_centroid_x_m = 2.0;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("centroid"), std::string::npos) << error;
+}
+
 TEST(TruckSimulatorTest, WritesTheTruthCsv) {
   TruckSimulatorOptions options;
   options.duration_s = 1.0;

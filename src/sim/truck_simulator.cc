@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <utility>
 #include <sstream>
 
 #include <glog/logging.h>
@@ -17,6 +18,13 @@ namespace {
 
 // Integration substeps per capture frame (1 kHz at 100 Hz capture).
 constexpr int kSubstepsPerFrame = 10;
+// A delay within this many capture periods of a whole number counts as whole.
+constexpr double kWholeFrameTolerance = 1e-6;
+// The truck is about 0.45 m long: a marker centroid farther from the axle is a typo.
+constexpr double kMaxCentroidOffsetM = 0.5;
+
+// floor(a / b) for b > 0, also for negative a.
+int FloorDiv(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
 // The commands of every 10 Hz tick of a drive.
 std::vector<Controls> DriveCommands(const TruckSimulatorOptions& o, int num_ticks, std::mt19937_64* rng) {
@@ -214,10 +222,35 @@ bool TruckSimulatorOptions::IsValid(std::string* error) const {
     *error = "simulator: marker_noise_m must be >= 0, got " + std::to_string(marker_noise_m);
     return false;
   }
-  if (!(wheelbase_m > 0.0) || throttle_delay_ticks < 0 || steering_delay_ticks < 0 ||
-      !(speed_time_constant_s > 0.0) || !(steering_time_constant_s > 0.0) ||
+  if (!(marker_outlier_fraction >= 0.0 && marker_outlier_fraction <= 1.0) ||
+      !(marker_outlier_noise_m >= 0.0) || !std::isfinite(marker_outlier_noise_m)) {
+    *error = "simulator: marker_outlier_fraction must be in [0, 1] and marker_outlier_noise_m >= 0, got " +
+             std::to_string(marker_outlier_fraction) + " and " + std::to_string(marker_outlier_noise_m);
+    return false;
+  }
+  if (!(wheelbase_m > 0.0) || !(speed_time_constant_s > 0.0) || !(steering_time_constant_s > 0.0) ||
       !(slip_time_constant_s > 0.0)) {
-    *error = "simulator: wheelbase and time constants must be > 0, delays >= 0";
+    *error = "simulator: wheelbase and time constants must be > 0";
+    return false;
+  }
+  const std::pair<const char*, double> delays[] = {{"throttle_delay_s", throttle_delay_s},
+                                                   {"steering_delay_s", steering_delay_s}};
+  for (const auto& [name, delay_s] : delays) {
+    const double frames = delay_s * capture_rate_hz;
+    if (!(delay_s >= 0.0) || !(delay_s <= 60.0) ||
+        std::abs(frames - std::round(frames)) > kWholeFrameTolerance) {
+      char text[160];
+      std::snprintf(text, sizeof(text), "must be in [0, 60] s and a whole number of capture periods (%g s), got %g",
+                    1.0 / capture_rate_hz, delay_s);
+      *error = std::string("simulator: ") + name + " " + text;
+      return false;
+    }
+  }
+  if (!std::isfinite(marker_centroid_x_m) || !std::isfinite(marker_centroid_y_m) ||
+      std::hypot(marker_centroid_x_m, marker_centroid_y_m) > kMaxCentroidOffsetM) {
+    *error = "simulator: the marker centroid must be within " + std::to_string(kMaxCentroidOffsetM) +
+             " m of the rear axle, got (" + std::to_string(marker_centroid_x_m) + ", " +
+             std::to_string(marker_centroid_y_m) + ")";
     return false;
   }
   const double needed = MinimumDurationS(occlusions, tick_rate_hz);
@@ -237,14 +270,28 @@ bool TruckSimulatorOptions::IsValid(std::string* error) const {
   return true;
 }
 
-RigidBody SimulatedTruckBody() {
-  // Body frame: x forward, y left; origin = rear-axle centre = marker centroid.
+RigidBody SimulatedTruckBody() { return SimulatedTruckBody(0.0, 0.0); }
+
+RigidBody SimulatedTruckBody(double centroid_x_m, double centroid_y_m) {
+  // Body frame: x forward, y left; origin = rear-axle centre; the marker
+  // centroid at (centroid_x_m, centroid_y_m).
   std::vector<Eigen::Vector3d> layout = {
       {0.14, 0.03, 0.0}, {-0.07, 0.07, 0.0}, {-0.03, -0.08, 0.0}};
   RigidBody body;
   std::string error;
   CHECK(RigidBody::FromLayout({"truck:M1", "truck:M2", "truck:M3"}, layout, &body, &error)) << error;
-  return body.WithOriginAtCentroid();
+  const RigidBody centred = body.WithOriginAtCentroid();
+  std::vector<Eigen::Vector3d> shifted = centred.markers_body_m();
+  for (Eigen::Vector3d& m : shifted) m += Eigen::Vector3d(centroid_x_m, centroid_y_m, 0.0);
+  CHECK(RigidBody::FromLayout(centred.labels(), shifted, &body, &error)) << error;
+  return body;
+}
+
+PlanarPose PoseOfBodyPoint(const PlanarPose& T_world_axle, const Eigen::Vector3d& body_point_body_m) {
+  const double c = std::cos(T_world_axle.yaw_rad), s = std::sin(T_world_axle.yaw_rad);
+  return PlanarPose{T_world_axle.x_m + c * body_point_body_m.x() - s * body_point_body_m.y(),
+                    T_world_axle.y_m + s * body_point_body_m.x() + c * body_point_body_m.y(),
+                    T_world_axle.yaw_rad};
 }
 
 bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::string* error) {
@@ -257,9 +304,16 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
   // Independent streams, so that the same seed gives the same drive, slip and
   // noise whatever the occlusions.
   std::seed_seq drive_seed{o.seed, uint64_t{1}}, slip_seed{o.seed, uint64_t{2}},
-      noise_seed{o.seed, uint64_t{3}};
-  std::mt19937_64 drive_rng(drive_seed), slip_rng(slip_seed), noise_rng(noise_seed);
+      noise_seed{o.seed, uint64_t{3}}, outlier_seed{o.seed, uint64_t{4}};
+  std::mt19937_64 drive_rng(drive_seed), slip_rng(slip_seed), noise_rng(noise_seed),
+      outlier_rng(outlier_seed);
   std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  // The delays in capture frames, and the tick whose command is in effect `delay`
+  // frames before frame f.
+  const int throttle_delay_frames = static_cast<int>(std::lround(o.throttle_delay_s * o.capture_rate_hz));
+  const int steering_delay_frames = static_cast<int>(std::lround(o.steering_delay_s * o.capture_rate_hz));
+  auto delayed_tick = [&](int f, int delay_frames) { return FloorDiv(f - delay_frames, frames_per_tick); };
 
   const std::vector<Controls> commands = DriveCommands(o, num_ticks, &drive_rng);
   auto command_at_tick = [&](int k) { return commands[std::clamp(k, 0, num_ticks - 1)]; };
@@ -275,7 +329,7 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
     }
   }
 
-  sim->body = SimulatedTruckBody();
+  sim->body = SimulatedTruckBody(o.marker_centroid_x_m, o.marker_centroid_y_m);
   sim->markers = Recording(sim->body.labels(), o.capture_rate_hz);
   sim->markers.planar = true;
   sim->markers.source_units = "m";
@@ -287,8 +341,8 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
 
   // Truth state: rear axle (x, y), heading, speed, steering angle, slip.
   double x = 0.0, y = 0.0, yaw = 0.0;
-  double v = TargetSpeedMps(o, command_at_tick(-o.throttle_delay_ticks).u_throttle);
-  double delta = TargetSteeringRad(o, command_at_tick(-o.steering_delay_ticks).u_steering);
+  double v = TargetSpeedMps(o, command_at_tick(delayed_tick(0, throttle_delay_frames)).u_throttle);
+  double delta = TargetSteeringRad(o, command_at_tick(delayed_tick(0, steering_delay_frames)).u_steering);
   double slip_lateral_mps = 0.0, slip_yaw_scale = 0.0;
   double w = 0.0;
   const double dt_s = 1.0 / (o.capture_rate_hz * kSubstepsPerFrame);
@@ -299,12 +353,12 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
     const double time_s = f / o.capture_rate_hz;
     const int tick = f / frames_per_tick;
     if (f > 0) {
-      // Integrate over (t_{f-1}, t_f]: the actuators see the commands of the
-      // tick containing t_{f-1}, delayed.
-      const int prev_tick = (f - 1) / frames_per_tick;
-      const double target_v = TargetSpeedMps(o, command_at_tick(prev_tick - o.throttle_delay_ticks).u_throttle);
+      // Integrate over (t_{f-1}, t_f]: the actuators see the commands in effect
+      // at t_{f-1} - delay.
+      const double target_v =
+          TargetSpeedMps(o, command_at_tick(delayed_tick(f - 1, throttle_delay_frames)).u_throttle);
       const double target_delta =
-          TargetSteeringRad(o, command_at_tick(prev_tick - o.steering_delay_ticks).u_steering);
+          TargetSteeringRad(o, command_at_tick(delayed_tick(f - 1, steering_delay_frames)).u_steering);
       for (int s = 0; s < kSubstepsPerFrame; ++s) {
         v += (target_v - v) * dt_s / o.speed_time_constant_s;
         delta += (target_delta - delta) * dt_s / o.steering_time_constant_s;
@@ -323,7 +377,9 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
     std::vector<Eigen::Vector3d> truth(3);
     for (int m = 0; m < 3; ++m) {
       truth[m] = MarkerWorldPlanar(sim->body, pose, m);
-      const Eigen::Vector3d noise(o.marker_noise_m * normal(noise_rng), o.marker_noise_m * normal(noise_rng), 0.0);
+      const bool outlier = o.marker_outlier_fraction > 0.0 && uniform(outlier_rng) < o.marker_outlier_fraction;
+      const double sigma_m = outlier ? o.marker_outlier_noise_m : o.marker_noise_m;
+      const Eigen::Vector3d noise(sigma_m * normal(noise_rng), sigma_m * normal(noise_rng), 0.0);
       if (!hidden[f][m]) sim->markers.SetPosition(f, m, truth[m] + noise);
     }
     sim->T_world_body.push_back(PlanarPose{x, y, WrapAngleRad(yaw)});
@@ -336,7 +392,13 @@ bool SimulateTruck(const TruckSimulatorOptions& o, TruckSimulation* sim, std::st
 
 bool SimulateCalibrationDrive(uint64_t seed, double duration_s, TruckSimulation* simulation,
                               std::string* error) {
-  TruckSimulatorOptions options;
+  return SimulateCalibrationDrive(TruckSimulatorOptions(), seed, duration_s, simulation, error);
+}
+
+bool SimulateCalibrationDrive(const TruckSimulatorOptions& truck, uint64_t seed, double duration_s,
+                              TruckSimulation* simulation, std::string* error) {
+  TruckSimulatorOptions options = truck;
+  options.occlusions.clear();
   options.seed = seed;
   options.path = DrivePath::kCalibration;
   options.duration_s = duration_s;

@@ -3,16 +3,21 @@
 // throttle and steering commands in servo counts, captured at 100 Hz.
 //
 // The truth is deliberately NOT the estimators' model:
-// - the commands reach the actuators after transport delays (4 and 2 ticks at 10 Hz);
+// - the commands reach the actuators after transport delays (by default 0.4 s and
+//   0.2 s, 4 and 2 ticks at 10 Hz; any whole number of capture frames, e.g. 0.37 s);
 // - throttle: dead band around neutral, saturation, and a first-order speed lag;
 // - steering: saturated servo angle with a first-order lag, bicycle geometry
 //   w = v tan(delta) / L;
 // - small random slip: a lateral velocity and a yaw-rate scale error (Ornstein-Uhlenbeck).
 // So the linear actuator models v = h u + m, w = k u + n are approximations.
 //
-// The body point P of the truth (TRUTH.csv x_m, y_m) is the rear-axle centre; the
-// marker layout is built so that its centroid lies exactly above it, and the body
-// x axis is the heading (TRUTH.csv yaw_rad).
+// The pose of the truth (T_world_body, TRUTH.csv x_m, y_m) is the rear-axle centre,
+// the point whose velocity is along the heading; the body x axis is the heading
+// (TRUTH.csv yaw_rad). By default the marker layout is built so that its centroid
+// lies exactly above the axle (the estimators' default body point); with
+// marker_centroid_x_m / marker_centroid_y_m it does not, and the pose of any other
+// body point follows from the true layout (TruckSimulation::body, origin at the
+// axle) and the true markers.
 #pragma once
 
 #include <cstdint>
@@ -61,13 +66,26 @@ struct TruckSimulatorOptions {
   double duration_s = 60.0;
   double capture_rate_hz = 100.0;
   double tick_rate_hz = 10.0;  // controller ticks: commands change and delays count here
-  double marker_noise_m = 0.001;  // standard deviation per axis
+  double marker_noise_m = 0.001;  // standard deviation per axis (the truth's, not what
+                                  // the estimators assume: EstimatorConfig)
+  // A heavier-tailed noise: each marker sample has, with probability
+  // marker_outlier_fraction (drawn from its own random stream), the standard
+  // deviation marker_outlier_noise_m per axis instead (0: plain Gaussian).
+  double marker_outlier_fraction = 0.0;
+  double marker_outlier_noise_m = 0.0;
   std::vector<OcclusionSpec> occlusions;
 
   // Truck geometry and actuators (the truth).
   double wheelbase_m = 0.30;
-  int throttle_delay_ticks = 4;
-  int steering_delay_ticks = 2;
+  // Transport delays, s: the actuator sees at time t the command in effect at
+  // t - delay (applied at the capture frames, so a delay must be a whole number
+  // of capture periods; it need not be a whole number of ticks).
+  double throttle_delay_s = 0.4;
+  double steering_delay_s = 0.2;
+  // The marker centroid in the rear-axle frame (x along the heading, y to the
+  // left), m: 0, 0 puts it exactly above the axle.
+  double marker_centroid_x_m = 0.0;
+  double marker_centroid_y_m = 0.0;
   double throttle_neutral = 71.0;       // counts
   double throttle_dead_band = 1.0;      // counts either side of neutral
   double speed_gain_mps_per_count = 0.03;
@@ -90,22 +108,35 @@ struct TruckSimulatorOptions {
 
 struct TruckSimulation {
   Recording markers;  // planar, labels truck:M1..M3, controls, hidden samples missing
-  RigidBody body;     // the true layout (origin P = rear axle = marker centroid, x = heading)
-  // Per frame of `markers`: the true pose of P and the true (noise-free) markers.
+  RigidBody body;     // the true layout (origin = rear axle, x = heading; its centroid
+                      // at marker_centroid_x_m, marker_centroid_y_m)
+  // Per frame of `markers`: the true pose of the rear axle and the true
+  // (noise-free) markers.
   std::vector<PlanarPose> T_world_body;
   std::vector<std::vector<Eigen::Vector3d>> marker_world_true_m;
-  std::vector<double> speed_mps;     // true speed of P along the heading
+  std::vector<double> speed_mps;     // true speed of the rear axle along the heading
   std::vector<double> yaw_rate_radps;
 };
 
-// The simulated truck's true marker layout (labels truck:M1, truck:M2, truck:M3).
+// The simulated truck's true marker layout (labels truck:M1, truck:M2, truck:M3),
+// its centroid at the origin (the rear axle), or at (centroid_x_m, centroid_y_m).
 RigidBody SimulatedTruckBody();
+RigidBody SimulatedTruckBody(double centroid_x_m, double centroid_y_m);
+
+// The true pose of the body point `body_point_body_m` (a point of the body frame
+// of TruckSimulation::body, e.g. its marker centroid) for the axle pose
+// T_world_axle: same heading, the point moved to the world.
+PlanarPose PoseOfBodyPoint(const PlanarPose& T_world_axle, const Eigen::Vector3d& body_point_body_m);
 
 bool SimulateTruck(const TruckSimulatorOptions& options, TruckSimulation* simulation,
                    std::string* error);
 // A drive with varied piecewise-constant commands and no occlusion, on which the
-// actuator fit is done once (as the paper did).
+// actuator fit is done once (as the paper did). The overload drives the truck of
+// `truck` (its delays, noise and marker layout; its seed, path, duration and
+// occlusions are replaced).
 bool SimulateCalibrationDrive(uint64_t seed, double duration_s, TruckSimulation* simulation,
                               std::string* error);
+bool SimulateCalibrationDrive(const TruckSimulatorOptions& truck, uint64_t seed, double duration_s,
+                              TruckSimulation* simulation, std::string* error);
 
 }  // namespace mocap
