@@ -165,5 +165,21 @@ TEST(BodySelectionTest, SelectByLabelsKeepsTheGivenOrderAndNamesTheFile) {
   EXPECT_NE(error.find("Z:M1"), std::string::npos) << error;
 }
 
+TEST(BodySelectionTest, OriginWeightsMoveTheBodyPoint) {
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"}, {{0.0, 0.0, 0.0}, {0.3, 0.0, 0.0}, {0.0, 0.3, 0.0}},
+                                    &body, &error))
+      << error;
+  RigidBody moved = body;
+  ASSERT_TRUE(ApplyOriginWeights("", &moved, &error)) << error;  // empty: unchanged
+  EXPECT_EQ(moved.marker_body_m(1), body.marker_body_m(1));
+  ASSERT_TRUE(ApplyOriginWeights("0,0.5,0.5", &moved, &error)) << error;  // P midway between b and c
+  EXPECT_NEAR((moved.marker_body_m(1) - Eigen::Vector3d(0.15, -0.15, 0.0)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((moved.marker_body_m(0) - Eigen::Vector3d(-0.15, -0.15, 0.0)).norm(), 0.0, 1e-12);
+  EXPECT_FALSE(ApplyOriginWeights("1,1,1", &moved, &error));
+  EXPECT_NE(error.find("sum to 1"), std::string::npos) << error;
+}
+
 }  // namespace
 }  // namespace mocap

@@ -151,6 +151,28 @@ TEST(RigidBodyTest, WithOriginAtTheAffineBodyPoint) {
   EXPECT_NE(error.find("sum to 1"), std::string::npos) << error;
 }
 
+TEST(RigidBodyTest, ParseOriginWeights) {
+  Eigen::VectorXd weights;
+  std::string error;
+  ASSERT_TRUE(ParseOriginWeights("0.2,0.3,0.5", 3, &weights, &error)) << error;
+  EXPECT_EQ(weights, Eigen::Vector3d(0.2, 0.3, 0.5));
+  ASSERT_TRUE(ParseOriginWeights("", 3, &weights, &error)) << error;
+  EXPECT_NEAR((weights - Eigen::Vector3d::Constant(1.0 / 3.0)).norm(), 0.0, 1e-15);
+  // Decimal rounding is accepted and scaled to sum to exactly 1 (WithOriginAt).
+  ASSERT_TRUE(ParseOriginWeights("0.3333333,0.3333333,0.3333334", 3, &weights, &error)) << error;
+  RigidBody moved;
+  EXPECT_TRUE(SimulatedTruckBody().WithOriginAt(weights, &moved, &error)) << error;
+  ASSERT_TRUE(ParseOriginWeights("1.5,-0.25,-0.25", 3, &weights, &error)) << error;  // affine, outside
+  EXPECT_FALSE(ParseOriginWeights("0.5,0.5", 3, &weights, &error));
+  EXPECT_NE(error.find("2 weights for a body of 3 markers"), std::string::npos) << error;
+  EXPECT_FALSE(ParseOriginWeights("0.5,0.6,0.1", 3, &weights, &error));
+  EXPECT_NE(error.find("must sum to 1"), std::string::npos) << error;
+  EXPECT_FALSE(ParseOriginWeights("0.5,x,0.5", 3, &weights, &error));
+  EXPECT_NE(error.find("item 2 'x' is not a finite number"), std::string::npos) << error;
+  EXPECT_FALSE(ParseOriginWeights("0.5,,0.5", 3, &weights, &error));
+  EXPECT_FALSE(ParseOriginWeights("nan,0.5,0.5", 3, &weights, &error));
+}
+
 TEST(RigidBodyTest, CalibrateRecoversTheLayoutDespiteBadFrames) {
   TruckSimulatorOptions options;
   options.seed = 7;

@@ -135,6 +135,16 @@ bool SelectBodies(const Recording& recording, const std::string& file,
   return DistinctBodies(*bodies, recording, error);
 }
 
+bool ApplyOriginWeights(const std::string& origin_weights, RigidBody* body, std::string* error) {
+  if (origin_weights.empty()) return true;
+  Eigen::VectorXd weights;
+  if (!ParseOriginWeights(origin_weights, body->num_markers(), &weights, error)) return false;
+  RigidBody moved;
+  if (!body->WithOriginAt(weights, &moved, error)) return false;
+  *body = moved;
+  return true;
+}
+
 bool SelectByLabels(const Recording& recording, const std::string& file,
                     const std::vector<std::string>& labels, Recording* selected, std::string* error) {
   std::vector<int> indices;

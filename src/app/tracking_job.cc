@@ -224,6 +224,10 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       *error = message;
       return kExitFailure;
     }
+    if (!ApplyOriginWeights(options.selection.origin_weights, &run.body, error)) {
+      *error = body_file + ": body '" + selection.name + "': --origin_weights: " + *error;
+      return kExitUsage;
+    }
     if (truck) {
       int code = 0;
       if (!SetUpTruckActuator(options, run, body_file, captures, &run.config, &code, error)) return code;
@@ -703,6 +707,11 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
                    "--layout_from=CAPTURE"
                  : "--layout_from=online: the truck model's actuator fit needs the layout first; use "
                    "--model=unicycle or a layout capture";
+    return kExitUsage;
+  }
+  if (online_layout && !options.selection.origin_weights.empty()) {
+    *error = "--origin_weights needs the layout before the run (a capture, --layout_from=FILE or "
+             "--body_def), not a layout calibrated online";
     return kExitUsage;
   }
   if (live && online_layout) return RunLiveCalibration(options, error);

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <sstream>
 #include <utility>
@@ -642,6 +643,46 @@ bool RigidBody::WithOriginAt(const Eigen::VectorXd& weights, RigidBody* moved,
   origin.z() = 0.0;  // planar bodies keep the marker heights
   *moved = *this;
   for (Eigen::Vector3d& m : moved->marker_body_m_) m -= origin;
+  return true;
+}
+
+bool ParseOriginWeights(const std::string& text, int num_markers, Eigen::VectorXd* weights,
+                        std::string* error) {
+  CHECK(weights != nullptr && error != nullptr);
+  CHECK_GT(num_markers, 0);
+  if (text.empty()) {
+    *weights = Eigen::VectorXd::Constant(num_markers, 1.0 / num_markers);
+    return true;
+  }
+  std::vector<double> values;
+  size_t begin = 0;
+  while (true) {
+    const size_t comma = text.find(',', begin);
+    const std::string item = text.substr(begin, comma == std::string::npos ? std::string::npos : comma - begin);
+    char* end = nullptr;
+    const double value = std::strtod(item.c_str(), &end);
+    if (item.empty() || end == item.c_str() || *end != '\0' || !std::isfinite(value)) {
+      *error = "origin weights '" + text + "': item " + std::to_string(values.size() + 1) + " '" + item +
+               "' is not a finite number";
+      return false;
+    }
+    values.push_back(value);
+    if (comma == std::string::npos) break;
+    begin = comma + 1;
+  }
+  if (static_cast<int>(values.size()) != num_markers) {
+    *error = "origin weights '" + text + "': " + std::to_string(values.size()) + " weights for a body of " +
+             std::to_string(num_markers) + " markers (one per marker, in the body's order)";
+    return false;
+  }
+  *weights = Eigen::Map<const Eigen::VectorXd>(values.data(), num_markers);
+  constexpr double kDecimalSumTolerance = 1e-6;
+  const double sum = weights->sum();
+  if (std::abs(sum - 1.0) > kDecimalSumTolerance) {
+    *error = "origin weights '" + text + "' must sum to 1 (a + b + c = 1), sum is " + std::to_string(sum);
+    return false;
+  }
+  *weights /= sum;
   return true;
 }
 

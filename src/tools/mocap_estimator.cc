@@ -82,6 +82,9 @@ DEFINE_string(bodies, "", "all: every body of the input, the markers grouped by 
 DEFINE_string(markers, "", "body selection: comma-separated marker labels, in this order; "
               "several bodies separated by '/' (A1,A2,A3/B1,B2,B3), named by --body_prefix=A,B "
               "(else body1, body2, ...)");
+DEFINE_string(origin_weights, "", "the body point the estimators track, P = a M1 + b M2 + c M3 as "
+              "a,b,c: one weight per marker in the body's order, summing to 1 (the paper's P; default "
+              "the layout's centroid); the truck model's kinematics hold at the rear axle");
 DEFINE_string(model, "truck", "process model: truck (the paper's; needs u_throttle,u_steering in "
               "the input), unicycle (planar, control-free: x, y, yaw, v, w) or "
               "constant_velocity_3d (spatial bodies: position, orientation, linear and angular "
@@ -302,6 +305,7 @@ int main(int argc, char** argv) {
   job.selection.body_prefix = FLAGS_body_prefix;
   job.selection.markers = FLAGS_markers;
   job.selection.bodies = FLAGS_bodies;
+  job.selection.origin_weights = FLAGS_origin_weights;
   job.layout_from = FLAGS_layout_from;
   job.body_def = FLAGS_body_def;
   job.save_body_def = FLAGS_save_body_def;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "mocap/core/recording.h"
+#include "mocap/model/rigid_body.h"
 
 namespace mocap {
 
@@ -18,6 +19,10 @@ struct BodySelectionOptions {
   std::string markers;
   // "all": every label prefix before ':' is a body; "" otherwise.
   std::string bodies;
+  // --origin_weights=a,b,c: each body's point P = a M1 + b M2 + c M3 (its layout's
+  // origin, the point the estimators track; ParseOriginWeights); empty: the
+  // layout's own origin (the centroid of a calibrated layout).
+  std::string origin_weights;
 
   bool all() const { return bodies == "all"; }
 };
@@ -38,6 +43,10 @@ struct BodySelection {
 bool SelectBodies(const Recording& recording, const std::string& file,
                   const BodySelectionOptions& options, std::vector<BodySelection>* bodies,
                   std::vector<std::string>* left_out_labels, std::string* error);
+
+// Moves the body's origin to the body point of `origin_weights` (see
+// BodySelectionOptions; empty: unchanged). False with *error on bad weights.
+bool ApplyOriginWeights(const std::string& origin_weights, RigidBody* body, std::string* error);
 
 // The markers `labels` of a recording, in that order; an error names `file`.
 bool SelectByLabels(const Recording& recording, const std::string& file,

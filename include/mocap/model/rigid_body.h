@@ -3,9 +3,12 @@
 // Body frame conventions (planar bodies, the paper's truck):
 // - the origin is the body point P. The default (every factory below) is the
 //   layout centroid; WithOriginAt() moves it to the paper's P = a M1 + b M2 + c M3
-//   (affine weights, a + b + c = 1). On the simulated truck the marker centroid
-//   lies above the rear axle, so the centroid is also the point whose velocity
-//   is along the heading, as the paper's kinematics assume.
+//   (affine weights, a + b + c = 1; --origin_weights, ParseOriginWeights). On the
+//   default simulated truck the marker centroid lies above the rear axle, so the
+//   centroid is also the point whose velocity is along the heading, as the
+//   paper's kinematics assume; where it does not (the truck simulator's
+//   marker_centroid_x_m, _y_m), the truck model is wrong at that point by the
+//   lever arm, unless the weights put P over the axle.
 // - the x axis is the heading (direction of travel) when the layout came from
 //   Calibrate() with align_x_with_motion, or from the simulator; FromDistances()
 //   puts marker 0 -> marker 1 along +x and marker 2 on the +y side.
@@ -111,6 +114,13 @@ class RigidBody {
   std::vector<std::string> labels_;
   std::vector<Eigen::Vector3d> marker_body_m_;
 };
+
+// The body point weights "a,b,c" (--origin_weights: P = a M1 + b M2 + c M3), one
+// finite number per marker, summing to 1 within 1e-6 (decimal rounding; they are
+// then scaled to sum to exactly 1, as WithOriginAt needs); empty text: the centroid
+// (1/n each). False with *error naming the item otherwise.
+bool ParseOriginWeights(const std::string& text, int num_markers, Eigen::VectorXd* weights,
+                        std::string* error);
 
 // Closed-form least-squares planar fit (FitRigidTransform<2>, proper rotation)
 // of the body's x, y to the markers seen in `frame` (frame.marker_world_m in
