@@ -8,6 +8,8 @@
 # MOCAP_RESULTS_TRIALS (default 60) the gap windows per row, MOCAP_RESULTS_HISTORY_S
 # (default 1) the seconds of capture before each gap that every method is given;
 # MOCAP_RESULTS_JOBS (default: the number of cores) how many evaluations run at once;
+# MOCAP_RESULTS_PAPER_SEEDS (default 20) the drives per paper case of the paper table and of
+# the truth-unlike-the-model table,
 # MOCAP_RESULTS_LAG_SEEDS (default 10) the drives per paper case of the lag study,
 # MOCAP_RESULTS_LAG_TRIALS (default 10) its gap windows per row on the real captures.
 # The evaluations are independent and single-threaded; the accuracy columns do not depend
@@ -34,9 +36,15 @@ specs=("Vicon.c3d --body_prefix=boite"
 lags=0,1,2,5,10,20
 lag_seeds=${MOCAP_RESULTS_LAG_SEEDS:-10}
 lag_trials=${MOCAP_RESULTS_LAG_TRIALS:-10}
-echo "paper cases..." >&2
+paper_seeds=${MOCAP_RESULTS_PAPER_SEEDS:-20}
+echo "paper cases ($paper_seeds seeds)..." >&2
 paper_load=$(cut -d' ' -f1-3 /proc/loadavg)
-"$build"/mocap_evaluate --cases=paper --plots="$figures" --quiet >"$work/paper.txt"
+paper_start_s=$(date +%s)
+"$build"/mocap_evaluate --cases=paper --seeds="$paper_seeds" --plots="$figures" --quiet >"$work/paper.txt"
+paper_elapsed_s=$(( $(date +%s) - paper_start_s ))
+echo "paper cases, truth unlike the model ($paper_seeds seeds)..." >&2
+"$build"/mocap_evaluate --cases=paper --seeds="$paper_seeds" --truth=unlike --methods=ekf,window --quiet \
+  >"$work/paper_unlike.txt"
 echo "lag study, paper cases ($lag_seeds seeds)..." >&2
 # Lags up to 20 need a window of at least 21 ticks (the default is 20).
 "$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --plots="$figures" --quiet \
@@ -99,20 +107,37 @@ fi
   echo
   echo "## The paper's seven cases (simulated truck, Table IV)"
   echo
-  echo "\`$build/mocap_evaluate --cases=paper --plots=$figures\` (seed 1, circle drive, 60 s, 10 Hz"
-  echo "ticks, actuator models fitted once on a separate calibration drive). ME = mean error,"
-  echo "MAE = mean absolute error (estimate - truth), m and rad; hidden_RMSE over the hidden"
-  echo "markers; p99_us = 99th percentile of the per-tick solve time (estimators only; the"
+  echo "\`$build/mocap_evaluate --cases=paper --seeds=$paper_seeds --plots=$figures\` ($paper_seeds circle drives"
+  echo "of 60 s per case, seeds 1..$paper_seeds, 10 Hz ticks, actuator models fitted once on a separate"
+  echo "calibration drive; $paper_elapsed_s s to make). Each cell is the mean +- 95% interval over the drives."
+  echo "ME = mean error, MAE = mean absolute error (estimate - truth), mm and mrad; hidden_RMSE over the"
+  echo "hidden markers; p99_us = 99th percentile of the per-tick solve time (estimators only; the"
   echo "reference fills are not timed; load average when the table was made: $paper_load, the"
-  echo "p99 means little above 1 on 2 cores). spline is offline (it uses frames after the gap)."
+  echo "p99 means little above 1 on 2 cores). spline is offline (it uses frames after the gap). The"
+  echo "lines after the table name, per case, the lowest RMSE_pos and hidden_RMSE and the methods"
+  echo "whose intervals overlap it: a tie."
   echo
   echo '```'
   cat "$work/paper.txt"
   echo '```'
   echo
-  echo "Figures per case N: [trajectory]($(basename $figures)/case4_trajectory.svg),"
+  echo "Figures per case N (the drive of seed 1): [trajectory]($(basename $figures)/case4_trajectory.svg),"
   echo "[x error]($(basename $figures)/case4_error_x.svg), [y error]($(basename $figures)/case4_error_y.svg),"
   echo "[yaw error]($(basename $figures)/case4_error_yaw.svg) (case 4 linked; \`caseN_*.svg\` for the others)."
+  echo
+  echo "### Truth unlike the model"
+  echo
+  echo "The same cases on a truck that differs from the estimators where they assume: transport delays"
+  echo "of 0.37 s and 0.23 s (the models' are whole ticks, fitted as 4 and 2), marker noise 1.5 mm per axis"
+  echo "(the estimators assume 1 mm), and the marker centroid, the estimators' body point P, 3 cm ahead of"
+  echo "and 1 cm left of the rear axle, where the truck model's kinematics hold. Scored against the truth"
+  echo "of P; the calibration drive is the same truck."
+  echo
+  echo "\`$build/mocap_evaluate --cases=paper --seeds=$paper_seeds --truth=unlike --methods=ekf,window\`"
+  echo
+  echo '```'
+  cat "$work/paper_unlike.txt"
+  echo '```'
   echo
   echo "## Real captures (gap protocol of REFERENCE.md)"
   echo

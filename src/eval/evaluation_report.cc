@@ -182,6 +182,7 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
                       const PaperCaseOptions& base_options, std::FILE* out, int* exit_code,
                       std::string* error);
 bool ParseLagList(const std::string& text, std::vector<int>* lags, std::string* error);
+void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, std::FILE* out);
 
 bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
               std::string* error) {
@@ -236,6 +237,17 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     }
     options.estimator.newest_frame_only = newest_frame_only;
   }
+  if (!request.truth.empty() && !ParseTruthOption(request.truth, &options.truck, error)) {
+    return Fail(2, "--truth=" + *error, exit_code, error);
+  }
+  if (!request.origin_weights.empty() &&
+      !ParseOriginWeights(request.origin_weights, SimulatedTruckBody().num_markers(), &options.origin_weights,
+                          error)) {
+    return Fail(2, "--origin_weights: " + *error, exit_code, error);
+  }
+  if (request.seeds < 1 || request.seeds > 1000) {
+    return Fail(2, "--seeds must be in [1, 1000], got " + std::to_string(request.seeds), exit_code, error);
+  }
   if (!options.IsValid(error)) return Fail(2, *error, exit_code, error);
   if (request.format != "table" && request.format != "csv") {
     return Fail(2, "--format='" + request.format + "': expected table or csv", exit_code, error);
@@ -247,6 +259,28 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   if (!request.lags.empty()) return RunPaperLagStudy(request, cases, options, out, exit_code, error);
   TruckActuatorModel actuator;
   if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
+  if (request.seeds > 1) {
+    PaperSeedCallbacks callbacks;
+    if (request.progress) {
+      callbacks.progress = [&](int done, int total, int case_number, uint64_t seed) {
+        std::fprintf(stderr, "\rmocap_evaluate: paper cases, run %d of %d (case %d, seed %llu)", done + 1, total,
+                     case_number, static_cast<unsigned long long>(seed));
+      };
+    }
+    if (!request.plots_dir.empty()) {  // the figures of the first drive
+      callbacks.on_result = [&](const PaperCaseResult& result, uint64_t seed, std::string* plot_error) {
+        return seed != request.seed || WritePaperPlots(result, request.plots_dir, plot_error);
+      };
+    }
+    PaperSeedRuns runs;
+    if (!RunPaperCasesOverSeeds(cases, options, request.seeds, actuator, methods, callbacks, &runs, error)) {
+      return Fail(1, *error, exit_code, error);
+    }
+    if (request.progress) std::fprintf(stderr, "\n");
+    PrintPaperSeedTable(runs, request.format, out);
+    *exit_code = 0;
+    return true;
+  }
   std::vector<PaperCaseResult> results;
   for (size_t i = 0; i < cases.size(); ++i) {
     if (request.progress) {
@@ -311,6 +345,111 @@ std::string FormatInterval(const MeanInterval& value, double scale) {
   return text;
 }
 
+// The paper table over many drives: each cell the mean and 95% interval over
+// the drives (overruns summed); then, per case, the lowest RMSE_pos and
+// hidden_RMSE and the methods tied with it (intervals that overlap).
+void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, std::FILE* out) {
+  struct Column {
+    const char* csv_name;  // without the unit
+    const char* csv_unit;
+    const char* table_name;
+    double table_scale;
+    double (*value)(const PaperCaseMetrics&);
+  };
+  const std::vector<Column> columns = {
+      {"mean_err_x", "_m", "ME_x_mm", 1e3, [](const PaperCaseMetrics& m) { return m.mean_err_x_m; }},
+      {"mean_err_y", "_m", "ME_y_mm", 1e3, [](const PaperCaseMetrics& m) { return m.mean_err_y_m; }},
+      {"mean_err_yaw", "_rad", "ME_yaw_mrad", 1e3, [](const PaperCaseMetrics& m) { return m.mean_err_yaw_rad; }},
+      {"mean_abs_err_x", "_m", "MAE_x_mm", 1e3, [](const PaperCaseMetrics& m) { return m.mean_abs_err_x_m; }},
+      {"mean_abs_err_y", "_m", "MAE_y_mm", 1e3, [](const PaperCaseMetrics& m) { return m.mean_abs_err_y_m; }},
+      {"mean_abs_err_yaw", "_rad", "MAE_yaw_mrad", 1e3,
+       [](const PaperCaseMetrics& m) { return m.mean_abs_err_yaw_rad; }},
+      {"rmse_pos", "_m", "RMSE_pos_mm", 1e3, [](const PaperCaseMetrics& m) { return m.rmse_pos_m; }},
+      {"hidden_marker_rmse", "_m", "hidden_RMSE_mm", 1e3,
+       [](const PaperCaseMetrics& m) { return m.hidden_marker_rmse_m; }},
+      {"p99_solve", "_us", "p99_us", 1.0, [](const PaperCaseMetrics& m) { return m.p99_solve_us; }},
+  };
+  auto interval = [&](size_t c, size_t m, const Column& column) {
+    std::vector<double> samples;
+    for (const PaperCaseMetrics& metrics : runs.metrics[c][m]) samples.push_back(column.value(metrics));
+    return MeanWithInterval95(samples);
+  };
+  auto overruns = [&](size_t c, size_t m) {
+    int total = 0;
+    for (int n : runs.overruns[c][m]) total += n;
+    return total;
+  };
+  const unsigned long long first = runs.first_seed, last = runs.first_seed + runs.seeds - 1;
+  if (format == "csv") {
+    std::fprintf(out, "case,method,offline,seeds");
+    for (const Column& column : columns) std::fprintf(out, ",%s%s,%s_ci95%s", column.csv_name, column.csv_unit,
+                                                      column.csv_name, column.csv_unit);
+    std::fprintf(out, ",overruns\n");
+    for (size_t c = 0; c < runs.cases.size(); ++c) {
+      for (size_t m = 0; m < runs.methods.size(); ++m) {
+        std::fprintf(out, "%d,%s,%d,%d", runs.cases[c], runs.methods[m].c_str(), runs.offline[m] ? 1 : 0,
+                     runs.seeds);
+        for (const Column& column : columns) {
+          const MeanInterval value = interval(c, m, column);
+          std::fprintf(out, ",%.9g,%.9g", value.mean, value.half_width_95);
+        }
+        std::fprintf(out, ",%d\n", overruns(c, m));
+      }
+    }
+    return;
+  }
+  std::fprintf(out,
+               "Paper cases (simulated truck, Table IV layout) over %d drives per case (seeds %llu..%llu): "
+               "mean +- 95%% interval over the drives. Errors = estimate - truth, mm and mrad; solve time "
+               "per tick, us; overruns summed over the drives.\n",
+               runs.seeds, first, last);
+  std::fprintf(out, "%-4s %-20s", "case", "method");
+  for (const Column& column : columns) std::fprintf(out, " %16s", column.table_name);
+  std::fprintf(out, " %8s\n", "overruns");
+  for (size_t c = 0; c < runs.cases.size(); ++c) {
+    for (size_t m = 0; m < runs.methods.size(); ++m) {
+      std::fprintf(out, "%-4d %-20s", runs.cases[c], MethodLabel(runs.methods[m], runs.offline[m]).c_str());
+      for (const Column& column : columns) {
+        std::fprintf(out, " %16s", FormatInterval(interval(c, m, column), column.table_scale).c_str());
+      }
+      std::fprintf(out, " %8d\n", overruns(c, m));
+    }
+  }
+  std::fprintf(out, "\nLowest mean per case; the methods whose 95%% intervals overlap it are tied with it.\n");
+  for (size_t c = 0; c < runs.cases.size(); ++c) {
+    std::string line = "case " + std::to_string(runs.cases[c]) + ":";
+    for (size_t k : {size_t{6}, size_t{7}}) {  // RMSE_pos, hidden_RMSE
+      const Column& column = columns[k];
+      int best = -1;
+      std::vector<MeanInterval> values;
+      for (size_t m = 0; m < runs.methods.size(); ++m) {
+        values.push_back(interval(c, m, column));
+        if (std::isfinite(values[m].mean) && (best < 0 || values[m].mean < values[best].mean)) {
+          best = static_cast<int>(m);
+        }
+      }
+      line += std::string("  ") + column.table_name + " ";
+      if (best < 0) {
+        line += "nan;";
+        continue;
+      }
+      line += MethodLabel(runs.methods[best], runs.offline[best]) + " " +
+              FormatInterval(values[best], column.table_scale);
+      std::string ties;
+      const double best_high = values[best].mean + (std::isfinite(values[best].half_width_95)
+                                                        ? values[best].half_width_95 : 0.0);
+      for (size_t m = 0; m < runs.methods.size(); ++m) {
+        if (static_cast<int>(m) == best || !std::isfinite(values[m].mean)) continue;
+        const double low = values[m].mean - (std::isfinite(values[m].half_width_95) ? values[m].half_width_95 : 0.0);
+        if (low <= best_high) ties += (ties.empty() ? "" : ", ") + MethodLabel(runs.methods[m], runs.offline[m]);
+      }
+      line += ties.empty() ? ";" : " (tie: " + ties + ");";
+    }
+    line.pop_back();
+    std::fprintf(out, "%s\n", line.c_str());
+  }
+}
+
 // Accuracy against lag on the paper cases: per case, mode and lag, the
 // position RMSE and the hidden-marker RMSE over `seeds` drives, mean and 95%
 // interval; a figure of both against the lag, averaged over the cases with
@@ -320,9 +459,6 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
                       std::string* error) {
   std::vector<int> lags;
   if (!ParseLagList(request.lags, &lags, error)) return Fail(2, *error, exit_code, error);
-  if (request.seeds < 1 || request.seeds > 1000) {
-    return Fail(2, "--seeds must be in [1, 1000], got " + std::to_string(request.seeds), exit_code, error);
-  }
   const int max_lag = *std::max_element(lags.begin(), lags.end());
   PaperCaseOptions options = base_options;
   if (options.estimator.window.window_ticks <= max_lag) {
@@ -338,32 +474,33 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
   }
   TruckActuatorModel actuator;
   if (!FitPaperActuatorModel(options, &actuator, error)) return Fail(1, *error, exit_code, error);
+  PaperSeedCallbacks callbacks;
+  if (request.progress) {
+    callbacks.progress = [](int done, int total, int case_number, uint64_t seed) {
+      std::fprintf(stderr, "\rmocap_evaluate: lag study, run %d of %d (case %d, seed %llu)", done + 1, total,
+                   case_number, static_cast<unsigned long long>(seed));
+    };
+  }
+  PaperSeedRuns runs;
+  if (!RunPaperCasesOverSeeds(cases, options, request.seeds, actuator, methods, callbacks, &runs, error)) {
+    return Fail(1, *error, exit_code, error);
+  }
+  if (request.progress) std::fprintf(stderr, "\n");
   // [case][method] -> per-seed samples.
   std::map<int, std::vector<std::vector<double>>> position, seen, hidden;
-  for (int c : cases) {
+  for (size_t ci = 0; ci < cases.size(); ++ci) {
+    const int c = cases[ci];
     position[c].assign(methods.size(), {});
     seen[c].assign(methods.size(), {});
     hidden[c].assign(methods.size(), {});
-  }
-  const int runs = static_cast<int>(cases.size()) * request.seeds;
-  int done = 0;
-  for (int s = 0; s < request.seeds; ++s) {
-    options.seed = request.seed + static_cast<uint64_t>(s);
-    for (int c : cases) {
-      if (request.progress) {
-        std::fprintf(stderr, "\rmocap_evaluate: lag study, run %d of %d (case %d, seed %llu)", ++done, runs, c,
-                     static_cast<unsigned long long>(options.seed));
-      }
-      PaperCaseResult result;
-      if (!RunPaperCase(c, options, actuator, methods, &result, error)) return Fail(1, *error, exit_code, error);
-      for (size_t i = 0; i < methods.size(); ++i) {
-        position[c][i].push_back(result.runs[i].metrics.rmse_pos_m);
-        seen[c][i].push_back(result.runs[i].metrics.rmse_pos_seen_m);
-        hidden[c][i].push_back(result.runs[i].metrics.hidden_marker_rmse_m);
+    for (size_t i = 0; i < methods.size(); ++i) {
+      for (const PaperCaseMetrics& metrics : runs.metrics[ci][i]) {
+        position[c][i].push_back(metrics.rmse_pos_m);
+        seen[c][i].push_back(metrics.rmse_pos_seen_m);
+        hidden[c][i].push_back(metrics.hidden_marker_rmse_m);
       }
     }
   }
-  if (request.progress) std::fprintf(stderr, "\n");
   const double tick_s = 1.0 / options.estimator.rate_hz;
   const std::string frames = request.frames.empty() ? "default" : request.frames;
   if (request.format == "csv") {
@@ -737,6 +874,10 @@ bool RunEvaluation(const EvaluationRequest& request, std::FILE* out, int* exit_c
     return Fail(2, "give exactly one of --cases=paper (simulated truck) or --input=FILE (real "
                    "capture); see --help",
                 exit_code, error);
+  }
+  if (request.cases.empty() && ((!request.truth.empty() && request.truth != "model") ||
+                                 !request.origin_weights.empty())) {
+    return Fail(2, "--truth and --origin_weights apply to the simulated cases (--cases) only", exit_code, error);
   }
   return request.cases.empty() ? RunRealCapture(request, out, exit_code, error)
                                : RunPaper(request, out, exit_code, error);

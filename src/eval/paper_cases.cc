@@ -58,11 +58,27 @@ void AddPoseSample(const PlanarPose& estimate, const PlanarPose& truth, double t
   run->truth.push_back(truth);
 }
 
+// The estimators' layout: the true one with its origin at the body point of
+// the weights (empty: the centroid).
+bool EstimatorBody(const RigidBody& true_body, const Eigen::VectorXd& origin_weights, RigidBody* body,
+                   std::string* error) {
+  const Eigen::VectorXd weights = origin_weights.size() == 0
+                                      ? Eigen::VectorXd::Constant(true_body.num_markers(),
+                                                                  1.0 / true_body.num_markers())
+                                      : origin_weights;
+  if (!true_body.WithOriginAt(weights, body, error)) {
+    *error = "origin weights: " + *error;
+    return false;
+  }
+  return true;
+}
+
 bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& options,
-                        const TruckActuatorModel& actuator, const TruckSimulation& sim,
+                        const TruckActuatorModel& actuator, const PaperCaseResult& result,
                         PaperMethodRun* run, std::string* error) {
+  const TruckSimulation& sim = result.simulation;
   const EstimatorConfig config = ConfigFor(method, options.estimator, actuator);
-  std::unique_ptr<Estimator> estimator = CreateEstimator(config, sim.body, error);
+  std::unique_ptr<Estimator> estimator = CreateEstimator(config, result.estimator_body, error);
   if (estimator == nullptr) return false;
   OfflineRunOptions run_options;
   run_options.rate_hz = config.rate_hz;
@@ -75,7 +91,7 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
     const int f = TruthFrameAt(sim, estimate.time_s);
     if (f < 0) continue;
     PlanarPose pose{estimate.position_world_m.x(), estimate.position_world_m.y(), estimate.yaw_rad};
-    AddPoseSample(pose, sim.T_world_body[f], estimate.time_s, AllSeen(sim.markers, f),
+    AddPoseSample(pose, result.T_world_point[f], estimate.time_s, AllSeen(sim.markers, f),
                   &accumulator, run);
     const bool has_cov = estimate.covariance_valid && estimate.pose_covariance.rows() >= 3;
     run->stddev_x_m.push_back(has_cov ? std::sqrt(estimate.pose_covariance(0, 0)) : kNaN);
@@ -94,7 +110,8 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
 }
 
 bool RunReferenceMethod(const std::string& method, const PaperCaseOptions& options,
-                        const TruckSimulation& sim, PaperMethodRun* run, std::string* error) {
+                        const PaperCaseResult& result, PaperMethodRun* run, std::string* error) {
+  const TruckSimulation& sim = result.simulation;
   const Recording& markers = sim.markers;
   HiddenMask hidden(markers.num_frames(), markers.num_markers());
   for (int f = 0; f < markers.num_frames(); ++f) {
@@ -127,8 +144,8 @@ bool RunReferenceMethod(const std::string& method, const PaperCaseOptions& optio
     Frame frame = filled.FrameAt(f);
     PlanarPose pose;
     std::string fit_error;
-    if (!FitPlanarPose(sim.body, frame, &pose, &fit_error)) continue;  // nothing filled yet
-    AddPoseSample(pose, sim.T_world_body[f], markers.time_s(f), AllSeen(sim.markers, f),
+    if (!FitPlanarPose(result.estimator_body, frame, &pose, &fit_error)) continue;  // nothing filled yet
+    AddPoseSample(pose, result.T_world_point[f], markers.time_s(f), AllSeen(sim.markers, f),
                   &accumulator, run);
     run->stddev_x_m.push_back(kNaN);
     run->stddev_y_m.push_back(kNaN);
@@ -156,6 +173,30 @@ bool PaperCaseOptions::IsValid(std::string* error) const {
     return false;
   }
   return estimator.IsValid(error);
+}
+
+TruckSimulatorOptions TruthUnlikeTheModel() {
+  TruckSimulatorOptions truck;
+  truck.throttle_delay_s = 0.37;
+  truck.steering_delay_s = 0.23;
+  truck.marker_noise_m = 0.0015;
+  truck.marker_centroid_x_m = 0.03;
+  truck.marker_centroid_y_m = 0.01;
+  return truck;
+}
+
+bool ParseTruthOption(const std::string& text, TruckSimulatorOptions* truck, std::string* error) {
+  if (text == "model") {
+    *truck = TruckSimulatorOptions();
+  } else if (text == "unlike") {
+    *truck = TruthUnlikeTheModel();
+  } else {
+    *error = "'" + text + "': expected model (the truck as the estimators assume it) or unlike "
+             "(delays 0.37 s / 0.23 s, noise 1.5 mm, the marker centroid 3 cm ahead of and 1 cm "
+             "left of the rear axle)";
+    return false;
+  }
+  return true;
 }
 
 const std::vector<std::string>& PaperCaseMethodNames() {
@@ -199,13 +240,15 @@ bool ParseLaggedMethod(const std::string& method, std::string* base, int* lag_ti
 bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* model,
                            std::string* error) {
   TruckSimulation calibration;
-  if (!SimulateCalibrationDrive(options.calibration_seed, options.calibration_duration_s,
+  if (!SimulateCalibrationDrive(options.truck, options.calibration_seed, options.calibration_duration_s,
                                 &calibration, error)) {
     return false;
   }
+  // Fitted at the estimators' body point, which is what they will track.
+  RigidBody body;
+  if (!EstimatorBody(calibration.body, options.origin_weights, &body, error)) return false;
   ActuatorFitResult fit;
-  if (!FitTruckActuatorModel(calibration.markers, calibration.body, ActuatorFitOptions(), &fit,
-                             error)) {
+  if (!FitTruckActuatorModel(calibration.markers, body, ActuatorFitOptions(), &fit, error)) {
     return false;
   }
   *model = fit.model;
@@ -227,7 +270,7 @@ bool RunPaperCase(int case_number, const PaperCaseOptions& options,
       return false;
     }
   }
-  TruckSimulatorOptions sim_options;
+  TruckSimulatorOptions sim_options = options.truck;
   sim_options.seed = options.seed;
   sim_options.path = options.path;
   if (!OcclusionCase(case_number, &sim_options.occlusions, error)) return false;
@@ -237,6 +280,13 @@ bool RunPaperCase(int case_number, const PaperCaseOptions& options,
   result->case_number = case_number;
   if (!SimulateTruck(sim_options, &result->simulation, error)) return false;
   const TruckSimulation& sim = result->simulation;
+  if (!EstimatorBody(sim.body, options.origin_weights, &result->estimator_body, error)) return false;
+  // The body point in the true (rear-axle) frame: where the estimator body's origin is.
+  const Eigen::Vector3d point_body_m = sim.body.marker_body_m(0) - result->estimator_body.marker_body_m(0);
+  result->T_world_point.reserve(sim.T_world_body.size());
+  for (const PlanarPose& axle : sim.T_world_body) {
+    result->T_world_point.push_back(PoseOfBodyPoint(axle, point_body_m));
+  }
 
   // Occluded spans: runs of frames with any marker hidden.
   const Recording& markers = sim.markers;
@@ -256,13 +306,49 @@ bool RunPaperCase(int case_number, const PaperCaseOptions& options,
     run.method = method;
     run.offline = IsOfflineMethod(method);
     const bool ok = IsEstimatorMethod(method)
-                        ? RunEstimatorMethod(method, options, actuator, sim, &run, error)
-                        : RunReferenceMethod(method, options, sim, &run, error);
+                        ? RunEstimatorMethod(method, options, actuator, *result, &run, error)
+                        : RunReferenceMethod(method, options, *result, &run, error);
     if (!ok) {
       *error = "case " + std::to_string(case_number) + ", method " + method + ": " + *error;
       return false;
     }
     result->runs.push_back(std::move(run));
+  }
+  return true;
+}
+
+bool RunPaperCasesOverSeeds(const std::vector<int>& cases, const PaperCaseOptions& options, int seeds,
+                            const TruckActuatorModel& actuator, const std::vector<std::string>& methods,
+                            const PaperSeedCallbacks& callbacks, PaperSeedRuns* runs, std::string* error) {
+  CHECK(runs != nullptr && error != nullptr);
+  if (seeds < 1) {
+    *error = "the number of seeds must be >= 1, got " + std::to_string(seeds);
+    return false;
+  }
+  *runs = PaperSeedRuns();
+  runs->cases = cases;
+  runs->methods = methods;
+  for (const std::string& method : methods) runs->offline.push_back(IsOfflineMethod(method));
+  runs->first_seed = options.seed;
+  runs->seeds = seeds;
+  runs->metrics.assign(cases.size(), std::vector<std::vector<PaperCaseMetrics>>(methods.size()));
+  runs->overruns.assign(cases.size(), std::vector<std::vector<int>>(methods.size()));
+  PaperCaseOptions seed_options = options;
+  const int total = static_cast<int>(cases.size()) * seeds;
+  int done = 0;
+  for (int s = 0; s < seeds; ++s) {
+    seed_options.seed = options.seed + static_cast<uint64_t>(s);
+    for (size_t c = 0; c < cases.size(); ++c) {
+      if (callbacks.progress) callbacks.progress(done, total, cases[c], seed_options.seed);
+      ++done;
+      PaperCaseResult result;
+      if (!RunPaperCase(cases[c], seed_options, actuator, methods, &result, error)) return false;
+      if (callbacks.on_result && !callbacks.on_result(result, seed_options.seed, error)) return false;
+      for (size_t m = 0; m < methods.size(); ++m) {
+        runs->metrics[c][m].push_back(result.runs[m].metrics);
+        runs->overruns[c][m].push_back(result.runs[m].overruns);
+      }
+    }
   }
   return true;
 }

@@ -46,8 +46,16 @@ DEFINE_string(lags, "", "lag study: comma-separated lags in ticks (for example 0
               "estimators' lagged estimates (--lag_ticks) at each lag, instead of --methods; on "
               "--input a tick is a frame and each trial gets as many frames after its window as "
               "the longest lag");
-DEFINE_int32(seeds, 1, "--cases with --lags: drives per case (seeds --seed .. --seed + N - 1), "
-             "reported as mean and 95% interval");
+DEFINE_int32(seeds, 1, "--cases: drives per case (seeds --seed .. --seed + N - 1); above 1 every "
+             "cell of the paper table (and of --lags) is the mean and 95% interval over the drives, "
+             "and the table ends with the best method per case and the methods tied with it");
+DEFINE_string(truth, "model", "--cases: the simulated truck: model (as the estimators assume it) or "
+              "unlike (transport delays 0.37 s and 0.23 s instead of whole ticks, marker noise 1.5 mm "
+              "while the estimators assume 1 mm, the marker centroid 3 cm ahead of and 1 cm left of "
+              "the rear axle)");
+DEFINE_string(origin_weights, "", "--cases: the estimators' body point P = a M1 + b M2 + c M3 as "
+              "a,b,c (summing to 1; default the marker centroid, 1/3 each); scored against the truth "
+              "of that point");
 DEFINE_bool(quiet, false, "no progress on stderr");
 
 int main(int argc, char** argv) {
@@ -67,6 +75,9 @@ int main(int argc, char** argv) {
       "  mocap_evaluate --cases=paper --lags=0,1,2,5,10,20 --seeds=10 [--plots=DIR]\n"
       "      accuracy against lag: position and hidden-marker RMSE of ekf and window at each\n"
       "      lag (mean and 95% interval over the seeds; figures lag_*_rmse.svg).\n"
+      "  mocap_evaluate --cases=paper --seeds=20 [--truth=unlike] [--methods=ekf,window]\n"
+      "      the paper table over 20 drives per case, each cell mean +- 95% interval; with\n"
+      "      --truth=unlike on a truck that differs from the estimators' model.\n"
       "spline uses frames after the gap (offline) and is marked so in every table, as are\n"
       "ekf_smoothed and window_smoothed: the estimator run forward and over the time-reversed\n"
       "capture, fused frame by frame (two-filter smoother), given the same frames as spline,\n"
@@ -105,6 +116,8 @@ int main(int argc, char** argv) {
   request.frames = FLAGS_frames;
   request.lags = FLAGS_lags;
   request.seeds = FLAGS_seeds;
+  request.truth = FLAGS_truth;
+  request.origin_weights = FLAGS_origin_weights;
   request.progress = !FLAGS_quiet;
   std::string error;
   int exit_code = 0;

@@ -34,7 +34,15 @@ struct EvaluationRequest {
   // (--lag_ticks) at each lag instead of the methods; with --cases over
   // `seeds` drives (seeds seed .. seed + seeds - 1, mean and 95% interval).
   std::string lags;
+  // --cases: drives per case (seeds seed .. seed + seeds - 1); above 1 the paper
+  // table gives each cell as the mean and 95% interval over the drives.
   int seeds = 1;
+  // --cases: the simulated truck: "model" (or empty; as the estimators assume
+  // it) or "unlike" (TruthUnlikeTheModel() of paper_cases.h).
+  std::string truth;
+  // --cases: the estimators' body point P = a M1 + b M2 + c M3 as "a,b,c"
+  // (ParseOriginWeights; empty: the centroid).
+  std::string origin_weights;
   bool progress = true;     // progress on stderr
 };
 

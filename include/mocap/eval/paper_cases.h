@@ -15,8 +15,11 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/eval/metrics.h"
@@ -33,9 +36,26 @@ struct PaperCaseOptions {
   // Base configuration of the estimator methods (model truck, 10 Hz ticks);
   // its actuator model is replaced by the fitted one.
   EstimatorConfig estimator;
+  // The simulated truck (the truth) of the cases and of the calibration drive;
+  // its seed, path, occlusions and duration are set per case (the duration at
+  // least its own). The default shares the estimators' assumptions;
+  // TruthUnlikeTheModel() does not.
+  TruckSimulatorOptions truck;
+  // The estimators' body point P = sum_i w_i M_i (the paper's a, b, c; empty: the
+  // marker centroid). Every method is scored against the truth of that point.
+  Eigen::VectorXd origin_weights;
 
   bool IsValid(std::string* error) const;
 };
+
+// The truck unlike the estimators' model (mocap_evaluate --truth=unlike):
+// transport delays of 0.37 s and 0.23 s (the model's are whole 0.1 s ticks),
+// marker noise 1.5 mm per axis (the estimators assume 1 mm), and the marker
+// centroid 3 cm ahead of and 1 cm left of the rear axle (the model's kinematics
+// hold at the axle; the estimators' default body point is the centroid).
+TruckSimulatorOptions TruthUnlikeTheModel();
+// "model" (the default truck) or "unlike" (TruthUnlikeTheModel()).
+bool ParseTruthOption(const std::string& text, TruckSimulatorOptions* truck, std::string* error);
 
 // The method names RunPaperCase accepts, in table order.
 const std::vector<std::string>& PaperCaseMethodNames();
@@ -62,6 +82,11 @@ struct PaperMethodRun {
 struct PaperCaseResult {
   int case_number = 0;
   TruckSimulation simulation;
+  // The layout the methods are given: the true layout with its origin at the
+  // body point of the options (origin_weights), and that point's true pose per
+  // frame of the simulation (what the pose errors are measured against).
+  RigidBody estimator_body;
+  std::vector<PlanarPose> T_world_point;
   std::vector<PaperMethodRun> runs;
   // Occluded spans (at least one marker hidden) in seconds, for the plots.
   std::vector<std::pair<double, double>> occluded_spans_s;
@@ -76,5 +101,27 @@ bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* 
 bool RunPaperCase(int case_number, const PaperCaseOptions& options,
                   const TruckActuatorModel& actuator, const std::vector<std::string>& methods,
                   PaperCaseResult* result, std::string* error);
+
+// The cases over many drives: seeds options.seed .. options.seed + seeds - 1,
+// one actuator fit for all. metrics[c][m][s] and overruns[c][m][s] are case
+// cases[c], method methods[m], drive s.
+struct PaperSeedRuns {
+  std::vector<int> cases;
+  std::vector<std::string> methods;
+  std::vector<bool> offline;  // per method
+  uint64_t first_seed = 1;
+  int seeds = 0;
+  std::vector<std::vector<std::vector<PaperCaseMetrics>>> metrics;
+  std::vector<std::vector<std::vector<int>>> overruns;
+};
+struct PaperSeedCallbacks {
+  // Before each run (may be empty): runs done so far, of `total`.
+  std::function<void(int done, int total, int case_number, uint64_t seed)> progress;
+  // After each run, with its series (may be empty; false stops with *error).
+  std::function<bool(const PaperCaseResult& result, uint64_t seed, std::string* error)> on_result;
+};
+bool RunPaperCasesOverSeeds(const std::vector<int>& cases, const PaperCaseOptions& options, int seeds,
+                            const TruckActuatorModel& actuator, const std::vector<std::string>& methods,
+                            const PaperSeedCallbacks& callbacks, PaperSeedRuns* runs, std::string* error);
 
 }  // namespace mocap
