@@ -12,7 +12,9 @@
 # the truth-unlike-the-model table,
 # MOCAP_RESULTS_LAG_SEEDS (default 10) the drives per paper case of the lag study,
 # MOCAP_RESULTS_LAG_TRIALS (default 10) its gap windows per row on the real captures;
-# MOCAP_RESULTS_NEES_SEEDS (default 20) the drives per case of the NEES study.
+# MOCAP_RESULTS_NEES_SEEDS (default 20) the drives per case of the NEES study;
+# MOCAP_RESULTS_FAULT_SEEDS (default 3) and MOCAP_RESULTS_FAULT_TRIALS (default 6) the
+# simulated drives and the faults of each kind per drive or capture of the fault study.
 # The evaluations are independent and single-threaded; the accuracy columns do not depend
 # on the load (offline ticks are bounded by iterations, not wall time), the p99 solve
 # times of the paper table do: it runs first, alone.
@@ -104,6 +106,38 @@ if [ -d "$data_dir" ]; then
   done
 fi
 
+# ---- Bad markers: the fault study (issue 13).
+# MOCAP_RESULTS_FAULT_SEEDS (default 3) simulated drives, MOCAP_RESULTS_FAULT_TRIALS
+# (default 6) faults of each kind per drive or capture. The captures must hold a
+# 1 s swap with 1 s either side (Qualisys.c3d, 1.7 s, does not).
+fault_seeds=${MOCAP_RESULTS_FAULT_SEEDS:-3}
+fault_trials=${MOCAP_RESULTS_FAULT_TRIALS:-6}
+faults=swap,ghost,jump,reacquire
+fault_specs=("Vicon.c3d --body_prefix=boite"
+             "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3")
+echo "fault study: simulated paper drive ($fault_seeds seeds, $fault_trials trials)..." >&2
+"$build"/mocap_evaluate --faults=$faults --seeds="$fault_seeds" --fault_trials="$fault_trials" \
+  --quiet >"$work/faults_sim.txt"
+if [ -d "$data_dir" ]; then
+  for i in "${!fault_specs[@]}"; do
+    spec=${fault_specs[$i]}
+    file=${spec%% *}
+    selection=${spec#* }
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 1; done
+    echo "fault study: $file $selection ($fault_trials trials)..." >&2
+    # shellcheck disable=SC2086
+    ( "$build"/mocap_evaluate --faults=$faults --input="$data_dir/$file" $selection \
+        --fault_trials="$fault_trials" --quiet >"$work/faults_real$i.txt" 2>"$work/faults_real$i.err" \
+      || echo $? >"$work/faults_real$i.failed" ) &
+  done
+  wait
+  for i in "${!fault_specs[@]}"; do
+    if [ -f "$work/faults_real$i.failed" ]; then
+      cat "$work/faults_real$i.err" >&2
+      exit 1
+    fi
+  done
+fi
 {
   echo "# Results"
   echo
@@ -259,46 +293,6 @@ fi
     echo '```'
     echo
   done
-  if [ -f docs/results_discussion.md ]; then
-    echo
-    cat docs/results_discussion.md
-  fi
-} > "$out.tmp"
-mv "$out.tmp" "$out"
-
-# ---- Bad markers: the fault study (issue 13), appended to $out.
-# MOCAP_RESULTS_FAULT_SEEDS (default 3) simulated drives, MOCAP_RESULTS_FAULT_TRIALS
-# (default 6) faults of each kind per drive or capture. The captures must hold a
-# 1 s swap with 1 s either side (Qualisys.c3d, 1.7 s, does not).
-fault_seeds=${MOCAP_RESULTS_FAULT_SEEDS:-3}
-fault_trials=${MOCAP_RESULTS_FAULT_TRIALS:-6}
-faults=swap,ghost,jump,reacquire
-fault_specs=("Vicon.c3d --body_prefix=boite"
-             "kinematics_racing_propulsion.c3d --markers=Head1,Head2,Head3")
-echo "fault study: simulated paper drive ($fault_seeds seeds, $fault_trials trials)..." >&2
-"$build"/mocap_evaluate --faults=$faults --seeds="$fault_seeds" --fault_trials="$fault_trials" \
-  --quiet >"$work/faults_sim.txt"
-if [ -d "$data_dir" ]; then
-  for i in "${!fault_specs[@]}"; do
-    spec=${fault_specs[$i]}
-    file=${spec%% *}
-    selection=${spec#* }
-    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do sleep 1; done
-    echo "fault study: $file $selection ($fault_trials trials)..." >&2
-    # shellcheck disable=SC2086
-    ( "$build"/mocap_evaluate --faults=$faults --input="$data_dir/$file" $selection \
-        --fault_trials="$fault_trials" --quiet >"$work/faults_real$i.txt" 2>"$work/faults_real$i.err" \
-      || echo $? >"$work/faults_real$i.failed" ) &
-  done
-  wait
-  for i in "${!fault_specs[@]}"; do
-    if [ -f "$work/faults_real$i.failed" ]; then
-      cat "$work/faults_real$i.err" >&2
-      exit 1
-    fi
-  done
-fi
-{
   echo
   echo "## Bad markers: the fault study"
   echo
@@ -323,5 +317,11 @@ fi
       echo
     done
   fi
-} >>"$out"
+  if [ -f docs/results_discussion.md ]; then
+    echo
+    cat docs/results_discussion.md
+  fi
+} > "$out.tmp"
+mv "$out.tmp" "$out"
+
 echo "wrote $out and $figures/"

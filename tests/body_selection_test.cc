@@ -172,13 +172,24 @@ TEST(BodySelectionTest, OriginWeightsMoveTheBodyPoint) {
                                     &body, &error))
       << error;
   RigidBody moved = body;
-  ASSERT_TRUE(ApplyOriginWeights("", &moved, &error)) << error;  // empty: unchanged
+  ASSERT_TRUE(ApplyOriginWeights("", /*planar=*/true, &moved, &error)) << error;  // empty: unchanged
   EXPECT_EQ(moved.marker_body_m(1), body.marker_body_m(1));
-  ASSERT_TRUE(ApplyOriginWeights("0,0.5,0.5", &moved, &error)) << error;  // P midway between b and c
+  ASSERT_TRUE(ApplyOriginWeights("0,0.5,0.5", /*planar=*/true, &moved, &error)) << error;  // P midway between b and c
   EXPECT_NEAR((moved.marker_body_m(1) - Eigen::Vector3d(0.15, -0.15, 0.0)).norm(), 0.0, 1e-12);
   EXPECT_NEAR((moved.marker_body_m(0) - Eigen::Vector3d(-0.15, -0.15, 0.0)).norm(), 0.0, 1e-12);
-  EXPECT_FALSE(ApplyOriginWeights("1,1,1", &moved, &error));
+  EXPECT_FALSE(ApplyOriginWeights("1,1,1", true, &moved, &error));
   EXPECT_NE(error.find("sum to 1"), std::string::npos) << error;
+  // A spatial body: P in 3D, heights included (planar: only under it).
+  RigidBody raised;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c"}, {{0.0, 0.0, 0.1}, {0.3, 0.0, 0.0}, {0.0, 0.3, 0.0}},
+                                    &raised, &error))
+      << error;
+  moved = raised;
+  ASSERT_TRUE(ApplyOriginWeights("1,0,0", /*planar=*/false, &moved, &error)) << error;
+  EXPECT_NEAR(moved.marker_body_m(0).norm(), 0.0, 1e-15);
+  moved = raised;
+  ASSERT_TRUE(ApplyOriginWeights("1,0,0", /*planar=*/true, &moved, &error)) << error;
+  EXPECT_NEAR((moved.marker_body_m(0) - Eigen::Vector3d(0.0, 0.0, 0.1)).norm(), 0.0, 1e-15);
 }
 
 }  // namespace

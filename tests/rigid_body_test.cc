@@ -144,10 +144,20 @@ TEST(RigidBodyTest, WithOriginAtTheAffineBodyPoint) {
   const RigidBody body = SimulatedTruckBody();
   RigidBody moved;
   std::string error;
-  ASSERT_TRUE(body.WithOriginAt(Eigen::Vector3d(1.0, 0.0, 0.0), &moved, &error)) << error;
-  EXPECT_NEAR(moved.marker_body_m(0).norm(), 0.0, 1e-12);
+  ASSERT_TRUE(body.WithOriginAt(Eigen::Vector3d(1.0, 0.0, 0.0), /*planar=*/true, &moved, &error)) << error;
+  // Planar: the origin under M1 on the ground plane, M1 keeps its height.
+  EXPECT_NEAR(moved.marker_body_m(0).head<2>().norm(), 0.0, 1e-12);
+  EXPECT_EQ(moved.marker_body_m(0).z(), body.marker_body_m(0).z());
   EXPECT_NEAR(moved.distance_m(1, 2), body.distance_m(1, 2), 1e-12);
-  EXPECT_FALSE(body.WithOriginAt(Eigen::Vector3d(0.5, 0.0, 0.0), &moved, &error));
+  // Spatial: the origin is P itself, also in height.
+  RigidBody spatial;
+  const std::vector<Eigen::Vector3d> layout = {{0.1, 0.0, 0.02}, {-0.05, 0.08, -0.01}, {-0.05, -0.08, 0.04}};
+  ASSERT_TRUE(RigidBody::FromLayout({"A", "B", "C"}, layout, &spatial, &error)) << error;
+  const Eigen::Vector3d weights(0.5, 0.25, 0.25);
+  ASSERT_TRUE(spatial.WithOriginAt(weights, /*planar=*/false, &moved, &error)) << error;
+  const Eigen::Vector3d p = 0.5 * layout[0] + 0.25 * layout[1] + 0.25 * layout[2];
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR((moved.marker_body_m(i) - (layout[i] - p)).norm(), 0.0, 1e-15);
+  EXPECT_FALSE(body.WithOriginAt(Eigen::Vector3d(0.5, 0.0, 0.0), true, &moved, &error));
   EXPECT_NE(error.find("sum to 1"), std::string::npos) << error;
 }
 
@@ -161,7 +171,7 @@ TEST(RigidBodyTest, ParseOriginWeights) {
   // Decimal rounding is accepted and scaled to sum to exactly 1 (WithOriginAt).
   ASSERT_TRUE(ParseOriginWeights("0.3333333,0.3333333,0.3333334", 3, &weights, &error)) << error;
   RigidBody moved;
-  EXPECT_TRUE(SimulatedTruckBody().WithOriginAt(weights, &moved, &error)) << error;
+  EXPECT_TRUE(SimulatedTruckBody().WithOriginAt(weights, true, &moved, &error)) << error;
   ASSERT_TRUE(ParseOriginWeights("1.5,-0.25,-0.25", 3, &weights, &error)) << error;  // affine, outside
   EXPECT_FALSE(ParseOriginWeights("0.5,0.5", 3, &weights, &error));
   EXPECT_NE(error.find("2 weights for a body of 3 markers"), std::string::npos) << error;

@@ -135,12 +135,12 @@ bool SelectBodies(const Recording& recording, const std::string& file,
   return DistinctBodies(*bodies, recording, error);
 }
 
-bool ApplyOriginWeights(const std::string& origin_weights, RigidBody* body, std::string* error) {
+bool ApplyOriginWeights(const std::string& origin_weights, bool planar, RigidBody* body, std::string* error) {
   if (origin_weights.empty()) return true;
   Eigen::VectorXd weights;
   if (!ParseOriginWeights(origin_weights, body->num_markers(), &weights, error)) return false;
   RigidBody moved;
-  if (!body->WithOriginAt(weights, &moved, error)) return false;
+  if (!body->WithOriginAt(weights, planar, &moved, error)) return false;
   *body = moved;
   return true;
 }

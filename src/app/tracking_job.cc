@@ -224,7 +224,7 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       *error = message;
       return kExitFailure;
     }
-    if (!ApplyOriginWeights(options.selection.origin_weights, &run.body, error)) {
+    if (!ApplyOriginWeights(options.selection.origin_weights, !run.config.spatial, &run.body, error)) {
       *error = body_file + ": body '" + selection.name + "': --origin_weights: " + *error;
       return kExitUsage;
     }

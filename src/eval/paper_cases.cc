@@ -66,7 +66,7 @@ bool EstimatorBody(const RigidBody& true_body, const Eigen::VectorXd& origin_wei
                                       ? Eigen::VectorXd::Constant(true_body.num_markers(),
                                                                   1.0 / true_body.num_markers())
                                       : origin_weights;
-  if (!true_body.WithOriginAt(weights, body, error)) {
+  if (!true_body.WithOriginAt(weights, /*planar=*/true, body, error)) {
     *error = "origin weights: " + *error;
     return false;
   }

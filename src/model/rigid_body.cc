@@ -624,7 +624,7 @@ Eigen::Vector3d RigidBody::Centroid() const {
   return marker_body_m_.empty() ? sum : Eigen::Vector3d(sum / marker_body_m_.size());
 }
 
-bool RigidBody::WithOriginAt(const Eigen::VectorXd& weights, RigidBody* moved,
+bool RigidBody::WithOriginAt(const Eigen::VectorXd& weights, bool planar, RigidBody* moved,
                              std::string* error) const {
   CHECK(moved != nullptr && error != nullptr);
   if (weights.size() != num_markers()) {
@@ -640,7 +640,7 @@ bool RigidBody::WithOriginAt(const Eigen::VectorXd& weights, RigidBody* moved,
   }
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   for (int i = 0; i < num_markers(); ++i) origin += weights(i) * marker_body_m_[i];
-  origin.z() = 0.0;  // planar bodies keep the marker heights
+  if (planar) origin.z() = 0.0;  // planar bodies keep the marker heights
   *moved = *this;
   for (Eigen::Vector3d& m : moved->marker_body_m_) m -= origin;
   return true;
@@ -689,7 +689,8 @@ bool ParseOriginWeights(const std::string& text, int num_markers, Eigen::VectorX
 RigidBody RigidBody::WithOriginAtCentroid() const {
   RigidBody moved;
   std::string error;
-  CHECK(WithOriginAt(Eigen::VectorXd::Constant(num_markers(), 1.0 / num_markers()), &moved, &error))
+  CHECK(WithOriginAt(Eigen::VectorXd::Constant(num_markers(), 1.0 / num_markers()), /*planar=*/true, &moved,
+                     &error))
       << error;
   return moved;
 }

@@ -45,8 +45,9 @@ bool SelectBodies(const Recording& recording, const std::string& file,
                   std::vector<std::string>* left_out_labels, std::string* error);
 
 // Moves the body's origin to the body point of `origin_weights` (see
-// BodySelectionOptions; empty: unchanged). False with *error on bad weights.
-bool ApplyOriginWeights(const std::string& origin_weights, RigidBody* body, std::string* error);
+// BodySelectionOptions; empty: unchanged; planar: RigidBody::WithOriginAt's
+// planar form). False with *error on bad weights.
+bool ApplyOriginWeights(const std::string& origin_weights, bool planar, RigidBody* body, std::string* error);
 
 // The markers `labels` of a recording, in that order; an error names `file`.
 bool SelectByLabels(const Recording& recording, const std::string& file,

@@ -113,8 +113,13 @@ class RigidBody {
   Eigen::Vector3d Centroid() const;
 
   // The same body with its origin at sum_i weights[i] * marker_i (weights sum to 1:
-  // the paper's P = a M1 + b M2 + c M3). False when the sizes differ or the sum is not 1.
-  bool WithOriginAt(const Eigen::VectorXd& weights, RigidBody* moved, std::string* error) const;
+  // the paper's P = a M1 + b M2 + c M3). planar: the origin moves in the
+  // layout's x-y plane only and the markers keep their heights (a planar body's
+  // point is on the ground plane under them); spatial (planar = false): the
+  // origin is P itself. False when the sizes differ or the sum is not 1.
+  bool WithOriginAt(const Eigen::VectorXd& weights, bool planar, RigidBody* moved,
+                    std::string* error) const;
+  // The planar form at the centroid (a 3D layout from Calibrate is centred already).
   RigidBody WithOriginAtCentroid() const;
   // The same body with its layout rotated by yaw_rad about z (marker_body' = Rz marker_body).
   RigidBody RotatedAboutZ(double yaw_rad) const;
