@@ -210,22 +210,12 @@ bool RunNeesStudy(const NeesStudyOptions& options, NeesStudyResult* result, std:
       if (options.progress) {
         std::fprintf(stderr, "nees: case %d, seed %d of %d\n", case_number, s + 1, options.seeds);
       }
-      TruckSimulatorOptions sim_options;
-      sim_options.seed = options.first_seed + s;
-      sim_options.path = options.paper.path;
-      if (!OcclusionCase(case_number, &sim_options.occlusions, error)) return false;
-      sim_options.duration_s = std::max(
-          sim_options.duration_s, MinimumDurationS(sim_options.occlusions, sim_options.tick_rate_hz));
+      PaperCaseOptions paper = options.paper;
+      paper.seed = options.first_seed + s;
       TruckSimulation sim;
-      if (!SimulateTruck(sim_options, &sim, error)) return false;
+      if (!SimulatePaperCase(case_number, paper, &sim, error)) return false;
       for (size_t m = 0; m < options.methods.size(); ++m) {
-        EstimatorConfig config = base_config;
-        const std::string base = MethodWithoutLag(options.methods[m], &config.lag_ticks);
-        config.model.truck.actuator = actuator;
-        config.mode = base == "ekf" ? "ekf" : "window";
-        if (base == "window_no_distance") config.window.use_distance_factors = false;
-        if (base == "window_no_prior") config.window.use_prior = false;
-        if (base == "window_no_robust") config.window.use_robust_loss = false;
+        const EstimatorConfig config = PaperMethodConfig(options.methods[m], base_config, actuator);
         std::unique_ptr<Estimator> estimator = CreateEstimator(config, sim.body, error);
         if (estimator == nullptr) return false;
         OfflineRunOptions run_options;

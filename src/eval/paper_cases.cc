@@ -26,18 +26,6 @@ bool IsEstimatorMethod(const std::string& method) {
 
 // The estimator configuration of an estimator method (ablations switch one
 // window family off; "@L" sets the lag).
-EstimatorConfig ConfigFor(const std::string& lagged_method, const EstimatorConfig& base,
-                          const TruckActuatorModel& actuator) {
-  EstimatorConfig config = base;
-  const std::string method = MethodWithoutLag(lagged_method, &config.lag_ticks);
-  config.model.truck.actuator = actuator;
-  config.mode = method == "ekf" ? "ekf" : "window";
-  if (method == "window_no_distance") config.window.use_distance_factors = false;
-  if (method == "window_no_prior") config.window.use_prior = false;
-  if (method == "window_no_robust") config.window.use_robust_loss = false;
-  return config;
-}
-
 Eigen::Vector3d Planar(const Eigen::Vector3d& p) { return Eigen::Vector3d(p.x(), p.y(), 0.0); }
 
 // Every marker of the simulated body seen in frame f.
@@ -77,7 +65,7 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
                         const TruckActuatorModel& actuator, const PaperCaseResult& result,
                         PaperMethodRun* run, std::string* error) {
   const TruckSimulation& sim = result.simulation;
-  const EstimatorConfig config = ConfigFor(method, options.estimator, actuator);
+  const EstimatorConfig config = PaperMethodConfig(method, options.estimator, actuator);
   std::unique_ptr<Estimator> estimator = CreateEstimator(config, result.estimator_body, error);
   if (estimator == nullptr) return false;
   OfflineRunOptions run_options;
@@ -199,6 +187,29 @@ bool ParseTruthOption(const std::string& text, TruckSimulatorOptions* truck, std
   return true;
 }
 
+EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const EstimatorConfig& base,
+                                  const TruckActuatorModel& actuator) {
+  EstimatorConfig config = base;
+  const std::string method = MethodWithoutLag(lagged_method, &config.lag_ticks);
+  config.model.truck.actuator = actuator;
+  config.mode = method == "ekf" ? "ekf" : "window";
+  if (method == "window_no_distance") config.window.use_distance_factors = false;
+  if (method == "window_no_prior") config.window.use_prior = false;
+  if (method == "window_no_robust") config.window.use_robust_loss = false;
+  return config;
+}
+
+bool SimulatePaperCase(int case_number, const PaperCaseOptions& options, TruckSimulation* simulation,
+                       std::string* error) {
+  TruckSimulatorOptions sim_options = options.truck;
+  sim_options.seed = options.seed;
+  sim_options.path = options.path;
+  if (!OcclusionCase(case_number, &sim_options.occlusions, error)) return false;
+  sim_options.duration_s = std::max(sim_options.duration_s,
+                                    MinimumDurationS(sim_options.occlusions, sim_options.tick_rate_hz));
+  return SimulateTruck(sim_options, simulation, error);
+}
+
 const std::vector<std::string>& PaperCaseMethodNames() {
   static const std::vector<std::string> names = {
       "ekf",  "window", "window_no_distance", "window_no_prior", "window_no_robust",
@@ -270,15 +281,9 @@ bool RunPaperCase(int case_number, const PaperCaseOptions& options,
       return false;
     }
   }
-  TruckSimulatorOptions sim_options = options.truck;
-  sim_options.seed = options.seed;
-  sim_options.path = options.path;
-  if (!OcclusionCase(case_number, &sim_options.occlusions, error)) return false;
-  sim_options.duration_s = std::max(sim_options.duration_s,
-                                    MinimumDurationS(sim_options.occlusions, sim_options.tick_rate_hz));
   *result = PaperCaseResult();
   result->case_number = case_number;
-  if (!SimulateTruck(sim_options, &result->simulation, error)) return false;
+  if (!SimulatePaperCase(case_number, options, &result->simulation, error)) return false;
   const TruckSimulation& sim = result->simulation;
   if (!EstimatorBody(sim.body, options.origin_weights, &result->estimator_body, error)) return false;
   // The body point in the true (rear-axle) frame: where the estimator body's origin is.

@@ -40,6 +40,29 @@ bool FitLine(const std::vector<double>& u, const std::vector<double>& y, double 
 
 }  // namespace
 
+TickPoseTrack FitTickPoses(const Recording& recording, const RigidBody& body, double tick_rate_hz) {
+  TickPoseTrack track;
+  if (recording.num_frames() == 0) return track;
+  const double t0 = recording.time_s(0);
+  std::map<long, std::pair<int, double>> tick_frame;  // tick -> (frame, |offset| in ticks)
+  for (int f = 0; f < recording.num_frames(); ++f) {
+    const std::optional<Controls> controls = recording.controls(f);
+    if (controls) track.controls.Add(recording.time_s(f), *controls);
+    const double ticks = (recording.time_s(f) - t0) * tick_rate_hz;
+    const long k = std::lround(ticks);
+    const double offset = std::abs(ticks - k);
+    if (offset > 0.25) continue;
+    auto it = tick_frame.find(k);
+    if (it == tick_frame.end() || offset < it->second.second) tick_frame[k] = {f, offset};
+  }
+  for (const auto& [k, frame_offset] : tick_frame) {
+    PlanarPose pose;
+    std::string fit_error;
+    if (FitPlanarPose(body, recording.FrameAt(frame_offset.first), &pose, &fit_error)) track.poses[k] = pose;
+  }
+  return track;
+}
+
 bool FitTruckActuatorModel(const Recording& recording, const RigidBody& body,
                            const ActuatorFitOptions& options, ActuatorFitResult* result,
                            std::string* error) {
@@ -64,25 +87,9 @@ bool FitTruckActuatorModel(const Recording& recording, const RigidBody& body,
   }
   const double dt_s = 1.0 / options.tick_rate_hz;
   const double t0 = recording.time_s(0);
-  ControlHistory history;
-  // The frame closest to each tick time (within a quarter tick).
-  std::map<long, std::pair<int, double>> tick_frame;  // tick -> (frame, |offset|)
-  for (int f = 0; f < recording.num_frames(); ++f) {
-    const std::optional<Controls> controls = recording.controls(f);
-    if (controls) history.Add(recording.time_s(f), *controls);
-    const double ticks = (recording.time_s(f) - t0) * options.tick_rate_hz;
-    const long k = std::lround(ticks);
-    const double offset = std::abs(ticks - k);
-    if (offset > 0.25) continue;
-    auto it = tick_frame.find(k);
-    if (it == tick_frame.end() || offset < it->second.second) tick_frame[k] = {f, offset};
-  }
-  std::map<long, PlanarPose> poses;
-  for (const auto& [k, frame_offset] : tick_frame) {
-    PlanarPose pose;
-    std::string fit_error;
-    if (FitPlanarPose(body, recording.FrameAt(frame_offset.first), &pose, &fit_error)) poses[k] = pose;
-  }
+  const TickPoseTrack track = FitTickPoses(recording, body, options.tick_rate_hz);
+  const ControlHistory& history = track.controls;
+  const std::map<long, PlanarPose>& poses = track.poses;
   std::vector<double> u_throttle, u_steering, speed, yaw_rate;
   const double throttle_delay_s = options.throttle_delay_ticks * dt_s;
   const double steering_delay_s = options.steering_delay_ticks * dt_s;

@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 #include <glog/logging.h>
 
+#include "mocap/model/actuator_fit.h"  // FitTickPoses
 #include "mocap/model/control_history.h"
 #include "mocap/model/planar_kinematics.h"
 #include "mocap/model/tangent_linearization.h"
@@ -72,24 +73,9 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
   }
   const double dt_s = 1.0 / options.tick_rate_hz;
   const double t0 = recording.time_s(0);
-  ControlHistory history;
-  std::map<long, std::pair<int, double>> tick_frame;  // tick -> (frame, |offset|)
-  for (int f = 0; f < recording.num_frames(); ++f) {
-    const std::optional<Controls> controls = recording.controls(f);
-    if (controls) history.Add(recording.time_s(f), *controls);
-    const double ticks = (recording.time_s(f) - t0) * options.tick_rate_hz;
-    const long k = std::lround(ticks);
-    const double offset = std::abs(ticks - k);
-    if (offset > 0.25) continue;
-    auto it = tick_frame.find(k);
-    if (it == tick_frame.end() || offset < it->second.second) tick_frame[k] = {f, offset};
-  }
-  std::map<long, PlanarPose> poses;
-  for (const auto& [k, frame_offset] : tick_frame) {
-    PlanarPose pose;
-    std::string fit_error;
-    if (FitPlanarPose(body, recording.FrameAt(frame_offset.first), &pose, &fit_error)) poses[k] = pose;
-  }
+  const TickPoseTrack track = FitTickPoses(recording, body, options.tick_rate_hz);
+  const ControlHistory& history = track.controls;
+  const std::map<long, PlanarPose>& poses = track.poses;
   // R: the pose fits' noise at both ends (position sigma / sqrt(M), yaw sigma
   // over the layout's spread about its centroid).
   Eigen::Vector2d centroid = Eigen::Vector2d::Zero();

@@ -96,6 +96,17 @@ struct PaperCaseResult {
 bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* model,
                            std::string* error);
 
+// The estimator configuration of a paper-case method on `base`: "ekf",
+// "window" or a window ablation (window_no_distance, window_no_prior,
+// window_no_robust), with an optional lag ("window@10"), the actuator model
+// replaced by the fitted one.
+EstimatorConfig PaperMethodConfig(const std::string& method, const EstimatorConfig& base,
+                                  const TruckActuatorModel& actuator);
+// The simulated drive of case 1..7 for the options' truck, seed and path, long
+// enough to hold the case's occlusions (MinimumDurationS).
+bool SimulatePaperCase(int case_number, const PaperCaseOptions& options, TruckSimulation* simulation,
+                       std::string* error);
+
 // Simulates case 1..7 and runs every method. `actuator` is the fitted model
 // (FitPaperActuatorModel), passed in so that several cases share one fit.
 bool RunPaperCase(int case_number, const PaperCaseOptions& options,

@@ -5,9 +5,11 @@
 // regressed on the delayed commands in effect over each tick interval.
 #pragma once
 
+#include <map>
 #include <string>
 
 #include "mocap/core/recording.h"
+#include "mocap/model/control_history.h"
 #include "mocap/model/planar_kinematics.h"
 #include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
@@ -38,6 +40,17 @@ struct ActuatorFitResult {
   bool throttle_gain_observable = true;  // false: constant throttle, h fixed at 0
   bool steering_gain_observable = true;  // false: constant steering, k fixed at 0
 };
+
+// The marker track at the ticks, which the actuator fit and the process-noise
+// fit (process_noise_fit.h) difference: the planar pose fit (FitPlanarPose) of
+// the frame closest to each tick of tick_rate_hz (within a quarter tick), by
+// tick index k counted from the first frame's time (t_k = t_0 + k / rate), and
+// the recording's controls. Ticks whose frame has no pose fit are left out.
+struct TickPoseTrack {
+  std::map<long, PlanarPose> poses;
+  ControlHistory controls;
+};
+TickPoseTrack FitTickPoses(const Recording& body_recording, const RigidBody& body, double tick_rate_hz);
 
 // body_recording: only the body's markers, in the body's label order, with
 // controls. False with *error when it has no controls, too few usable ticks or
