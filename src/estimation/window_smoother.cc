@@ -692,7 +692,9 @@ bool WindowSmoother<Model>::RevisitGate() {
   const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
   const MarkerMatrix R = r * MarkerMatrix::Identity();
   // d2 of marker i of `state` at its current solution, against the newest
-  // state's covariance (an older state's smoothed one is not larger).
+  // state's covariance, which stands in for each state's own: an
+  // approximation (a smoothed state between seen ones has a smaller one, a
+  // state next to a gap a larger one).
   auto distance2 = [&](const State& state, int i) {
     MarkerVector z;
     MarkerJacobian H;
@@ -704,7 +706,8 @@ bool WindowSmoother<Model>::RevisitGate() {
   bool changed = false;
   for (const auto& state_ptr : states_) {
     State& state = *state_ptr;
-    // Admitted ones that now fail: out (keeping at least the markers that pass).
+    // Admitted ones that now fail: out (a state may lose every marker; its
+    // process factors then carry it).
     for (size_t j = 0; j < state.observed_markers.size();) {
       if (distance2(state, state.observed_markers[j]) <= options_.gate_chi2) {
         ++j;

@@ -14,8 +14,12 @@ double Uniform01(std::mt19937_64* engine) {
   return static_cast<double>((*engine)() >> 11) * (1.0 / 9007199254740992.0);
 }
 
+// At least 1 frame; durations past a day's worth of frames are clamped there
+// (the injections then reject the span as outside the recording).
 int DurationFrames(double duration_s, double rate_hz) {
-  return std::max(1, static_cast<int>(std::lround(duration_s * rate_hz)));
+  const double frames = std::min(duration_s * rate_hz, 86400.0 * std::max(rate_hz, 1.0));
+  if (!(frames >= 1.0)) return 1;
+  return static_cast<int>(std::lround(frames));
 }
 
 bool CheckMarker(const Recording& recording, int marker, const char* what, std::string* error) {
@@ -180,6 +184,10 @@ bool InjectReacquire(const Recording& recording, const ReacquireFault& fault,
   if (!CheckMarker(recording, fault.marker, what, error) ||
       !CheckPositive(fault.hidden_s, what, "hidden_s", error) ||
       !CheckPositive(fault.offset_m, what, "offset_m", error)) {
+    return false;
+  }
+  if (!std::isfinite(fault.offset_s)) {
+    *error = std::string(what) + ": offset_s must be finite (<= 0: to the end of the capture)";
     return false;
   }
   const int hidden_end = fault.first_frame + DurationFrames(fault.hidden_s, recording.rate_hz());

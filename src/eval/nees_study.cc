@@ -134,8 +134,8 @@ void AneesBand95(int dof, int num_runs, double* low, double* high) {
 }
 
 bool NeesStudyOptions::IsValid(std::string* error) const {
-  if (seeds < 1) {
-    *error = "the NEES study needs seeds >= 1, got " + std::to_string(seeds);
+  if (seeds < 1 || seeds > 1000) {
+    *error = "the NEES study needs seeds in 1..1000, got " + std::to_string(seeds);
     return false;
   }
   if (cases.empty() || methods.empty()) {

@@ -23,14 +23,17 @@ using Matrix3 = Eigen::Matrix3d;
 struct Sample {
   Eigen::Vector3d error;
   Matrix3 unit[3];  // speed, lateral, yaw rate
+  // The fit noise of both ends: the start's carried to the end by the
+  // dead-reckoning's F (F R F^T; a yaw error at the start grows into a
+  // lateral one), plus the end's own R.
+  Matrix3 fit_noise = Matrix3::Zero();
   int horizon = 0;
 };
 
-double NegativeLogLikelihood(const std::vector<Sample>& samples, const Eigen::Vector3d& q2,
-                             const Matrix3& R) {
+double NegativeLogLikelihood(const std::vector<Sample>& samples, const Eigen::Vector3d& q2) {
   double sum = 0.0;
   for (const Sample& s : samples) {
-    const Matrix3 P = q2[0] * s.unit[0] + q2[1] * s.unit[1] + q2[2] * s.unit[2] + R;
+    const Matrix3 P = q2[0] * s.unit[0] + q2[1] * s.unit[1] + q2[2] * s.unit[2] + s.fit_noise;
     const Eigen::LDLT<Matrix3> ldlt(P);
     sum += ldlt.vectorD().array().log().sum() + s.error.dot(ldlt.solve(s.error));
   }
@@ -76,8 +79,8 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
   const TickPoseTrack track = FitTickPoses(recording, body, options.tick_rate_hz);
   const ControlHistory& history = track.controls;
   const std::map<long, PlanarPose>& poses = track.poses;
-  // R: the pose fits' noise at both ends (position sigma / sqrt(M), yaw sigma
-  // over the layout's spread about its centroid).
+  // R: one pose fit's noise (position sigma / sqrt(M), yaw sigma over the
+  // layout's spread about its centroid), at the start (carried by F) and the end.
   Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
   for (int m = 0; m < body.num_markers(); ++m) centroid += body.marker_body_m(m).head<2>();
   centroid /= body.num_markers();
@@ -87,8 +90,7 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
   }
   const double sigma2 = options.marker_noise_stddev_m * options.marker_noise_stddev_m;
   const Matrix3 R =
-      2.0 * Eigen::Vector3d(sigma2 / body.num_markers(), sigma2 / body.num_markers(), sigma2 / spread2)
-                .asDiagonal();
+      Eigen::Vector3d(sigma2 / body.num_markers(), sigma2 / body.num_markers(), sigma2 / spread2).asDiagonal();
 
   std::vector<int> horizon_ticks;
   for (double h : options.horizons_s) horizon_ticks.push_back(static_cast<int>(std::lround(h * options.tick_rate_hz)));
@@ -110,12 +112,14 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
     if (start_time_s - TruckModel::ControlHorizonS(model) < history.oldest_time_s()) continue;
     double x[3] = {start.x_m, start.y_m, start.yaw_rad};
     Matrix3 P[3] = {Matrix3::Zero(), Matrix3::Zero(), Matrix3::Zero()};
+    Matrix3 start_noise = R;
     for (int n = 1; n <= longest; ++n) {
       const TruckModel::StepInput input = TruckModel::InputAt(history, model, t0 + (k0 + n - 1) * dt_s);
       double next[3];
       Linearization::TangentMatrix F, Q[3];
       for (int c = 0; c < 3; ++c) Linearization::Step(x, actuator, input, unit[c], dt_s, next, &F, &Q[c]);
       for (int c = 0; c < 3; ++c) P[c] = F * P[c] * F.transpose() + Q[c];
+      start_noise = F * start_noise * F.transpose();
       std::copy(next, next + 3, x);
       const auto h = std::find(horizon_ticks.begin(), horizon_ticks.end(), n);
       if (h == horizon_ticks.end()) continue;
@@ -125,6 +129,7 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
       s.error = Eigen::Vector3d(x[0] - end->second.x_m, x[1] - end->second.y_m,
                                 WrapAngleRad(x[2] - end->second.yaw_rad));
       for (int c = 0; c < 3; ++c) s.unit[c] = P[c];
+      s.fit_noise = start_noise + R;
       s.horizon = static_cast<int>(h - horizon_ticks.begin());
       samples.push_back(s);
     }
@@ -140,7 +145,7 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
                                 model.yaw_rate_noise_rad_per_sqrt_s);
   Eigen::Vector3d log_q2 = model_q.cwiseMax(1e-6).array().square().log();
   auto cost = [&](const Eigen::Vector3d& l) {
-    return NegativeLogLikelihood(samples, l.array().exp().matrix(), R);
+    return NegativeLogLikelihood(samples, l.array().exp().matrix());
   };
   double best = cost(log_q2);
   for (double step = 2.0; options.fit && step > 1e-3; step *= 0.5) {
@@ -172,7 +177,7 @@ bool FitTruckProcessNoise(const Recording& recording, const RigidBody& body,
   result->horizon_samples.assign(horizon_ticks.size(), 0);
   result->horizon_mean_nees.assign(horizon_ticks.size(), 0.0);
   for (const Sample& s : samples) {
-    const Matrix3 P = q2[0] * s.unit[0] + q2[1] * s.unit[1] + q2[2] * s.unit[2] + R;
+    const Matrix3 P = q2[0] * s.unit[0] + q2[1] * s.unit[1] + q2[2] * s.unit[2] + s.fit_noise;
     result->horizon_mean_nees[s.horizon] += s.error.dot(P.ldlt().solve(s.error));
     ++result->horizon_samples[s.horizon];
   }

@@ -30,9 +30,9 @@ struct ActuatorPriorOptions {
   // covariance of (h, m, k, n) grows by diag(q^2) * dt, so that the
   // information gathered over a long run stays bounded and the block can follow
   // a slowly changing truck. Units: the block's units per sqrt(s). 0: constant
-  // (the information then grows without bound). Defaults: a drift of a tenth of
-  // the prior's stddev over 100 s for the offsets, half of it for the gains;
-  // stated, not fitted.
+  // (the information then grows without bound). Defaults, stated, not fitted:
+  // over 100 s the offsets drift by 1e-2 (a tenth of their prior stddev, 0.1)
+  // and the gains by 1e-3 (half of their prior stddev, 0.002).
   double throttle_gain_random_walk_per_sqrt_s = 1e-4;
   double throttle_offset_random_walk_mps_per_sqrt_s = 1e-3;
   double steering_gain_random_walk_per_sqrt_s = 1e-4;

@@ -9,9 +9,11 @@
 // describe. For intensities q = (q_speed, q_lateral, q_yaw_rate) the predicted
 // covariance is the filter's (tangent_linearization.h: P <- F P F^T + Q per
 // tick, from P = 0), linear in the q^2:
-//   P(q) = q_speed^2 A_speed + q_lateral^2 A_lateral + q_yaw_rate^2 A_yaw_rate + R,
-// R the marker pose fits' noise at both ends (from the marker noise and the
-// layout). The fit is the Gaussian maximum likelihood over every (start,
+//   P(q) = q_speed^2 A_speed + q_lateral^2 A_lateral + q_yaw_rate^2 A_yaw_rate
+//          + F_h R F_h^T + R,
+// R one marker pose fit's noise (from the marker noise and the layout), at the
+// start carried to the end by the dead-reckoning's F_h (a start yaw error grows
+// into a lateral one) and at the end. The fit is the Gaussian maximum likelihood over every (start,
 // horizon): min sum log det P + e^T P^-1 e, so that the dead-reckoning NEES is
 // about 3 on average over the horizons. The truth's model error is not white
 // (the actuator error is a slowly varying bias): no white intensity matches
