@@ -232,6 +232,11 @@ int SetUpBodies(const TrackingJobOptions& options, const Recording& recording,
       int code = 0;
       if (!SetUpTruckActuator(options, run, body_file, captures, &run.config, &code, error)) return code;
     }
+    // The batch refines the layout only when it was not calibrated from this
+    // capture (a body definition, or --layout_from another capture): a
+    // calibration from this capture has already used its frames
+    // (docs/formulation_batch.md, "refine_layout").
+    run.config.batch.refine_layout = !options.body_def.empty() || !options.layout_from.empty();
     if (IsBatch(options)) {  // SmoothBatch at run time: no per-tick estimator
       runs->push_back(std::move(run));
       continue;

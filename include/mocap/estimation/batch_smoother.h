@@ -16,8 +16,8 @@
 //     Initial form, at the initialisation) so that a chunk without markers
 //     stays well posed.
 // The layout (one kMarkerDim block per marker) starts at the calibration the
-// tracking job made and is refined with refine_layout (the default), as the
-// window refines it: the markers of every frame, a distance factor per marker
+// tracking job made or the body definition it was given, and is refined with
+// refine_layout, as the window refines it: the markers of every frame, a distance factor per marker
 // pair at the calibrated distance (distance_stddev_m) and the layout gauge that
 // holds the body frame to the calibration (marker_distance_factor.h). With one
 // chunk it is refined in every solve; with several, in each pass but the last,
@@ -93,8 +93,12 @@ struct BatchOptions {
   // With each re-estimation also estimate the marker noise from the residuals
   // of the seen markers (else marker_noise_stddev_m throughout).
   bool estimate_marker_noise = true;
-  // Refine the layout (see above); else it is held at the calibration.
-  bool refine_layout = true;
+  // Refine the layout (see above); else it is held at the calibration. Off by
+  // default: a calibration from the capture being smoothed has used its frames
+  // already, and refining it again from them made the fill worse on the shared
+  // captures (docs/formulation_batch.md); the tracking job turns it on for a
+  // layout from a body definition or another capture.
+  bool refine_layout = false;
   // The calibrated inter-marker distances' uncertainty and the gauge's, m.
   double distance_stddev_m = 0.0005;
   double layout_gauge_stddev_m = 1e-5;
