@@ -110,6 +110,8 @@ const char* HiddenName(int hidden) {
       return "one_hidden";
     case kHiddenAll:
       return "all_hidden";
+    case kHiddenBursts:
+      return "hidden_bursts";
   }
   return "?";
 }
@@ -163,6 +165,11 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
     for (Frame& frame : out[t]) {
       if (hidden == kHiddenOne) {
         frame.marker_world_m[0].reset();
+      } else if (hidden == kHiddenBursts) {
+        const size_t phase = (t - static_cast<size_t>(std::max(0, first_hidden_tick))) % kBurstPeriodTicks;
+        if (phase < static_cast<size_t>(kBurstHiddenTicks)) {
+          for (auto& marker : frame.marker_world_m) marker.reset();
+        }
       } else {
         for (auto& marker : frame.marker_world_m) marker.reset();
       }
@@ -174,7 +181,8 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
 std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int window_ticks,
                                          const RigidBody& body,
                                          const TruckActuatorModel& actuator,
-                                         bool newest_frame_only, int lag_ticks) {
+                                         bool newest_frame_only, int lag_ticks,
+                                         bool incremental) {
   EstimatorConfig config;
   config.mode = mode;
   config.rate_hz = kTickRateHz;
@@ -190,6 +198,10 @@ std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int
     config.model.truck.actuator = actuator;
     config.window.window_ticks = window_ticks;
     config.window.max_solve_ms = 1000.0;
+  }
+  if (incremental) {
+    config.window.window_solve = WindowSolve::kIncremental;
+    config.window_3d.window_solve = WindowSolve::kIncremental;
   }
   std::string error;
   std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);

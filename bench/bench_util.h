@@ -44,7 +44,13 @@ enum HiddenArg : int {
   kHiddenNone = 0,  // every marker seen
   kHiddenOne = 1,   // marker 1 never seen during the timed ticks
   kHiddenAll = 2,   // no marker seen during the timed ticks (prediction only)
+  // every marker hidden for kBurstHiddenTicks of every kBurstPeriodTicks
+  // ticks (an occlusion of 1.5 s every 4 s at 10 Hz; the markers reappearing
+  // make the incremental window re-solve)
+  kHiddenBursts = 3,
 };
+constexpr int kBurstPeriodTicks = 40;
+constexpr int kBurstHiddenTicks = 15;
 const char* HiddenName(int hidden);
 
 // A recorded tick sequence at 10 Hz ticks (100 Hz capture): the frames of each
@@ -73,10 +79,12 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
 // benchmark measures the cost instead of cutting it. newest_frame_only (the
 // window; the EKF keeps its defaults): the newest frame of each tick (the default here, so that BM_WindowTick and its
 // yardstick BM_NaiveRebuildTick solve the same problem) or every frame
-// (--frames=all); lag_ticks: the lagged output (--lag_ticks).
+// (--frames=all); lag_ticks: the lagged output (--lag_ticks); incremental: the
+// window's --window_solve=incremental (its default active part).
 std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int window_ticks,
                                          const RigidBody& body, const TruckActuatorModel& actuator,
-                                         bool newest_frame_only = true, int lag_ticks = 0);
+                                         bool newest_frame_only = true, int lag_ticks = 0,
+                                         bool incremental = false);
 
 // The truck's actuator models fitted once on a simulated calibration drive
 // (seed 2013, 120 s).

@@ -24,6 +24,16 @@
 // lag-0 tick in the same run:
 //
 //   build/bench/mocap_bench --benchmark_filter=BM_WindowTickFramesLag
+//
+// BM_WindowTickSolve: the full window (solve 0) against the incremental one
+// (solve 1, --window_solve=incremental, active part 10 ticks) at windows of
+// 20, 100 and 200 ticks, every marker seen (hidden 0: the steady state) or
+// every marker hidden 1.5 s of every 4 s (hidden 3: each reappearance
+// re-solves the incremental window), truck and cv3d (4 markers); the counter
+// resolves is the full re-solves in the timed ticks. Its yardstick is
+// BM_NaiveRebuildTick at the same window, in the same run:
+//
+//   build/bench/mocap_bench --benchmark_filter='BM_(WindowTickSolve|NaiveRebuildTick)'
 #include <benchmark/benchmark.h>
 #include <glog/logging.h>
 
@@ -52,7 +62,7 @@ const WindowTickSummary* Summary(const Estimator& estimator) {
 
 // The timed ticks of one window configuration (the body of both benchmarks).
 void TimeWindowTicks(int window_ticks, int markers, int hidden, int model, bool newest_frame_only,
-                     int lag_ticks, benchmark::State& state) {
+                     int lag_ticks, benchmark::State& state, bool incremental = false) {
   const TickSequence& sequence = model == kModel3d ? Spatial3dSequence(markers, kSequenceTicks)
                                                    : PlanarTruckSequence(kSequenceTicks);
   CHECK_EQ(sequence.body.num_markers(), markers);
@@ -60,12 +70,14 @@ void TimeWindowTicks(int window_ticks, int markers, int hidden, int model, bool 
   const std::vector<std::vector<Frame>> frames = WithHidden(sequence.frames, warmup_ticks, hidden);
   std::unique_ptr<Estimator> estimator =
       MakeEstimator("window", model, window_ticks, sequence.body, sequence.actuator,
-                    newest_frame_only, lag_ticks);
+                    newest_frame_only, lag_ticks, incremental);
   int tick = 0;
   for (; tick < warmup_ticks; ++tick) estimator->Update(frames[tick], sequence.tick_time_s[tick]);
   const WindowTickSummary* summary = Summary(*estimator);
   CHECK(summary != nullptr);
   const int overruns_before = summary->overruns_so_far;
+  const auto* window = dynamic_cast<const WindowEstimator*>(estimator.get());
+  const int resolves_before = window->total_full_resolves();
 
   std::vector<double> tick_us;
   tick_us.reserve(kTimedTicks);
@@ -96,7 +108,9 @@ void TimeWindowTicks(int window_ticks, int markers, int hidden, int model, bool 
   state.counters["eval_us"] = evaluation_us / ticks;
   state.counters["cov_us"] = covariance_us / ticks;
   state.counters["states"] = summary->window_states;
+  state.counters["resolves"] = window->total_full_resolves() - resolves_before;
   state.SetLabel(std::string(ModelName(model)) + " " + HiddenName(hidden) +
+                 (incremental ? " incremental" : "") +
                  (newest_frame_only ? " newest frame" : " every frame") +
                  (lag_ticks > 0 ? " lag " + std::to_string(lag_ticks) : ""));
 }
@@ -116,8 +130,23 @@ void BM_WindowTickFramesLag(benchmark::State& state) {
                   lag_ticks, state);
 }
 
+void BM_WindowTickSolve(benchmark::State& state) {
+  const int model = static_cast<int>(state.range(3));
+  TimeWindowTicks(static_cast<int>(state.range(0)), model == kModel3d ? 4 : 3,
+                  static_cast<int>(state.range(2)), model, /*newest_frame_only=*/true,
+                  /*lag_ticks=*/0, state, /*incremental=*/state.range(1) == 1);
+}
+
 BENCHMARK(BM_WindowTick)
     ->Apply(WindowSweep)
+    ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
+    ->Iterations(kTimedTicks)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+
+BENCHMARK(BM_WindowTickSolve)
+    ->ArgNames({"window", "solve", "hidden", "model"})
+    ->ArgsProduct({{20, 100, 200}, {0, 1}, {kHiddenNone, kHiddenBursts}, {kModelTruck, kModel3d}})
     ->Apply([](benchmark::internal::Benchmark* b) { AddPercentileStatistics(b); })
     ->Iterations(kTimedTicks)
     ->UseManualTime()

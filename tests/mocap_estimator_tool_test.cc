@@ -190,6 +190,46 @@ TEST_F(ToolTest, LaggedOutputHasOneRowPerTickAtTheTicksTimes) {
   EXPECT_NE(output.find("--lag_ticks and --smooth"), std::string::npos) << output;
 }
 
+// --window_solve=incremental: one row per tick as the full window, within a
+// millimetre of it on the bundled drive; bad values and the wrong mode refused.
+TEST_F(ToolTest, IncrementalWindowSolveFlag) {
+  std::vector<std::vector<mocap::EstimateCsvRow>> runs;
+  for (const std::string solve : {"full", "incremental"}) {
+    const std::string output = dir_ + "/tool_window_solve_" + solve + ".csv";
+    ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output +
+                         " --model=unicycle --window=60 --window_solve=" + solve),
+              0) << solve;
+    std::vector<std::string> labels;
+    std::vector<mocap::EstimateCsvRow> rows;
+    std::string error;
+    ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+    runs.push_back(rows);
+  }
+  ASSERT_EQ(runs[0].size(), 601u);
+  ASSERT_EQ(runs[1].size(), runs[0].size());
+  for (size_t k = 0; k < runs[0].size(); ++k) {
+    EXPECT_DOUBLE_EQ(runs[1][k].time_s, runs[0][k].time_s) << k;
+    EXPECT_NEAR(runs[1][k].x_m, runs[0][k].x_m, 1e-3) << k;
+    EXPECT_NEAR(runs[1][k].y_m, runs[0][k].y_m, 1e-3) << k;
+  }
+  std::string output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --window_solve=partial", &output), 2);
+  EXPECT_NE(output.find("--window_solve: unknown window solve 'partial' (expected full or incremental)"),
+            std::string::npos)
+      << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --mode=ekf --window_solve=incremental",
+                       &output),
+            2);
+  EXPECT_NE(output.find("apply to --mode=window only"), std::string::npos) << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ +
+                           " --window_solve=incremental --window=20 --active_ticks=30",
+                       &output),
+            2);
+  EXPECT_NE(output.find("active_ticks must be in [max(2, lag_ticks + 1), window_ticks] = [2, 20], got 30"),
+            std::string::npos)
+      << output;
+}
+
 // --frames=all|newest: the same ticks either way, other estimates with every
 // frame (the nine earlier frames of each tick fused); bad values refused.
 TEST_F(ToolTest, FramesFlagUsesEveryFrameOrTheNewest) {

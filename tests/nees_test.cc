@@ -47,12 +47,15 @@ TEST(NeesTest, OptionsAreChecked) {
 }
 
 TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
-  NeesStudyOptions options;  // cases 1, 4, 6; seeds 1..20; ekf and window
+  NeesStudyOptions options;  // cases 1, 4, 6; seeds 1..20
+  // Both modes, and the window solved incrementally (its covariance from the
+  // active part and the summary of the stored states).
+  options.methods = {"ekf", "window", "window_incremental"};
   options.paper.estimator.window.max_solve_ms = 1000.0;  // bounded by iterations, not load
   NeesStudyResult result;
   std::string error;
   ASSERT_TRUE(RunNeesStudy(options, &result, &error)) << error;
-  ASSERT_EQ(result.rows.size(), 6u);
+  ASSERT_EQ(result.rows.size(), 9u);
   for (const NeesStudyRow& row : result.rows) {
     SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
     std::printf("case %d %-6s seen: ANEES %.3f in band %.0f%%; hidden: ANEES %.3f in band %.0f%%\n",

@@ -185,7 +185,7 @@ TEST(EvaluationReportTest, ManySeedsGiveIntervalsAndTies) {
   request.format = "csv";
   const std::string csv = Evaluate(request);
   EXPECT_EQ(csv.rfind("case,method,offline,seeds,mean_err_x_m,mean_err_x_ci95_m,", 0), 0u) << csv;
-  EXPECT_NE(csv.find(",hidden_marker_rmse_m,hidden_marker_rmse_ci95_m,p99_solve_us,p99_solve_ci95_us,overruns\n"),
+  EXPECT_NE(csv.find(",hidden_marker_rmse_m,hidden_marker_rmse_ci95_m,p99_solve_us,p99_solve_ci95_us,overruns,full_resolves_per_drive\n"),
             std::string::npos)
       << csv;
   EXPECT_NE(csv.find("\n1,hold,0,3,"), std::string::npos) << csv;

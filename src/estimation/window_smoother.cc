@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include <ceres/ceres.h>
@@ -251,6 +252,27 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
   return false;
 }
 
+const char* ToString(WindowSolve solve) {
+  switch (solve) {
+    case WindowSolve::kFull: return "full";
+    case WindowSolve::kIncremental: return "incremental";
+  }
+  return "unknown";
+}
+
+bool ParseWindowSolve(const std::string& text, WindowSolve* solve, std::string* error) {
+  if (text == "full") {
+    *solve = WindowSolve::kFull;
+    return true;
+  }
+  if (text == "incremental") {
+    *solve = WindowSolve::kIncremental;
+    return true;
+  }
+  *error = "unknown window solve '" + text + "' (expected full or incremental)";
+  return false;
+}
+
 template <>
 WindowOptions DefaultWindowOptions<TruckModel>() {
   return WindowOptions();
@@ -280,6 +302,27 @@ bool WindowOptions::IsValid(std::string* error) const {
     *error = "lag_ticks must be in [0, window_ticks - 1] = [0, " + std::to_string(window_ticks - 1) +
              "], got " + std::to_string(lag_ticks);
     return false;
+  }
+  if (window_solve == WindowSolve::kIncremental) {
+    if (active_ticks < lag_ticks + 1 || active_ticks < 2 || active_ticks > window_ticks) {
+      *error = "active_ticks must be in [max(2, lag_ticks + 1), window_ticks] = [" +
+               std::to_string(std::max(2, lag_ticks + 1)) + ", " + std::to_string(window_ticks) +
+               "], got " + std::to_string(active_ticks);
+      return false;
+    }
+    if (!(resolve_step_m > 0.0) || !std::isfinite(resolve_step_m)) {
+      *error = "resolve_step_m must be > 0, got " + std::to_string(resolve_step_m);
+      return false;
+    }
+    if (resolve_max_ticks < 1) {
+      *error = "resolve_max_ticks must be >= 1, got " + std::to_string(resolve_max_ticks);
+      return false;
+    }
+    if (!use_prior) {
+      *error = "the incremental window summarizes its stored states by the marginalization "
+               "prior: it needs use_prior";
+      return false;
+    }
   }
   if (!std::isfinite(converged_step_norm) || converged_step_norm < 0.0) {
     *error = "converged_step_norm must be >= 0, got " + std::to_string(converged_step_norm);
@@ -321,6 +364,18 @@ bool WindowOptions::IsValid(std::string* error) const {
   return init.IsValid(error);
 }
 
+// The data of a MarginalizationPrior over [state, globals] (the initial prior:
+// no globals), kept to build it again.
+template <class Model>
+struct WindowSmoother<Model>::EntryPrior {
+  double x0_state[kStateSize] = {};
+  std::vector<int> extra_sizes;
+  std::vector<double*> extra_blocks;
+  Eigen::VectorXd x0_extra;
+  Eigen::MatrixXd jacobian;
+  Eigen::VectorXd r0;
+};
+
 template <class Model>
 struct WindowSmoother<Model>::State {
   double time_s = 0.0;
@@ -330,6 +385,11 @@ struct WindowSmoother<Model>::State {
   std::vector<int> observed_markers;
   std::vector<int> gated_markers;  // seen but kept out of the problem by the gate
   ceres::ResidualBlockId process_to_next = nullptr;
+  // The process factor's input and step (to put a stored state back).
+  typename Model::StepInput input_to_next;
+  double dt_to_next_s = 0.0;
+  // kIncremental: the prior this state had as the oldest state of the problem.
+  std::unique_ptr<EntryPrior> entry_prior;
   bool has_frame = false;
   Frame frame;
   // The state of a tick's newest frame (every state with newest_frame_only);
@@ -422,6 +482,10 @@ WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& b
     }
   }
   AddLayoutAndParamBlocks();
+  last_observed_time_s_.assign(body_.num_markers(), -std::numeric_limits<double>::infinity());
+  for (int i = 0; i < body_.num_markers(); ++i) {
+    body_radius_m_ = std::max(body_radius_m_, body_.marker_body_m(i).norm());
+  }
 }
 
 template <class Model>
@@ -526,10 +590,46 @@ Eigen::Vector3d WindowSmoother<Model>::MarkerWorld(const double* x, int marker) 
 
 template <class Model>
 void WindowSmoother<Model>::AddInitialPrior(State* state) {
+  if (options_.window_solve == WindowSolve::kIncremental) {
+    // The same prior as MarginalizationPrior::Initial, kept.
+    auto entry = std::make_unique<EntryPrior>();
+    std::copy(state->x, state->x + kStateSize, entry->x0_state);
+    entry->jacobian = Model::InitialStddev(options_.init).cwiseInverse().asDiagonal();
+    entry->r0 = Eigen::VectorXd::Zero(kTangentSize);
+    state->entry_prior = std::move(entry);
+    AddEntryPrior(state);
+    return;
+  }
   prior_id_ = problem_->AddResidualBlock(
       Linearized(MarginalizationPrior<Model>::Initial(state->x,
                                                       Model::InitialStddev(options_.init))),
       nullptr, state->x);
+}
+
+template <class Model>
+void WindowSmoother<Model>::AddEntryPrior(State* state) {
+  const EntryPrior& entry = *state->entry_prior;
+  std::vector<double*> blocks = {state->x};
+  blocks.insert(blocks.end(), entry.extra_blocks.begin(), entry.extra_blocks.end());
+  prior_id_ = problem_->AddResidualBlock(
+      Linearized(new MarginalizationPrior<Model>(entry.x0_state, entry.extra_sizes, entry.x0_extra,
+                                                 entry.jacobian, entry.r0)),
+      nullptr, blocks);
+}
+
+template <class Model>
+void WindowSmoother<Model>::AddProcessFactor(State* from, State* to) {
+  const double dt_s = to->time_s - from->time_s;
+  from->input_to_next = Model::InputAt(controls_, options_.model, from->time_s);
+  from->dt_to_next_s = dt_s;
+  ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
+      from->input_to_next, dt_s, ProcessSqrtInformation<Model>(options_.model, dt_s)));
+  if constexpr (kParamSize > 0) {
+    from->process_to_next =
+        problem_->AddResidualBlock(process, nullptr, from->x, to->x, params_.data());
+  } else {
+    from->process_to_next = problem_->AddResidualBlock(process, nullptr, from->x, to->x);
+  }
 }
 
 template <class Model>
@@ -566,19 +666,7 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
   problem_->AddParameterBlock(state->x, kStateSize, state_manifold_.get());
 
   // Process factor from the previous state.
-  if (!states_.empty()) {
-    State& previous = *states_.back();
-    const double dt_s = time_s - previous.time_s;
-    ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
-        Model::InputAt(controls_, options_.model, previous.time_s), dt_s,
-        ProcessSqrtInformation<Model>(options_.model, dt_s)));
-    if constexpr (kParamSize > 0) {
-      previous.process_to_next =
-          problem_->AddResidualBlock(process, nullptr, previous.x, state->x, params_.data());
-    } else {
-      previous.process_to_next = problem_->AddResidualBlock(process, nullptr, previous.x, state->x);
-    }
-  }
+  if (!states_.empty()) AddProcessFactor(states_.back().get(), state.get());
 
   // Observation factors for the markers seen (and admitted by the gate).
   if (frame != nullptr) {
@@ -589,6 +677,15 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
       for (int i = 0; i < body_.num_markers(); ++i) {
         const std::optional<Eigen::Vector3d>& seen = frame->marker_world_m[i];
         if (seen && seen->allFinite()) admitted.push_back(i);
+      }
+    }
+    // kIncremental: a marker that no active state observed (back after an
+    // occlusion longer than the active part), or a re-anchored state: the
+    // stored states are solved again with it.
+    if (options_.window_solve == WindowSolve::kIncremental && !stored_.empty()) {
+      if (reanchored) resolve_this_tick_ = true;
+      for (int i : admitted) {
+        if (last_observed_time_s_[i] < states_.front()->time_s - kMinStepS) resolve_this_tick_ = true;
       }
     }
     for (int i : admitted) AddObservation(state.get(), i);
@@ -607,6 +704,7 @@ void WindowSmoother<Model>::AddObservation(State* state, int marker) {
                                                         sqrt_information)),
       loss_.get(), state->x, layout_m_[marker].data()));
   state->observed_markers.push_back(marker);
+  last_observed_time_s_[marker] = std::max(last_observed_time_s_[marker], state->time_s);
 }
 
 template <class Model>
@@ -785,6 +883,16 @@ void WindowSmoother<Model>::MarginalizeOldest() {
     blocks.push_back(const_cast<double*>(g.block));
     x0_extra.segment(g.offset, g.size) = Eigen::Map<const Eigen::VectorXd>(g.block, g.size);
   }
+  if (options_.window_solve == WindowSolve::kIncremental) {
+    auto entry = std::make_unique<EntryPrior>();
+    std::copy(next.x, next.x + kStateSize, entry->x0_state);
+    entry->extra_sizes = extra_sizes;
+    entry->extra_blocks.assign(blocks.begin() + 1, blocks.end());
+    entry->x0_extra = x0_extra;
+    entry->jacobian = jacobian;
+    entry->r0 = r0;
+    next.entry_prior = std::move(entry);
+  }
   prior_id_ = problem_->AddResidualBlock(
       Linearized(new MarginalizationPrior<Model>(next.x, extra_sizes, x0_extra, jacobian, r0)),
       nullptr, blocks);
@@ -861,7 +969,73 @@ void WindowSmoother<Model>::RemoveOldest() {
   // prior that depends on it.
   problem_->RemoveParameterBlock(states_.front()->x);
   prior_id_ = nullptr;
+  std::unique_ptr<State> oldest = std::move(states_.front());
   states_.pop_front();
+  if (options_.window_solve != WindowSolve::kIncremental) return;
+  // kIncremental: stored (its factors rebuilt when it is put back), as long as
+  // the window's ticks, the problem's and the stored ones, are at most
+  // window_ticks.
+  oldest->observation_ids.clear();
+  oldest->process_to_next = nullptr;
+  if (oldest->ends_tick) ++stored_ticks_;
+  stored_.push_back(std::move(oldest));
+  const int limit = std::max(0, options_.window_ticks - ticks_in_window_);
+  while (stored_ticks_ > limit && !stored_.empty()) {
+    if (stored_.front()->ends_tick) --stored_ticks_;
+    stored_.pop_front();
+  }
+}
+
+template <class Model>
+void WindowSmoother<Model>::ReattachStored() {
+  if (stored_.empty()) return;
+  CHECK(stored_.front()->entry_prior != nullptr);
+  if (prior_id_ != nullptr) problem_->RemoveResidualBlock(prior_id_);
+  prior_id_ = nullptr;
+  for (const auto& state : stored_) {
+    problem_->AddParameterBlock(state->x, kStateSize, state_manifold_.get());
+  }
+  for (size_t k = 0; k < stored_.size(); ++k) {
+    State& state = *stored_[k];
+    State& next = k + 1 < stored_.size() ? *stored_[k + 1] : *states_.front();
+    // The factor as it was built (its input and step), not from the control
+    // history, which no longer reaches back that far.
+    ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
+        state.input_to_next, state.dt_to_next_s,
+        ProcessSqrtInformation<Model>(options_.model, state.dt_to_next_s)));
+    if constexpr (kParamSize > 0) {
+      state.process_to_next =
+          problem_->AddResidualBlock(process, nullptr, state.x, next.x, params_.data());
+    } else {
+      state.process_to_next = problem_->AddResidualBlock(process, nullptr, state.x, next.x);
+    }
+    std::vector<int> observed;
+    observed.swap(state.observed_markers);
+    for (int i : observed) AddObservation(&state, i);
+  }
+  AddEntryPrior(stored_.front().get());
+  prior_unevaluated_ = true;
+  linearization_->current = false;  // the new factors have no linearisation copy
+  ticks_in_window_ += stored_ticks_;
+  stored_ticks_ = 0;
+  while (!stored_.empty()) {
+    states_.push_front(std::move(stored_.back()));
+    stored_.pop_back();
+  }
+  ++total_full_resolves_;
+}
+
+template <class Model>
+double WindowSmoother<Model>::SummaryStepM() const {
+  const State& oldest = *states_.front();
+  if (oldest.entry_prior == nullptr) return 0.0;
+  double delta[kTangentSize];
+  Model::Minus(oldest.x, oldest.entry_prior->x0_state, delta);
+  constexpr int kPosition = kMarkerDim;  // planar: x, y then yaw; spatial: position then rotation
+  constexpr int kRotation = Model::kPoseTangentSize - kPosition;
+  const Eigen::Map<const Eigen::Matrix<double, kTangentSize, 1>> d(delta);
+  return d.template head<kPosition>().norm() +
+         body_radius_m_ * d.template segment<kRotation>(kPosition).norm();
 }
 
 template <class Model>
@@ -1196,7 +1370,20 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     // The gate judged again at the last solution (before the new states are
     // gated against its newest covariance); factors added or taken out have
     // no linearisation copy yet: evaluate on use.
+    const bool incremental = options_.window_solve == WindowSolve::kIncremental;
+    const int dropped_before = total_dropped_;
     if (linearization_->current && RevisitGate()) linearization_->current = false;
+    bool resolve = incremental && keep_whole_;
+    if (incremental && !stored_.empty() &&
+        (resolve_next_tick_ || total_dropped_ > dropped_before)) {
+      // A fault found late, or the summary's linearisation off: the stored
+      // states back in, judged by the revisit as well.
+      ReattachStored();
+      if (options_.use_gate && options_.gate_revisit) RevisitGate();
+      resolve = true;
+    }
+    resolve_next_tick_ = false;
+    resolve_this_tick_ = false;
     // With every frame: a state per earlier frame of the tick, in time order.
     if (!options_.newest_frame_only) {
       for (size_t f = 0; f + 1 < frames.size(); ++f) {
@@ -1210,8 +1397,16 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     AddState(time_s, frame);
     states_.back()->ends_tick = true;
     ++ticks_in_window_;
-    // Slide by whole ticks: the states of the oldest tick leave together.
-    while (ticks_in_window_ > options_.window_ticks) {
+    if (resolve_this_tick_ && !stored_.empty()) {
+      ReattachStored();
+      resolve = true;
+    }
+    summary.full_resolve = resolve;
+    // Slide by whole ticks: the states of the oldest tick leave together
+    // (kIncremental: to the stored part, down to the active part, except on
+    // a re-solve, which keeps the whole window for this tick).
+    const int keep = incremental && !resolve ? options_.active_ticks : options_.window_ticks;
+    while (ticks_in_window_ > keep) {
       if (states_.front()->ends_tick) --ticks_in_window_;
       if (options_.use_prior) {
         MarginalizeOldest();
@@ -1259,10 +1454,24 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   summary.initial_cost = solver_summary.initial_cost;
   summary.final_cost = solver_summary.final_cost;
   summary.window_states = static_cast<int>(states_.size());
+  summary.stored_states = static_cast<int>(stored_.size());
   const bool usable = solver_summary.IsSolutionUsable();
   // A usable solve leaves every factor's copy at the solution (LinearizedFactor).
   linearization_->current = usable;
   if (usable) prior_unevaluated_ = false;
+  if (options_.window_solve == WindowSolve::kIncremental) {
+    if (summary.full_resolve) {
+      // Whole until the re-solve converges (the step or decrease test, or
+      // Ceres' tolerances), for at most resolve_max_ticks ticks.
+      const bool converged = usable && (solver_summary.termination_type == ceres::CONVERGENCE ||
+                                        solver_summary.termination_type == ceres::USER_SUCCESS);
+      ++whole_ticks_;
+      keep_whole_ = !converged && whole_ticks_ < options_.resolve_max_ticks;
+      if (!keep_whole_) whole_ticks_ = 0;
+    } else if (usable && !stored_.empty() && SummaryStepM() > options_.resolve_step_m) {
+      resolve_next_tick_ = true;
+    }
+  }
   if (!usable) {
     // Keep the warm start (previous solution plus prediction) for the next tick.
     size_t index = 0;

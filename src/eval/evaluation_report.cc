@@ -32,6 +32,25 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Tick budget of the window in offline evaluation, ms (iterations bound it).
 constexpr double kOfflineBudgetMs = 1000.0;
 
+// --window_solve and --active_ticks onto the windows' options.
+bool ApplyWindowSolve(const EvaluationRequest& request, const std::vector<WindowOptions*>& windows,
+                      std::string* error) {
+  WindowSolve solve = WindowSolve::kFull;
+  if (!request.window_solve.empty() && !ParseWindowSolve(request.window_solve, &solve, error)) {
+    *error = "--window_solve: " + *error;
+    return false;
+  }
+  if (request.active_ticks < 0) {
+    *error = "--active_ticks must be >= 2 (0: the default), got " + std::to_string(request.active_ticks);
+    return false;
+  }
+  for (WindowOptions* window : windows) {
+    if (!request.window_solve.empty()) window->window_solve = solve;
+    if (request.active_ticks > 0) window->active_ticks = request.active_ticks;
+  }
+  return true;
+}
+
 bool Fail(int code, const std::string& message, int* exit_code, std::string* error) {
   *exit_code = code;
   *error = message;
@@ -228,6 +247,9 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   // times are still measured and reported).
   options.estimator.window.max_solve_ms = kOfflineBudgetMs;
   if (request.window_ticks > 0) options.estimator.window.window_ticks = request.window_ticks;
+  if (!ApplyWindowSolve(request, {&options.estimator.window}, error)) {
+    return Fail(2, *error, exit_code, error);
+  }
   if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
   if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
   if (!request.frames.empty()) {
@@ -379,12 +401,18 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
     for (int n : runs.overruns[c][m]) total += n;
     return total;
   };
+  // The incremental window's full re-solves per drive (0 for the others).
+  auto resolves = [&](size_t c, size_t m) {
+    int total = 0;
+    for (int n : runs.full_resolves[c][m]) total += n;
+    return static_cast<double>(total) / std::max(1, runs.seeds);
+  };
   const unsigned long long first = runs.first_seed, last = runs.first_seed + runs.seeds - 1;
   if (format == "csv") {
     std::fprintf(out, "case,method,offline,seeds");
     for (const Column& column : columns) std::fprintf(out, ",%s%s,%s_ci95%s", column.csv_name, column.csv_unit,
                                                       column.csv_name, column.csv_unit);
-    std::fprintf(out, ",overruns\n");
+    std::fprintf(out, ",overruns,full_resolves_per_drive\n");
     for (size_t c = 0; c < runs.cases.size(); ++c) {
       for (size_t m = 0; m < runs.methods.size(); ++m) {
         std::fprintf(out, "%d,%s,%d,%d", runs.cases[c], runs.methods[m].c_str(), runs.offline[m] ? 1 : 0,
@@ -393,7 +421,7 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
           const MeanInterval value = interval(c, m, column);
           std::fprintf(out, ",%.9g,%.9g", value.mean, value.half_width_95);
         }
-        std::fprintf(out, ",%d\n", overruns(c, m));
+        std::fprintf(out, ",%d,%.3f\n", overruns(c, m), resolves(c, m));
       }
     }
     return;
@@ -401,18 +429,19 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
   std::fprintf(out,
                "Paper cases (simulated truck, Table IV layout) over %d drives per case (seeds %llu..%llu): "
                "mean +- 95%% interval over the drives. Errors = estimate - truth, mm and mrad; solve time "
-               "per tick, us; overruns summed over the drives.\n",
+               "per tick, us; overruns summed over the drives; resolves: the incremental window's "
+               "full re-solves per drive.\n",
                runs.seeds, first, last);
   std::fprintf(out, "%-4s %-20s", "case", "method");
   for (const Column& column : columns) std::fprintf(out, " %16s", column.table_name);
-  std::fprintf(out, " %8s\n", "overruns");
+  std::fprintf(out, " %8s %8s\n", "overruns", "resolves");
   for (size_t c = 0; c < runs.cases.size(); ++c) {
     for (size_t m = 0; m < runs.methods.size(); ++m) {
       std::fprintf(out, "%-4d %-20s", runs.cases[c], MethodLabel(runs.methods[m], runs.offline[m]).c_str());
       for (const Column& column : columns) {
         std::fprintf(out, " %16s", FormatInterval(interval(c, m, column), column.table_scale).c_str());
       }
-      std::fprintf(out, " %8d\n", overruns(c, m));
+      std::fprintf(out, " %8d %8.1f\n", overruns(c, m), resolves(c, m));
     }
   }
   std::fprintf(out, "\nLowest mean per case; the methods whose 95%% intervals overlap it are tied with it.\n");
@@ -739,6 +768,9 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       config.window.window_ticks = request.window_ticks;
       config.window_3d.window_ticks = request.window_ticks;
     }
+    if (!ApplyWindowSolve(request, {&config.window, &config.window_3d}, error)) {
+      return Fail(2, *error, exit_code, error);
+    }
     if (request.max_solve_ms > 0) {
       config.window.max_solve_ms = request.max_solve_ms;
       config.window_3d.max_solve_ms = request.max_solve_ms;
@@ -768,6 +800,13 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       mode_config.mode = mode;
       all.push_back({mode, false, EstimatorFill(mode_config, body)});
     }
+    {
+      EstimatorConfig incremental = config;
+      incremental.mode = "window";
+      incremental.window.window_solve = WindowSolve::kIncremental;
+      incremental.window_3d.window_solve = WindowSolve::kIncremental;
+      all.push_back({"window_incremental", false, EstimatorFill(incremental, body)});
+    }
     // The lag study: each estimator at each lag (a lag is a frame here), given
     // as many frames after each window as the longest lag looks ahead.
     for (int lag : lags) {
@@ -778,6 +817,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
         // A window holds lags up to its length - 1: longer lags get a longer window.
         for (WindowOptions* window : {&mode_config.window, &mode_config.window_3d}) {
           window->window_ticks = std::max(window->window_ticks, lag + 1);
+          window->active_ticks = std::max(window->active_ticks, lag + 1);
         }
         all.push_back({std::string(mode) + "@" + std::to_string(lag), false, EstimatorFill(mode_config, body)});
         lag_methods.push_back(all.back().name);
@@ -816,7 +856,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
                              [&name](const NamedFillMethod& m) { return m.name == name; });
       if (it == all.end()) {
         return Fail(2, "--methods: unknown method '" + name +
-                           "' for a real capture (hold, cv, rigid, spline, ekf, window, ekf_smoothed, "
+                           "' for a real capture (hold, cv, rigid, spline, ekf, window, window_incremental, ekf_smoothed, "
                            "window_smoothed, batch)",
                     exit_code, error);
       }

@@ -9,6 +9,7 @@
 #include <glog/logging.h>
 
 #include "mocap/estimation/offline_run.h"
+#include "mocap/estimation/window_smoother.h"
 #include "mocap/eval/reference_fill.h"
 #include "mocap/model/actuator_fit.h"
 #include "mocap/model/rigid_fit.h"
@@ -94,6 +95,9 @@ bool RunEstimatorMethod(const std::string& method, const PaperCaseOptions& optio
     if (estimate.status == EstimateStatus::kOverrun) ++run->overruns;
   }
   run->metrics = accumulator.Finish();
+  if (const auto* window = dynamic_cast<const WindowEstimator*>(estimator.get())) {
+    run->full_resolves = window->total_full_resolves();
+  }
   return true;
 }
 
@@ -196,6 +200,11 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   if (method == "window_no_distance") config.window.use_distance_factors = false;
   if (method == "window_no_prior") config.window.use_prior = false;
   if (method == "window_no_robust") config.window.use_robust_loss = false;
+  if (method == "window_incremental") config.window.window_solve = WindowSolve::kIncremental;
+  // An incremental window keeps the lagged state in its active part.
+  if (config.window.window_solve == WindowSolve::kIncremental) {
+    config.window.active_ticks = std::max(config.window.active_ticks, config.lag_ticks + 1);
+  }
   return config;
 }
 
@@ -212,8 +221,8 @@ bool SimulatePaperCase(int case_number, const PaperCaseOptions& options, TruckSi
 
 const std::vector<std::string>& PaperCaseMethodNames() {
   static const std::vector<std::string> names = {
-      "ekf",  "window", "window_no_distance", "window_no_prior", "window_no_robust",
-      "hold", "cv",     "rigid",              "spline"};
+      "ekf",  "window", "window_incremental", "window_no_distance", "window_no_prior",
+      "window_no_robust", "hold", "cv", "rigid", "spline"};
   return names;
 }
 
@@ -338,6 +347,7 @@ bool RunPaperCasesOverSeeds(const std::vector<int>& cases, const PaperCaseOption
   runs->seeds = seeds;
   runs->metrics.assign(cases.size(), std::vector<std::vector<PaperCaseMetrics>>(methods.size()));
   runs->overruns.assign(cases.size(), std::vector<std::vector<int>>(methods.size()));
+  runs->full_resolves.assign(cases.size(), std::vector<std::vector<int>>(methods.size()));
   PaperCaseOptions seed_options = options;
   const int total = static_cast<int>(cases.size()) * seeds;
   int done = 0;
@@ -352,6 +362,7 @@ bool RunPaperCasesOverSeeds(const std::vector<int>& cases, const PaperCaseOption
       for (size_t m = 0; m < methods.size(); ++m) {
         runs->metrics[c][m].push_back(result.runs[m].metrics);
         runs->overruns[c][m].push_back(result.runs[m].overruns);
+        runs->full_resolves[c][m].push_back(result.runs[m].full_resolves);
       }
     }
   }

@@ -36,6 +36,13 @@ DEFINE_int32(batch_noise_passes, 1, "batch: re-estimations of the motion prior's
              "seen frames, each followed by a solve (0..10; 0: the model's configured noise)");
 DEFINE_int32(window, 20, "window: length of the fixed-lag window, ticks (>= 2, and > "
              "--lag_ticks; 20 ties 50 and 100 in accuracy at lags up to 10: docs/RESULTS.md)");
+DEFINE_string(window_solve, "full", "window: full (every state of the window re-solved at every "
+              "tick) or incremental (the newest --active_ticks in the problem, the older ones "
+              "summarized by the marginalization prior and re-solved only when markers reappear, "
+              "a fault is found late or the summary's linearization is off; docs/formulation.md, "
+              "\"Incremental window\")");
+DEFINE_int32(active_ticks, 10, "window, --window_solve=incremental: ticks kept in the problem "
+             "(> --lag_ticks, <= --window)");
 DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
              "the newer ticks (window: its lagged state, at most --window - 1; ekf: the fixed-lag "
              "Rauch-Tung-Striebel smoother); the latency is the lag; 0 = the newest state");
@@ -261,7 +268,16 @@ int main(int argc, char** argv) {
   if (!mocap::ParseRobustLossType(FLAGS_loss, &loss_type, &error)) {
     return Fail(mocap::kExitUsage, "--loss: " + error);
   }
+  mocap::WindowSolve window_solve;
+  if (!mocap::ParseWindowSolve(FLAGS_window_solve, &window_solve, &error)) {
+    return Fail(mocap::kExitUsage, "--window_solve: " + error);
+  }
+  if ((FlagGiven("window_solve") || FlagGiven("active_ticks")) && config.mode != "window") {
+    return Fail(mocap::kExitUsage, "--window_solve and --active_ticks apply to --mode=window only");
+  }
   for (mocap::WindowOptions* window : {&config.window, &config.window_3d}) {
+    window->window_solve = window_solve;
+    window->active_ticks = FLAGS_active_ticks;
     if (FlagGiven("window")) window->window_ticks = FLAGS_window;
     if (FlagGiven("max_solve_ms")) window->max_solve_ms = FLAGS_max_solve_ms;
     if (FlagGiven("max_iterations")) window->max_iterations = FLAGS_max_iterations;

@@ -38,6 +38,10 @@ DEFINE_int32(max_trials, 60, "--input: gap windows drawn per (hidden count, gap 
 DEFINE_double(history_s, 2.0, "--input: seconds of capture before each gap given to every "
               "method when estimators are compared (bounds their run time)");
 DEFINE_int32(window, 0, "window: length, ticks (0: the default, 20)");
+DEFINE_string(window_solve, "", "window: full or incremental solving (--mode=window's "
+              "--window_solve) for the methods named window; window_incremental is always "
+              "incremental (default: full)");
+DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0: the default, 10)");
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");
@@ -126,6 +130,13 @@ int main(int argc, char** argv) {
                          "(--cases), not of --faults or --nees (their drives use the model's truck)\n");
     return 2;
   }
+  if ((!FLAGS_faults.empty() || !FLAGS_nees.empty()) &&
+      (!FLAGS_window_solve.empty() || FLAGS_active_ticks != 0)) {
+    std::fprintf(stderr, "mocap_evaluate: --window_solve and --active_ticks are options of the paper "
+                         "table and the real-capture protocol; the NEES study takes "
+                         "--methods=window_incremental\n");
+    return 2;
+  }
   if (!FLAGS_faults.empty()) {
     mocap::FaultStudyRequest faults;
     faults.faults = FLAGS_faults;
@@ -171,6 +182,8 @@ int main(int argc, char** argv) {
   request.max_trials = FLAGS_max_trials;
   request.history_s = FLAGS_history_s;
   request.window_ticks = FLAGS_window;
+  request.window_solve = FLAGS_window_solve;
+  request.active_ticks = FLAGS_active_ticks;
   request.max_solve_ms = FLAGS_max_solve_ms;
   request.max_iterations = FLAGS_max_iterations;
   request.frames = FLAGS_frames;

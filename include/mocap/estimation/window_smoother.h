@@ -54,6 +54,17 @@ enum class RobustLossType { kHuber, kCauchy };
 const char* ToString(RobustLossType type);
 bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::string* error);
 
+// How a tick solves the window (--window_solve; docs/formulation.md,
+// "Incremental window"). kFull: every state of the window is in the Ceres
+// problem and re-solved at every tick. kIncremental: only the newest
+// active_ticks ticks are; the older states of the window are held outside
+// the problem as the linear summary (the marginalization prior) of the
+// active part, with their observations kept, and put back for a full
+// re-solve only when it pays.
+enum class WindowSolve { kFull, kIncremental };
+const char* ToString(WindowSolve solve);
+bool ParseWindowSolve(const std::string& text, WindowSolve* solve, std::string* error);
+
 // The options every model's window shares. The defaults are the planar
 // models'; WindowSmootherOptions<ConstantVelocity3dModel> starts from the
 // spatial defaults (DefaultWindowOptions).
@@ -69,6 +80,29 @@ struct WindowOptions {
   // newest state. At most window_ticks - 1 (estimator.h: the first lag_ticks
   // ticks return pending estimates, Flush the last ones).
   int lag_ticks = 0;
+  // Full or incremental solving (WindowSolve above). With kIncremental the
+  // problem holds the newest active_ticks ticks (at least lag_ticks + 1, at
+  // most window_ticks); the window's older ticks (window_ticks -
+  // active_ticks of them) are stored with their observations and the prior
+  // each had when it left, and the whole window is put back into the problem
+  // and solved (a full re-solve) when
+  //   - a marker is admitted that no active state observed (it reappears
+  //     after an occlusion longer than the active part), or the new state is
+  //     re-anchored at its markers' fit;
+  //   - the gate's revisit takes a marker out (a fault found late: the stored
+  //     states may hold it too; the revisit then judges them as well);
+  //   - the oldest active state moved from the point where its prior was
+  //     linearized by more than resolve_step_m (position step plus the
+  //     body's radius times the rotation step): the summary's linearization
+  //     error.
+  // A re-solve keeps the whole window in the problem for the next ticks
+  // until its solve converges (at most resolve_max_ticks ticks: max_iterations
+  // per tick may not reach the minimum after a long occlusion); the tick after
+  // marginalizes the window back down to the active part, at that solution.
+  WindowSolve window_solve = WindowSolve::kFull;
+  int active_ticks = 10;
+  double resolve_step_m = 0.01;
+  int resolve_max_ticks = 5;
   // The frames of a tick the window uses (--frames). true (newest, the
   // default): one state per tick at its newest frame, the others dropped (the
   // paper's decimation). false (all): one state per frame captured since the
@@ -210,6 +244,10 @@ struct WindowTickSummary {
   bool covariance_ok = false;
   double initial_cost = 0.0;
   double final_cost = 0.0;
+  // Incremental window: this tick re-solved the whole window, and the states
+  // held outside the problem after the tick.
+  bool full_resolve = false;
+  int stored_states = 0;
 };
 
 // What every model's window reports besides its estimates (for benchmarks,
@@ -220,6 +258,8 @@ class WindowEstimator : public Estimator {
   virtual int total_overruns() const = 0;
   virtual int num_states() const = 0;
   virtual bool initialized() const = 0;
+  // Incremental window: the full re-solves so far (0 with WindowSolve::kFull).
+  virtual int total_full_resolves() const = 0;
   // The layout in use (refined with refine_layout), as a RigidBody.
   virtual RigidBody layout() const = 0;
 };
@@ -250,7 +290,9 @@ class WindowSmoother : public WindowEstimator {
 
   const WindowTickSummary& last_summary() const override { return last_summary_; }
   int total_overruns() const override { return total_overruns_; }
+  // The states in the Ceres problem (with kIncremental, the active part).
   int num_states() const override { return static_cast<int>(states_.size()); }
+  int total_full_resolves() const override { return total_full_resolves_; }
   bool initialized() const override { return !states_.empty(); }
   // The newest state (the model's parameters).
   StateVector newest_state() const;
@@ -284,6 +326,7 @@ class WindowSmoother : public WindowEstimator {
 
  private:
   struct State;
+  struct EntryPrior;     // the prior a state had as the oldest of the problem
   struct Linearization;  // the global blocks' layout and the reused work matrices
   // A tick whose estimate is still owed at the lag: the estimate made at that
   // tick (the newest then; final for a tick without a state) and the time of
@@ -306,6 +349,17 @@ class WindowSmoother : public WindowEstimator {
                                bool fitted, double fit_rms_m, bool reanchored);
   // Adds the observation factor of marker i of the state's frame.
   void AddObservation(State* state, int marker);
+  // The process factor between consecutive states (its input and step stored
+  // in `from`, so that a stored state can be put back).
+  void AddProcessFactor(State* from, State* to);
+  // The prior of the oldest state in the problem from its stored entry prior.
+  void AddEntryPrior(State* state);
+  // kIncremental: the stored states put back into the problem in front of the
+  // active part, with their factors and the oldest one's entry prior.
+  void ReattachStored();
+  // kIncremental: the oldest active state's step from its prior's
+  // linearization point, m (resolve_step_m).
+  double SummaryStepM() const;
   // gate_revisit: the window's gated markers tested again at the current
   // solution (admitted when they pass), the admitted ones too (taken out when
   // they fail). True when the problem changed.
@@ -340,6 +394,17 @@ class WindowSmoother : public WindowEstimator {
   std::unique_ptr<ceres::Manifold> state_manifold_;
   std::unique_ptr<ceres::LossFunction> loss_;
   std::deque<std::unique_ptr<State>> states_;
+  // kIncremental: the window's states older than the active part (oldest
+  // first), out of the problem, and the ticks they end.
+  std::deque<std::unique_ptr<State>> stored_;
+  int stored_ticks_ = 0;
+  bool resolve_next_tick_ = false;   // the summary's step exceeded resolve_step_m
+  bool resolve_this_tick_ = false;   // set while the new states are added
+  bool keep_whole_ = false;          // a re-solve still converging: the window stays whole
+  int whole_ticks_ = 0;              // consecutive ticks of that re-solve
+  int total_full_resolves_ = 0;
+  std::vector<double> last_observed_time_s_;  // per marker, -inf before the first
+  double body_radius_m_ = 0.0;                // of the calibrated layout
   std::vector<MarkerVector> layout_m_;  // parameter blocks, never reallocated
   ParamVector params_;                  // parameter block (kParamSize > 0)
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)

@@ -25,6 +25,12 @@ struct EvaluationRequest {
   double history_s = 2.0;
   // Window settings; 0 keeps each mode's default (planar and spatial differ).
   int window_ticks = 0;
+  // The window's solve (--window_solve: "full", "incremental"; empty: the
+  // default, full) for the methods named window, and the active part of the
+  // incremental ones (--active_ticks; 0: the default). window_incremental is
+  // always incremental.
+  std::string window_solve;
+  int active_ticks = 0;
   double max_solve_ms = 0.0;
   int max_iterations = 0;
   // Frames of a tick both estimators use (--frames): "all", "newest", or

@@ -77,6 +77,7 @@ struct PaperMethodRun {
   std::vector<PlanarPose> truth;        // per scored tick
   std::vector<double> stddev_x_m, stddev_y_m, stddev_yaw_rad;  // NaN where no covariance
   int overruns = 0;                     // ticks flagged kOverrun
+  int full_resolves = 0;                // the incremental window's full re-solves
 };
 
 struct PaperCaseResult {
@@ -124,6 +125,7 @@ struct PaperSeedRuns {
   int seeds = 0;
   std::vector<std::vector<std::vector<PaperCaseMetrics>>> metrics;
   std::vector<std::vector<std::vector<int>>> overruns;
+  std::vector<std::vector<std::vector<int>>> full_resolves;  // [case][method][seed]
 };
 struct PaperSeedCallbacks {
   // Before each run (may be empty): runs done so far, of `total`.
