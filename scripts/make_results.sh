@@ -288,10 +288,11 @@ fi
   echo "## Incremental window (\`--window_solve=incremental\`)"
   echo
   echo "The newest 10 ticks in the Ceres problem, the window's older ticks summarized by the"
-  echo "marginalization prior and re-solved only when markers reappear after an occlusion longer than"
-  echo "the active part, a fault is found late or the summary's linearization is off (docs/formulation.md,"
-  echo "\"Incremental window\"). Against the full window of the same length, $lag_seeds drives per case;"
-  echo "resolves: full re-solves per drive; p99_us: the tick's 99th percentile, measured here under the"
+  echo "marginalization prior and solved with the rest only while the newest pose is uncertain (markers"
+  echo "hidden), when markers reappear after an occlusion longer than the active part, a fault is found late"
+  echo "or the summary's linearization is off (docs/formulation.md, \"Incremental window\"). Against the full"
+  echo "window of the same length, $lag_seeds drives per case; resolves: ticks solved over the whole window,"
+  echo "per drive; p99_us: the tick's 99th percentile, measured here under the"
   echo "load of this script (the benchmark BM_WindowTickSolve measures the cost: bench/README.md)."
   echo
   for window in 20 100; do

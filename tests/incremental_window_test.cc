@@ -1,11 +1,11 @@
 // The incremental window (WindowSolve::kIncremental, --window_solve=incremental):
 // the newest active_ticks ticks in the Ceres problem, the window's older ticks
 // stored outside it and summarized by the marginalization prior, a full
-// re-solve when markers come back after an occlusion longer than the active
-// part. Asserted against the full window of the same length on seeded
-// simulated drives: the same accuracy (within 2% plus a tenth of a
-// millimetre), no re-solve while every marker is seen, one when the markers
-// come back, the problem back to the active part the tick after.
+// re-solve while the newest pose is not settled or when markers come back.
+// Asserted against the full window of the same length on seeded simulated
+// drives: the same accuracy (within 2% plus a tenth of a millimetre), no
+// re-solve while every marker is seen, the whole window through a long
+// occlusion, the problem back to the active part a few ticks after it.
 #include <cmath>
 #include <memory>
 #include <string>
@@ -144,49 +144,53 @@ TEST(IncrementalWindowTest, MarkersSeenTheProblemHoldsTheActivePartAndTracksAsTh
   EXPECT_LT(largest_m, 5e-4) << "the largest per-tick difference";
 }
 
-TEST(IncrementalWindowTest, MarkersBackAfterALongOcclusionResolveTheWholeWindow) {
+TEST(IncrementalWindowTest, ALongOcclusionIsSolvedOverTheWholeWindow) {
   // Case 4: all three markers hidden for 15 s, longer than the active part
-  // (1 s) and than the window (20 s here holds the occlusion's end).
+  // (1 s); a window of 200 ticks (20 s) holds the occlusion.
   for (uint64_t seed : {1u, 2u}) {
     SCOPED_TRACE("seed " + std::to_string(seed));
     const TruckSimulation sim = testing_util::SimulatePaperCase(4, seed);
     const WindowRun full = RunTruck(sim, TruckOptions(200, WindowSolve::kFull));
     const WindowRun incremental = RunTruck(sim, TruckOptions(200, WindowSolve::kIncremental));
-    // The re-solve: at the tick the markers come back, the whole window (more
-    // than the active part) in the problem; the tick after, the active part.
-    int first_resolve = -1;
-    for (size_t k = 0; k < incremental.summaries.size(); ++k) {
-      if (incremental.summaries[k].full_resolve) {
-        first_resolve = static_cast<int>(k);
-        break;
-      }
+    const int ticks = static_cast<int>(incremental.summaries.size());
+    // The occlusion: the ticks without a marker used.
+    int first_hidden = -1, first_back = -1;
+    for (int k = 1; k < ticks; ++k) {
+      const bool tracking = incremental.estimates[k].status == EstimateStatus::kTracking;
+      if (first_hidden < 0 && !tracking) first_hidden = k;
+      if (first_hidden >= 0 && first_back < 0 && tracking) first_back = k;
     }
-    ASSERT_GE(first_resolve, 0) << "no full re-solve";
-    EXPECT_GT(incremental.summaries[first_resolve].window_states, 100);
-    EXPECT_EQ(incremental.summaries[first_resolve].stored_states, 0);
-    // Whole until the re-solve converged (at most resolve_max_ticks = 5
-    // ticks), then back to the active part.
+    ASSERT_GT(first_hidden, 50);
+    ASSERT_GT(first_back, first_hidden + 140);
+    auto whole = [&](int k) { return incremental.summaries[k].full_resolve; };
+    // Settled before: the active part only, the rest stored.
+    for (int k = 30; k < first_hidden; ++k) {
+      EXPECT_FALSE(whole(k)) << k;
+      EXPECT_EQ(incremental.summaries[k].window_states, 10) << k;
+    }
+    // Unsettled (the prediction's spread above 3 marker sigmas within a few
+    // ticks of dead reckoning): the whole window at every tick, as the full
+    // window; and at the tick the markers come back.
+    for (int k = first_hidden + 5; k <= first_back; ++k) {
+      EXPECT_TRUE(whole(k)) << k;
+      EXPECT_GT(incremental.summaries[k].window_states, 100) << k;
+    }
+    // Back to the active part once the solve converged and the pose settled.
     int back_to_active = -1;
-    for (size_t k = first_resolve + 1; k < incremental.summaries.size(); ++k) {
+    for (int k = first_back + 1; k < ticks; ++k) {
       if (incremental.summaries[k].window_states == 10) {
-        back_to_active = static_cast<int>(k);
+        back_to_active = k;
         break;
       }
-      EXPECT_TRUE(incremental.summaries[k].full_resolve) << k;
     }
-    ASSERT_GT(back_to_active, first_resolve);
-    EXPECT_LE(back_to_active - first_resolve, 5);
+    ASSERT_GT(back_to_active, first_back);
+    EXPECT_LE(back_to_active - first_back, 10);
     EXPECT_GT(incremental.summaries[back_to_active].stored_states, 100);
-    // The tick of the re-solve is the one the markers came back at.
-    const Estimate& back = incremental.estimates[first_resolve];
-    EXPECT_TRUE(back.status == EstimateStatus::kTracking) << ToString(back.status);
-    EXPECT_NE(incremental.estimates[first_resolve - 1].status, EstimateStatus::kTracking);
-    // One occlusion, one re-solve (and none elsewhere).
-    EXPECT_EQ(incremental.resolves, 1);
+    EXPECT_LT(incremental.resolves, first_back - first_hidden + 15);
     const double full_m = PositionRmseM(sim, full.estimates);
     const double incremental_m = PositionRmseM(sim, incremental.estimates);
-    std::printf("case 4 seed %d: full %.3f mm, incremental %.3f mm\n", static_cast<int>(seed),
-                1e3 * full_m, 1e3 * incremental_m);
+    std::printf("case 4 seed %d: full %.3f mm, incremental %.3f mm, %d whole-window ticks of %d\n",
+                static_cast<int>(seed), 1e3 * full_m, 1e3 * incremental_m, incremental.resolves, ticks);
     EXPECT_LT(incremental_m, 1.02 * full_m + 1e-4);
   }
 }
@@ -250,16 +254,16 @@ TEST(IncrementalWindowTest, SpatialBodyTracksAsTheFullWindow) {
   int full_resolves = 0, incremental_resolves = 0, full_states = 0, incremental_states = 0;
   const double full_m = run(WindowSolve::kFull, &full_resolves, &full_states);
   const double incremental_m = run(WindowSolve::kIncremental, &incremental_resolves, &incremental_states);
-  std::printf("cv3d hidden markers: full %.3f mm, incremental %.3f mm, %d re-solves\n",
+  std::printf("cv3d hidden markers: full %.3f mm, incremental %.3f mm, %d whole-window ticks\n",
               1e3 * full_m, 1e3 * incremental_m, incremental_resolves);
   EXPECT_EQ(full_resolves, 0);
   EXPECT_EQ(full_states, 100);
   EXPECT_EQ(incremental_states, 10);
-  // The markers back after the two occlusions (the second: two of them),
-  // and the summary's linearisation check while the states next to the
-  // first one settle (measured: 5 in 600 frames).
-  EXPECT_GE(incremental_resolves, 2);
-  EXPECT_LE(incremental_resolves, 12);
+  // Whole-window ticks while markers are hidden (100 of the 600 frames; two
+  // seen markers leave the rotation about their line to the motion model),
+  // none where all four are seen and the pose settled.
+  EXPECT_GE(incremental_resolves, 50);
+  EXPECT_LE(incremental_resolves, 150);
   EXPECT_LT(incremental_m, 1.02 * full_m + 1e-4);
 }
 

@@ -242,7 +242,9 @@ TEST(LayoutBootstrapTest, CalibrationDoesNotDependOnTheTicks) {
       if (before) continue;
       EXPECT_EQ(e.status, bootstrap->calibrated() ? EstimateStatus::kTracking : EstimateStatus::kCalibrating)
           << frames_per_tick << " frames per tick, frame " << f0;
-      if (bootstrap->calibrated()) EXPECT_DOUBLE_EQ(e.time_s, frames.back().time_s);
+      if (bootstrap->calibrated()) {
+        EXPECT_DOUBLE_EQ(e.time_s, frames.back().time_s);
+      }
     }
     ASSERT_TRUE(bootstrap->calibrated()) << bootstrap->last_calibration_error();
     EXPECT_EQ(bootstrap->calibration_frames(), 200) << frames_per_tick;

@@ -314,6 +314,10 @@ bool WindowOptions::IsValid(std::string* error) const {
       *error = "resolve_step_m must be > 0, got " + std::to_string(resolve_step_m);
       return false;
     }
+    if (!(resolve_uncertainty_ratio > 0.0)) {
+      *error = "resolve_uncertainty_ratio must be > 0, got " + std::to_string(resolve_uncertainty_ratio);
+      return false;
+    }
     if (resolve_max_ticks < 1) {
       *error = "resolve_max_ticks must be >= 1, got " + std::to_string(resolve_max_ticks);
       return false;
@@ -1022,7 +1026,18 @@ void WindowSmoother<Model>::ReattachStored() {
     states_.push_front(std::move(stored_.back()));
     stored_.pop_back();
   }
-  ++total_full_resolves_;
+}
+
+template <class Model>
+double WindowSmoother<Model>::NewestMarkerStddevM() const {
+  double largest_variance = 0.0;
+  for (int i = 0; i < body_.num_markers(); ++i) {
+    MarkerVector z;
+    Eigen::Matrix<double, kMarkerDim, kTangentSize> H;
+    TangentLinearization<Model>::Marker(states_.back()->x, layout_m_[i].data(), &z, &H);
+    largest_variance = std::max(largest_variance, (H * gate_covariance_ * H.transpose()).trace());
+  }
+  return std::sqrt(largest_variance);
 }
 
 template <class Model>
@@ -1373,9 +1388,15 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     const bool incremental = options_.window_solve == WindowSolve::kIncremental;
     const int dropped_before = total_dropped_;
     if (linearization_->current && RevisitGate()) linearization_->current = false;
-    bool resolve = incremental && keep_whole_;
+    // The newest state not settled (its covariance from the last tick).
+    const bool unsettled =
+        incremental && gate_covariance_valid_ &&
+        std::abs(gate_covariance_time_s_ - states_.back()->time_s) < kMinStepS &&
+        NewestMarkerStddevM() >
+            options_.resolve_uncertainty_ratio * options_.marker_noise_stddev_m;
+    bool resolve = incremental && (keep_whole_ || unsettled);
     if (incremental && !stored_.empty() &&
-        (resolve_next_tick_ || total_dropped_ > dropped_before)) {
+        (resolve_next_tick_ || unsettled || total_dropped_ > dropped_before)) {
       // A fault found late, or the summary's linearisation off: the stored
       // states back in, judged by the revisit as well.
       ReattachStored();
@@ -1402,6 +1423,7 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
       resolve = true;
     }
     summary.full_resolve = resolve;
+    if (resolve) ++total_full_resolves_;
     // Slide by whole ticks: the states of the oldest tick leave together
     // (kIncremental: to the stored part, down to the active part, except on
     // a re-solve, which keeps the whole window for this tick).

@@ -401,7 +401,7 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
     for (int n : runs.overruns[c][m]) total += n;
     return total;
   };
-  // The incremental window's full re-solves per drive (0 for the others).
+  // The incremental window's ticks solved over the whole window, per drive (0 for the others).
   auto resolves = [&](size_t c, size_t m) {
     int total = 0;
     for (int n : runs.full_resolves[c][m]) total += n;
@@ -430,7 +430,7 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
                "Paper cases (simulated truck, Table IV layout) over %d drives per case (seeds %llu..%llu): "
                "mean +- 95%% interval over the drives. Errors = estimate - truth, mm and mrad; solve time "
                "per tick, us; overruns summed over the drives; resolves: the incremental window's "
-               "full re-solves per drive.\n",
+               "ticks solved over the whole window, per drive.\n",
                runs.seeds, first, last);
   std::fprintf(out, "%-4s %-20s", "case", "method");
   for (const Column& column : columns) std::fprintf(out, " %16s", column.table_name);

@@ -38,8 +38,8 @@ DEFINE_int32(window, 20, "window: length of the fixed-lag window, ticks (>= 2, a
              "--lag_ticks; 20 ties 50 and 100 in accuracy at lags up to 10: docs/RESULTS.md)");
 DEFINE_string(window_solve, "full", "window: full (every state of the window re-solved at every "
               "tick) or incremental (the newest --active_ticks in the problem, the older ones "
-              "summarized by the marginalization prior and re-solved only when markers reappear, "
-              "a fault is found late or the summary's linearization is off; docs/formulation.md, "
+              "summarized by the marginalization prior and re-solved only while the pose is "
+              "uncertain, when markers reappear, a fault is found late or the summary's linearization is off; docs/formulation.md, "
               "\"Incremental window\")");
 DEFINE_int32(active_ticks, 10, "window, --window_solve=incremental: ticks kept in the problem "
              "(> --lag_ticks, <= --window)");

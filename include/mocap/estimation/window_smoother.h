@@ -94,7 +94,15 @@ struct WindowOptions {
   //   - the oldest active state moved from the point where its prior was
   //     linearized by more than resolve_step_m (position step plus the
   //     body's radius times the rotation step): the summary's linearization
-  //     error.
+  //     error;
+  //   - the newest state is not settled: the largest predicted standard
+  //     deviation of a marker from its covariance (the square root of the
+  //     trace of H P H^T) exceeds resolve_uncertainty_ratio times
+  //     marker_noise_stddev_m (markers hidden, or too few seen to pin the
+  //     pose down). The older states then still move with every tick, and
+  //     only re-linearizing them finds where (the whole window is solved at
+  //     every such tick, as the full window does; needs the covariance:
+  //     compute_covariance or use_gate).
   // A re-solve keeps the whole window in the problem for the next ticks
   // until its solve converges (at most resolve_max_ticks ticks: max_iterations
   // per tick may not reach the minimum after a long occlusion); the tick after
@@ -102,6 +110,7 @@ struct WindowOptions {
   WindowSolve window_solve = WindowSolve::kFull;
   int active_ticks = 10;
   double resolve_step_m = 0.01;
+  double resolve_uncertainty_ratio = 3.0;
   int resolve_max_ticks = 5;
   // The frames of a tick the window uses (--frames). true (newest, the
   // default): one state per tick at its newest frame, the others dropped (the
@@ -258,7 +267,8 @@ class WindowEstimator : public Estimator {
   virtual int total_overruns() const = 0;
   virtual int num_states() const = 0;
   virtual bool initialized() const = 0;
-  // Incremental window: the full re-solves so far (0 with WindowSolve::kFull).
+  // Incremental window: the ticks that solved the whole window so far (0
+  // with WindowSolve::kFull).
   virtual int total_full_resolves() const = 0;
   // The layout in use (refined with refine_layout), as a RigidBody.
   virtual RigidBody layout() const = 0;
@@ -360,6 +370,9 @@ class WindowSmoother : public WindowEstimator {
   // kIncremental: the oldest active state's step from its prior's
   // linearization point, m (resolve_step_m).
   double SummaryStepM() const;
+  // kIncremental: the largest predicted standard deviation of a marker of the
+  // newest state from gate_covariance_ (resolve_uncertainty_ratio), m.
+  double NewestMarkerStddevM() const;
   // gate_revisit: the window's gated markers tested again at the current
   // solution (admitted when they pass), the admitted ones too (taken out when
   // they fail). True when the problem changed.

@@ -77,7 +77,7 @@ struct PaperMethodRun {
   std::vector<PlanarPose> truth;        // per scored tick
   std::vector<double> stddev_x_m, stddev_y_m, stddev_yaw_rad;  // NaN where no covariance
   int overruns = 0;                     // ticks flagged kOverrun
-  int full_resolves = 0;                // the incremental window's full re-solves
+  int full_resolves = 0;                // the incremental window's ticks solved whole
 };
 
 struct PaperCaseResult {
