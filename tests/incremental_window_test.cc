@@ -175,7 +175,8 @@ TEST(IncrementalWindowTest, ALongOcclusionIsSolvedOverTheWholeWindow) {
       EXPECT_TRUE(whole(k)) << k;
       EXPECT_GT(incremental.summaries[k].window_states, 100) << k;
     }
-    // Back to the active part once the solve converged and the pose settled.
+    // Back to the active part once the solve converged and the pose settled,
+    // spread over ticks.
     int back_to_active = -1;
     for (int k = first_back + 1; k < ticks; ++k) {
       if (incremental.summaries[k].window_states == 10) {
@@ -184,7 +185,12 @@ TEST(IncrementalWindowTest, ALongOcclusionIsSolvedOverTheWholeWindow) {
       }
     }
     ASSERT_GT(back_to_active, first_back);
-    EXPECT_LE(back_to_active - first_back, 10);
+    // At most shrink_ticks_per_tick = 10 ticks leave per tick (one enters):
+    // 19 ticks to come down from 200 to 10, after at most 5 to converge.
+    EXPECT_LE(back_to_active - first_back, 5 + 19 + 1);
+    for (int k = first_back + 1; k <= back_to_active; ++k) {
+      EXPECT_LE(incremental.summaries[k - 1].window_states - incremental.summaries[k].window_states, 9) << k;
+    }
     EXPECT_GT(incremental.summaries[back_to_active].stored_states, 100);
     EXPECT_LT(incremental.resolves, first_back - first_hidden + 15);
     const double full_m = PositionRmseM(sim, full.estimates);

@@ -318,6 +318,10 @@ bool WindowOptions::IsValid(std::string* error) const {
       *error = "resolve_uncertainty_ratio must be > 0, got " + std::to_string(resolve_uncertainty_ratio);
       return false;
     }
+    if (shrink_ticks_per_tick < 1) {
+      *error = "shrink_ticks_per_tick must be >= 1, got " + std::to_string(shrink_ticks_per_tick);
+      return false;
+    }
     if (resolve_max_ticks < 1) {
       *error = "resolve_max_ticks must be >= 1, got " + std::to_string(resolve_max_ticks);
       return false;
@@ -684,10 +688,9 @@ void WindowSmoother<Model>::AddState(double time_s, const Frame* frame) {
       }
     }
     // kIncremental: a marker that no active state observed (back after an
-    // occlusion longer than the active part), or a re-anchored state: the
-    // stored states are solved again with it.
+    // occlusion longer than the active part): the stored states are solved
+    // again with it.
     if (options_.window_solve == WindowSolve::kIncremental && !stored_.empty()) {
-      if (reanchored) resolve_this_tick_ = true;
       for (int i : admitted) {
         if (last_observed_time_s_[i] < states_.front()->time_s - kMinStepS) resolve_this_tick_ = true;
       }
@@ -1428,8 +1431,16 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     // (kIncremental: to the stored part, down to the active part, except on
     // a re-solve, which keeps the whole window for this tick).
     const int keep = incremental && !resolve ? options_.active_ticks : options_.window_ticks;
-    while (ticks_in_window_ > keep) {
-      if (states_.front()->ends_tick) --ticks_in_window_;
+    // kIncremental: back down to the active part by at most
+    // shrink_ticks_per_tick ticks per tick (their marginalizations spread).
+    const int max_leaving = incremental ? options_.shrink_ticks_per_tick : options_.window_ticks;
+    int leaving = 0;
+    while (ticks_in_window_ > keep &&
+           (leaving < max_leaving || ticks_in_window_ > options_.window_ticks)) {
+      if (states_.front()->ends_tick) {
+        --ticks_in_window_;
+        ++leaving;
+      }
       if (options_.use_prior) {
         MarginalizeOldest();
       } else {

@@ -87,8 +87,7 @@ struct WindowOptions {
   // each had when it left, and the whole window is put back into the problem
   // and solved (a full re-solve) when
   //   - a marker is admitted that no active state observed (it reappears
-  //     after an occlusion longer than the active part), or the new state is
-  //     re-anchored at its markers' fit;
+  //     after an occlusion longer than the active part);
   //   - the gate's revisit takes a marker out (a fault found late: the stored
   //     states may hold it too; the revisit then judges them as well);
   //   - the oldest active state moved from the point where its prior was
@@ -106,12 +105,15 @@ struct WindowOptions {
   // A re-solve keeps the whole window in the problem for the next ticks
   // until its solve converges (at most resolve_max_ticks ticks: max_iterations
   // per tick may not reach the minimum after a long occlusion); the tick after
-  // marginalizes the window back down to the active part, at that solution.
+  // marginalizes the window back down to the active part, at that solution,
+  // shrink_ticks_per_tick ticks per tick (the marginalizations spread over
+  // ticks, so that a tick stays within its budget).
   WindowSolve window_solve = WindowSolve::kFull;
   int active_ticks = 10;
   double resolve_step_m = 0.01;
   double resolve_uncertainty_ratio = 3.0;
   int resolve_max_ticks = 5;
+  int shrink_ticks_per_tick = 10;
   // The frames of a tick the window uses (--frames). true (newest, the
   // default): one state per tick at its newest frame, the others dropped (the
   // paper's decimation). false (all): one state per frame captured since the
