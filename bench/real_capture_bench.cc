@@ -8,7 +8,9 @@
 // ticks (the capture is short, so p99 is the 5th-largest tick).
 // Skipped with an error message when the data folder (MOCAP_SHARED_DATA_DIR at
 // build time, or the environment variable of that name) has no Vicon.c3d.
-// Arguments: mode (0 ekf, 1 window), window (ticks; unused by the EKF).
+// Arguments: mode (0 ekf, 1 window, 2 window with --window_solve=incremental:
+// the counter resolves is its whole-window ticks among the timed ones),
+// window (ticks; unused by the EKF).
 //
 //   build-bench/bench/mocap_bench --benchmark_filter=BM_RealCaptureTick
 #include <chrono>
@@ -22,6 +24,7 @@
 
 #include "bench_util.h"
 #include "mocap/estimation/offline_run.h"
+#include "mocap/estimation/window_smoother.h"
 #include "mocap/io/recording_file.h"
 
 namespace mocap {
@@ -81,15 +84,19 @@ void BM_RealCaptureTick(benchmark::State& state) {
     return;
   }
   const std::string mode = state.range(0) == 0 ? "ekf" : "window";
+  const bool incremental = state.range(0) == 2;
   const int window_ticks = static_cast<int>(state.range(1));
   const TickSequence& sequence = real.sequence;
   std::unique_ptr<Estimator> estimator =
-      MakeEstimator(mode, kModel3d, window_ticks, sequence.body, sequence.actuator);
+      MakeEstimator(mode, kModel3d, window_ticks, sequence.body, sequence.actuator,
+                    /*newest_frame_only=*/true, /*lag_ticks=*/0, incremental);
+  const auto* window = dynamic_cast<const WindowEstimator*>(estimator.get());
   const int warmup_ticks = window_ticks + kWarmupExtraTicks;
   int tick = 0;
   for (; tick < warmup_ticks; ++tick) {
     estimator->Update(sequence.frames[tick], sequence.tick_time_s[tick]);
   }
+  const int resolves_before = window != nullptr ? window->total_full_resolves() : 0;
   std::vector<double> tick_us;
   tick_us.reserve(sequence.frames.size());
   for (auto _ : state) {
@@ -105,7 +112,8 @@ void BM_RealCaptureTick(benchmark::State& state) {
   }
   ReportTickStatistics(tick_us, &state);
   state.counters["timed_ticks"] = static_cast<double>(tick_us.size());
-  state.SetLabel("vicon_box8 " + mode);
+  if (window != nullptr) state.counters["resolves"] = window->total_full_resolves() - resolves_before;
+  state.SetLabel("vicon_box8 " + mode + (incremental ? " incremental" : ""));
 }
 
 BENCHMARK(BM_RealCaptureTick)
@@ -113,6 +121,8 @@ BENCHMARK(BM_RealCaptureTick)
     ->Args({0, 20})
     ->Args({1, 20})
     ->Args({1, 50})
+    ->Args({2, 20})
+    ->Args({2, 50})
     ->Iterations(500)
     ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);

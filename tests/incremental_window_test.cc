@@ -185,11 +185,12 @@ TEST(IncrementalWindowTest, ALongOcclusionIsSolvedOverTheWholeWindow) {
       }
     }
     ASSERT_GT(back_to_active, first_back);
-    // At most shrink_ticks_per_tick = 10 ticks leave per tick (one enters):
-    // 19 ticks to come down from 200 to 10, after at most 5 to converge.
+    // The window shrinks by at most shrink_ticks_per_tick = 10 ticks per tick
+    // (net of the one that enters): 19 ticks to come down from 200 to 10,
+    // after at most 5 to converge.
     EXPECT_LE(back_to_active - first_back, 5 + 19 + 1);
     for (int k = first_back + 1; k <= back_to_active; ++k) {
-      EXPECT_LE(incremental.summaries[k - 1].window_states - incremental.summaries[k].window_states, 9) << k;
+      EXPECT_LE(incremental.summaries[k - 1].window_states - incremental.summaries[k].window_states, 10) << k;
     }
     EXPECT_GT(incremental.summaries[back_to_active].stored_states, 100);
     EXPECT_LT(incremental.resolves, first_back - first_hidden + 15);
@@ -231,6 +232,8 @@ TEST(IncrementalWindowTest, SpatialBodyTracksAsTheFullWindow) {
   SimulatedBody3d sim;
   std::string error;
   ASSERT_TRUE(SimulateRigidBody3d(sim_options, &sim, &error)) << error;
+  // Frames 30..199: every marker seen, before the first occlusion.
+  int whole_while_seen = 0;
   auto run = [&](WindowSolve solve, int* resolves, int* states) {
     WindowSmootherOptions<ConstantVelocity3dModel> options;
     options.marker_noise_stddev_m = sim_options.marker_noise_stddev_m;
@@ -245,6 +248,7 @@ TEST(IncrementalWindowTest, SpatialBodyTracksAsTheFullWindow) {
     int count = 0;
     for (int f = 0; f < sim.recording.num_frames(); ++f) {
       const Estimate e = window->Update({sim.recording.FrameAt(f)}, sim.recording.time_s(f));
+      if (f >= 30 && f < 200 && window->last_summary().full_resolve) ++whole_while_seen;
       if (!HasPose(e.status)) continue;
       for (int i = 0; i < sim.body.num_markers(); ++i) {
         if (sim.recording.IsSeen(f, i)) continue;
@@ -267,9 +271,11 @@ TEST(IncrementalWindowTest, SpatialBodyTracksAsTheFullWindow) {
   EXPECT_EQ(incremental_states, 10);
   // Whole-window ticks while markers are hidden (100 of the 600 frames; two
   // seen markers leave the rotation about their line to the motion model),
-  // none where all four are seen and the pose settled.
+  // none where all four are seen and the pose settled (per frame, before the
+  // first occlusion).
   EXPECT_GE(incremental_resolves, 50);
   EXPECT_LE(incremental_resolves, 150);
+  EXPECT_EQ(whole_while_seen, 0);
   EXPECT_LT(incremental_m, 1.02 * full_m + 1e-4);
 }
 

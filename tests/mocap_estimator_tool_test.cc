@@ -228,6 +228,13 @@ TEST_F(ToolTest, IncrementalWindowSolveFlag) {
   EXPECT_NE(output.find("active_ticks must be in [max(2, lag_ticks + 1), window_ticks] = [2, 20], got 30"),
             std::string::npos)
       << output;
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ + " --active_ticks=5", &output), 2);
+  EXPECT_NE(output.find("--active_ticks is the active part of --window_solve=incremental"), std::string::npos)
+      << output;
+  // Without --active_ticks the active part grows to hold the lag.
+  EXPECT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --model=unicycle --window=20 --lag_ticks=12" +
+                       " --window_solve=incremental"),
+            0);
 }
 
 // --frames=all|newest: the same ticks either way, other estimates with every

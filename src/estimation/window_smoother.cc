@@ -314,7 +314,7 @@ bool WindowOptions::IsValid(std::string* error) const {
       *error = "resolve_step_m must be > 0, got " + std::to_string(resolve_step_m);
       return false;
     }
-    if (!(resolve_uncertainty_ratio > 0.0)) {
+    if (!(resolve_uncertainty_ratio > 0.0) || !std::isfinite(resolve_uncertainty_ratio)) {
       *error = "resolve_uncertainty_ratio must be > 0, got " + std::to_string(resolve_uncertainty_ratio);
       return false;
     }
@@ -492,7 +492,8 @@ WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& b
   AddLayoutAndParamBlocks();
   last_observed_time_s_.assign(body_.num_markers(), -std::numeric_limits<double>::infinity());
   for (int i = 0; i < body_.num_markers(); ++i) {
-    body_radius_m_ = std::max(body_radius_m_, body_.marker_body_m(i).norm());
+    body_radius_m_ =
+        std::max(body_radius_m_, body_.marker_body_m(i).template head<kMarkerDim>().norm());
   }
 }
 
@@ -627,9 +628,14 @@ void WindowSmoother<Model>::AddEntryPrior(State* state) {
 
 template <class Model>
 void WindowSmoother<Model>::AddProcessFactor(State* from, State* to) {
-  const double dt_s = to->time_s - from->time_s;
   from->input_to_next = Model::InputAt(controls_, options_.model, from->time_s);
-  from->dt_to_next_s = dt_s;
+  from->dt_to_next_s = to->time_s - from->time_s;
+  AttachProcessFactor(from, to);
+}
+
+template <class Model>
+void WindowSmoother<Model>::AttachProcessFactor(State* from, State* to) {
+  const double dt_s = from->dt_to_next_s;
   ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
       from->input_to_next, dt_s, ProcessSqrtInformation<Model>(options_.model, dt_s)));
   if constexpr (kParamSize > 0) {
@@ -881,7 +887,10 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   RemoveOldest();  // the old prior goes with the oldest state
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd r0;
-  if (!FactorQuadraticCost(information_kept, gradient_kept, &jacobian, &r0)) return;
+  if (!FactorQuadraticCost(information_kept, gradient_kept, &jacobian, &r0)) {
+    next.entry_prior.reset();  // no prior (as the full window then goes on)
+    return;
+  }
   std::vector<int> extra_sizes;
   std::vector<double*> blocks = {next.x};
   Eigen::VectorXd x0_extra(lin.num_global);
@@ -996,7 +1005,6 @@ void WindowSmoother<Model>::RemoveOldest() {
 template <class Model>
 void WindowSmoother<Model>::ReattachStored() {
   if (stored_.empty()) return;
-  CHECK(stored_.front()->entry_prior != nullptr);
   if (prior_id_ != nullptr) problem_->RemoveResidualBlock(prior_id_);
   prior_id_ = nullptr;
   for (const auto& state : stored_) {
@@ -1007,20 +1015,13 @@ void WindowSmoother<Model>::ReattachStored() {
     State& next = k + 1 < stored_.size() ? *stored_[k + 1] : *states_.front();
     // The factor as it was built (its input and step), not from the control
     // history, which no longer reaches back that far.
-    ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
-        state.input_to_next, state.dt_to_next_s,
-        ProcessSqrtInformation<Model>(options_.model, state.dt_to_next_s)));
-    if constexpr (kParamSize > 0) {
-      state.process_to_next =
-          problem_->AddResidualBlock(process, nullptr, state.x, next.x, params_.data());
-    } else {
-      state.process_to_next = problem_->AddResidualBlock(process, nullptr, state.x, next.x);
-    }
+    AttachProcessFactor(&state, &next);
     std::vector<int> observed;
     observed.swap(state.observed_markers);
     for (int i : observed) AddObservation(&state, i);
   }
-  AddEntryPrior(stored_.front().get());
+  // The oldest stored state's prior (none when its marginalization failed).
+  if (stored_.front()->entry_prior != nullptr) AddEntryPrior(stored_.front().get());
   prior_unevaluated_ = true;
   linearization_->current = false;  // the new factors have no linearisation copy
   ticks_in_window_ += stored_ticks_;
@@ -1390,20 +1391,26 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     // no linearisation copy yet: evaluate on use.
     const bool incremental = options_.window_solve == WindowSolve::kIncremental;
     const int dropped_before = total_dropped_;
-    if (linearization_->current && RevisitGate()) linearization_->current = false;
-    // The newest state not settled (its covariance from the last tick).
+    const bool solved = linearization_->current;  // the last solve was usable
+    if (solved && RevisitGate()) linearization_->current = false;
+    // The newest state not settled (its covariance from the last tick). With
+    // hysteresis: a window longer than the active part (whole, or shrinking
+    // back) stays whole until the spread is below half the threshold, so that
+    // a spread near it does not re-attach and shrink on alternate ticks.
+    const bool longer_than_active = ticks_in_window_ > options_.active_ticks;
     const bool unsettled =
         incremental && gate_covariance_valid_ &&
         std::abs(gate_covariance_time_s_ - states_.back()->time_s) < kMinStepS &&
-        NewestMarkerStddevM() >
-            options_.resolve_uncertainty_ratio * options_.marker_noise_stddev_m;
+        NewestMarkerStddevM() > options_.resolve_uncertainty_ratio *
+                                    options_.marker_noise_stddev_m *
+                                    (longer_than_active ? 0.5 : 1.0);
     bool resolve = incremental && (keep_whole_ || unsettled);
     if (incremental && !stored_.empty() &&
         (resolve_next_tick_ || unsettled || total_dropped_ > dropped_before)) {
       // A fault found late, or the summary's linearisation off: the stored
       // states back in, judged by the revisit as well.
       ReattachStored();
-      if (options_.use_gate && options_.gate_revisit) RevisitGate();
+      if (solved && options_.use_gate && options_.gate_revisit) RevisitGate();
       resolve = true;
     }
     resolve_next_tick_ = false;
@@ -1433,7 +1440,8 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     const int keep = incremental && !resolve ? options_.active_ticks : options_.window_ticks;
     // kIncremental: back down to the active part by at most
     // shrink_ticks_per_tick ticks per tick (their marginalizations spread).
-    const int max_leaving = incremental ? options_.shrink_ticks_per_tick : options_.window_ticks;
+    // (The tick that just entered leaves one more.)
+    const int max_leaving = incremental ? options_.shrink_ticks_per_tick + 1 : options_.window_ticks;
     int leaving = 0;
     while (ticks_in_window_ > keep &&
            (leaving < max_leaving || ticks_in_window_ > options_.window_ticks)) {
@@ -1529,7 +1537,9 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   // The gate's covariance of the newest state, when the estimate does not
   // compute it (MakeEstimate keeps it when it does).
   const bool lagged_output = options_.lag_ticks > 0;
-  if (options_.use_gate && (lagged_output || !options_.compute_covariance)) {
+  const bool needs_newest_covariance =
+      options_.use_gate || options_.window_solve == WindowSolve::kIncremental;
+  if (needs_newest_covariance && (lagged_output || !options_.compute_covariance)) {
     gate_covariance_valid_ = ComputeStateCovariance(newest_index, &gate_covariance_);
     gate_covariance_time_s_ = newest.time_s;
   }

@@ -40,7 +40,7 @@ bool ApplyWindowSolve(const EvaluationRequest& request, const std::vector<Window
     *error = "--window_solve: " + *error;
     return false;
   }
-  if (request.active_ticks < 0) {
+  if (request.active_ticks < 0 || request.active_ticks == 1) {
     *error = "--active_ticks must be >= 2 (0: the default), got " + std::to_string(request.active_ticks);
     return false;
   }
@@ -803,8 +803,10 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     {
       EstimatorConfig incremental = config;
       incremental.mode = "window";
-      incremental.window.window_solve = WindowSolve::kIncremental;
-      incremental.window_3d.window_solve = WindowSolve::kIncremental;
+      for (WindowOptions* window : {&incremental.window, &incremental.window_3d}) {
+        window->window_solve = WindowSolve::kIncremental;
+        window->active_ticks = std::min(window->active_ticks, window->window_ticks);
+      }
       all.push_back({"window_incremental", false, EstimatorFill(incremental, body)});
     }
     // The lag study: each estimator at each lag (a lag is a frame here), given
@@ -817,7 +819,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
         // A window holds lags up to its length - 1: longer lags get a longer window.
         for (WindowOptions* window : {&mode_config.window, &mode_config.window_3d}) {
           window->window_ticks = std::max(window->window_ticks, lag + 1);
-          window->active_ticks = std::max(window->active_ticks, lag + 1);
+          window->active_ticks = std::min(std::max(window->active_ticks, lag + 1), window->window_ticks);
         }
         all.push_back({std::string(mode) + "@" + std::to_string(lag), false, EstimatorFill(mode_config, body)});
         lag_methods.push_back(all.back().name);

@@ -200,10 +200,15 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   if (method == "window_no_distance") config.window.use_distance_factors = false;
   if (method == "window_no_prior") config.window.use_prior = false;
   if (method == "window_no_robust") config.window.use_robust_loss = false;
+  // The ablations are of the full window (window_no_prior has no prior to
+  // summarize the stored states with); --window_solve applies to "window".
+  if (method.rfind("window_no_", 0) == 0) config.window.window_solve = WindowSolve::kFull;
   if (method == "window_incremental") config.window.window_solve = WindowSolve::kIncremental;
-  // An incremental window keeps the lagged state in its active part.
+  // An incremental window keeps the lagged state in its active part, and its
+  // active part is at most the window.
   if (config.window.window_solve == WindowSolve::kIncremental) {
-    config.window.active_ticks = std::max(config.window.active_ticks, config.lag_ticks + 1);
+    config.window.active_ticks = std::min(
+        std::max(config.window.active_ticks, config.lag_ticks + 1), config.window.window_ticks);
   }
   return config;
 }

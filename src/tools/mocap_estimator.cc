@@ -42,7 +42,7 @@ DEFINE_string(window_solve, "full", "window: full (every state of the window re-
               "uncertain, when markers reappear, a fault is found late or the summary's linearization is off; docs/formulation.md, "
               "\"Incremental window\")");
 DEFINE_int32(active_ticks, 10, "window, --window_solve=incremental: ticks kept in the problem "
-             "(> --lag_ticks, <= --window)");
+             "(>= 2, > --lag_ticks, <= --window; default 10, or --lag_ticks + 1 when larger)");
 DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
              "the newer ticks (window: its lagged state, at most --window - 1; ekf: the fixed-lag "
              "Rauch-Tung-Striebel smoother); the latency is the lag; 0 = the newest state");
@@ -275,9 +275,14 @@ int main(int argc, char** argv) {
   if ((FlagGiven("window_solve") || FlagGiven("active_ticks")) && config.mode != "window") {
     return Fail(mocap::kExitUsage, "--window_solve and --active_ticks apply to --mode=window only");
   }
+  if (FlagGiven("active_ticks") && window_solve != mocap::WindowSolve::kIncremental) {
+    return Fail(mocap::kExitUsage, "--active_ticks is the active part of --window_solve=incremental");
+  }
   for (mocap::WindowOptions* window : {&config.window, &config.window_3d}) {
     window->window_solve = window_solve;
-    window->active_ticks = FLAGS_active_ticks;
+    // Without --active_ticks, the default grows to hold --lag_ticks.
+    window->active_ticks = FlagGiven("active_ticks") ? FLAGS_active_ticks
+                                                     : std::max(FLAGS_active_ticks, FLAGS_lag_ticks + 1);
     if (FlagGiven("window")) window->window_ticks = FLAGS_window;
     if (FlagGiven("max_solve_ms")) window->max_solve_ms = FLAGS_max_solve_ms;
     if (FlagGiven("max_iterations")) window->max_iterations = FLAGS_max_iterations;

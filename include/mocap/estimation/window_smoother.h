@@ -100,8 +100,8 @@ struct WindowOptions {
   //     marker_noise_stddev_m (markers hidden, or too few seen to pin the
   //     pose down). The older states then still move with every tick, and
   //     only re-linearizing them finds where (the whole window is solved at
-  //     every such tick, as the full window does; needs the covariance:
-  //     compute_covariance or use_gate).
+  //     every such tick, as the full window does, and kept whole until the
+  //     spread is below half that).
   // A re-solve keeps the whole window in the problem for the next ticks
   // until its solve converges (at most resolve_max_ticks ticks: max_iterations
   // per tick may not reach the minimum after a long occlusion); the tick after
@@ -302,7 +302,8 @@ class WindowSmoother : public WindowEstimator {
 
   const WindowTickSummary& last_summary() const override { return last_summary_; }
   int total_overruns() const override { return total_overruns_; }
-  // The states in the Ceres problem (with kIncremental, the active part).
+  // The states in the Ceres problem (with kIncremental, the active part,
+  // more while the whole window is solved or shrinks back).
   int num_states() const override { return static_cast<int>(states_.size()); }
   int total_full_resolves() const override { return total_full_resolves_; }
   bool initialized() const override { return !states_.empty(); }
@@ -364,6 +365,8 @@ class WindowSmoother : public WindowEstimator {
   // The process factor between consecutive states (its input and step stored
   // in `from`, so that a stored state can be put back).
   void AddProcessFactor(State* from, State* to);
+  // The same from the input and step stored in `from`.
+  void AttachProcessFactor(State* from, State* to);
   // The prior of the oldest state in the problem from its stored entry prior.
   void AddEntryPrior(State* state);
   // kIncremental: the stored states put back into the problem in front of the
