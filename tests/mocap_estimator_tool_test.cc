@@ -196,8 +196,10 @@ TEST_F(ToolTest, IncrementalWindowSolveFlag) {
   std::vector<std::vector<mocap::EstimateCsvRow>> runs;
   for (const std::string solve : {"full", "incremental"}) {
     const std::string output = dir_ + "/tool_window_solve_" + solve + ".csv";
+    // A budget of 1 s: on a loaded machine the default 5 ms overruns the
+    // full window of 60 ticks and returns predictions.
     ASSERT_EQ(RunCommand(Estimator() + " --input=" + markers_ + " --output=" + output +
-                         " --model=unicycle --window=60 --window_solve=" + solve),
+                         " --model=unicycle --window=60 --max_solve_ms=1000 --window_solve=" + solve),
               0) << solve;
     std::vector<std::string> labels;
     std::vector<mocap::EstimateCsvRow> rows;
