@@ -1,4 +1,4 @@
-// BM_ManyBodiesRealtime/bodies:N: can one machine track N rigid bodies at the
+// BM_ManyBodiesRealtime/bodies:N/solve:S: can one machine track N rigid bodies at the
 // capture rate (issue 11, "Speed": 50 bodies of 4 markers at 100 Hz, window of
 // 20 ticks, real time on the 2-core machine)?
 //
@@ -7,6 +7,8 @@
 // body-dependent times: one marker for 0.3 s, another for 0.5 s, two markers
 // for 0.2 s), each tracked by its own `--mode=window
 // --model=constant_velocity_3d` estimator (CreateEstimator: window 20 ticks,
+// solved in full (solve:0, the default --window_solve=full) or incrementally
+// (solve:1, --window_solve=incremental, the default 10 active ticks),
 // rate_hz 0 = one tick per capture frame, solve budget 1 s so that no solve is
 // cut; `overruns` counts those that still overran). The bodies are spread
 // over DefaultThreadCount() workers of the tool's pool (ParallelFor, as
@@ -44,6 +46,7 @@
 #include "mocap/app/worker_pool.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/estimation/offline_run.h"
+#include "mocap/estimation/window_smoother.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 
 namespace mocap {
@@ -82,7 +85,7 @@ RigidBodySimulator3dOptions BodyOptions(int body) {
   return options;
 }
 
-void MakeBody(int body, TrackedBody* tracked) {
+void MakeBody(int body, WindowSolve solve, TrackedBody* tracked) {
   std::string error;
   SimulatedBody3d sim;
   CHECK(SimulateRigidBody3d(BodyOptions(body), &sim, &error)) << error;
@@ -99,6 +102,7 @@ void MakeBody(int body, TrackedBody* tracked) {
   config.rate_hz = 0.0;  // one tick per frame
   config.window_3d.window_ticks = kWindowTicks;
   config.window_3d.max_solve_ms = 1000.0;  // measure the cost, do not cut it
+  config.window_3d.window_solve = solve;
   tracked->estimator = CreateEstimator(config, sim.body, &error);
   CHECK(tracked->estimator) << error;
   const size_t n = tracked->ticks.size();
@@ -137,8 +141,9 @@ void Replay(std::vector<TrackedBody>* bodies, int worker, int threads) {
 
 void BM_ManyBodiesRealtime(benchmark::State& state) {
   const int num_bodies = static_cast<int>(state.range(0));
+  const WindowSolve solve = state.range(1) == 0 ? WindowSolve::kFull : WindowSolve::kIncremental;
   std::vector<TrackedBody> bodies(num_bodies);
-  for (int b = 0; b < num_bodies; ++b) MakeBody(b, &bodies[b]);
+  for (int b = 0; b < num_bodies; ++b) MakeBody(b, solve, &bodies[b]);
   const int threads = WorkerThreads(num_bodies);
   double wall_s = 0.0;
   for (auto _ : state) {
@@ -172,14 +177,13 @@ void BM_ManyBodiesRealtime(benchmark::State& state) {
   state.counters["overruns"] = overruns;
   state.counters["mean_err_mm"] = error_count > 0 ? 1e3 * error_sum_m / error_count : -1.0;
   state.SetLabel(std::to_string(num_bodies) + " x cv3d window " + std::to_string(kWindowTicks) +
-                 ", " + std::to_string(kMarkersPerBody) + " markers, 100 Hz");
+                 " (" + ToString(solve) + "), " + std::to_string(kMarkersPerBody) +
+                 " markers, 100 Hz");
 }
 
 BENCHMARK(BM_ManyBodiesRealtime)
-    ->ArgName("bodies")
-    ->Arg(1)
-    ->Arg(10)
-    ->Arg(50)
+    ->ArgNames({"bodies", "solve"})
+    ->ArgsProduct({{1, 10, 50}, {0, 1}})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);

@@ -148,21 +148,27 @@ class TrackingJobTest : public ::testing::Test {
   FILE* summary_ = nullptr;
 };
 
-// The EKF gives the same bits with 1 and 4 threads. The window's last bits
-// depend on what the process ran before (they differ as much between a body
-// run alone and the same body run after another one on one thread), so it is
-// held to 1e-9 (m, rad, m/s; covariance m^2) with the same statuses and marker
-// sources.
+// Both modes give the same bits with 1 and 4 threads: every estimate field and
+// every cell of the file but the wall time. (The window's last bits once
+// depended on the heap, through the order in which Ceres removed the oldest
+// state's factors, and so on what the process ran before; WindowSmoother's
+// RemoveOldest removes them in a fixed order.) The window runs in both solve
+// modes: the incremental one also puts stored states back.
 TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
-  for (const std::string mode : {"ekf", "window"}) {
-    const double tolerance = mode == "ekf" ? 0.0 : 1e-9;
+  for (const std::string variant : {"ekf", "window", "window_incremental"}) {
+    const std::string mode = variant == "ekf" ? "ekf" : "window";
+    const double tolerance = 0.0;
     TrackingJobResult results[2];
     std::vector<std::string> files[2];
     const int threads[2] = {1, 4};
     for (int r = 0; r < 2; ++r) {
       TrackingJobOptions options = Options(mode);
+      if (variant == "window_incremental") {
+        options.config.window_3d.window_solve = WindowSolve::kIncremental;
+        options.config.window_3d.active_ticks = 5;
+      }
       options.threads = threads[r];
-      options.output = dir_ + "/estimates_" + mode + "_" + std::to_string(threads[r]) + ".csv";
+      options.output = dir_ + "/estimates_" + variant + "_" + std::to_string(threads[r]) + ".csv";
       std::string error;
       ASSERT_EQ(RunTrackingJob(options, &results[r], &error), 0) << error;
       files[r] = LinesWithoutSolveTime(options.output);
@@ -179,22 +185,22 @@ TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
       EXPECT_EQ(four.bodies[b].name, one.bodies[b].name);
       EXPECT_EQ(four.bodies[b].indices, one.bodies[b].indices);
       // A tick every 50 ms; the bodies were tracked, not left uninitialized.
-      ASSERT_EQ(one.estimates[b].size(), num_ticks) << mode;
-      ASSERT_EQ(four.estimates[b].size(), one.estimates[b].size()) << mode;
+      ASSERT_EQ(one.estimates[b].size(), num_ticks) << variant;
+      ASSERT_EQ(four.estimates[b].size(), one.estimates[b].size()) << variant;
       int tracking = 0;
       for (size_t k = 0; k < one.estimates[b].size(); ++k) {
         tracking += one.estimates[b][k].status == EstimateStatus::kTracking ? 1 : 0;
         ExpectSameEstimate(one.estimates[b][k], four.estimates[b][k], tolerance,
-                           mode + " body " + one.bodies[b].name + " tick " + std::to_string(k));
+                           variant + " body " + one.bodies[b].name + " tick " + std::to_string(k));
       }
-      EXPECT_GT(tracking, static_cast<int>(num_ticks) - 5) << mode << " body " << b;
+      EXPECT_GT(tracking, static_cast<int>(num_ticks) - 5) << variant << " body " << b;
     }
     // The files: a header and a row per tick and body, in body order, the same
     // but for the wall time of each tick.
-    ASSERT_EQ(files[0].size(), 1u + 2u * num_ticks) << mode;
-    ASSERT_EQ(files[1].size(), files[0].size()) << mode;
+    ASSERT_EQ(files[0].size(), 1u + 2u * num_ticks) << variant;
+    ASSERT_EQ(files[1].size(), files[0].size()) << variant;
     for (size_t line = 0; line < files[0].size(); ++line) {
-      ExpectSameLine(files[0][line], files[1][line], tolerance, mode + " line " + std::to_string(line + 1));
+      ExpectSameLine(files[0][line], files[1][line], tolerance, variant + " line " + std::to_string(line + 1));
     }
   }
   const std::string summary = ReadBack(summary_);

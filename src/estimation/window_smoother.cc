@@ -981,10 +981,22 @@ void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* in
 template <class Model>
 void WindowSmoother<Model>::RemoveOldest() {
   CHECK(!states_.empty());
-  // Removing the block removes its observations, its process factor and the
-  // prior that depends on it.
-  problem_->RemoveParameterBlock(states_.front()->x);
+  // Its factors are removed one by one in a fixed order (the prior, the
+  // observations in marker order, the process factor) before the block:
+  // RemoveParameterBlock would remove them in the order of Ceres' set of the
+  // block's residuals, which follows heap addresses. Ceres removes a residual
+  // block by moving the last one into its place, so that order would become
+  // the program's residual order, and with it the order of the sums in every
+  // later solve: the last bits of the estimates would depend on the heap (on
+  // what the process ran before, and so on the thread count of --threads).
+  State& oldest_state = *states_.front();
+  if (prior_id_ != nullptr) problem_->RemoveResidualBlock(prior_id_);
   prior_id_ = nullptr;
+  for (ceres::ResidualBlockId id : oldest_state.observation_ids) problem_->RemoveResidualBlock(id);
+  if (oldest_state.process_to_next != nullptr) {
+    problem_->RemoveResidualBlock(oldest_state.process_to_next);
+  }
+  problem_->RemoveParameterBlock(oldest_state.x);
   std::unique_ptr<State> oldest = std::move(states_.front());
   states_.pop_front();
   if (options_.window_solve != WindowSolve::kIncremental) return;
