@@ -141,6 +141,17 @@ struct SystemLayout {
   }
 };
 
+// a b a^T for the small fixed-size blocks of the gate and the covariance
+// (3 to 12 rows), by coefficient-based products: at these sizes the blocked
+// product that Eigen takes once the three dimensions sum to more than 20
+// spends more on packing than on arithmetic (measured: BM_WindowTickSolve,
+// cv3d; bench/README.md).
+template <class A, class B>
+auto Congruence(const A& a, const B& b) {
+  const auto ab = a.lazyProduct(b).eval();
+  return ab.lazyProduct(a.transpose()).eval();
+}
+
 // Adds J^T J (and J^T r when gradient != nullptr) of one residual block to the
 // dense system, from the block's linearisation (re-evaluated first when
 // `relinearize`), in tangent coordinates. Constant parameter blocks are
@@ -742,7 +753,7 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
   TangentLinearization<Model>::Step(previous.x, params_.data(),
                                     Model::InputAt(controls_, options_.model, previous.time_s),
                                     options_.model, dt_s, next, &F, &Q);
-  TangentMatrix P = F * gate_covariance_ * F.transpose() + Q;
+  TangentMatrix P = Congruence(F, gate_covariance_) + Q;
   const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
   const MarkerMatrix R = r * MarkerMatrix::Identity();
   std::vector<int> admitted;
@@ -752,7 +763,7 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
     const MarkerVector innovation = frame.marker_world_m[i]->template head<kMarkerDim>() - z;
-    const MarkerMatrix S = H * P * H.transpose() + R;
+    const MarkerMatrix S = Congruence(H, P) + R;
     const double d2 = innovation.dot(S.ldlt().solve(innovation));
     if (d2 <= options_.gate_chi2) {
       admitted.push_back(i);
@@ -780,10 +791,10 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
     MarkerVector z;
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
-    const MarkerMatrix S = H * P * H.transpose() + R;
-    const Eigen::Matrix<double, kTangentSize, kMarkerDim> K =
-        S.ldlt().solve(H * P).transpose();
-    P = (P - K * H * P).eval();
+    const MarkerMatrix S = Congruence(H, P) + R;
+    const MarkerJacobian HP = H.lazyProduct(P);
+    const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S.ldlt().solve(HP).transpose();
+    P = (P - K.lazyProduct(HP)).eval();
   }
   gate_covariance_ = 0.5 * (P + P.transpose());
   gate_covariance_valid_ = true;
@@ -811,7 +822,7 @@ bool WindowSmoother<Model>::RevisitGate() {
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(state.x, layout_m_[i].data(), &z, &H);
     const MarkerVector residual = state.frame.marker_world_m[i]->template head<kMarkerDim>() - z;
-    const MarkerMatrix S = H * gate_covariance_ * H.transpose() + R;
+    const MarkerMatrix S = Congruence(H, gate_covariance_) + R;
     return residual.dot(S.ldlt().solve(residual));
   };
   bool changed = false;
@@ -1051,7 +1062,7 @@ double WindowSmoother<Model>::NewestMarkerStddevM() const {
     MarkerVector z;
     Eigen::Matrix<double, kMarkerDim, kTangentSize> H;
     TangentLinearization<Model>::Marker(states_.back()->x, layout_m_[i].data(), &z, &H);
-    largest_variance = std::max(largest_variance, (H * gate_covariance_ * H.transpose()).trace());
+    largest_variance = std::max(largest_variance, Congruence(H, gate_covariance_).trace());
   }
   return std::sqrt(largest_variance);
 }
@@ -1118,12 +1129,13 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
       const double weight2 =
           LossWeight2(problem_->GetLossFunctionForResidualBlock(id),
                       Eigen::Map<const Eigen::Matrix<double, D, 1>>(factor.residuals()).squaredNorm());
-      const Eigen::Matrix<double, D, N> j_s = ObservationStateJacobian(factor.jacobian(0)) * plus_k;
-      h_ss->noalias() += weight2 * j_s.transpose() * j_s;
+      const Eigen::Matrix<double, D, N> j_s =
+          ObservationStateJacobian(factor.jacobian(0)).lazyProduct(plus_k);
+      h_ss->noalias() += weight2 * j_s.transpose().lazyProduct(j_s);
       const int l = lin.layout_offset[state.observed_markers[j]];
       if (l < 0) continue;  // the layout is held constant
       const ObservationLayoutJacobian j_l(factor.jacobian(1));
-      state_global->template middleCols<D>(l).noalias() += weight2 * j_s.transpose() * j_l;
+      state_global->template middleCols<D>(l).noalias() += weight2 * j_s.transpose().lazyProduct(j_l);
       lin.global_global.template block<D, D>(l, l).noalias() += weight2 * j_l.transpose() * j_l;
     }
   };
@@ -1136,17 +1148,17 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   auto process_terms = [&](int k, const PlusJacobian& plus_k, const PlusJacobian& plus_next,
                            Eigen::MatrixXd* k_global, Eigen::MatrixXd* next_global) {
     const LinearizedFactor& process = lin.Linearized(*problem_, states_[k]->process_to_next);
-    const MatrixN j_k = ProcessJacobian(process.jacobian(0)) * plus_k;
-    const MatrixN j_next = ProcessJacobian(process.jacobian(1)) * plus_next;
+    const MatrixN j_k = ProcessJacobian(process.jacobian(0)).lazyProduct(plus_k);
+    const MatrixN j_next = ProcessJacobian(process.jacobian(1)).lazyProduct(plus_next);
     ProcessTerms terms;
-    terms.h_k.noalias() = j_k.transpose() * j_k;
-    terms.h_k_next.noalias() = j_k.transpose() * j_next;
-    terms.h_next.noalias() = j_next.transpose() * j_next;
+    terms.h_k.noalias() = j_k.transpose().lazyProduct(j_k);
+    terms.h_k_next.noalias() = j_k.transpose().lazyProduct(j_next);
+    terms.h_next.noalias() = j_next.transpose().lazyProduct(j_next);
     if constexpr (kParamSize > 0) {
       if (a >= 0) {
         const ParamJacobian j_a(process.jacobian(2));
-        k_global->template middleCols<P>(a).noalias() += j_k.transpose() * j_a;
-        next_global->template middleCols<P>(a).noalias() += j_next.transpose() * j_a;
+        k_global->template middleCols<P>(a).noalias() += j_k.transpose().lazyProduct(j_a);
+        next_global->template middleCols<P>(a).noalias() += j_next.transpose().lazyProduct(j_a);
         lin.global_global.template block<P, P>(a, a).noalias() += j_a.transpose() * j_a;
       }
     }
@@ -1161,10 +1173,10 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
                        const Eigen::MatrixXd& state_global, MatrixN* h_other,
                        Eigen::MatrixXd* other_global) {
     const MatrixN h_ss_inverse = InverseSpd(h_ss);
-    const MatrixN gain_other = h_ss_inverse * h_s_other;
-    lin.gain_global.noalias() = h_ss_inverse * state_global;
-    h_other->noalias() -= h_s_other.transpose() * gain_other;
-    other_global->noalias() -= h_s_other.transpose() * lin.gain_global;
+    const MatrixN gain_other = h_ss_inverse.lazyProduct(h_s_other);
+    lin.gain_global.noalias() = h_ss_inverse.lazyProduct(state_global);
+    h_other->noalias() -= h_s_other.transpose().lazyProduct(gain_other);
+    other_global->noalias() -= h_s_other.transpose().lazyProduct(lin.gain_global);
     lin.global_global.noalias() -= state_global.transpose().lazyProduct(lin.gain_global);
   };
 
