@@ -213,29 +213,32 @@ struct ConstantVelocity3dModel {
   }
 
   // ProcessError and its Jacobians J0, J1 (12 x 13 each). e_p, e_v, e_w are
-  // linear in the states (constant Jacobians -I, -dt I, I); e_theta depends on
-  // q0, w0 and q1 only and is differentiated with Jets over those 11 numbers.
+  // linear in the states (constant Jacobians -I, -dt I, I). e_theta = Log(r),
+  // r = E^-1 (x) q0^-1 (x) q1 with E = Exp(w0 dt), through the chain
+  //   d e_theta / d q1 = G Left(E^-1 (x) q0^-1),
+  //   d e_theta / d q0 = G Left(E^-1) Right(q1) C,
+  //   d e_theta / d w0 = G Right(q0^-1 (x) q1) C dExp(w0 dt) dt,
+  // with C = diag(-1, -1, -1, 1) (the conjugate) and G = d Log / d r
+  // (QuaternionLogJacobian), all in Eigen's (x, y, z, w) order.
   static void ProcessErrorWithJacobians(const double* x0, const double* x1, const StepInput&,
                                         double dt_s, double* error, double* jacobian_0,
                                         double* jacobian_1) {
-    using Jet = ceres::Jet<double, 11>;  // q0 (4), w0 (3), q1 (4)
-    Eigen::Quaternion<Jet> q0, q1;
-    Eigen::Matrix<Jet, 3, 1> w0;
-    for (int i = 0; i < 4; ++i) {
-      q0.coeffs()[i] = Jet(x0[kQ + i], i);
-      q1.coeffs()[i] = Jet(x1[kQ + i], 7 + i);
-    }
-    for (int i = 0; i < 3; ++i) w0[i] = Jet(x0[kW + i], 4 + i);
-    const Eigen::Matrix<Jet, 3, 1> rotation_vector = w0 * Jet(dt_s);
-    const Eigen::Quaternion<Jet> predicted = q0 * QuaternionExp(rotation_vector);
-    const Eigen::Matrix<Jet, 3, 1> e_theta =
-        QuaternionLog(Eigen::Quaternion<Jet>(predicted.conjugate() * q1));
+    const Eigen::Map<const Eigen::Quaterniond> q0(x0 + kQ), q1(x1 + kQ);
+    const Eigen::Map<const Eigen::Vector3d> w0(x0 + kW);
+    const Eigen::Vector3d rotation_vector = w0 * dt_s;
+    const Eigen::Quaterniond step = QuaternionExp(rotation_vector);
+    const Eigen::Quaterniond predicted = q0 * step;
+    const Eigen::Quaterniond r = predicted.conjugate() * q1;
+    const Eigen::Vector3d e_theta = QuaternionLog(r);
     for (int a = 0; a < 3; ++a) {
       error[kErrPosition + a] = x1[kP + a] - x0[kP + a] - x0[kV + a] * dt_s;
-      error[kErrRotation + a] = e_theta[a].a;
+      error[kErrRotation + a] = e_theta[a];
       error[kErrVelocity + a] = x1[kV + a] - x0[kV + a];
       error[kErrAngularVelocity + a] = x1[kW + a] - x0[kW + a];
     }
+    if (jacobian_0 == nullptr && jacobian_1 == nullptr) return;
+    const Eigen::Matrix<double, 3, 4> G = QuaternionLogJacobian(r, e_theta);
+    const Eigen::Vector4d conjugate(-1.0, -1.0, -1.0, 1.0);
     using Jacobian = Eigen::Map<Eigen::Matrix<double, kTangentSize, kStateSize, Eigen::RowMajor>>;
     if (jacobian_0 != nullptr) {
       Jacobian j(jacobian_0);
@@ -244,10 +247,14 @@ struct ConstantVelocity3dModel {
       j.block<3, 3>(kErrPosition, kV) = -dt_s * Eigen::Matrix3d::Identity();
       j.block<3, 3>(kErrVelocity, kV) = -Eigen::Matrix3d::Identity();
       j.block<3, 3>(kErrAngularVelocity, kW) = -Eigen::Matrix3d::Identity();
-      for (int a = 0; a < 3; ++a) {
-        for (int i = 0; i < 4; ++i) j(kErrRotation + a, kQ + i) = e_theta[a].v[i];
-        for (int i = 0; i < 3; ++i) j(kErrRotation + a, kW + i) = e_theta[a].v[4 + i];
-      }
+      const Eigen::Matrix4d left_step_right_q1 =
+          QuaternionLeftMatrix(step.conjugate()) * QuaternionRightMatrix(Eigen::Quaterniond(q1));
+      j.block<3, 4>(kErrRotation, kQ) =
+          (G * left_step_right_q1) * conjugate.asDiagonal();
+      const Eigen::Matrix4d right_relative =
+          QuaternionRightMatrix(Eigen::Quaterniond(q0.conjugate() * q1));
+      j.block<3, 3>(kErrRotation, kW) =
+          (G * right_relative) * conjugate.asDiagonal() * QuaternionExpJacobian(rotation_vector) * dt_s;
     }
     if (jacobian_1 != nullptr) {
       Jacobian j(jacobian_1);
@@ -255,10 +262,76 @@ struct ConstantVelocity3dModel {
       j.block<3, 3>(kErrPosition, kP).setIdentity();
       j.block<3, 3>(kErrVelocity, kV).setIdentity();
       j.block<3, 3>(kErrAngularVelocity, kW).setIdentity();
-      for (int a = 0; a < 3; ++a) {
-        for (int i = 0; i < 4; ++i) j(kErrRotation + a, kQ + i) = e_theta[a].v[7 + i];
-      }
+      j.block<3, 4>(kErrRotation, kQ) = G * QuaternionLeftMatrix(predicted.conjugate());
     }
+  }
+
+  // Quaternion products as matrices on Eigen's coefficients (x, y, z, w):
+  // p (x) q = Left(p) q = Right(q) p.
+  static Eigen::Matrix4d QuaternionLeftMatrix(const Eigen::Quaterniond& p) {
+    const Eigen::Vector3d v = p.vec();
+    Eigen::Matrix4d m;
+    m.topLeftCorner<3, 3>() = p.w() * Eigen::Matrix3d::Identity() + SkewSymmetric(v);
+    m.topRightCorner<3, 1>() = v;
+    m.bottomLeftCorner<1, 3>() = -v.transpose();
+    m(3, 3) = p.w();
+    return m;
+  }
+  static Eigen::Matrix4d QuaternionRightMatrix(const Eigen::Quaterniond& q) {
+    const Eigen::Vector3d v = q.vec();
+    Eigen::Matrix4d m;
+    m.topLeftCorner<3, 3>() = q.w() * Eigen::Matrix3d::Identity() - SkewSymmetric(v);
+    m.topRightCorner<3, 1>() = v;
+    m.bottomLeftCorner<1, 3>() = -v.transpose();
+    m(3, 3) = q.w();
+    return m;
+  }
+
+  // d Exp(phi) / d phi (4 x 3) for Exp(phi) = (s(t) phi, cos(t / 2)), t = |phi|,
+  // s = sin(t / 2) / t:  d vec = s I + c phi phi^T with c = s'(t) / t =
+  // (t / 2 cos(t / 2) - sin(t / 2)) / t^3,  d w = -(s / 2) phi^T. Below
+  // t = 1e-3 the series s = 1/2 - t^2 / 48, c = -1/24 + t^2 / 960.
+  static Eigen::Matrix<double, 4, 3> QuaternionExpJacobian(const Eigen::Vector3d& phi) {
+    const double t2 = phi.squaredNorm();
+    double s, c;
+    if (t2 < 1e-6) {
+      s = 0.5 - t2 / 48.0;
+      c = -1.0 / 24.0 + t2 / 960.0;
+    } else {
+      const double t = std::sqrt(t2);
+      s = std::sin(0.5 * t) / t;
+      c = (0.5 * t * std::cos(0.5 * t) - std::sin(0.5 * t)) / (t2 * t);
+    }
+    Eigen::Matrix<double, 4, 3> j;
+    j.topRows<3>() = s * Eigen::Matrix3d::Identity() + c * phi * phi.transpose();
+    j.bottomRows<1>() = -0.5 * s * phi.transpose();
+    return j;
+  }
+
+  // d Log(r) / d r (3 x 4) at r with e = Log(r). Log is invariant to the
+  // scale and sign of r, so its gradient is orthogonal to r and follows from
+  // the right perturbation r (x) Exp(d), whose coefficients move by
+  // Pi(r) d = (w I + [v]x ; -v^T) d / 2 while Log moves by Jr^-1(e) d:
+  //   G = Jr^-1(e) 4 Pi(r)^T / |r|^2 = Jr^-1(e) 2 [w I - [v]x, -v] / |r|^2,
+  //   Jr^-1(e) = I + [e]x / 2 + b [e]x^2,  b = 1 / t^2 - cot(t / 2) / (2 t)
+  // (t = |e|; series 1/12 + t^2 / 720 + t^4 / 30240 below t = 1e-3).
+  static Eigen::Matrix<double, 3, 4> QuaternionLogJacobian(const Eigen::Quaterniond& r,
+                                                          const Eigen::Vector3d& e) {
+    const double t2 = e.squaredNorm();
+    double b;
+    if (t2 < 1e-6) {
+      b = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0;
+    } else {
+      const double t = std::sqrt(t2);
+      b = 1.0 / t2 - std::cos(0.5 * t) / (std::sin(0.5 * t) * 2.0 * t);
+    }
+    const Eigen::Matrix3d e_hat = SkewSymmetric(e);
+    const Eigen::Matrix3d jr_inverse = Eigen::Matrix3d::Identity() + 0.5 * e_hat + b * e_hat * e_hat;
+    const Eigen::Vector3d v = r.vec();
+    Eigen::Matrix<double, 3, 4> pi_transpose;
+    pi_transpose.leftCols<3>() = r.w() * Eigen::Matrix3d::Identity() - SkewSymmetric(v);
+    pi_transpose.rightCols<1>() = -v;
+    return jr_inverse * pi_transpose * (2.0 / r.squaredNorm());
   }
 
   // d Plus(x, delta) / d delta at delta = 0 (13 x 12): identity blocks for p,
