@@ -108,13 +108,16 @@ class AnalyticProcessFactor
     Eigen::Map<Eigen::Matrix<double, kT, 1>> residual_vector(residuals);
     residual_vector.noalias() = sqrt_information_ * error;
     using Jacobian = Eigen::Map<Eigen::Matrix<double, kT, kS, Eigen::RowMajor>>;
+    // Coefficient-based products: at 12 x 12 x 13 Eigen's blocked GEMM, which
+    // it takes above 20 summed dimensions, spent more on packing than on
+    // arithmetic (a tenth of the cv3d window tick was this factor).
     if (want0) {
       Jacobian jacobian(jacobians[0]);
-      jacobian.noalias() = sqrt_information_ * j0;
+      jacobian.noalias() = sqrt_information_.lazyProduct(j0);
     }
     if (want1) {
       Jacobian jacobian(jacobians[1]);
-      jacobian.noalias() = sqrt_information_ * j1;
+      jacobian.noalias() = sqrt_information_.lazyProduct(j1);
     }
     return true;
   }

@@ -195,7 +195,9 @@ fi
     echo "$trials gap windows per row, $history_s s of capture before each gap given to every"
     echo "method. Methods marked (offline) use the frames after the gap: \`spline\`, and the"
     echo "two-filter smoothers \`ekf_smoothed\` and \`window_smoothed\` (docs/smoothing.md), which see"
-    echo "the same frames as the spline."
+    echo "the same frames as the spline. \`window_converged\` is the window solved to Ceres' tolerances at"
+    echo "every tick (up to 50 iterations, no early stop): beside \`window\`, it shows what the default's"
+    echo "early stop changes where the pose is weakly determined."
     echo
     for i in "${!specs[@]}"; do
       spec=${specs[$i]}

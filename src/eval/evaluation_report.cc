@@ -809,6 +809,20 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       }
       all.push_back({"window_incremental", false, EstimatorFill(incremental, body)});
     }
+    {
+      // The window solved to Ceres' tolerances at every tick (no early stop,
+      // up to 50 iterations): what the default's early stop (converged_step_norm,
+      // converged_relative_decrease, max_iterations) changes where the pose is
+      // weakly determined.
+      EstimatorConfig converged = config;
+      converged.mode = "window";
+      for (WindowOptions* window : {&converged.window, &converged.window_3d}) {
+        window->max_iterations = 50;
+        window->converged_step_norm = 0.0;
+        window->converged_relative_decrease = 0.0;
+      }
+      all.push_back({"window_converged", false, EstimatorFill(converged, body)});
+    }
     // The lag study: each estimator at each lag (a lag is a frame here), given
     // as many frames after each window as the longest lag looks ahead.
     for (int lag : lags) {
@@ -858,8 +872,8 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
                              [&name](const NamedFillMethod& m) { return m.name == name; });
       if (it == all.end()) {
         return Fail(2, "--methods: unknown method '" + name +
-                           "' for a real capture (hold, cv, rigid, spline, ekf, window, window_incremental, ekf_smoothed, "
-                           "window_smoothed, batch)",
+                           "' for a real capture (hold, cv, rigid, spline, ekf, window, window_incremental, "
+                           "window_converged, ekf_smoothed, window_smoothed, batch)",
                     exit_code, error);
       }
       methods.push_back(*it);
