@@ -115,7 +115,18 @@ TEST(IncrementalWindowTest, OptionsAreChecked) {
   EXPECT_EQ(solve, WindowSolve::kIncremental);
   EXPECT_STREQ(ToString(solve), "incremental");
   EXPECT_FALSE(ParseWindowSolve("partial", &solve, &error));
-  EXPECT_NE(error.find("expected full or incremental"), std::string::npos) << error;
+  EXPECT_EQ(error, "unknown window solve 'partial' (expected full or incremental)");
+  EXPECT_EQ(solve, WindowSolve::kIncremental);  // left as it was
+  // The robust loss's names, from the same table-driven parse.
+  for (RobustLossType type : {RobustLossType::kHuber, RobustLossType::kCauchy}) {
+    RobustLossType parsed = type == RobustLossType::kHuber ? RobustLossType::kCauchy : RobustLossType::kHuber;
+    EXPECT_TRUE(ParseRobustLossType(ToString(type), &parsed, &error));
+    EXPECT_EQ(parsed, type);
+  }
+  RobustLossType loss = RobustLossType::kCauchy;
+  EXPECT_FALSE(ParseRobustLossType("tukey", &loss, &error));
+  EXPECT_EQ(error, "unknown robust loss 'tukey' (expected huber or cauchy)");
+  EXPECT_EQ(loss, RobustLossType::kCauchy);
 }
 
 TEST(IncrementalWindowTest, MarkersSeenTheProblemHoldsTheActivePartAndTracksAsTheFullWindow) {

@@ -242,46 +242,56 @@ class ConvergedStepCallback : public ceres::IterationCallback {
 
 }  // namespace
 
-const char* ToString(RobustLossType type) {
-  switch (type) {
-    case RobustLossType::kHuber: return "huber";
-    case RobustLossType::kCauchy: return "cauchy";
+namespace {
+
+// The flag names of an option's values, in one table per enum: ToString and
+// the parse with its message both read it.
+template <class Enum>
+struct NamedValue {
+  const char* name;
+  Enum value;
+};
+constexpr NamedValue<RobustLossType> kRobustLossNames[] = {{"huber", RobustLossType::kHuber},
+                                                          {"cauchy", RobustLossType::kCauchy}};
+constexpr NamedValue<WindowSolve> kWindowSolveNames[] = {{"full", WindowSolve::kFull},
+                                                        {"incremental", WindowSolve::kIncremental}};
+
+template <class Enum, size_t N>
+const char* NameOf(const NamedValue<Enum> (&names)[N], Enum value) {
+  for (const NamedValue<Enum>& named : names) {
+    if (named.value == value) return named.name;
   }
   return "unknown";
 }
+
+// "unknown <what> '<text>' (expected a, b or c)" when text names no value.
+template <class Enum, size_t N>
+bool ParseNamed(const NamedValue<Enum> (&names)[N], const char* what, const std::string& text,
+                Enum* value, std::string* error) {
+  std::string expected;
+  for (size_t i = 0; i < N; ++i) {
+    if (text == names[i].name) {
+      *value = names[i].value;
+      return true;
+    }
+    expected += std::string(i == 0 ? "" : (i + 1 == N ? " or " : ", ")) + names[i].name;
+  }
+  *error = std::string("unknown ") + what + " '" + text + "' (expected " + expected + ")";
+  return false;
+}
+
+}  // namespace
+
+const char* ToString(RobustLossType type) { return NameOf(kRobustLossNames, type); }
 
 bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::string* error) {
-  if (text == "huber") {
-    *type = RobustLossType::kHuber;
-    return true;
-  }
-  if (text == "cauchy") {
-    *type = RobustLossType::kCauchy;
-    return true;
-  }
-  *error = "unknown robust loss '" + text + "' (expected huber or cauchy)";
-  return false;
+  return ParseNamed(kRobustLossNames, "robust loss", text, type, error);
 }
 
-const char* ToString(WindowSolve solve) {
-  switch (solve) {
-    case WindowSolve::kFull: return "full";
-    case WindowSolve::kIncremental: return "incremental";
-  }
-  return "unknown";
-}
+const char* ToString(WindowSolve solve) { return NameOf(kWindowSolveNames, solve); }
 
 bool ParseWindowSolve(const std::string& text, WindowSolve* solve, std::string* error) {
-  if (text == "full") {
-    *solve = WindowSolve::kFull;
-    return true;
-  }
-  if (text == "incremental") {
-    *solve = WindowSolve::kIncremental;
-    return true;
-  }
-  *error = "unknown window solve '" + text + "' (expected full or incremental)";
-  return false;
+  return ParseNamed(kWindowSolveNames, "window solve", text, solve, error);
 }
 
 template <>
