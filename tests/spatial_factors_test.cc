@@ -537,7 +537,24 @@ TEST(SpatialAnalyticJacobiansTest, ProcessFactorEqualsAutoDiff) {
         off.segment<4>(Cv::kQ) =
             (QuaternionOf(at) * ExpByAngleAxis(Eigen::Vector3d(0.02, -0.03, 0.01))).coeffs();
         off.segment<3>(Cv::kV) += Eigen::Vector3d(0.1, 0.0, -0.1);
-        for (const Cv3dState* x1 : std::vector<const Cv3dState*>{&at, &negated, &off}) {
+        // Large residual rotations (1 rad, pi - 1e-3, and pi + 1e-3, which Log
+        // wraps to the shorter rotation through w < 0), each also as -q, and one
+        // quaternion off the unit sphere (the Jacobians must hold there too).
+        std::vector<Cv3dState> far;
+        for (const double angle : {1.0, kPi - 1e-3, kPi + 1e-3}) {
+          Cv3dState x = at;
+          x.segment<4>(Cv::kQ) =
+              (QuaternionOf(at) * ExpByAngleAxis(angle * Eigen::Vector3d(0.6, -0.48, 0.64))).coeffs();
+          far.push_back(x);
+          x.segment<4>(Cv::kQ) = -x.segment<4>(Cv::kQ);
+          far.push_back(x);
+        }
+        Cv3dState scaled = off;
+        scaled.segment<4>(Cv::kQ) *= 1.01;
+        far.push_back(scaled);
+        std::vector<const Cv3dState*> cases = {&at, &negated, &off};
+        for (const Cv3dState& x : far) cases.push_back(&x);
+        for (const Cv3dState* x1 : cases) {
           const std::vector<const double*> blocks = {x0.data(), x1->data()};
           EXPECT_TRUE(SameEvaluation(EvaluateNanFilled(*analytic, blocks),
                                      EvaluateNanFilled(*autodiff, blocks), {0, 1}, tolerance))

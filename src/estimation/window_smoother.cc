@@ -1003,7 +1003,8 @@ template <class Model>
 void WindowSmoother<Model>::RemoveOldest() {
   CHECK(!states_.empty());
   // Its factors are removed one by one in a fixed order (the prior, the
-  // observations in marker order, the process factor) before the block:
+  // observations in the order they were admitted, the process factor) before
+  // the block:
   // RemoveParameterBlock would remove them in the order of Ceres' set of the
   // block's residuals, which follows heap addresses. Ceres removes a residual
   // block by moving the last one into its place, so that order would become

@@ -811,9 +811,10 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     }
     {
       // The window solved to Ceres' tolerances at every tick (no early stop,
-      // up to 50 iterations): what the default's early stop (converged_step_norm,
-      // converged_relative_decrease, max_iterations) changes where the pose is
-      // weakly determined.
+      // up to 50 iterations, whatever --max_iterations says; within the tick
+      // budget, 1000 ms unless --max_solve_ms sets a smaller one): what the
+      // default's early stop (converged_step_norm, converged_relative_decrease,
+      // max_iterations) changes where the pose is weakly determined.
       EstimatorConfig converged = config;
       converged.mode = "window";
       for (WindowOptions* window : {&converged.window, &converged.window_3d}) {

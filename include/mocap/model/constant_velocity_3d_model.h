@@ -214,10 +214,12 @@ struct ConstantVelocity3dModel {
 
   // ProcessError and its Jacobians J0, J1 (12 x 13 each). e_p, e_v, e_w are
   // linear in the states (constant Jacobians -I, -dt I, I). e_theta = Log(r),
-  // r = E^-1 (x) q0^-1 (x) q1 with E = Exp(w0 dt), through the chain
-  //   d e_theta / d q1 = G Left(E^-1 (x) q0^-1),
-  //   d e_theta / d q0 = G Left(E^-1) Right(q1) C,
-  //   d e_theta / d w0 = G Right(q0^-1 (x) q1) C dExp(w0 dt) dt,
+  // r = E* (x) q0* (x) q1 with E = Exp(w0 dt) and * the conjugate (the
+  // inverse of a unit quaternion; the templated residual uses the conjugate
+  // too), through the chain
+  //   d e_theta / d q1 = G Left(E* (x) q0*),
+  //   d e_theta / d q0 = G Left(E*) Right(q1) C,
+  //   d e_theta / d w0 = G Right(q0* (x) q1) C dExp(w0 dt) dt,
   // with C = diag(-1, -1, -1, 1) (the conjugate) and G = d Log / d r
   // (QuaternionLogJacobian), all in Eigen's (x, y, z, w) order.
   static void ProcessErrorWithJacobians(const double* x0, const double* x1, const StepInput&,
