@@ -17,8 +17,12 @@
 #include <gtest/gtest.h>
 
 #include "mocap/estimation/offline_run.h"
+#include "mocap/eval/reference_fill.h"
+#include "mocap/io/body_definition.h"
 #include "mocap/io/c3d.h"
 #include "mocap/io/marker_csv.h"
+#include "mocap/sim/rigid_body_simulator_3d.h"
+#include "gap_fill_test_util.h"
 #include "tmpfile_test_util.h"
 #include "two_body_capture.h"
 
@@ -207,6 +211,53 @@ TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
   EXPECT_NE(summary.find(input_ + ", 2 bodies, mode window, model constant_velocity_3d, 20 Hz ticks"),
             std::string::npos)
       << summary;
+}
+
+// --mode=batch refines the layout when it comes from a body definition (not
+// from the capture it smooths; docs/formulation_batch.md, "refine_layout"). A
+// definition with one marker 3 mm off, that marker hidden twice for 0.6 s: the
+// job's fill of it is within two marker sigmas of the truth. Held at the
+// definition it would be about 2.9 mm off (BatchSmootherTest.
+// RefinedLayoutUndoesABadCalibration, the same body, gaps and error).
+TEST_F(TrackingJobTest, BatchRefinesALayoutGivenByABodyDefinition) {
+  const SimulatedBody3d sim = testing_util::SeededBody3d(7, 8.0);
+  HiddenMask hidden(sim.recording.num_frames(), 4);
+  hidden.HideFrames(0, 200, 260);
+  hidden.HideFrames(0, 600, 660);
+  const Recording input = ApplyHiddenMask(sim.recording, hidden);
+  std::string error;
+  const std::string input_path = dir_ + "/refine_input.csv";
+  ASSERT_TRUE(WriteMarkerCsv(input, input_path, &error)) << error;
+  BodyDefinition definition;
+  definition.name = "Sim3d";
+  definition.labels = sim.body.labels();
+  definition.markers_body_m = sim.body.markers_body_m();
+  definition.markers_body_m[0] += Eigen::Vector3d(0.002, -0.002, 0.001);
+  const std::string definition_path = dir_ + "/refine_body.json";
+  ASSERT_TRUE(WriteBodyDefinition(definition_path, definition, &error)) << error;
+
+  const double noise_m = RigidBodySimulator3dOptions().marker_noise_stddev_m;
+  TrackingJobOptions options;
+  options.input = input_path;
+  options.output = dir_ + "/refined.csv";
+  options.model_name = "constant_velocity_3d";
+  options.config.mode = "batch";
+  options.config.spatial = true;
+  options.config.rate_hz = 0.0;  // the batch's one state per frame
+  options.config.marker_noise_stddev_m = noise_m;
+  options.selection.body_prefix = "Sim3d";
+  options.body_def = definition_path;
+  options.threads = 1;
+  options.log = log_;
+  options.summary = summary_;
+  TrackingJobResult result;
+  ASSERT_EQ(RunTrackingJob(options, &result, &error), 0) << error;
+  ASSERT_EQ(result.estimates.size(), 1u);
+  ASSERT_EQ(static_cast<int>(result.estimates[0].size()), input.num_frames());
+  const double rmse_m = testing_util::HiddenRmseM(FillFromEstimates(input, hidden, result.estimates[0]),
+                                                  hidden, testing_util::TruthMarkers(sim), 3);
+  std::printf("body definition 3 mm off, refined by the job's batch: hidden marker %.3f mm\n", 1e3 * rmse_m);
+  EXPECT_LT(rmse_m, 2.0 * noise_m);
 }
 
 TEST_F(TrackingJobTest, ThreadsBelowOneAreRefused) {
