@@ -800,30 +800,27 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       mode_config.mode = mode;
       all.push_back({mode, false, EstimatorFill(mode_config, body)});
     }
-    {
-      EstimatorConfig incremental = config;
-      incremental.mode = "window";
-      for (WindowOptions* window : {&incremental.window, &incremental.window_3d}) {
-        window->window_solve = WindowSolve::kIncremental;
-        window->active_ticks = std::min(window->active_ticks, window->window_ticks);
-      }
-      all.push_back({"window_incremental", false, EstimatorFill(incremental, body)});
-    }
-    {
-      // The window solved to Ceres' tolerances at every tick (no early stop,
-      // up to 50 iterations, whatever --max_iterations says; within the tick
-      // budget, 1000 ms unless --max_solve_ms sets a smaller one): what the
-      // default's early stop (converged_step_norm, converged_relative_decrease,
-      // max_iterations) changes where the pose is weakly determined.
-      EstimatorConfig converged = config;
-      converged.mode = "window";
-      for (WindowOptions* window : {&converged.window, &converged.window_3d}) {
-        window->max_iterations = 50;
-        window->converged_step_norm = 0.0;
-        window->converged_relative_decrease = 0.0;
-      }
-      all.push_back({"window_converged", false, EstimatorFill(converged, body)});
-    }
+    // A variant of the window: `edit` applied to both model families' options.
+    auto add_window_variant = [&](const char* name, const std::function<void(WindowOptions*)>& edit) {
+      EstimatorConfig variant = config;
+      variant.mode = "window";
+      for (WindowOptions* window : {&variant.window, &variant.window_3d}) edit(window);
+      all.push_back({name, false, EstimatorFill(variant, body)});
+    };
+    add_window_variant("window_incremental", [](WindowOptions* window) {
+      window->window_solve = WindowSolve::kIncremental;
+      window->active_ticks = std::min(window->active_ticks, window->window_ticks);
+    });
+    // The window solved to Ceres' tolerances at every tick (no early stop, up
+    // to 50 iterations, whatever --max_iterations says; within the tick budget,
+    // 1000 ms unless --max_solve_ms sets a smaller one): what the default's
+    // early stop (converged_step_norm, converged_relative_decrease,
+    // max_iterations) changes where the pose is weakly determined.
+    add_window_variant("window_converged", [](WindowOptions* window) {
+      window->max_iterations = 50;
+      window->converged_step_norm = 0.0;
+      window->converged_relative_decrease = 0.0;
+    });
     // The lag study: each estimator at each lag (a lag is a frame here), given
     // as many frames after each window as the longest lag looks ahead.
     for (int lag : lags) {

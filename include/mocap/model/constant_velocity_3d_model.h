@@ -329,26 +329,29 @@ struct ConstantVelocity3dModel {
     }
     const Eigen::Matrix3d e_hat = SkewSymmetric(e);
     const Eigen::Matrix3d jr_inverse = Eigen::Matrix3d::Identity() + 0.5 * e_hat + b * e_hat * e_hat;
-    const Eigen::Vector3d v = r.vec();
-    Eigen::Matrix<double, 3, 4> pi_transpose;
-    pi_transpose.leftCols<3>() = r.w() * Eigen::Matrix3d::Identity() - SkewSymmetric(v);
-    pi_transpose.rightCols<1>() = -v;
-    return jr_inverse * pi_transpose * (2.0 / r.squaredNorm());
+    return jr_inverse * RightPerturbationJacobian(r).transpose() * (4.0 / r.squaredNorm());
+  }
+
+  // Pi(q) = d (q (x) Exp(d)) / d d at d = 0 (4 x 3), Exp(d) ~ (d / 2, 1):
+  //   d vec / d d = (w I + [vec]x) / 2,   d w / d d = -vec^T / 2.
+  static Eigen::Matrix<double, 4, 3> RightPerturbationJacobian(const Eigen::Quaterniond& q) {
+    const Eigen::Vector3d v = q.vec();
+    Eigen::Matrix<double, 4, 3> j;
+    j.topRows<3>() = 0.5 * (q.w() * Eigen::Matrix3d::Identity() + SkewSymmetric(v));
+    j.bottomRows<1>() = -0.5 * v.transpose();
+    return j;
   }
 
   // d Plus(x, delta) / d delta at delta = 0 (13 x 12): identity blocks for p,
-  // v, w; for q (x) Exp(dtheta) ~ q (x) (dtheta / 2, 1) the quaternion rows
-  //   d vec / d dtheta = (w I + [vec]x) / 2,   d w / d dtheta = -vec^T / 2.
+  // v, w; for q (x) Exp(dtheta) the quaternion rows RightPerturbationJacobian(q).
   static void PlusJacobianAtZero(const double* x, double* jacobian) {
     Eigen::Map<Eigen::Matrix<double, kStateSize, kTangentSize, Eigen::RowMajor>> j(jacobian);
     j.setZero();
     j.block<3, 3>(kP, kErrPosition).setIdentity();
     j.block<3, 3>(kV, kErrVelocity).setIdentity();
     j.block<3, 3>(kW, kErrAngularVelocity).setIdentity();
-    const Eigen::Vector3d v(x[kQ], x[kQ + 1], x[kQ + 2]);
-    const double w = x[kQ + 3];
-    j.block<3, 3>(kQ, kErrRotation) = 0.5 * (w * Eigen::Matrix3d::Identity() + SkewSymmetric(v));
-    j.block<1, 3>(kQ + 3, kErrRotation) = -0.5 * v.transpose();
+    j.block<4, 3>(kQ, kErrRotation) =
+        RightPerturbationJacobian(Eigen::Quaterniond(Eigen::Map<const Eigen::Quaterniond>(x + kQ)));
   }
 
   // The state as a SpatialState (the simulator's type) and back.
