@@ -20,6 +20,12 @@
 //   H' = H_kk - H_km H_mm^+ H_mk,  b' = b_k - H_km H_mm^+ b_m    (Schur complement)
 // and factored as H' = V L V^T, J = L^1/2 V^T, r0 = L^-1/2 V^T b' over the
 // eigenvalues above a relative floor, so that J^T J = H' and J^T r0 = b'.
+// Where a block is well conditioned (its reciprocal condition number, as
+// Eigen's LLT estimates it, at least kCholeskyMinRcond times that floor,
+// so that no eigenvalue can be near it), both steps take the Cholesky factor
+// H = L L^T instead of the eigendecomposition: H_mm^+ = H_mm^-1 through L,
+// and J = L^T, r0 = L^-1 b'. That is the same quadratic (J^T J = H', J^T r0 =
+// b'), equal up to rounding, at a fraction of the cost.
 #pragma once
 
 #include <algorithm>
@@ -28,6 +34,7 @@
 
 #include <ceres/cost_function.h>
 #include <Eigen/Core>
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <glog/logging.h>
 
@@ -35,6 +42,21 @@
 #include "cost_functions/whitening.h"
 
 namespace mocap {
+
+// How far above an eigenvalue floor a matrix's estimated reciprocal
+// condition number must be for the Cholesky paths (see the header comment):
+// the estimate is within a small factor of the true one, and the L1 and the
+// spectral condition numbers differ by at most the dimension.
+constexpr double kCholeskyMinRcond = 1e3;
+
+// The Cholesky factor of a symmetric matrix when it is positive definite with
+// a reciprocal condition number of at least min_rcond; false otherwise.
+inline bool WellConditionedCholesky(const Eigen::MatrixXd& matrix, double min_rcond,
+                                    Eigen::LLT<Eigen::MatrixXd>* llt) {
+  if (matrix.rows() == 0) return false;
+  llt->compute(matrix);
+  return llt->info() == Eigen::Success && llt->rcond() >= min_rcond;
+}
 
 // Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues
 // below relative_floor * the largest count as zero).
@@ -58,6 +80,18 @@ inline void SchurComplement(const Eigen::MatrixXd& information, const Eigen::Vec
   const int k = static_cast<int>(information.rows()) - m;
   CHECK_GE(m, 0);
   CHECK_GE(k, 0);
+  constexpr double kPseudoInverseFloor = 1e-12;  // SymmetricPseudoInverse's default
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  if (WellConditionedCholesky(information.topLeftCorner(m, m),
+                              kCholeskyMinRcond * kPseudoInverseFloor, &llt)) {
+    // H_km H_mm^-1 H_mk = W^T W and H_km H_mm^-1 b_m = W^T w, W = L^-1 H_mk, w = L^-1 b_m.
+    const Eigen::MatrixXd w = llt.matrixL().solve(information.topRightCorner(m, k));
+    const Eigen::VectorXd w_b = llt.matrixL().solve(gradient.head(m));
+    *information_kept = information.bottomRightCorner(k, k) - w.transpose() * w;
+    *information_kept = 0.5 * (*information_kept + information_kept->transpose()).eval();
+    *gradient_kept = gradient.tail(k) - w.transpose() * w_b;
+    return;
+  }
   const Eigen::MatrixXd h_mm_inverse = SymmetricPseudoInverse(information.topLeftCorner(m, m));
   const Eigen::MatrixXd h_km = information.bottomLeftCorner(k, m);
   const Eigen::MatrixXd gain = h_km * h_mm_inverse;
@@ -71,6 +105,12 @@ inline void SchurComplement(const Eigen::MatrixXd& information, const Eigen::Vec
 inline bool FactorQuadraticCost(const Eigen::MatrixXd& information, const Eigen::VectorXd& gradient,
                                 Eigen::MatrixXd* jacobian, Eigen::VectorXd* r0,
                                 double relative_floor = 1e-10) {
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  if (WellConditionedCholesky(information, kCholeskyMinRcond * relative_floor, &llt)) {
+    *jacobian = llt.matrixU();
+    *r0 = llt.matrixL().solve(gradient);
+    return true;
+  }
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(information);
   const Eigen::VectorXd& values = eigen.eigenvalues();
   if (values.size() == 0 || values.maxCoeff() <= 0.0) return false;

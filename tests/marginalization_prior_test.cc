@@ -88,6 +88,44 @@ TEST(MarginalizationPriorTest, FactorReproducesTheQuadratic) {
   EXPECT_FALSE(FactorQuadraticCost(Eigen::MatrixXd::Zero(2, 2), Eigen::Vector2d::Zero(), &J, &r0));
 }
 
+// Both steps take the Cholesky factor only where no eigenvalue can be near
+// their floors: a well-conditioned block gives the full-rank factor, a
+// positive definite one with an eigenvalue under the floor still loses it.
+TEST(MarginalizationPriorTest, CholeskyOnlyWhereTheFloorCannotMatter) {
+  Eigen::MatrixXd J;
+  Eigen::VectorXd r0;
+  const Eigen::Vector2d b(1.0, 1e-6);
+  // Condition 1e6, within 1e-7 of FactorQuadraticCost's 1e-10 floor: Cholesky.
+  const Eigen::Matrix2d conditioned = Eigen::Vector2d(1.0, 1e-6).asDiagonal();
+  ASSERT_TRUE(FactorQuadraticCost(conditioned, b, &J, &r0));
+  ASSERT_EQ(J.rows(), 2);
+  EXPECT_EQ(J(1, 0), 0.0);  // the upper triangular L^T
+  EXPECT_LT((J.transpose() * J - conditioned).norm(), 1e-15);
+  EXPECT_LT((J.transpose() * r0 - b).norm(), 1e-15);
+  // An eigenvalue of 1e-11 relative: under the floor, dropped as before.
+  const Eigen::Matrix2d near_singular = Eigen::Vector2d(1.0, 1e-11).asDiagonal();
+  ASSERT_TRUE(FactorQuadraticCost(near_singular, b, &J, &r0));
+  EXPECT_EQ(J.rows(), 1);
+  // The Schur complement: a marginalized block of condition 1e13 (beyond the
+  // pseudo-inverse's 1e-12 floor) keeps only its range, as the eigen path did:
+  // the direction of 1e-13 carries no coupling through.
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(3, 3);
+  H(0, 0) = 1.0;
+  H(1, 1) = 1e-13;
+  H(2, 2) = 2.0;
+  H(1, 2) = H(2, 1) = 1e-7;
+  Eigen::MatrixXd H_kept;
+  Eigen::VectorXd b_kept;
+  SchurComplement(H, Eigen::Vector3d(0.0, 1e-7, 1.0), 2, &H_kept, &b_kept);
+  EXPECT_NEAR(H_kept(0, 0), 2.0, 1e-15);
+  EXPECT_NEAR(b_kept[0], 1.0, 1e-15);
+  // The same block at condition 1e4 goes through Cholesky: the exact complement.
+  H(1, 1) = 1e-4;
+  SchurComplement(H, Eigen::Vector3d(0.0, 1e-7, 1.0), 2, &H_kept, &b_kept);
+  EXPECT_NEAR(H_kept(0, 0), 2.0 - 1e-14 / 1e-4, 1e-15);
+  EXPECT_NEAR(b_kept[0], 1.0 - 1e-7 * 1e-7 / 1e-4, 1e-15);
+}
+
 // ---- Planar states ----
 
 TEST(MarginalizationPriorTest, ResidualIsLinearWithWrappedAngle) {

@@ -15,6 +15,7 @@
 #include "cost_functions/whitening.h"
 #include "factor_test_util.h"
 #include "mocap/model/constant_velocity_3d_model.h"
+#include "mocap/model/tangent_linearization.h"
 #include "mocap/model/truck_model.h"
 #include "mocap/model/unicycle_model.h"
 #include "spatial_test_util.h"
@@ -165,6 +166,35 @@ TYPED_TEST(MarkerObservationAllModelsTest, ValueAgainstHandMarkerMapAndGradients
       }
     }
     EXPECT_TRUE(GradientsMatch(*cost, {&manifold, nullptr}, {x.data(), marker_body_m.data()}));
+  }
+}
+
+// The window's gate reads a marker's covariance through the pose block of the
+// state covariance only (state_model.h: the marker map depends on the pose):
+// H = dMarkerWorld/dtangent has zero columns past kPoseTangentSize, and its
+// pose columns are not all zero.
+TYPED_TEST(MarkerObservationAllModelsTest, MarkerMapDependsOnThePoseOnly) {
+  using Model = TypeParam;
+  constexpr int kPose = Model::kPoseTangentSize;
+  constexpr int kTangent = Model::kTangentSize;
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    std::vector<double> x(Model::kStateSize);
+    for (double& v : x) v = uniform(rng);
+    if constexpr (Model::kMarkerDim == 3) {
+      const Eigen::Quaterniond q = testing_util::ExpByAngleAxis(
+          Eigen::Vector3d(3.0 * uniform(rng), uniform(rng), -2.0 * uniform(rng)));
+      std::copy(q.coeffs().data(), q.coeffs().data() + 4, x.begin() + ConstantVelocity3dModel::kQ);
+    }
+    Eigen::Matrix<double, Model::kMarkerDim, 1> marker_body_m, z;
+    for (int i = 0; i < Model::kMarkerDim; ++i) marker_body_m[i] = 0.2 * uniform(rng);
+    Eigen::Matrix<double, Model::kMarkerDim, kTangent> H;
+    TangentLinearization<Model>::Marker(x.data(), marker_body_m.data(), &z, &H);
+    if constexpr (kTangent > kPose) {  // (the truck's state is its pose)
+      EXPECT_EQ(H.template rightCols<kTangent - kPose>().cwiseAbs().maxCoeff(), 0.0);
+    }
+    EXPECT_GT(H.template leftCols<kPose>().cwiseAbs().maxCoeff(), 0.5);
   }
 }
 

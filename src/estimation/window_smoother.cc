@@ -152,6 +152,15 @@ auto Congruence(const A& a, const B& b) {
   return ab.lazyProduct(a.transpose()).eval();
 }
 
+// H P H^T for a marker Jacobian H (kMarkerDim x kTangentSize): the marker map
+// depends on the pose only (state_model.h), so H's columns past the pose are
+// zero and the pose block of P is all that enters.
+template <class Model, class MarkerJacobian, class Covariance>
+auto MarkerCongruence(const MarkerJacobian& H, const Covariance& P) {
+  constexpr int kPose = Model::kPoseTangentSize;
+  return Congruence(H.template leftCols<kPose>(), P.template topLeftCorner<kPose, kPose>());
+}
+
 // Adds J^T J (and J^T r when gradient != nullptr) of one residual block to the
 // dense system, from the block's linearisation (re-evaluated first when
 // `relinearize`), in tangent coordinates. Constant parameter blocks are
@@ -773,7 +782,7 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
     const MarkerVector innovation = frame.marker_world_m[i]->template head<kMarkerDim>() - z;
-    const MarkerMatrix S = Congruence(H, P) + R;
+    const MarkerMatrix S = MarkerCongruence<Model>(H, P) + R;
     const double d2 = innovation.dot(S.ldlt().solve(innovation));
     if (d2 <= options_.gate_chi2) {
       admitted.push_back(i);
@@ -801,8 +810,10 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
     MarkerVector z;
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(next, layout_m_[i].data(), &z, &H);
-    const MarkerMatrix S = Congruence(H, P) + R;
-    const MarkerJacobian HP = H.lazyProduct(P);
+    const MarkerMatrix S = MarkerCongruence<Model>(H, P) + R;
+    const MarkerJacobian HP =
+        H.template leftCols<Model::kPoseTangentSize>().lazyProduct(
+            P.template topRows<Model::kPoseTangentSize>());
     const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S.ldlt().solve(HP).transpose();
     P = (P - K.lazyProduct(HP)).eval();
   }
@@ -832,7 +843,7 @@ bool WindowSmoother<Model>::RevisitGate() {
     MarkerJacobian H;
     TangentLinearization<Model>::Marker(state.x, layout_m_[i].data(), &z, &H);
     const MarkerVector residual = state.frame.marker_world_m[i]->template head<kMarkerDim>() - z;
-    const MarkerMatrix S = Congruence(H, gate_covariance_) + R;
+    const MarkerMatrix S = MarkerCongruence<Model>(H, gate_covariance_) + R;
     return residual.dot(S.ldlt().solve(residual));
   };
   bool changed = false;
@@ -1073,7 +1084,8 @@ double WindowSmoother<Model>::NewestMarkerStddevM() const {
     MarkerVector z;
     Eigen::Matrix<double, kMarkerDim, kTangentSize> H;
     TangentLinearization<Model>::Marker(states_.back()->x, layout_m_[i].data(), &z, &H);
-    largest_variance = std::max(largest_variance, Congruence(H, gate_covariance_).trace());
+    largest_variance =
+        std::max(largest_variance, MarkerCongruence<Model>(H, gate_covariance_).trace());
   }
   return std::sqrt(largest_variance);
 }
@@ -1180,10 +1192,23 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   // with K = H_ss^-1 [H_s,other, H_s,globals],
   //   H_other -= H_s,other^T K_other,  H_other,globals -= H_s,other^T K_globals,
   //   H_globals -= H_s,globals^T K_globals.
+  // Through the Cholesky factor H_ss = L L^T where it exists: with
+  // W = L^-1 [H_s,other, H_s,globals], each update is W_a^T W_b.
   auto eliminate = [&](const MatrixN& h_ss, const MatrixN& h_s_other,
                        const Eigen::MatrixXd& state_global, MatrixN* h_other,
                        Eigen::MatrixXd* other_global) {
-    const MatrixN h_ss_inverse = InverseSpd(h_ss);
+    const Eigen::LLT<MatrixN> llt(h_ss);
+    if (llt.info() == Eigen::Success) {
+      const MatrixN w_other = llt.matrixL().solve(h_s_other);
+      h_other->noalias() -= w_other.transpose().lazyProduct(w_other);
+      if (g > 0) {
+        lin.gain_global = llt.matrixL().solve(state_global);
+        other_global->noalias() -= w_other.transpose().lazyProduct(lin.gain_global);
+        lin.global_global.noalias() -= lin.gain_global.transpose().lazyProduct(lin.gain_global);
+      }
+      return;
+    }
+    const MatrixN h_ss_inverse = SymmetricPseudoInverse(h_ss);
     const MatrixN gain_other = h_ss_inverse.lazyProduct(h_s_other);
     lin.gain_global.noalias() = h_ss_inverse.lazyProduct(state_global);
     h_other->noalias() -= h_s_other.transpose().lazyProduct(gain_other);

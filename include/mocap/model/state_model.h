@@ -9,7 +9,8 @@
 //   kName                               the --model name
 //   kStateSize, kTangentSize            ambient parameters of one state and its tangent size
 //   kPoseTangentSize                    leading tangent entries that are the pose
-//                                       (3: x, y, yaw; 6: position, rotation)
+//                                       (3: x, y, yaw; 6: position, rotation);
+//                                       MarkerWorld depends on those only
 //   kMarkerDim                          2 (planar layout and observations) or 3
 //   kParamSize                          size of the model's persistent parameter block
 //                                       (the truck's actuator model), 0 for none
