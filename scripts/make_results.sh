@@ -67,15 +67,15 @@ done
 echo "window length study: --window=50 --frames=all ($lag_seeds seeds)..." >&2
 "$build"/mocap_evaluate --cases=$window_cases --lags=0,10 --seeds="$lag_seeds" --frames=all --window=50 --quiet \
   >"$work/window_all_50.txt"
-# The incremental window against the full one, at a long window (what the
-# incremental solve is for) and on the lag study.
+# The incremental window (the default) against the full one, at a long window
+# (what the incremental solve is for) and on the lag study.
 for window in 20 100; do
   echo "incremental window: --window=$window ($lag_seeds seeds)..." >&2
-  "$build"/mocap_evaluate --cases=paper --seeds="$lag_seeds" --window=$window --methods=window,window_incremental \
+  "$build"/mocap_evaluate --cases=paper --seeds="$lag_seeds" --window=$window --methods=window,window_full \
     --quiet >"$work/incremental_$window.txt"
 done
 echo "incremental window: lag study ($lag_seeds seeds)..." >&2
-"$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --window_solve=incremental \
+"$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --window_solve=full \
   --quiet >"$work/incremental_lags.txt"
 nees_seeds=${MOCAP_RESULTS_NEES_SEEDS:-20}
 for noise in model fitted; do
@@ -287,9 +287,9 @@ fi
   cat "$work/window_all_50.txt"
   echo '```'
   echo
-  echo "## Incremental window (\`--window_solve=incremental\`)"
+  echo "## Incremental window (\`--window_solve=incremental\`, the default)"
   echo
-  echo "The newest 10 ticks in the Ceres problem, the window's older ticks summarized by the"
+  echo "The default window: the newest 10 ticks in the Ceres problem, the window's older ticks summarized by the"
   echo "marginalization prior and solved with the rest only while the newest pose is uncertain (markers"
   echo "hidden), when markers reappear after an occlusion longer than the active part, a fault is found late"
   echo "or the summary's linearization is off (docs/formulation.md, \"Incremental window\"). Against the full"
@@ -298,23 +298,23 @@ fi
   echo "load of this script (the benchmark BM_WindowTickSolve measures the cost: bench/README.md)."
   echo
   for window in 20 100; do
-    echo "\`$build/mocap_evaluate --cases=paper --seeds=$lag_seeds --window=$window --methods=window,window_incremental\`"
+    echo "\`$build/mocap_evaluate --cases=paper --seeds=$lag_seeds --window=$window --methods=window,window_full\`"
     echo
     echo '```'
     cat "$work/incremental_$window.txt"
     echo '```'
     echo
   done
-  echo "The lag study of \"Accuracy against lag\" with the incremental window (its active part"
-  echo "lengthened to lag + 1 ticks where the lag needs it):"
+  echo "The lag study of \"Accuracy against lag\" (the incremental window, its active part"
+  echo "lengthened to lag + 1 ticks where the lag needs it) with the full window instead:"
   echo
-  echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds=$lag_seeds --window_solve=incremental\`"
+  echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds=$lag_seeds --window_solve=full\`"
   echo
   echo '```'
   cat "$work/incremental_lags.txt"
   echo '```'
   echo
-  echo "The real-capture tables above hold \`window_incremental\` beside \`window\` (both at the"
+  echo "The real-capture tables above hold \`window_full\` beside \`window\` (both at the"
   echo "spatial default window of 20 ticks, frames as ticks)."
   echo
   echo "## Pose NEES (consistency of the reported covariance)"

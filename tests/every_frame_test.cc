@@ -64,6 +64,7 @@ TEST(EveryFrameWindowTest, StatesAtCaptureRateSolvedPerTick) {
   const TruckSimulation sim = SimulatePaperCase(1, 3);
   UnicycleWindowSmoother::Options options;
   options.window_ticks = 20;
+  options.window_solve = WindowSolve::kFull;  // every state of the window in the problem
   options.max_solve_ms = 1000.0;
   ASSERT_TRUE(options.newest_frame_only);  // the paper's decimation is the default
   std::vector<Estimate> estimates[2];

@@ -88,17 +88,22 @@ TEST(IncrementalWindowTest, OptionsAreChecked) {
   EXPECT_TRUE(options.IsValid(&error)) << error;
   options.active_ticks = 1;
   EXPECT_FALSE(options.IsValid(&error));
-  EXPECT_NE(error.find("active_ticks must be in [max(2, lag_ticks + 1), window_ticks] = [2, 20], got 1"),
-            std::string::npos)
-      << error;
+  EXPECT_NE(error.find("active_ticks must be >= 2, got 1"), std::string::npos) << error;
+  // The active part: active_ticks, grown to hold the lagged state, at most
+  // the window (20 ticks).
   options.active_ticks = 21;
-  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  EXPECT_EQ(options.ActiveTicks(), 20);
   options.active_ticks = 10;
-  options.lag_ticks = 10;  // the lagged state must stay in the active part
-  EXPECT_FALSE(options.IsValid(&error));
-  EXPECT_NE(error.find("[11, 20], got 10"), std::string::npos) << error;
+  EXPECT_EQ(options.ActiveTicks(), 10);
+  options.lag_ticks = 10;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  EXPECT_EQ(options.ActiveTicks(), 11);
+  options.lag_ticks = 19;
+  EXPECT_EQ(options.ActiveTicks(), 20);
   options.lag_ticks = 9;
   EXPECT_TRUE(options.IsValid(&error)) << error;
+  EXPECT_EQ(options.ActiveTicks(), 10);
   options.use_prior = false;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("use_prior"), std::string::npos) << error;

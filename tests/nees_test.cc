@@ -48,9 +48,9 @@ TEST(NeesTest, OptionsAreChecked) {
 
 TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
   NeesStudyOptions options;  // cases 1, 4, 6; seeds 1..20
-  // Both modes, and the window solved incrementally (its covariance from the
-  // active part and the summary of the stored states).
-  options.methods = {"ekf", "window", "window_incremental"};
+  // Both modes, the window solved incrementally (the default: its covariance
+  // from the active part and the summary of the stored states) and in full.
+  options.methods = {"ekf", "window", "window_full"};
   options.paper.estimator.window.max_solve_ms = 1000.0;  // bounded by iterations, not load
   NeesStudyResult result;
   std::string error;

@@ -157,9 +157,9 @@ class TrackingJobTest : public ::testing::Test {
 // depended on the heap, through the order in which Ceres removed the oldest
 // state's factors, and so on what the process ran before; WindowSmoother's
 // RemoveOldest removes them in a fixed order.) The window runs in both solve
-// modes: the incremental one also puts stored states back.
+// modes: the incremental one (the default) also puts stored states back.
 TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
-  for (const std::string variant : {"ekf", "window", "window_incremental"}) {
+  for (const std::string variant : {"ekf", "window", "window_full"}) {
     const std::string mode = variant == "ekf" ? "ekf" : "window";
     const double tolerance = 0.0;
     TrackingJobResult results[2];
@@ -167,10 +167,8 @@ TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
     const int threads[2] = {1, 4};
     for (int r = 0; r < 2; ++r) {
       TrackingJobOptions options = Options(mode);
-      if (variant == "window_incremental") {
-        options.config.window_3d.window_solve = WindowSolve::kIncremental;
-        options.config.window_3d.active_ticks = 5;
-      }
+      if (variant == "window") options.config.window_3d.active_ticks = 5;
+      if (variant == "window_full") options.config.window_3d.window_solve = WindowSolve::kFull;
       options.threads = threads[r];
       options.output = dir_ + "/estimates_" + variant + "_" + std::to_string(threads[r]) + ".csv";
       std::string error;

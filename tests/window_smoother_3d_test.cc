@@ -347,6 +347,8 @@ TEST(WindowSmoother3dTest, PriorCarriesInformationOutOfTheWindow) {
   std::string error;
   WindowSmootherOptions<ConstantVelocity3dModel> with = TestOptions();
   WindowSmootherOptions<ConstantVelocity3dModel> without = TestOptions();
+  with.window_solve = WindowSolve::kFull;  // (the incremental window needs the prior)
+  without.window_solve = WindowSolve::kFull;
   without.use_prior = false;
   auto a = SpatialWindowSmoother::Create(with, sim.body, &error);
   auto b = SpatialWindowSmoother::Create(without, sim.body, &error);

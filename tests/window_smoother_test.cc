@@ -166,6 +166,9 @@ TEST(WindowSmootherTest, SevenPaperCasesAgainstEkf) {
 TEST(WindowSmootherTest, AblationPriorAndActuatorInLongTotalOcclusion) {
   const TruckSimulation sim = SimulatePaperCase(4, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
+  // The prior's ablation is of the full window (the incremental one
+  // summarizes its stored states by the prior).
+  options.window_solve = WindowSolve::kFull;
   const CaseErrors full = RunWindow(sim, options);
   options.use_prior = false;
   const CaseErrors no_prior = RunWindow(sim, options);
@@ -213,6 +216,7 @@ TEST(WindowSmootherTest, AblationDistanceFactors) {
   const TruckSimulation sim = SimulatePaperCase(3, kSeed);
   WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
   options.window_ticks = 50;
+  options.window_solve = WindowSolve::kFull;  // (the incremental window needs the prior)
   options.use_prior = false;
   WindowRun run = RunWindowFull(sim, options);
   const CaseErrors with = Errors(sim, run.estimates);

@@ -385,10 +385,8 @@ bool WindowOptions::IsValid(std::string* error) const {
     return false;
   }
   if (window_solve == WindowSolve::kIncremental) {
-    if (active_ticks < lag_ticks + 1 || active_ticks < 2 || active_ticks > window_ticks) {
-      *error = "active_ticks must be in [max(2, lag_ticks + 1), window_ticks] = [" +
-               std::to_string(std::max(2, lag_ticks + 1)) + ", " + std::to_string(window_ticks) +
-               "], got " + std::to_string(active_ticks);
+    if (active_ticks < 2) {
+      *error = "active_ticks must be >= 2, got " + std::to_string(active_ticks);
       return false;
     }
     if (!(resolve_step_m > 0.0) || !std::isfinite(resolve_step_m)) {
@@ -1508,7 +1506,7 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     // hysteresis: a window longer than the active part (whole, or shrinking
     // back) stays whole until the spread is below half the threshold, so that
     // a spread near it does not re-attach and shrink on alternate ticks.
-    const bool longer_than_active = ticks_in_window_ > options_.active_ticks;
+    const bool longer_than_active = ticks_in_window_ > options_.ActiveTicks();
     const bool unsettled =
         incremental && gate_covariance_valid_ &&
         std::abs(gate_covariance_time_s_ - states_.back()->time_s) < kMinStepS &&
@@ -1548,7 +1546,7 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
     // Slide by whole ticks: the states of the oldest tick leave together
     // (kIncremental: to the stored part, down to the active part, except on
     // a re-solve, which keeps the whole window for this tick).
-    const int keep = incremental && !resolve ? options_.active_ticks : options_.window_ticks;
+    const int keep = incremental && !resolve ? options_.ActiveTicks() : options_.window_ticks;
     // kIncremental: back down to the active part by at most
     // shrink_ticks_per_tick ticks per tick (their marginalizations spread).
     // (The tick that just entered leaves one more.)

@@ -807,9 +807,8 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       for (WindowOptions* window : {&variant.window, &variant.window_3d}) edit(window);
       all.push_back({name, false, EstimatorFill(variant, body)});
     };
-    add_window_variant("window_incremental", [](WindowOptions* window) {
-      window->window_solve = WindowSolve::kIncremental;
-      window->active_ticks = std::min(window->active_ticks, window->window_ticks);
+    add_window_variant("window_full", [](WindowOptions* window) {
+      window->window_solve = WindowSolve::kFull;
     });
     // The window solved to Ceres' tolerances at every tick (no early stop, up
     // to 50 iterations, whatever --max_iterations says; within the tick budget,
@@ -831,7 +830,6 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
         // A window holds lags up to its length - 1: longer lags get a longer window.
         for (WindowOptions* window : {&mode_config.window, &mode_config.window_3d}) {
           window->window_ticks = std::max(window->window_ticks, lag + 1);
-          window->active_ticks = std::min(std::max(window->active_ticks, lag + 1), window->window_ticks);
         }
         all.push_back({std::string(mode) + "@" + std::to_string(lag), false, EstimatorFill(mode_config, body)});
         lag_methods.push_back(all.back().name);
@@ -870,7 +868,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
                              [&name](const NamedFillMethod& m) { return m.name == name; });
       if (it == all.end()) {
         return Fail(2, "--methods: unknown method '" + name +
-                           "' for a real capture (hold, cv, rigid, spline, ekf, window, window_incremental, "
+                           "' for a real capture (hold, cv, rigid, spline, ekf, window, window_full, "
                            "window_converged, ekf_smoothed, window_smoothed, batch)",
                     exit_code, error);
       }

@@ -203,13 +203,7 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   // The ablations are of the full window (window_no_prior has no prior to
   // summarize the stored states with); --window_solve applies to "window".
   if (method.rfind("window_no_", 0) == 0) config.window.window_solve = WindowSolve::kFull;
-  if (method == "window_incremental") config.window.window_solve = WindowSolve::kIncremental;
-  // An incremental window keeps the lagged state in its active part, and its
-  // active part is at most the window.
-  if (config.window.window_solve == WindowSolve::kIncremental) {
-    config.window.active_ticks = std::min(
-        std::max(config.window.active_ticks, config.lag_ticks + 1), config.window.window_ticks);
-  }
+  if (method == "window_full") config.window.window_solve = WindowSolve::kFull;
   return config;
 }
 
@@ -226,7 +220,7 @@ bool SimulatePaperCase(int case_number, const PaperCaseOptions& options, TruckSi
 
 const std::vector<std::string>& PaperCaseMethodNames() {
   static const std::vector<std::string> names = {
-      "ekf",  "window", "window_incremental", "window_no_distance", "window_no_prior",
+      "ekf",  "window", "window_full", "window_no_distance", "window_no_prior",
       "window_no_robust", "hold", "cv", "rigid", "spline"};
   return names;
 }

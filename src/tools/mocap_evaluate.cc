@@ -39,8 +39,8 @@ DEFINE_double(history_s, 2.0, "--input: seconds of capture before each gap given
               "method when estimators are compared (bounds their run time)");
 DEFINE_int32(window, 0, "window: length, ticks (0: the default, 20)");
 DEFINE_string(window_solve, "", "window: full or incremental solving (--mode=window's "
-              "--window_solve) for the methods named window; window_incremental is always "
-              "incremental (default: full)");
+              "--window_solve) for the methods named window; window_full is always "
+              "full (default: incremental)");
 DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0: the default, 10)");
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
@@ -134,7 +134,7 @@ int main(int argc, char** argv) {
       (!FLAGS_window_solve.empty() || FLAGS_active_ticks != 0)) {
     std::fprintf(stderr, "mocap_evaluate: --window_solve and --active_ticks are options of the paper "
                          "table and the real-capture protocol; the NEES study takes "
-                         "--methods=window_incremental\n");
+                         "--methods=window_full\n");
     return 2;
   }
   if (!FLAGS_faults.empty()) {

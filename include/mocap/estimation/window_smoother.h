@@ -28,6 +28,7 @@
 // last linearisation), as is the marginalization of the next tick.
 #pragma once
 
+#include <algorithm>
 #include <deque>
 #include <memory>
 #include <string>
@@ -81,9 +82,9 @@ struct WindowOptions {
   // ticks return pending estimates, Flush the last ones).
   int lag_ticks = 0;
   // Full or incremental solving (WindowSolve above). With kIncremental the
-  // problem holds the newest active_ticks ticks (at least lag_ticks + 1, at
-  // most window_ticks); the window's older ticks (window_ticks -
-  // active_ticks of them) are stored with their observations and the prior
+  // problem holds the newest ActiveTicks() ticks (active_ticks, grown to
+  // lag_ticks + 1 to hold the lagged state, at most window_ticks); the
+  // window's older ticks (window_ticks - active_ticks of them) are stored with their observations and the prior
   // each had when it left, and the whole window is put back into the problem
   // and solved (a full re-solve) when
   //   - a marker is admitted that no active state observed (it reappears
@@ -108,7 +109,10 @@ struct WindowOptions {
   // marginalizes the window back down to the active part, at that solution,
   // shrink_ticks_per_tick ticks per tick (the marginalizations spread over
   // ticks, so that a tick stays within its budget).
-  WindowSolve window_solve = WindowSolve::kFull;
+  // The default is measured (docs/RESULTS.md, "Incremental window"): the
+  // incremental window ties the full one on every accuracy table and costs a
+  // window of active_ticks where the pose is settled.
+  WindowSolve window_solve = WindowSolve::kIncremental;
   int active_ticks = 10;
   double resolve_step_m = 0.01;
   double resolve_uncertainty_ratio = 3.0;
@@ -217,6 +221,10 @@ struct WindowOptions {
   bool compute_covariance = true;
 
   bool IsValid(std::string* error) const;
+  // The ticks the incremental window keeps in the problem (see window_solve).
+  int ActiveTicks() const {
+    return std::min(std::max(active_ticks, lag_ticks + 1), window_ticks);
+  }
 };
 
 // The defaults of a model's window: the planar ones above for the planar

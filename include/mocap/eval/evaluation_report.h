@@ -26,9 +26,9 @@ struct EvaluationRequest {
   // Window settings; 0 keeps each mode's default (planar and spatial differ).
   int window_ticks = 0;
   // The window's solve (--window_solve: "full", "incremental"; empty: the
-  // default, full) for the methods named window, and the active part of the
-  // incremental ones (--active_ticks; 0: the default). window_incremental is
-  // always incremental.
+  // default, incremental) for the methods named window, and the active part
+  // of the incremental ones (--active_ticks; 0: the default). window_full is
+  // always full.
   std::string window_solve;
   int active_ticks = 0;
   double max_solve_ms = 0.0;
