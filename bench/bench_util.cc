@@ -199,10 +199,10 @@ std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int
     config.window.window_ticks = window_ticks;
     config.window.max_solve_ms = 1000.0;
   }
-  if (incremental) {
-    config.window.window_solve = WindowSolve::kIncremental;
-    config.window_3d.window_solve = WindowSolve::kIncremental;
-  }
+  // Explicit either way (the estimators' default is incremental).
+  const WindowSolve solve = incremental ? WindowSolve::kIncremental : WindowSolve::kFull;
+  config.window.window_solve = solve;
+  config.window_3d.window_solve = solve;
   std::string error;
   std::unique_ptr<Estimator> estimator = CreateEstimator(config, body, &error);
   CHECK(estimator) << "mode " << mode << " model " << ModelName(model) << ": " << error;

@@ -80,7 +80,9 @@ std::vector<std::vector<Frame>> WithHidden(const std::vector<std::vector<Frame>>
 // window; the EKF keeps its defaults): the newest frame of each tick (the default here, so that BM_WindowTick and its
 // yardstick BM_NaiveRebuildTick solve the same problem) or every frame
 // (--frames=all); lag_ticks: the lagged output (--lag_ticks); incremental: the
-// window's --window_solve=incremental (its default active part).
+// window's --window_solve=incremental (its default active part; the
+// estimators' default), else --window_solve=full (the problem the naive
+// rebuild solves, and what BM_WindowTick has always measured).
 std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int window_ticks,
                                          const RigidBody& body, const TruckActuatorModel& actuator,
                                          bool newest_frame_only = true, int lag_ticks = 0,

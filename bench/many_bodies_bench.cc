@@ -7,8 +7,8 @@
 // body-dependent times: one marker for 0.3 s, another for 0.5 s, two markers
 // for 0.2 s), each tracked by its own `--mode=window
 // --model=constant_velocity_3d` estimator (CreateEstimator: window 20 ticks,
-// solved in full (solve:0, the default --window_solve=full) or incrementally
-// (solve:1, --window_solve=incremental, the default 10 active ticks),
+// solved in full (solve:0, --window_solve=full) or incrementally (solve:1,
+// --window_solve=incremental, the default, with its 10 active ticks),
 // rate_hz 0 = one tick per capture frame, solve budget 1 s so that no solve is
 // cut; `overruns` counts those that still overran). The bodies are spread
 // over DefaultThreadCount() workers of the tool's pool (ParallelFor, as

@@ -8,8 +8,9 @@
 // ticks (the capture is short, so p99 is the 5th-largest tick).
 // Skipped with an error message when the data folder (MOCAP_SHARED_DATA_DIR at
 // build time, or the environment variable of that name) has no Vicon.c3d.
-// Arguments: mode (0 ekf, 1 window, 2 window with --window_solve=incremental:
-// the counter resolves is its whole-window ticks among the timed ones),
+// Arguments: mode (0 ekf, 1 window with --window_solve=full, 2 window with
+// --window_solve=incremental, the default: the counter resolves is its
+// whole-window ticks among the timed ones),
 // window (ticks; unused by the EKF).
 //
 //   build-bench/bench/mocap_bench --benchmark_filter=BM_RealCaptureTick

@@ -1,5 +1,7 @@
 // BM_WindowTick: the wall time of one window-smoother tick (Estimator::Update:
 // add the tick's state and factors, slide and marginalize, solve, covariance)
+// of the full window (--window_solve=full: the problem BM_NaiveRebuildTick
+// rebuilds; BM_WindowTickSolve below has the incremental default beside it)
 // on a recorded simulated tick sequence (10 Hz ticks of a 100 Hz capture).
 //
 // Arguments: window (ticks in the window), markers, hidden (0 every marker
