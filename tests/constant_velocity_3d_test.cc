@@ -215,6 +215,34 @@ TEST(ConstantVelocity3dTest, ExpLogAndPlusMinusRoundTrip) {
   EXPECT_NEAR(Rotation(Plus(a, d)).angularDistance(body_turn), 0.0, 1e-12);
 }
 
+// AmbientToTangent (the structured product the window's covariance and the
+// linearisations use) is J * PlusJacobianAtZero(x), on random Jacobians and
+// states, including a quaternion off the unit sphere and one with w < 0.
+TEST(ConstantVelocity3dTest, AmbientToTangentIsTheProductWithThePlusJacobian) {
+  using Model = ConstantVelocity3dModel;
+  std::mt19937 rng(41);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    double x[Model::kStateSize];
+    for (double& v : x) v = normal(rng);
+    if (trial % 2 == 0) {
+      Eigen::Map<Eigen::Quaterniond>(x + Model::kQ).normalize();
+    }
+    Eigen::Matrix<double, 12, Model::kStateSize, Eigen::RowMajor> J;
+    for (int i = 0; i < J.size(); ++i) J.data()[i] = normal(rng);
+    Eigen::Matrix<double, Model::kStateSize, Model::kTangentSize, Eigen::RowMajor> plus;
+    Model::PlusJacobianAtZero(x, plus.data());
+    const Eigen::Matrix<double, 12, Model::kTangentSize> expected = J * plus;
+    EXPECT_LT((Model::AmbientToTangent(x, J) - expected).cwiseAbs().maxCoeff(), 1e-14);
+    // The same through TangentLinearization, for a 3-row (marker) Jacobian.
+    const Eigen::Matrix<double, 3, Model::kStateSize, Eigen::RowMajor> J3 = J.topRows<3>();
+    EXPECT_LT((TangentLinearization<Model>::ToTangent(x, J3) - expected.topRows<3>())
+                  .cwiseAbs()
+                  .maxCoeff(),
+              1e-14);
+  }
+}
+
 TEST(ConstantVelocity3dTest, OptionsAreValidated) {
   std::string error;
   ConstantVelocity3dOptions options;

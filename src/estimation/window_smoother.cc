@@ -1168,7 +1168,6 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   constexpr int D = kMarkerDim;
   constexpr int P = kParamSize > 0 ? kParamSize : 1;  // (unused when 0)
   using MatrixN = Eigen::Matrix<double, N, N>;
-  using PlusJacobian = Eigen::Matrix<double, kStateSize, N, Eigen::RowMajor>;
   using ProcessJacobian = Eigen::Map<const Eigen::Matrix<double, N, kStateSize, Eigen::RowMajor>>;
   using ParamJacobian = Eigen::Map<const Eigen::Matrix<double, N, P, Eigen::RowMajor>>;
   using ObservationStateJacobian =
@@ -1179,21 +1178,12 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   const int a = lin.param_offset;
   const int count = static_cast<int>(states_.size());
   CHECK(index >= 0 && index < count);
-  // The tangent Jacobians of a state: J_ambient * PlusJacobian(x) (identity
-  // for Euclidean charts).
-  auto plus_jacobian_of = [this](const double* x) {
-    PlusJacobian jacobian;
-    if constexpr (Model::kEuclideanChart) {
-      jacobian.setIdentity();
-    } else {
-      state_manifold_->PlusJacobian(x, jacobian.data());
-    }
-    return jacobian;
-  };
-  // Adds the observations of s_k (tangent chart plus_k) to its information
-  // h_ss, its coupling to the globals and the globals' information.
-  auto add_observations = [&](int k, const PlusJacobian& plus_k, MatrixN* h_ss,
-                              Eigen::MatrixXd* state_global) {
+  // The tangent Jacobians of a state: J_ambient * PlusJacobian(x)
+  // (TangentLinearization::ToTangent; J itself for Euclidean charts).
+  using Tangent = TangentLinearization<Model>;
+  // Adds the observations of s_k to its information h_ss, its coupling to the
+  // globals and the globals' information.
+  auto add_observations = [&](int k, MatrixN* h_ss, Eigen::MatrixXd* state_global) {
     const State& state = *states_[k];
     for (size_t j = 0; j < state.observation_ids.size(); ++j) {
       const ceres::ResidualBlockId id = state.observation_ids[j];
@@ -1202,7 +1192,7 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
           LossWeight2(problem_->GetLossFunctionForResidualBlock(id),
                       Eigen::Map<const Eigen::Matrix<double, D, 1>>(factor.residuals()).squaredNorm());
       const Eigen::Matrix<double, D, N> j_s =
-          ObservationStateJacobian(factor.jacobian(0)).lazyProduct(plus_k);
+          Tangent::ToTangent(state.x, ObservationStateJacobian(factor.jacobian(0)));
       h_ss->noalias() += weight2 * j_s.transpose().lazyProduct(j_s);
       const int l = lin.layout_offset[state.observed_markers[j]];
       if (l < 0) continue;  // the layout is held constant
@@ -1217,11 +1207,11 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   struct ProcessTerms {
     MatrixN h_k, h_k_next, h_next;
   };
-  auto process_terms = [&](int k, const PlusJacobian& plus_k, const PlusJacobian& plus_next,
-                           Eigen::MatrixXd* k_global, Eigen::MatrixXd* next_global) {
+  auto process_terms = [&](int k, Eigen::MatrixXd* k_global, Eigen::MatrixXd* next_global) {
     const LinearizedFactor& process = lin.Linearized(*problem_, states_[k]->process_to_next);
-    const MatrixN j_k = ProcessJacobian(process.jacobian(0)).lazyProduct(plus_k);
-    const MatrixN j_next = ProcessJacobian(process.jacobian(1)).lazyProduct(plus_next);
+    const MatrixN j_k = Tangent::ToTangent(states_[k]->x, ProcessJacobian(process.jacobian(0)));
+    const MatrixN j_next =
+        Tangent::ToTangent(states_[k + 1]->x, ProcessJacobian(process.jacobian(1)));
     ProcessTerms terms;
     terms.h_k.noalias() = j_k.transpose().lazyProduct(j_k);
     terms.h_k_next.noalias() = j_k.transpose().lazyProduct(j_next);
@@ -1270,9 +1260,11 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
   MatrixN h_ss = MatrixN::Zero();
   lin.state_global.setZero(N, g);
   lin.global_global.setZero(g, g);
-  PlusJacobian plus_k = plus_jacobian_of(states_.front()->x);
   {
-    if constexpr (!Model::kEuclideanChart) lin.plus_jacobian = plus_k;
+    if constexpr (!Model::kEuclideanChart) {
+      lin.plus_jacobian.resize(kStateSize, N);
+      state_manifold_->PlusJacobian(states_.front()->x, lin.plus_jacobian.data());
+    }
     SystemLayout layout = lin.Layout(nullptr, nullptr);
     lin.information.setZero(N + g, N + g);
     for (ceres::ResidualBlockId id : global_factor_ids_) {
@@ -1289,42 +1281,36 @@ bool WindowSmoother<Model>::ComputeStateCovariance(int index, TangentMatrix* cov
     lin.global_global = lin.information.bottomRightCorner(g, g);
   }
   for (int k = 0; k < index; ++k) {
-    add_observations(k, plus_k, &h_ss, &lin.state_global);
-    const PlusJacobian plus_next = plus_jacobian_of(states_[k + 1]->x);
+    add_observations(k, &h_ss, &lin.state_global);
     lin.next_state_global.setZero(N, g);
-    const ProcessTerms terms = process_terms(k, plus_k, plus_next, &lin.state_global,
-                                             &lin.next_state_global);
+    const ProcessTerms terms = process_terms(k, &lin.state_global, &lin.next_state_global);
     h_ss += terms.h_k;
     MatrixN h_next = terms.h_next;
     eliminate(h_ss, terms.h_k_next, lin.state_global, &h_next, &lin.next_state_global);
     h_ss = h_next;
     lin.state_global.swap(lin.next_state_global);
-    plus_k = plus_next;
   }
   // Backward: s_newest .. s_index+1 eliminated onto their older neighbour;
   // what they leave on s_index is added to the forward part.
   if (index < count - 1) {
     MatrixN back_ss = MatrixN::Zero();
     lin.back_state_global.setZero(N, g);
-    PlusJacobian plus_back = plus_jacobian_of(states_.back()->x);
     for (int k = count - 1; k > index; --k) {
-      add_observations(k, plus_back, &back_ss, &lin.back_state_global);
-      const PlusJacobian plus_previous = plus_jacobian_of(states_[k - 1]->x);
+      add_observations(k, &back_ss, &lin.back_state_global);
       lin.next_state_global.setZero(N, g);
-      const ProcessTerms terms = process_terms(k - 1, plus_previous, plus_back,
-                                               &lin.next_state_global, &lin.back_state_global);
+      const ProcessTerms terms =
+          process_terms(k - 1, &lin.next_state_global, &lin.back_state_global);
       back_ss += terms.h_next;
       MatrixN h_previous = terms.h_k;
       const MatrixN h_s_previous = terms.h_k_next.transpose();
       eliminate(back_ss, h_s_previous, lin.back_state_global, &h_previous, &lin.next_state_global);
       back_ss = h_previous;
       lin.back_state_global.swap(lin.next_state_global);
-      plus_back = plus_previous;
     }
     h_ss += back_ss;
     lin.state_global += lin.back_state_global;
   }
-  add_observations(index, plus_k, &h_ss, &lin.state_global);
+  add_observations(index, &h_ss, &lin.state_global);
   // Invert the system over [s_index, globals].
   Eigen::MatrixXd& information = lin.information;
   information.resize(N + g, N + g);

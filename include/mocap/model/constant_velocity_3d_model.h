@@ -353,6 +353,23 @@ struct ConstantVelocity3dModel {
     j.block<4, 3>(kQ, kErrRotation) =
         RightPerturbationJacobian(Eigen::Quaterniond(Eigen::Map<const Eigen::Quaterniond>(x + kQ)));
   }
+  // J * PlusJacobianAtZero(x) for a Jacobian J (rows x kStateSize) with
+  // respect to the ambient state, through that matrix's structure: the
+  // position and velocity columns copied, the quaternion's four times
+  // RightPerturbationJacobian(q), the only product.
+  template <class Derived>
+  static Eigen::Matrix<double, Derived::RowsAtCompileTime, kTangentSize> AmbientToTangent(
+      const double* x, const Eigen::MatrixBase<Derived>& J) {
+    static_assert(Derived::ColsAtCompileTime == kStateSize, "a Jacobian over the ambient state");
+    Eigen::Matrix<double, Derived::RowsAtCompileTime, kTangentSize> tangent(J.rows(), kTangentSize);
+    tangent.template middleCols<3>(kErrPosition) = J.template middleCols<3>(kP);
+    tangent.template middleCols<3>(kErrRotation).noalias() =
+        J.template middleCols<4>(kQ).lazyProduct(RightPerturbationJacobian(
+            Eigen::Quaterniond(Eigen::Map<const Eigen::Quaterniond>(x + kQ))));
+    tangent.template middleCols<3>(kErrVelocity) = J.template middleCols<3>(kV);
+    tangent.template middleCols<3>(kErrAngularVelocity) = J.template middleCols<3>(kW);
+    return tangent;
+  }
 
   // The state as a SpatialState (the simulator's type) and back.
   static Eigen::Matrix<double, kStateSize, 1> FromSpatialState(const SpatialState& s) {

@@ -21,8 +21,11 @@
 //   kAnalyticJacobians                  true when the model also gives the Jacobians of
 //                                       MarkerWorld, ProcessError and Plus itself
 //                                       (MarkerWorldWithJacobians, ProcessErrorWithJacobians,
-//                                       PlusJacobianAtZero); the factors then use them
-//                                       instead of automatic differentiation
+//                                       PlusJacobianAtZero, and AmbientToTangent, a
+//                                       Jacobian times PlusJacobianAtZero through that
+//                                       matrix's structure, unless kEuclideanChart); the
+//                                       factors then use them instead of automatic
+//                                       differentiation
 //   MarkerWorld (templated)             marker in world from state and layout point
 //   StepInput, InputAt                  the exogenous inputs of a step (truck: the delayed
 //                                       commands), from the control history

@@ -43,7 +43,7 @@ struct TangentLinearization {
     if constexpr (Model::kAnalyticJacobians) {
       Eigen::Matrix<double, kD, kS, Eigen::RowMajor> J_x;
       Model::MarkerWorldWithJacobians(x, marker_body_m, z->data(), J_x.data(), nullptr);
-      *H = J_x * PlusJacobianAtZero(x);
+      *H = ToTangent(x, J_x);
     } else {
       using Jet = ceres::Jet<double, kT>;
       Jet delta[kT], x_plus[kS], l[kD], world[kD];
@@ -84,8 +84,8 @@ struct TangentLinearization {
       Eigen::Matrix<double, kT, kS, Eigen::RowMajor> J0, J1;
       Model::ProcessErrorWithJacobians(x_k, x_k1, input, dt_s, error.data(), J0.data(),
                                        J1.data());
-      *A = J0 * PlusJacobianAtZero(x_k);
-      *B = J1 * PlusJacobianAtZero(x_k1);
+      *A = ToTangent(x_k, J0);
+      *B = ToTangent(x_k1, J1);
     } else {
       using Jet = ceres::Jet<double, 2 * kT>;  // a, then b
       Jet a[kT], b[kT], x0[kS], x1[kS], x0_plus[kS], x1_plus[kS], error[kT];
@@ -131,11 +131,18 @@ struct TangentLinearization {
     }
   }
 
- private:
-  static Eigen::Matrix<double, kS, kT> PlusJacobianAtZero(const double* x) {
-    Eigen::Matrix<double, kS, kT, Eigen::RowMajor> J;
-    Model::PlusJacobianAtZero(x, J.data());
-    return J;
+  // J * Model::PlusJacobianAtZero(x) for a Jacobian J (rows x kS) with respect to
+  // the ambient state x: the Jacobian in the tangent. J itself for a
+  // Euclidean chart; else the model's AmbientToTangent, which a model with
+  // kAnalyticJacobians and another chart gives (state_model.h).
+  template <class Derived>
+  static Eigen::Matrix<double, Derived::RowsAtCompileTime, kT> ToTangent(
+      const double* x, const Eigen::MatrixBase<Derived>& J) {
+    if constexpr (Model::kEuclideanChart) {
+      return J;
+    } else {
+      return Model::AmbientToTangent(x, J);
+    }
   }
 };
 
