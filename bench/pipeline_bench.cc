@@ -9,8 +9,8 @@
 // --actuator_hmkn path; the tool's own fit is not timed). Each iteration: read
 // the marker CSV, calibrate the rigid-body layout from it, create the
 // estimator, run it offline at 10 Hz (RunOffline), and write the estimate CSV
-// atomically (EstimateCsvWriter). Argument: mode (0 ekf, 1 window with the
-// default 100-tick window).
+// atomically (EstimateCsvWriter). Argument: mode (0 ekf, 1 window: a window
+// of 100 ticks, solved incrementally as the tool's default is).
 //
 //   build-bench/bench/mocap_bench --benchmark_filter=BM_PipelineMocapEstimator
 #include <benchmark/benchmark.h>
@@ -66,7 +66,8 @@ void BM_PipelineMocapEstimator(benchmark::State& state) {
     RigidBody body;
     CHECK(RigidBody::Calibrate(recording, RigidBodyCalibrationOptions(), &body, &error)) << error;
     std::unique_ptr<Estimator> estimator =
-        MakeEstimator(mode, kModelTruck, kWindowTicks, body, actuator);
+        MakeEstimator(mode, kModelTruck, kWindowTicks, body, actuator, /*newest_frame_only=*/true,
+                      /*lag_ticks=*/0, /*incremental=*/true);  // the tool's default solve
     OfflineRunOptions run_options;
     run_options.rate_hz = kTickRateHz;
     std::vector<Estimate> estimates;

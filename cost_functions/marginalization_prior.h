@@ -60,8 +60,9 @@ inline bool WellConditionedCholesky(const Eigen::MatrixXd& matrix, double min_rc
 
 // Pseudo-inverse of a symmetric positive semi-definite matrix (eigenvalues
 // below relative_floor * the largest count as zero).
+constexpr double kPseudoInverseRelativeFloor = 1e-12;
 inline Eigen::MatrixXd SymmetricPseudoInverse(const Eigen::MatrixXd& matrix,
-                                              double relative_floor = 1e-12) {
+                                              double relative_floor = kPseudoInverseRelativeFloor) {
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(matrix);
   const Eigen::VectorXd& values = eigen.eigenvalues();
   const double floor = relative_floor * std::max(values.cwiseAbs().maxCoeff(), 1e-300);
@@ -80,10 +81,9 @@ inline void SchurComplement(const Eigen::MatrixXd& information, const Eigen::Vec
   const int k = static_cast<int>(information.rows()) - m;
   CHECK_GE(m, 0);
   CHECK_GE(k, 0);
-  constexpr double kPseudoInverseFloor = 1e-12;  // SymmetricPseudoInverse's default
   Eigen::LLT<Eigen::MatrixXd> llt;
   if (WellConditionedCholesky(information.topLeftCorner(m, m),
-                              kCholeskyMinRcond * kPseudoInverseFloor, &llt)) {
+                              kCholeskyMinRcond * kPseudoInverseRelativeFloor, &llt)) {
     // H_km H_mm^-1 H_mk = W^T W and H_km H_mm^-1 b_m = W^T w, W = L^-1 H_mk, w = L^-1 b_m.
     const Eigen::MatrixXd w = llt.matrixL().solve(information.topRightCorner(m, k));
     const Eigen::VectorXd w_b = llt.matrixL().solve(gradient.head(m));

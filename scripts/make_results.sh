@@ -76,7 +76,7 @@ for window in 20 100; do
 done
 echo "incremental window: lag study ($lag_seeds seeds)..." >&2
 "$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --window_solve=full \
-  --quiet >"$work/incremental_lags.txt"
+  --quiet >"$work/full_window_lags.txt"
 nees_seeds=${MOCAP_RESULTS_NEES_SEEDS:-20}
 for noise in model fitted; do
   echo "NEES study: --nees=$noise ($nees_seeds seeds)..." >&2
@@ -311,7 +311,7 @@ fi
   echo "\`$build/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds=$lag_seeds --window_solve=full\`"
   echo
   echo '```'
-  cat "$work/incremental_lags.txt"
+  cat "$work/full_window_lags.txt"
   echo '```'
   echo
   echo "The real-capture tables above hold \`window_full\` beside \`window\` (both at the"

@@ -155,34 +155,42 @@ INSTANTIATE_TEST_SUITE_P(BothModes, LaggedEstimatesTest, ::testing::Values("wind
 
 // The window's lagged covariance is the marginal of that state in the
 // window's system: the forward-backward block elimination equals
-// ceres::Covariance over the whole window, markers seen and hidden.
+// ceres::Covariance over the problem (the whole window when solved in full;
+// the active part and the prior that summarizes the stored ticks when
+// incremental), markers seen and hidden.
 TEST(LaggedWindowTest, LaggedCovarianceMatchesCeres) {
   const TruckSimulation sim = SimulatePaperCase(7, 5);
-  UnicycleWindowSmoother::Options options;
-  options.window_ticks = 25;
-  options.lag_ticks = 8;
-  options.max_solve_ms = 1000.0;
-  std::string error;
-  std::unique_ptr<UnicycleWindowSmoother> window = UnicycleWindowSmoother::Create(options, sim.body, &error);
-  ASSERT_TRUE(window) << error;
-  std::vector<double> tick_time_s;
-  const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
-  std::vector<Frame> frames;
-  int compared = 0;
-  for (int k = 0; k < 140; ++k) {
-    const Estimate e = UpdateOnTick(sim.markers, ticks[k], tick_time_s[k], window.get(), &frames);
-    if (k % 7 != 3 || e.pending) continue;
-    ASSERT_TRUE(e.covariance_valid) << "tick " << k;
-    UnicycleWindowSmoother::TangentMatrix by_ceres;
-    ASSERT_TRUE(window->StateCovarianceByCeres(options.lag_ticks, &by_ceres)) << "tick " << k;
-    const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
-    EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
-        << "tick " << k << "\n" << ceres_pose << "\n" << e.pose_covariance;
-    ASSERT_EQ(e.state_covariance.rows(), 5);
-    EXPECT_LT((by_ceres - e.state_covariance).norm(), 1e-6 * by_ceres.norm()) << "tick " << k;
-    ++compared;
+  for (WindowSolve solve : {WindowSolve::kFull, WindowSolve::kIncremental}) {
+    SCOPED_TRACE(ToString(solve));
+    UnicycleWindowSmoother::Options options;
+    options.window_solve = solve;
+    options.window_ticks = 25;
+    options.lag_ticks = 8;
+    options.max_solve_ms = 1000.0;
+    std::string error;
+    std::unique_ptr<UnicycleWindowSmoother> window =
+        UnicycleWindowSmoother::Create(options, sim.body, &error);
+    ASSERT_TRUE(window) << error;
+    std::vector<double> tick_time_s;
+    const std::vector<std::vector<int>> ticks =
+        GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
+    std::vector<Frame> frames;
+    int compared = 0;
+    for (int k = 0; k < 140; ++k) {
+      const Estimate e = UpdateOnTick(sim.markers, ticks[k], tick_time_s[k], window.get(), &frames);
+      if (k % 7 != 3 || e.pending) continue;
+      ASSERT_TRUE(e.covariance_valid) << "tick " << k;
+      UnicycleWindowSmoother::TangentMatrix by_ceres;
+      ASSERT_TRUE(window->StateCovarianceByCeres(options.lag_ticks, &by_ceres)) << "tick " << k;
+      const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
+      EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
+          << "tick " << k << "\n" << ceres_pose << "\n" << e.pose_covariance;
+      ASSERT_EQ(e.state_covariance.rows(), 5);
+      EXPECT_LT((by_ceres - e.state_covariance).norm(), 1e-6 * by_ceres.norm()) << "tick " << k;
+      ++compared;
+    }
+    EXPECT_GE(compared, 15);
   }
-  EXPECT_GE(compared, 15);
 }
 
 // The same output rule and gain for a spatial body (one model traits class,

@@ -89,22 +89,34 @@ TEST(MarginalizationPriorTest, FactorReproducesTheQuadratic) {
 }
 
 // Both steps take the Cholesky factor only where no eigenvalue can be near
-// their floors: a well-conditioned block gives the full-rank factor, a
-// positive definite one with an eigenvalue under the floor still loses it.
+// their floors. Which path ran shows in the factor's shape: Cholesky gives
+// the upper triangular L^T, the eigen path L^1/2 V^T (full for a rotated
+// matrix).
 TEST(MarginalizationPriorTest, CholeskyOnlyWhereTheFloorCannotMatter) {
+  const double c = std::cos(0.3), s = std::sin(0.3);
+  Eigen::Matrix2d rotation;
+  rotation << c, -s, s, c;
+  auto rotated = [&](double small) {
+    return Eigen::Matrix2d(rotation * Eigen::Vector2d(1.0, small).asDiagonal() *
+                           rotation.transpose());
+  };
+  const Eigen::Vector2d b(1.0, 0.5);
   Eigen::MatrixXd J;
   Eigen::VectorXd r0;
-  const Eigen::Vector2d b(1.0, 1e-6);
-  // Condition 1e6, within 1e-7 of FactorQuadraticCost's 1e-10 floor: Cholesky.
-  const Eigen::Matrix2d conditioned = Eigen::Vector2d(1.0, 1e-6).asDiagonal();
-  ASSERT_TRUE(FactorQuadraticCost(conditioned, b, &J, &r0));
+  // Condition 1e6 (rcond 1e-6, above 1e3 x FactorQuadraticCost's 1e-10 floor): Cholesky.
+  ASSERT_TRUE(FactorQuadraticCost(rotated(1e-6), b, &J, &r0));
   ASSERT_EQ(J.rows(), 2);
-  EXPECT_EQ(J(1, 0), 0.0);  // the upper triangular L^T
-  EXPECT_LT((J.transpose() * J - conditioned).norm(), 1e-15);
-  EXPECT_LT((J.transpose() * r0 - b).norm(), 1e-15);
+  EXPECT_EQ(J(1, 0), 0.0);
+  EXPECT_LT((J.transpose() * J - rotated(1e-6)).norm(), 1e-14);
+  EXPECT_LT((J.transpose() * r0 - b).norm(), 1e-12);
+  // Condition 1e9: above the floor, under the Cholesky margin: the eigen
+  // path, which keeps both eigenvalues.
+  ASSERT_TRUE(FactorQuadraticCost(rotated(1e-9), b, &J, &r0));
+  ASSERT_EQ(J.rows(), 2);
+  EXPECT_GT(std::abs(J(1, 0)), 1e-6);
+  EXPECT_LT((J.transpose() * J - rotated(1e-9)).norm(), 1e-14);
   // An eigenvalue of 1e-11 relative: under the floor, dropped as before.
-  const Eigen::Matrix2d near_singular = Eigen::Vector2d(1.0, 1e-11).asDiagonal();
-  ASSERT_TRUE(FactorQuadraticCost(near_singular, b, &J, &r0));
+  ASSERT_TRUE(FactorQuadraticCost(rotated(1e-11), b, &J, &r0));
   EXPECT_EQ(J.rows(), 1);
   // The Schur complement: a marginalized block of condition 1e13 (beyond the
   // pseudo-inverse's 1e-12 floor) keeps only its range, as the eigen path did:
@@ -119,7 +131,9 @@ TEST(MarginalizationPriorTest, CholeskyOnlyWhereTheFloorCannotMatter) {
   SchurComplement(H, Eigen::Vector3d(0.0, 1e-7, 1.0), 2, &H_kept, &b_kept);
   EXPECT_NEAR(H_kept(0, 0), 2.0, 1e-15);
   EXPECT_NEAR(b_kept[0], 1.0, 1e-15);
-  // The same block at condition 1e4 goes through Cholesky: the exact complement.
+  // At condition 1e4 the coupling goes through (either path gives this exact
+  // complement; SchurComplementIsTheMarginalInformation checks the Cholesky
+  // one on a dense block).
   H(1, 1) = 1e-4;
   SchurComplement(H, Eigen::Vector3d(0.0, 1e-7, 1.0), 2, &H_kept, &b_kept);
   EXPECT_NEAR(H_kept(0, 0), 2.0 - 1e-14 / 1e-4, 1e-15);

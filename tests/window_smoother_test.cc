@@ -315,34 +315,43 @@ TEST(WindowSmootherTest, StationaryBody) {
 // and grow like dead reckoning.
 TEST(WindowSmootherTest, StateWithOnlyThePriorAndCovarianceMatchesCeres) {
   const TruckSimulation sim = SimulatePaperCase(4, kSeed);
-  for (int window_ticks : {2, 30}) {
-    WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
-    options.window_ticks = window_ticks;
-    std::string error;
-    std::unique_ptr<TruckWindowSmoother> window = TruckWindowSmoother::Create(options, sim.body, &error);
-    ASSERT_TRUE(window) << error;
-    std::vector<double> tick_time_s;
-    const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
-    double previous_variance = 0.0;
-    for (int k = 0; k < 140; ++k) {
-      std::vector<Frame> frames;
-      for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
-      const Estimate e = window->Update(frames, tick_time_s[k]);
-      ASSERT_TRUE(e.covariance_valid) << "tick " << k;
-      if (k % 10 == 5 || k > 100) {
-        TruckWindowSmoother::TangentMatrix by_ceres;
-        ASSERT_TRUE(window->StateCovarianceByCeres(0, &by_ceres)) << "tick " << k;
-        const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
-        EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
-            << "window " << window_ticks << " tick " << k << "\n" << by_ceres << "\n" << e.pose_covariance;
+  for (WindowSolve solve : {WindowSolve::kFull, WindowSolve::kIncremental}) {
+    for (int window_ticks : {2, 30}) {
+      SCOPED_TRACE(ToString(solve));
+      WindowSmootherOptions<TruckModel> options = TruckWindowOptions();
+      options.window_solve = solve;
+      options.window_ticks = window_ticks;
+      std::string error;
+      std::unique_ptr<TruckWindowSmoother> window =
+          TruckWindowSmoother::Create(options, sim.body, &error);
+      ASSERT_TRUE(window) << error;
+      std::vector<double> tick_time_s;
+      const std::vector<std::vector<int>> ticks =
+          GroupFramesIntoTicks(sim.markers, 10.0, &tick_time_s);
+      double previous_variance = 0.0;
+      for (int k = 0; k < 140; ++k) {
+        std::vector<Frame> frames;
+        for (int f : ticks[k]) frames.push_back(sim.markers.FrameAt(f));
+        const Estimate e = window->Update(frames, tick_time_s[k]);
+        ASSERT_TRUE(e.covariance_valid) << "tick " << k;
+        if (k % 10 == 5 || k > 100) {
+          TruckWindowSmoother::TangentMatrix by_ceres;
+          ASSERT_TRUE(window->StateCovarianceByCeres(0, &by_ceres)) << "tick " << k;
+          const Eigen::Matrix3d ceres_pose = by_ceres.block(0, 0, 3, 3);
+          EXPECT_LT((ceres_pose - e.pose_covariance).norm(), 1e-6 * ceres_pose.norm())
+              << "window " << window_ticks << " tick " << k << "\n"
+              << by_ceres << "\n" << e.pose_covariance;
+        }
+        if (k >= 100) {  // all hidden from tick 100
+          const double variance = e.pose_covariance(0, 0) + e.pose_covariance(1, 1);
+          EXPECT_GT(variance, previous_variance) << "tick " << k;
+          previous_variance = variance;
+        }
       }
-      if (k >= 100) {  // all hidden from tick 100
-        const double variance = e.pose_covariance(0, 0) + e.pose_covariance(1, 1);
-        EXPECT_GT(variance, previous_variance) << "tick " << k;
-        previous_variance = variance;
-      }
+      // (Incremental: every marker hidden since tick 100, the newest pose is
+      // uncertain, and the whole window is in the problem.)
+      EXPECT_EQ(window->num_states(), window_ticks);
     }
-    EXPECT_EQ(window->num_states(), window_ticks);
   }
 }
 

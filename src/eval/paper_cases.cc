@@ -200,10 +200,12 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   if (method == "window_no_distance") config.window.use_distance_factors = false;
   if (method == "window_no_prior") config.window.use_prior = false;
   if (method == "window_no_robust") config.window.use_robust_loss = false;
-  // The ablations are of the full window (window_no_prior has no prior to
-  // summarize the stored states with); --window_solve applies to "window".
-  if (method.rfind("window_no_", 0) == 0) config.window.window_solve = WindowSolve::kFull;
-  if (method == "window_full") config.window.window_solve = WindowSolve::kFull;
+  // The ablations solve as "window" does (--window_solve), except
+  // window_no_prior, which has no prior to summarize the stored states with:
+  // a full window, to be read against window_full.
+  if (method == "window_no_prior" || method == "window_full") {
+    config.window.window_solve = WindowSolve::kFull;
+  }
   return config;
 }
 

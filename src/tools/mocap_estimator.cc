@@ -37,10 +37,10 @@ DEFINE_int32(batch_noise_passes, 1, "batch: re-estimations of the motion prior's
 DEFINE_int32(window, 20, "window: length of the fixed-lag window, ticks (>= 2, and > "
              "--lag_ticks; 20 ties 50 and 100 in accuracy at lags up to 10: docs/RESULTS.md)");
 DEFINE_string(window_solve, "incremental", "window: full (every state of the window re-solved at "
-              "every tick) or incremental (the default: the newest --active_ticks in the problem, the older ones "
-              "summarized by the marginalization prior and re-solved only while the pose is "
-              "uncertain, when markers reappear, a fault is found late or the summary's linearization is off; docs/formulation.md, "
-              "\"Incremental window\")");
+              "every tick) or incremental (the default: the newest --active_ticks in the problem, "
+              "the older ones summarized by the marginalization prior and re-solved only while "
+              "the pose is uncertain, when markers reappear, a fault is found late or the "
+              "summary's linearization is off; docs/formulation.md, \"Incremental window\")");
 DEFINE_int32(active_ticks, 10, "window, --window_solve=incremental: ticks kept in the problem "
              "(>= 2, <= --window; grown to --lag_ticks + 1 when that is larger)");
 DEFINE_int32(lag_ticks, 0, "output the estimate of the state this many ticks back, smoothed with "
@@ -283,8 +283,8 @@ int main(int argc, char** argv) {
     window->active_ticks = FLAGS_active_ticks;  // (grown to hold --lag_ticks: ActiveTicks)
     if (FlagGiven("window")) window->window_ticks = FLAGS_window;
     if (FlagGiven("active_ticks") && FLAGS_active_ticks > window->window_ticks) {
-      return Fail(mocap::kExitUsage, "--active_ticks must be at most the window (--window=" +
-                                         std::to_string(window->window_ticks) + "), got " +
+      return Fail(mocap::kExitUsage, "--active_ticks must be at most the window (" +
+                                         std::to_string(window->window_ticks) + " ticks), got " +
                                          std::to_string(FLAGS_active_ticks));
     }
     if (FlagGiven("max_solve_ms")) window->max_solve_ms = FLAGS_max_solve_ms;

@@ -23,9 +23,10 @@ DEFINE_string(input, "", "real capture (.c3d or marker .csv) for the gap protoco
 DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:*");
 DEFINE_string(markers, "", "body selection: comma-separated marker labels");
 DEFINE_string(methods, "", "comma-separated methods (default: all for --cases; the references "
-              "plus ekf, window, ekf_smoothed, window_smoothed and batch for --input). Known: ekf, window, "
-              "window_no_distance, window_no_prior, window_no_robust, hold, cv, rigid, spline "
-              "(offline); --input only: ekf_smoothed, window_smoothed, batch (offline)");
+              "plus ekf, window, ekf_smoothed, window_smoothed and batch for --input). Known: ekf, "
+              "window, window_full (--window_solve=full), window_no_distance, window_no_prior (a "
+              "full window), window_no_robust, hold, cv, rigid, spline (offline); --input only: "
+              "ekf_smoothed, window_smoothed, batch (offline)");
 DEFINE_string(format, "table", "output: table (aligned text) or csv (the method's plain name and a "
               "column offline, 1 or 0)");
 DEFINE_string(plots, "", "folder to write SVG figures to (created if absent)");
@@ -41,7 +42,8 @@ DEFINE_int32(window, 0, "window: length, ticks (0: the default, 20)");
 DEFINE_string(window_solve, "", "window: full or incremental solving (--mode=window's "
               "--window_solve) for the methods named window; window_full is always "
               "full (default: incremental)");
-DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0: the default, 10)");
+DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0: the default, "
+             "10; grown to the lag + 1, at most the window)");
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");

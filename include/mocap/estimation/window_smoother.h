@@ -57,8 +57,8 @@ bool ParseRobustLossType(const std::string& text, RobustLossType* type, std::str
 
 // How a tick solves the window (--window_solve; docs/formulation.md,
 // "Incremental window"). kFull: every state of the window is in the Ceres
-// problem and re-solved at every tick. kIncremental: only the newest
-// active_ticks ticks are; the older states of the window are held outside
+// problem and re-solved at every tick. kIncremental (the default): only the
+// newest WindowOptions::ActiveTicks() ticks are; the older states of the window are held outside
 // the problem as the linear summary (the marginalization prior) of the
 // active part, with their observations kept, and put back for a full
 // re-solve only when it pays.
@@ -70,10 +70,11 @@ bool ParseWindowSolve(const std::string& text, WindowSolve* solve, std::string* 
 // models'; WindowSmootherOptions<ConstantVelocity3dModel> starts from the
 // spatial defaults (DefaultWindowOptions).
 struct WindowOptions {
-  // Window length in ticks (the states of this many ticks are kept in the
-  // problem). 20, measured (RESULTS.md, "Window length"): at lags 0 and 10
-  // windows of 20, 50 and 100 ticks tie on every paper case, and 20 costs a
-  // quarter of 100 per tick; a lag of L needs at least L + 1.
+  // Window length in ticks (the states of this many ticks are kept, in the
+  // problem or, with kIncremental, partly stored outside it). 20, measured
+  // (RESULTS.md, "Window length"): at lags 0 and 10 windows of 20, 50 and 100
+  // ticks tie on every paper case, and 20 costs a quarter of 100 per tick in
+  // the full window; a lag of L needs at least L + 1.
   int window_ticks = 20;
   // Fixed-lag output (--lag_ticks): each tick returns the estimate of the
   // state lag_ticks ticks back, smoothed with the newer ticks (pose, its
@@ -84,9 +85,10 @@ struct WindowOptions {
   // Full or incremental solving (WindowSolve above). With kIncremental the
   // problem holds the newest ActiveTicks() ticks (active_ticks, grown to
   // lag_ticks + 1 to hold the lagged state, at most window_ticks); the
-  // window's older ticks (window_ticks - active_ticks of them) are stored with their observations and the prior
-  // each had when it left, and the whole window is put back into the problem
-  // and solved (a full re-solve) when
+  // window's older ticks (window_ticks - ActiveTicks() of them) are stored
+  // with their observations and the prior each had when it left, and the
+  // whole window is put back into the problem and solved (a full re-solve)
+  // when
   //   - a marker is admitted that no active state observed (it reappears
   //     after an occlusion longer than the active part);
   //   - the gate's revisit takes a marker out (a fault found late: the stored

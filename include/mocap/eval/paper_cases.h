@@ -3,7 +3,10 @@
 //
 // Methods:
 //   ekf, window               the estimators (EstimatorConfig of the options);
-//   window_no_distance, window_no_prior, window_no_robust   window ablations;
+//   window_full               the window with --window_solve=full;
+//   window_no_distance, window_no_prior, window_no_robust   window ablations
+//                             (window_no_prior a full window: no prior to
+//                             summarize with);
 //   ekf@L, window@L           the estimators' lagged estimates (--lag_ticks=L);
 //   hold, cv, rigid, spline   the reference fills of reference_fill.h (spline is
 //                             offline); their pose is the planar least-squares

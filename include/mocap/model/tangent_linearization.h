@@ -131,17 +131,26 @@ struct TangentLinearization {
     }
   }
 
-  // J * Model::PlusJacobianAtZero(x) for a Jacobian J (rows x kS) with respect to
+  // J * dPlus(x, d)/dd at d = 0 for a Jacobian J (rows x kS) with respect to
   // the ambient state x: the Jacobian in the tangent. J itself for a
-  // Euclidean chart; else the model's AmbientToTangent, which a model with
-  // kAnalyticJacobians and another chart gives (state_model.h).
+  // Euclidean chart; the model's AmbientToTangent where it has analytic
+  // Jacobians (state_model.h); else the plus Jacobian through Jets.
   template <class Derived>
   static Eigen::Matrix<double, Derived::RowsAtCompileTime, kT> ToTangent(
       const double* x, const Eigen::MatrixBase<Derived>& J) {
     if constexpr (Model::kEuclideanChart) {
       return J;
-    } else {
+    } else if constexpr (Model::kAnalyticJacobians) {
       return Model::AmbientToTangent(x, J);
+    } else {
+      using Jet = ceres::Jet<double, kT>;
+      Jet x_jet[kS], delta[kT], x_plus[kS];
+      for (int i = 0; i < kS; ++i) x_jet[i] = Jet(x[i]);
+      for (int i = 0; i < kT; ++i) delta[i] = Jet(0.0, i);
+      Model::Plus(x_jet, delta, x_plus);
+      Eigen::Matrix<double, kS, kT> plus;
+      for (int r = 0; r < kS; ++r) plus.row(r) = x_plus[r].v.transpose();
+      return J * plus;
     }
   }
 };
