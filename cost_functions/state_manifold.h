@@ -6,7 +6,7 @@
 // states, whose only non-Euclidean entry is an angle wrapped by a constant
 // multiple of 2 pi) has identity Plus and Minus Jacobians; the others are
 // differentiated with Jets at delta = 0 (PlusJacobian, unless the model gives it:
-// kAnalyticJacobians) and y = x (MinusJacobian).
+// kAnalyticJacobians; TangentLinearization::PlusJacobian) and y = x (MinusJacobian).
 #pragma once
 
 #include <algorithm>
@@ -14,6 +14,8 @@
 #include <ceres/jet.h>
 #include <ceres/manifold.h>
 #include <Eigen/Core>
+
+#include "mocap/model/tangent_linearization.h"
 
 namespace mocap {
 
@@ -36,23 +38,8 @@ class StateManifold : public ceres::Manifold {
   }
   // Row-major kAmbient x kTangent.
   bool PlusJacobian(const double* x, double* jacobian) const override {
-    if constexpr (Model::kEuclideanChart) {
-      SetIdentity(jacobian);
-      return true;
-    } else if constexpr (Model::kAnalyticJacobians) {
-      Model::PlusJacobianAtZero(x, jacobian);
-      return true;
-    } else {
-      using Jet = ceres::Jet<double, kTangent>;
-      Jet x_jet[kAmbient], delta[kTangent], out[kAmbient];
-      for (int i = 0; i < kAmbient; ++i) x_jet[i] = Jet(x[i]);
-      for (int i = 0; i < kTangent; ++i) delta[i] = Jet(0.0, i);
-      Model::Plus(x_jet, delta, out);
-      for (int r = 0; r < kAmbient; ++r) {
-        for (int c = 0; c < kTangent; ++c) jacobian[r * kTangent + c] = out[r].v[c];
-      }
-      return true;
-    }
+    TangentLinearization<Model>::PlusJacobian(x, jacobian);
+    return true;
   }
   // Row-major kTangent x kAmbient: d Minus(y, x) / dy at y = x.
   bool MinusJacobian(const double* x, double* jacobian) const override {

@@ -230,9 +230,10 @@ TEST_F(ToolTest, IncrementalWindowSolveFlag) {
   EXPECT_NE(output.find("--active_ticks must be at most the window (20 ticks), got 30"),
             std::string::npos)
       << output;
-  EXPECT_EQ(
-      RunCapture(Estimator() + " --input=" + markers_ + " --window_solve=full --active_ticks=5", &output),
-      2);
+  EXPECT_EQ(RunCapture(Estimator() + " --input=" + markers_ +
+                           " --window_solve=full --active_ticks=5",
+                       &output),
+            2);
   EXPECT_NE(output.find("--active_ticks is the active part of --window_solve=incremental"), std::string::npos)
       << output;
   // Without --active_ticks the active part grows to hold the lag.

@@ -143,14 +143,28 @@ struct TangentLinearization {
     } else if constexpr (Model::kAnalyticJacobians) {
       return Model::AmbientToTangent(x, J);
     } else {
+      Eigen::Matrix<double, kS, kT, Eigen::RowMajor> plus;
+      PlusJacobian(x, plus.data());
+      return J * plus;
+    }
+  }
+
+  // dPlus(x, d)/dd at d = 0 (kS x kT, row-major): the identity for a
+  // Euclidean chart, the model's PlusJacobianAtZero where it has analytic
+  // Jacobians, else through Jets (StateManifold's, for Ceres).
+  static void PlusJacobian(const double* x, double* jacobian) {
+    Eigen::Map<Eigen::Matrix<double, kS, kT, Eigen::RowMajor>> out(jacobian);
+    if constexpr (Model::kEuclideanChart) {
+      out.setIdentity();
+    } else if constexpr (Model::kAnalyticJacobians) {
+      Model::PlusJacobianAtZero(x, jacobian);
+    } else {
       using Jet = ceres::Jet<double, kT>;
       Jet x_jet[kS], delta[kT], x_plus[kS];
       for (int i = 0; i < kS; ++i) x_jet[i] = Jet(x[i]);
       for (int i = 0; i < kT; ++i) delta[i] = Jet(0.0, i);
       Model::Plus(x_jet, delta, x_plus);
-      Eigen::Matrix<double, kS, kT> plus;
-      for (int r = 0; r < kS; ++r) plus.row(r) = x_plus[r].v.transpose();
-      return J * plus;
+      for (int r = 0; r < kS; ++r) out.row(r) = x_plus[r].v.transpose();
     }
   }
 };
