@@ -181,7 +181,16 @@ TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
               max_marker_m, max_rotation_rad);
   EXPECT_LT(max_position_m, 5e-5);
   EXPECT_LT(max_marker_m, 5e-5);
-  EXPECT_LT(max_rotation_rad, refine_layout ? 3e-4 : 1e-4);
+  // The rotation differs most in the two-marker gap at the seam, about the
+  // line through the two seen markers: there only the motion prior holds it,
+  // and a free chunk end 1 s away still reaches it (0.43 mrad held, 0.46
+  // refined, with the intensity the likelihood sets; 0.03 mm at the markers).
+  EXPECT_LT(max_rotation_rad, 6e-4);
+  // One prior for every chunk, from the same frames (the refined layouts of
+  // the first pass differ a little: the chunks' mean against the joint one).
+  EXPECT_NEAR(chunked_summary.likelihood_factor, whole_summary.likelihood_factor,
+              0.01 * whole_summary.likelihood_factor);
+  EXPECT_EQ(chunked_summary.likelihood_frames, whole_summary.likelihood_frames);
   EXPECT_EQ(whole_summary.layout_refined, refine_layout);
   EXPECT_EQ(chunked_summary.layout_refined, refine_layout);
   // The gap across the seam is filled as well as without chunks: at the noise.
@@ -269,6 +278,88 @@ TEST(BatchSmootherTest, RefinedLayoutUndoesABadCalibration) {
     EXPECT_GT(refined_summary.layout_change_m, 0.0);
     EXPECT_LT(refined_summary.layout_change_m, offset_m.norm());
   }
+}
+
+// The per-component moments of smoothed process residuals set the shape of
+// the intensity but not its level: they are biased (low where dense markers
+// explain most of a step's noise away; on these simulated bodies, high). The
+// likelihood of the seen markers sets the level. Every marker hidden for
+// 0.25 s, three times, on three seeds: the factor is inside its search range,
+// and the bridged gaps are filled better than with the moments alone and no
+// worse than by the spline.
+TEST(BatchSmootherTest, LikelihoodSetsTheIntensityLevel) {
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  double moments_sum_m2 = 0.0, likelihood_sum_m2 = 0.0, spline_sum_m2 = 0.0;
+  for (const uint64_t seed : {3u, 7u, 11u}) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    const SimulatedBody3d sim = testing_util::SeededBody3d(seed, 6.0);
+    HiddenMask hidden(sim.recording.num_frames(), 4);
+    for (const int first : {150, 300, 450}) {
+      for (int m = 0; m < 4; ++m) hidden.HideFrames(m, first, first + 25);
+    }
+    const Recording input = ApplyHiddenMask(sim.recording, hidden);
+    const auto truth = TruthMarkers(sim);
+    EstimatorConfig config;
+    config.mode = "batch";
+    config.spatial = true;
+    config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+    std::string error;
+    std::vector<Estimate> moments, likelihood;
+    BatchSummary moments_summary, likelihood_summary;
+    config.batch.intensity_by_likelihood = false;
+    ASSERT_TRUE(SmoothBatch(input, config, sim.body, &moments, &error, nullptr, &moments_summary)) << error;
+    config.batch.intensity_by_likelihood = true;
+    ASSERT_TRUE(SmoothBatch(input, config, sim.body, &likelihood, &error, nullptr, &likelihood_summary))
+        << error;
+    ExpectSeenSamplesUnchanged(input, likelihood);
+    EXPECT_EQ(moments_summary.likelihood_factor, 1.0);
+    EXPECT_EQ(moments_summary.likelihood_frames, 0);
+    EXPECT_EQ(likelihood_summary.likelihood_frames, input.num_frames());  // one chunk
+    EXPECT_GT(likelihood_summary.likelihood_factor, 0.03);  // not at the edges of [1e-2, 1e4]
+    EXPECT_LT(likelihood_summary.likelihood_factor, 3e3);
+    EXPECT_NEAR(likelihood_summary.process_noise_scale.norm(),
+                likelihood_summary.likelihood_factor * moments_summary.process_noise_scale.norm(),
+                1e-9 * likelihood_summary.process_noise_scale.norm());
+    const double moments_rmse = HiddenRmseM(FillFromEstimates(input, hidden, moments), hidden, truth, 3);
+    const double likelihood_rmse = HiddenRmseM(FillFromEstimates(input, hidden, likelihood), hidden, truth, 3);
+    const double spline_rmse = HiddenRmseM(FillSpline(input, hidden, ReferenceFillOptions()), hidden, truth, 3);
+    std::printf("seed %d: factor %.2f, all hidden 0.25 s: moments %.3f mm, likelihood %.3f mm, spline %.3f mm\n",
+                static_cast<int>(seed), likelihood_summary.likelihood_factor, 1e3 * moments_rmse,
+                1e3 * likelihood_rmse, 1e3 * spline_rmse);
+    moments_sum_m2 += moments_rmse * moments_rmse;
+    likelihood_sum_m2 += likelihood_rmse * likelihood_rmse;
+    spline_sum_m2 += spline_rmse * spline_rmse;
+  }
+  EXPECT_LT(likelihood_sum_m2, 0.8 * 0.8 * moments_sum_m2);  // 20 % lower RMSE
+  EXPECT_LT(likelihood_sum_m2, 1.05 * 1.05 * spline_sum_m2);
+}
+
+// A capture longer than likelihood_s (30 s): the likelihood is taken over ten
+// spans of 3 s spread over it, whatever the chunks.
+TEST(BatchSmootherTest, LikelihoodSpansSpreadOverALongCapture) {
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  const SimulatedBody3d sim = testing_util::SeededBody3d(5, 40.0);
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  std::string error;
+  std::vector<Estimate> whole, chunked;
+  BatchSummary whole_summary, chunked_summary;
+  config.batch.chunk_s = 100.0;
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &whole, &error, nullptr, &whole_summary)) << error;
+  config.batch.chunk_s = 10.0;
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &chunked, &error, nullptr, &chunked_summary)) << error;
+  EXPECT_EQ(whole_summary.chunks, 1);
+  EXPECT_GT(chunked_summary.chunks, 3);
+  // 10 spans of 3 s at 100 Hz.
+  EXPECT_EQ(whole_summary.likelihood_frames, 3000);
+  EXPECT_EQ(chunked_summary.likelihood_frames, whole_summary.likelihood_frames);
+  EXPECT_NEAR(chunked_summary.likelihood_factor, whole_summary.likelihood_factor,
+              1e-3 * whole_summary.likelihood_factor);
+  config.batch.likelihood_s = 0.0;
+  EXPECT_FALSE(SmoothBatch(sim.recording, config, sim.body, &whole, &error)) << "likelihood_s 0 accepted";
+  EXPECT_NE(error.find("likelihood_s"), std::string::npos) << error;
 }
 
 TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {

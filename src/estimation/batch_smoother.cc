@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include <ceres/loss_function.h>
 #include <ceres/problem.h>
@@ -16,6 +17,7 @@
 #include "cost_functions/state_manifold.h"
 #include "mocap/core/math.h"
 #include "mocap/estimation/estimator_factory.h"
+#include "mocap/model/tangent_linearization.h"
 
 namespace mocap {
 
@@ -32,6 +34,10 @@ bool BatchOptions::IsValid(std::string* error) const {
   if (!Positive(distance_stddev_m) || !Positive(layout_gauge_stddev_m)) {
     *error = "batch: distance_stddev_m and layout_gauge_stddev_m must be > 0 m, got " +
              std::to_string(distance_stddev_m) + " and " + std::to_string(layout_gauge_stddev_m);
+    return false;
+  }
+  if (!Positive(likelihood_s)) {
+    *error = "batch: likelihood_s must be > 0 s, got " + std::to_string(likelihood_s);
     return false;
   }
   if (noise_passes < 0 || noise_passes > 10) {
@@ -186,6 +192,128 @@ bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& c
 }
 
 template <class Model>
+struct BatchSmoother<Model>::Linearized {
+  using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
+  using MarkerVector = Eigen::Matrix<double, kMarkerDim, 1>;
+  using MarkerJacobian = Eigen::Matrix<double, kMarkerDim, kTangentSize>;
+  // The error d_k = x_k [-] xhat_k about the solution. The process residual
+  // e(xhat_k [+] a, xhat_k+1 [+] b) ~= ehat + A a + B b = w, w ~ N(0, Sigma),
+  // gives d_k+1 = F d_k + g + B^-1 w: F = -B^-1 A, g = -B^-1 ehat, and
+  // Q = B^-1 Sigma B^-T at noise_scale_.
+  struct Step {
+    TangentMatrix F, Q;
+    TangentVector g;
+  };
+  struct Observation {
+    MarkerVector y;  // z - M(xhat, l)
+    MarkerJacobian H;
+  };
+  TangentMatrix P0;                  // the first frame's spread
+  std::vector<Step> steps;           // into frames first + 1 .. end - 1
+  std::vector<int> first_observation;  // per frame, into observations (one past the end last)
+  std::vector<Observation> observations;
+  double marker_variance_m2 = 0.0;
+};
+
+template <class Model>
+typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
+    const Recording& recording, const std::vector<StateVector>& states, const Chunk& frames) const {
+  using Linearization = TangentLinearization<Model>;
+  using TangentMatrix = typename Linearized::TangentMatrix;
+  Linearized linearized;
+  const TangentVector initial_stddev = options_.first_state_stddev_scale * Model::InitialStddev(options_.init);
+  linearized.P0 = initial_stddev.cwiseAbs2().asDiagonal();
+  linearized.marker_variance_m2 = marker_noise_m_ * marker_noise_m_;
+  const TangentMatrix D = noise_scale_.cwiseSqrt().asDiagonal();
+  const double gate2 = options_.outlier_gate_m * options_.outlier_gate_m;
+  for (int f = frames.first; f < frames.end; ++f) {
+    if (f > frames.first) {
+      const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
+      const auto input = Model::InputAt(controls_, options_.model, recording.time_s(f - 1));
+      TangentVector e;
+      Model::ProcessError(states[f - 1].data(), states[f].data(), params_.data(), input, dt_s, e.data());
+      TangentMatrix A, B;
+      Linearization::ProcessJacobians(states[f - 1].data(), states[f].data(), params_.data(), input, dt_s, &A, &B);
+      const Eigen::PartialPivLU<TangentMatrix> B_lu(B);
+      const TangentMatrix B_inverse = B_lu.inverse();
+      typename Linearized::Step step;
+      step.F = -B_inverse * A;
+      step.g = -B_inverse * e;
+      step.Q = B_inverse * D * Model::ProcessCovariance(options_.model, dt_s) * D * B_inverse.transpose();
+      step.Q = 0.5 * (step.Q + step.Q.transpose()).eval();
+      linearized.steps.push_back(step);
+    }
+    linearized.first_observation.push_back(static_cast<int>(linearized.observations.size()));
+    for (int i = 0; i < recording.num_markers(); ++i) {
+      if (!recording.IsSeen(f, i)) continue;
+      typename Linearized::Observation observation;
+      typename Linearized::MarkerVector z;
+      Linearization::Marker(states[f].data(), layout_m_[i].data(), &z, &observation.H);
+      observation.y = recording.Position(f, i).template head<kMarkerDim>() - z;
+      if (observation.y.squaredNorm() > gate2) continue;  // as the marker-noise estimate: an outlier
+      linearized.observations.push_back(observation);
+    }
+  }
+  linearized.first_observation.push_back(static_cast<int>(linearized.observations.size()));
+  return linearized;
+}
+
+template <class Model>
+double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double lambda) {
+  using TangentMatrix = typename Linearized::TangentMatrix;
+  using MarkerMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
+  TangentVector m = TangentVector::Zero();
+  TangentMatrix P = linearized.P0;
+  double log_likelihood = 0.0;
+  const int frames = static_cast<int>(linearized.first_observation.size()) - 1;
+  for (int k = 0; k < frames; ++k) {
+    if (k > 0) {
+      const typename Linearized::Step& step = linearized.steps[k - 1];
+      m = step.F * m + step.g;
+      P = step.F * P * step.F.transpose() + lambda * step.Q;
+      P = 0.5 * (P + P.transpose()).eval();
+    }
+    for (int o = linearized.first_observation[k]; o < linearized.first_observation[k + 1]; ++o) {
+      const typename Linearized::Observation& observation = linearized.observations[o];
+      const typename Linearized::MarkerVector innovation = observation.y - observation.H * m;
+      const Eigen::Matrix<double, kTangentSize, kMarkerDim> PHt = P * observation.H.transpose();
+      const MarkerMatrix S = observation.H * PHt + linearized.marker_variance_m2 * MarkerMatrix::Identity();
+      const Eigen::LLT<MarkerMatrix> S_llt(S);
+      if (S_llt.info() != Eigen::Success) return -std::numeric_limits<double>::infinity();
+      const typename Linearized::MarkerVector whitened = S_llt.matrixL().solve(innovation);
+      log_likelihood -= 0.5 * whitened.squaredNorm() + S_llt.matrixLLT().diagonal().array().log().sum();
+      const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S_llt.solve(PHt.transpose()).transpose();
+      m += K * innovation;
+      P -= K * PHt.transpose();
+      P = 0.5 * (P + P.transpose()).eval();
+    }
+  }
+  return log_likelihood;
+}
+
+template <class Model>
+std::vector<typename BatchSmoother<Model>::Chunk> BatchSmoother<Model>::LikelihoodSpans(
+    const Recording& recording) const {
+  const int n = recording.num_frames();
+  const double start_s = recording.time_s(0);
+  const double length_s = recording.time_s(n - 1) - start_s;
+  if (length_s <= options_.likelihood_s) return {Chunk{0, n}};
+  constexpr int kSpans = 10;
+  std::vector<Chunk> spans;
+  int f = 0;
+  for (int i = 0; i < kSpans; ++i) {
+    const double from_s = start_s + i * length_s / kSpans;
+    const double to_s = from_s + options_.likelihood_s / kSpans;
+    while (f < n && recording.time_s(f) < from_s) ++f;
+    Chunk span{f, f};
+    while (span.end < n && recording.time_s(span.end) < to_s) ++span.end;
+    if (span.end > span.first) spans.push_back(span);
+    f = span.end;
+  }
+  return spans;
+}
+
+template <class Model>
 void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
                                               const std::vector<StateVector>& states) {
   // The steps between frames where every marker is seen, else where a pose fit is possible.
@@ -209,7 +337,7 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
     // Relative to the configured covariance (whatever earlier passes found).
     noise_scale_ = (sum / steps).cwiseMax(1e-8).cwiseMin(1e8);
     summary_.noise_steps = steps;
-    if (!options_.estimate_marker_noise) return;
+    if (!options_.estimate_marker_noise) break;
     // The marker noise from the residuals of the same frames, less the pose's
     // degrees of freedom of each frame.
     double squared_m2 = 0.0;
@@ -229,8 +357,51 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
     }
     const int dof = components - frames * Model::kPoseTangentSize;
     if (dof > 0) marker_noise_m_ = std::clamp(std::sqrt(squared_m2 / dof), kMinMarkerNoiseM, kMaxMarkerNoiseM);
-    return;
+    break;
   }
+  if (!options_.intensity_by_likelihood || summary_.noise_steps == 0) return;
+  // lambda on a grid of quarter decades, then golden-section search on log
+  // lambda between the best point's neighbours.
+  std::vector<Linearized> spans;
+  int likelihood_frames = 0;
+  for (const Chunk& span : LikelihoodSpans(recording)) {
+    spans.push_back(Linearize(recording, states, span));
+    likelihood_frames += span.end - span.first;
+  }
+  // Each span from its own diffuse start: their likelihoods add up.
+  const auto log_likelihood = [&spans](double log10_lambda) {
+    double sum = 0.0;
+    for (const Linearized& span : spans) sum += LogLikelihood(span, std::pow(10.0, log10_lambda));
+    return sum;
+  };
+  constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.25;
+  double best = kLowest, best_value = -std::numeric_limits<double>::infinity();
+  for (double x = kLowest; x <= kHighest + 1e-9; x += kGridStep) {
+    const double value = log_likelihood(x);
+    if (value > best_value) {
+      best_value = value;
+      best = x;
+    }
+  }
+  if (!std::isfinite(best_value)) return;  // the moment estimate as it is
+  double a = std::max(kLowest, best - kGridStep), b = std::min(kHighest, best + kGridStep);
+  const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
+  double c = b - golden * (b - a), d = a + golden * (b - a);
+  double fc = log_likelihood(c), fd = log_likelihood(d);
+  for (int iteration = 0; iteration < 12; ++iteration) {
+    if (fc > fd) {
+      b = d, d = c, fd = fc;
+      c = b - golden * (b - a), fc = log_likelihood(c);
+    } else {
+      a = c, c = d, fc = fd;
+      d = a + golden * (b - a), fd = log_likelihood(d);
+    }
+  }
+  const double refined = fc > fd ? c : d;
+  if (std::max(fc, fd) > best_value) best = refined;
+  summary_.likelihood_factor = std::pow(10.0, best);
+  summary_.likelihood_frames = likelihood_frames;
+  noise_scale_ = (summary_.likelihood_factor * noise_scale_).cwiseMax(1e-8).cwiseMin(1e8);
 }
 
 template <class Model>

@@ -35,8 +35,16 @@
 // the model's ProcessCovariance over the step) gives a scale s_i; the
 // covariance becomes D C D with D = diag(sqrt(s_i)) (S' = S D^-1). The marker
 // noise is re-estimated from the same frames (the residual sum of squares over
-// its degrees of freedom, observations less kPoseTangentSize per frame); then
-// the problem is solved again (noise_passes times). Nothing is tuned to a capture.
+// its degrees of freedom, observations less kPoseTangentSize per frame). The
+// moments of smoothed residuals are biased low (E[e e^T] = C - Cov(e | data):
+// with dense, accurate markers most of a step's process noise is explained
+// away), so with intensity_by_likelihood the scale is then multiplied by the
+// factor lambda that maximises the likelihood of the seen markers: a Kalman
+// filter over the model linearised at the solution (the prediction-error
+// decomposition; exact for the linearised model, no solve per lambda), on the
+// frames of the first likelihood_s of the capture (or ten spans spread over
+// it), searched over log lambda in [1e-2, 1e4]. Then the
+// problem is solved again (noise_passes times). Nothing is tuned to a capture.
 //
 // Initialisation: the model's pose fit (FitPose) of every frame where at least
 // kMinMarkersForFit markers are seen, interpolated on the manifold
@@ -93,6 +101,16 @@ struct BatchOptions {
   // With each re-estimation also estimate the marker noise from the residuals
   // of the seen markers (else marker_noise_stddev_m throughout).
   bool estimate_marker_noise = true;
+  // With each re-estimation, scale the moment estimate of the intensity by the
+  // factor that maximises the likelihood of the seen markers (the prediction-
+  // error decomposition of the model linearised at the solution; see the file
+  // comment). False: the moment estimate as it is, which the smoothed
+  // residuals bias low.
+  bool intensity_by_likelihood = true;
+  // The frames that likelihood is taken over: the whole capture up to this
+  // length, s; a longer capture gives ten spans of a tenth of it, evenly spread
+  // (independent of the chunks, so that a chunked run uses the same prior).
+  double likelihood_s = 30.0;
   // Refine the layout (see above); else it is held at the calibration. Off by
   // default: a calibration from the capture being smoothed has used its frames
   // already, and refining it again from them made the fill worse on the shared
@@ -128,6 +146,10 @@ struct BatchSummary {
   // the seen frames; all ones when not estimated.
   Eigen::VectorXd process_noise_scale;
   int noise_steps = 0;          // the steps it was estimated from
+  // The factor the likelihood put on the moment estimate (1 when not used),
+  // and the frames its likelihood was taken over.
+  double likelihood_factor = 1.0;
+  int likelihood_frames = 0;
   double marker_noise_m = 0.0;  // the marker noise of the last solve, m
   bool converged = true;        // every solve ended with a usable solution
   bool layout_refined = false;  // the output's layout was refined (see refine_layout)
@@ -178,6 +200,18 @@ class BatchSmoother {
   bool SolveChunk(const Recording& recording, const Chunk& chunk, bool refine_layout,
                   std::vector<StateVector>* states);
   void EstimateNoiseScale(const Recording& recording, const std::vector<StateVector>& states);
+  // The spans of frames of likelihood_s (above).
+  std::vector<Chunk> LikelihoodSpans(const Recording& recording) const;
+  // The model linearised at `states` over frames [frames.first, frames.end):
+  // per step its transition and the process covariance at noise_scale_, per
+  // seen marker (residual within outlier_gate_m) its residual and Jacobian.
+  struct Linearized;
+  Linearized Linearize(const Recording& recording, const std::vector<StateVector>& states,
+                       const Chunk& frames) const;
+  // The log-likelihood of its seen markers (Kalman filter, the first frame's
+  // state diffuse: the chunk prior's spread) with the process covariance
+  // times lambda.
+  static double LogLikelihood(const Linearized& linearized, double lambda);
   Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x) const;
 
   Options options_;
