@@ -270,21 +270,24 @@ double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double 
     if (k > 0) {
       const typename Linearized::Step& step = linearized.steps[k - 1];
       m = step.F * m + step.g;
-      P = step.F * P * step.F.transpose() + lambda * step.Q;
+      // Fixed sizes: lazy products (Eigen's blocked GEMM costs more at 12 x 12).
+      const TangentMatrix FP = step.F.lazyProduct(P);
+      P = FP.lazyProduct(step.F.transpose()) + lambda * step.Q;
       P = 0.5 * (P + P.transpose()).eval();
     }
     for (int o = linearized.first_observation[k]; o < linearized.first_observation[k + 1]; ++o) {
       const typename Linearized::Observation& observation = linearized.observations[o];
       const typename Linearized::MarkerVector innovation = observation.y - observation.H * m;
-      const Eigen::Matrix<double, kTangentSize, kMarkerDim> PHt = P * observation.H.transpose();
-      const MarkerMatrix S = observation.H * PHt + linearized.marker_variance_m2 * MarkerMatrix::Identity();
+      const Eigen::Matrix<double, kTangentSize, kMarkerDim> PHt = P.lazyProduct(observation.H.transpose());
+      const MarkerMatrix S =
+          observation.H.lazyProduct(PHt) + linearized.marker_variance_m2 * MarkerMatrix::Identity();
       const Eigen::LLT<MarkerMatrix> S_llt(S);
       if (S_llt.info() != Eigen::Success) return -std::numeric_limits<double>::infinity();
       const typename Linearized::MarkerVector whitened = S_llt.matrixL().solve(innovation);
       log_likelihood -= 0.5 * whitened.squaredNorm() + S_llt.matrixLLT().diagonal().array().log().sum();
       const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S_llt.solve(PHt.transpose()).transpose();
       m += K * innovation;
-      P -= K * PHt.transpose();
+      P -= K.lazyProduct(PHt.transpose());
       P = 0.5 * (P + P.transpose()).eval();
     }
   }
@@ -360,8 +363,8 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
     break;
   }
   if (!options_.intensity_by_likelihood || summary_.noise_steps == 0) return;
-  // lambda on a grid of quarter decades, then golden-section search on log
-  // lambda between the best point's neighbours.
+  // lambda on a grid of half decades, then golden-section search on log
+  // lambda between the best point's neighbours (to 0.01 decade).
   std::vector<Linearized> spans;
   int likelihood_frames = 0;
   for (const Chunk& span : LikelihoodSpans(recording)) {
@@ -374,7 +377,7 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
     for (const Linearized& span : spans) sum += LogLikelihood(span, std::pow(10.0, log10_lambda));
     return sum;
   };
-  constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.25;
+  constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.5;
   double best = kLowest, best_value = -std::numeric_limits<double>::infinity();
   for (double x = kLowest; x <= kHighest + 1e-9; x += kGridStep) {
     const double value = log_likelihood(x);
@@ -388,7 +391,7 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
   const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
   double c = b - golden * (b - a), d = a + golden * (b - a);
   double fc = log_likelihood(c), fd = log_likelihood(d);
-  for (int iteration = 0; iteration < 12; ++iteration) {
+  for (int iteration = 0; iteration < 10; ++iteration) {
     if (fc > fd) {
       b = d, d = c, fd = fc;
       c = b - golden * (b - a), fc = log_likelihood(c);
