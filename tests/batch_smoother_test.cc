@@ -132,12 +132,12 @@ TEST(BatchSmootherTest, PlanarTruckBeatsTwoFilterSmootherAndSpline) {
 
 // Chunks of 3 s overlapping by 2 s (the default overlap) on a 10 s capture,
 // with a gap of two markers across the first seam: every frame equals the
-// unchunked solve within 0.05 mm (markers) and 0.1 mrad (orientation).
-// With the layout held, the chunking alone is compared; with it refined (the
-// default) the unchunked solve refines it jointly in both passes and the chunked
-// one holds the mean of its chunks' layouts in the last pass, so the two differ
-// by that estimate too: the markers still agree within 0.05 mm and the
-// orientation within 0.3 mrad (0.03 mm at the body's 0.1 m radius).
+// unchunked solve within 0.05 mm (markers) and 0.6 mrad (orientation; the
+// rotation about the line through the two seen markers, which only the prior
+// holds, see below). With the layout held, the chunking alone is compared;
+// with it refined the unchunked solve refines it jointly in both passes and the
+// chunked one holds the mean of its chunks' layouts in the last pass, so the
+// two differ by that estimate too.
 class BatchSeamTest : public ::testing::TestWithParam<bool> {};
 
 TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
@@ -314,7 +314,7 @@ TEST(BatchSmootherTest, LikelihoodSetsTheIntensityLevel) {
     ExpectSeenSamplesUnchanged(input, likelihood);
     EXPECT_EQ(moments_summary.likelihood_factor, 1.0);
     EXPECT_EQ(moments_summary.likelihood_frames, 0);
-    EXPECT_EQ(likelihood_summary.likelihood_frames, input.num_frames());  // one chunk
+    EXPECT_EQ(likelihood_summary.likelihood_frames, input.num_frames());  // 6 s < likelihood_s
     EXPECT_GT(likelihood_summary.likelihood_factor, 0.03);  // not at the edges of [1e-2, 1e4]
     EXPECT_LT(likelihood_summary.likelihood_factor, 3e3);
     EXPECT_NEAR(likelihood_summary.process_noise_scale.norm(),
@@ -357,9 +357,38 @@ TEST(BatchSmootherTest, LikelihoodSpansSpreadOverALongCapture) {
   EXPECT_EQ(chunked_summary.likelihood_frames, whole_summary.likelihood_frames);
   EXPECT_NEAR(chunked_summary.likelihood_factor, whole_summary.likelihood_factor,
               1e-3 * whole_summary.likelihood_factor);
+  EXPECT_GT(whole_summary.likelihood_factor, 0.03);  // not at the edges of [1e-2, 1e4]
+  EXPECT_LT(whole_summary.likelihood_factor, 3e3);
+  // The spans are spread: with likelihood_s 3 s (one span of 0.3 s every 4 s)
+  // the factor is taken over 10 x 30 frames.
+  config.batch.likelihood_s = 3.0;
+  BatchSummary short_summary;
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &chunked, &error, nullptr, &short_summary)) << error;
+  EXPECT_EQ(short_summary.likelihood_frames, 300);
   config.batch.likelihood_s = 0.0;
   EXPECT_FALSE(SmoothBatch(sim.recording, config, sim.body, &whole, &error)) << "likelihood_s 0 accepted";
   EXPECT_NE(error.find("likelihood_s"), std::string::npos) << error;
+}
+
+// Where the likelihood cannot tell the intensities apart, the factor stays 1
+// (the moments as they are), not the edge of its search range: spans of one
+// frame each (likelihood_s 0.1 s on a 40 s capture: ten spans of 10 ms at
+// 100 Hz) have no prediction step, so lambda changes nothing.
+TEST(BatchSmootherTest, LikelihoodFactorIsOneWhereTheMarkersCannotTellIt) {
+  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
+  const SimulatedBody3d sim = testing_util::SeededBody3d(5, 40.0);
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  config.batch.likelihood_s = 0.1;  // ten spans of one frame each
+  std::string error;
+  std::vector<Estimate> estimates;
+  BatchSummary summary;
+  ASSERT_TRUE(SmoothBatch(sim.recording, config, sim.body, &estimates, &error, nullptr, &summary)) << error;
+  EXPECT_EQ(summary.likelihood_frames, 0);  // not used
+  EXPECT_EQ(summary.likelihood_factor, 1.0);
+  EXPECT_GT(summary.noise_steps, 3000);
 }
 
 TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {

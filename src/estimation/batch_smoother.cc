@@ -287,7 +287,10 @@ double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double 
       log_likelihood -= 0.5 * whitened.squaredNorm() + S_llt.matrixLLT().diagonal().array().log().sum();
       const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S_llt.solve(PHt.transpose()).transpose();
       m += K * innovation;
-      P -= K.lazyProduct(PHt.transpose());
+      // Joseph form (as the EKF): P stays positive definite next to a diffuse start.
+      const TangentMatrix I_KH = TangentMatrix::Identity() - K.lazyProduct(observation.H);
+      P = (I_KH.lazyProduct(P)).lazyProduct(I_KH.transpose()) +
+          linearized.marker_variance_m2 * K.lazyProduct(K.transpose());
       P = 0.5 * (P + P.transpose()).eval();
     }
   }
@@ -319,6 +322,8 @@ std::vector<typename BatchSmoother<Model>::Chunk> BatchSmoother<Model>::Likeliho
 template <class Model>
 void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
                                               const std::vector<StateVector>& states) {
+  summary_.likelihood_factor = 1.0;
+  summary_.likelihood_frames = 0;
   // The steps between frames where every marker is seen, else where a pose fit is possible.
   for (const int min_seen : {recording.num_markers(), Model::kMinMarkersForFit}) {
     TangentVector sum = TangentVector::Zero();
@@ -367,10 +372,15 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
   // lambda between the best point's neighbours (to 0.01 decade).
   std::vector<Linearized> spans;
   int likelihood_frames = 0;
+  bool informative = false;  // a seen marker after a span's first frame: lambda matters
   for (const Chunk& span : LikelihoodSpans(recording)) {
     spans.push_back(Linearize(recording, states, span));
     likelihood_frames += span.end - span.first;
+    const Linearized& added = spans.back();
+    informative = informative || (added.first_observation.size() > 2 &&
+                                  added.first_observation.back() > added.first_observation[1]);
   }
+  if (!informative) return;  // the moment estimate as it is
   // Each span from its own diffuse start: their likelihoods add up.
   const auto log_likelihood = [&spans](double log10_lambda) {
     double sum = 0.0;
@@ -379,14 +389,18 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
   };
   constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.5;
   double best = kLowest, best_value = -std::numeric_limits<double>::infinity();
+  double worst_value = std::numeric_limits<double>::infinity();
   for (double x = kLowest; x <= kHighest + 1e-9; x += kGridStep) {
     const double value = log_likelihood(x);
+    if (!std::isfinite(value)) return;  // a failed filter pass: the moment estimate as it is
+    worst_value = std::min(worst_value, value);
     if (value > best_value) {
       best_value = value;
       best = x;
     }
   }
-  if (!std::isfinite(best_value)) return;  // the moment estimate as it is
+  // Flat (lambda makes no difference to the seen markers): the moments as they are.
+  if (best_value - worst_value < 1e-9 * std::max(1.0, std::abs(best_value))) return;
   double a = std::max(kLowest, best - kGridStep), b = std::min(kHighest, best + kGridStep);
   const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
   double c = b - golden * (b - a), d = a + golden * (b - a);

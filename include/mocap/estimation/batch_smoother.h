@@ -43,7 +43,8 @@
 // filter over the model linearised at the solution (the prediction-error
 // decomposition; exact for the linearised model, no solve per lambda), on the
 // frames of the first likelihood_s of the capture (or ten spans spread over
-// it), searched over log lambda in [1e-2, 1e4]. Then the
+// it), searched over lambda in [1e-2, 1e4] (log10 lambda in [-2, 4]; lambda = 1 where
+// the seen markers do not depend on it). Then the
 // problem is solved again (noise_passes times). Nothing is tuned to a capture.
 //
 // Initialisation: the model's pose fit (FitPose) of every frame where at least
