@@ -23,6 +23,15 @@ namespace {
 using testing_util::HiddenRmseM;
 using testing_util::TruthMarkers;
 
+// The batch on a simulated 3D body (SeededBody3d), with the simulator's marker noise.
+EstimatorConfig SpatialBatchConfig() {
+  EstimatorConfig config;
+  config.mode = "batch";
+  config.spatial = true;
+  config.marker_noise_stddev_m = RigidBodySimulator3dOptions().marker_noise_stddev_m;
+  return config;
+}
+
 // Seen samples are passed through unchanged, as measured; every frame has an estimate.
 void ExpectSeenSamplesUnchanged(const Recording& input, const std::vector<Estimate>& estimates) {
   ASSERT_EQ(static_cast<int>(estimates.size()), input.num_frames());
@@ -145,10 +154,7 @@ TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
   const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
   const SimulatedBody3d sim = testing_util::SeededBody3d(11, 10.0, {{{0, 1}, 1.8, 0.5}});
   std::string error;
-  EstimatorConfig config;
-  config.mode = "batch";
-  config.spatial = true;
-  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  EstimatorConfig config = SpatialBatchConfig();
   config.batch.refine_layout = refine_layout;
   config.batch.chunk_s = 100.0;
   std::vector<Estimate> whole, chunked;
@@ -231,10 +237,7 @@ TEST(BatchSmootherTest, RefinedLayoutUndoesABadCalibration) {
   hidden.HideFrames(0, 600, 660);
   const Recording input = ApplyHiddenMask(sim.recording, hidden);
   const auto truth = TruthMarkers(sim);
-  EstimatorConfig config;
-  config.mode = "batch";
-  config.spatial = true;
-  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  EstimatorConfig config = SpatialBatchConfig();
   for (const double chunk_s : {100.0, 3.0}) {
     SCOPED_TRACE("chunk " + std::to_string(chunk_s) + " s");
     config.batch.chunk_s = chunk_s;
@@ -299,10 +302,7 @@ TEST(BatchSmootherTest, LikelihoodSetsTheIntensityLevel) {
     }
     const Recording input = ApplyHiddenMask(sim.recording, hidden);
     const auto truth = TruthMarkers(sim);
-    EstimatorConfig config;
-    config.mode = "batch";
-    config.spatial = true;
-    config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+    EstimatorConfig config = SpatialBatchConfig();
     std::string error;
     std::vector<Estimate> moments, likelihood;
     BatchSummary moments_summary, likelihood_summary;
@@ -337,12 +337,8 @@ TEST(BatchSmootherTest, LikelihoodSetsTheIntensityLevel) {
 // A capture longer than likelihood_s (30 s): the likelihood is taken over ten
 // spans of 3 s spread over it, whatever the chunks.
 TEST(BatchSmootherTest, LikelihoodSpansSpreadOverALongCapture) {
-  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
   const SimulatedBody3d sim = testing_util::SeededBody3d(5, 40.0);
-  EstimatorConfig config;
-  config.mode = "batch";
-  config.spatial = true;
-  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  EstimatorConfig config = SpatialBatchConfig();
   std::string error;
   std::vector<Estimate> whole, chunked;
   BatchSummary whole_summary, chunked_summary;
@@ -375,12 +371,8 @@ TEST(BatchSmootherTest, LikelihoodSpansSpreadOverALongCapture) {
 // frame each (likelihood_s 0.1 s on a 40 s capture: ten spans of 10 ms at
 // 100 Hz) have no prediction step, so lambda changes nothing.
 TEST(BatchSmootherTest, LikelihoodFactorIsOneWhereTheMarkersCannotTellIt) {
-  const RigidBodySimulator3dOptions options;  // the noise of SeededBody3d
   const SimulatedBody3d sim = testing_util::SeededBody3d(5, 40.0);
-  EstimatorConfig config;
-  config.mode = "batch";
-  config.spatial = true;
-  config.marker_noise_stddev_m = options.marker_noise_stddev_m;
+  EstimatorConfig config = SpatialBatchConfig();
   config.batch.likelihood_s = 0.1;  // ten spans of one frame each
   std::string error;
   std::vector<Estimate> estimates;
