@@ -4,7 +4,9 @@
 #include "mocap/estimation/batch_smoother.h"
 
 #include <cmath>
+#include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -332,6 +334,59 @@ TEST(BatchSmootherTest, LikelihoodSetsTheIntensityLevel) {
   }
   EXPECT_LT(likelihood_sum_m2, 0.8 * 0.8 * moments_sum_m2);  // 20 % lower RMSE
   EXPECT_LT(likelihood_sum_m2, 1.05 * 1.05 * spline_sum_m2);
+}
+
+// Every chunk starts from the same initialisation, frame by frame, whatever
+// its bounds: the pose fits, interpolated on the manifold through a gap where
+// every marker is hidden, held before the first and after the last fit. Each
+// chunk makes its own from the fits of its frames (no state per frame of the
+// capture is kept), so ranges that start or end in a gap, on a fitted frame or
+// at the capture's ends must give bit for bit the whole capture's values.
+TEST(BatchSmootherTest, EveryChunkStartsFromTheWholeCapturesInitialisation) {
+  using Model = ConstantVelocity3dModel;
+  using Smoother = BatchSmoother<Model>;
+  const SimulatedBody3d sim = testing_util::SeededBody3d(8, 4.0);
+  const int n = sim.recording.num_frames();
+  HiddenMask hidden(n, sim.recording.num_markers());
+  for (int m = 0; m < sim.recording.num_markers(); ++m) {
+    hidden.HideFrames(m, 0, 30);         // no fit before frame 30
+    hidden.HideFrames(m, 150, 200);      // a gap: frames 150..199
+    hidden.HideFrames(m, n - 20, n);     // none after frame n - 21
+  }
+  const Recording input = ApplyHiddenMask(sim.recording, hidden);
+  BatchSmootherOptions<Model> options;
+  std::string error;
+  std::unique_ptr<Smoother> smoother = Smoother::Create(options, sim.body, &error);
+  ASSERT_TRUE(smoother != nullptr) << error;
+  const std::vector<Smoother::StateVector> whole = smoother->Initialization(input, 0, n);
+  ASSERT_EQ(static_cast<int>(whole.size()), n);
+  // The fits at the gap's ends, and the values the interpolation and the holds must give.
+  auto fit = [&](int f) {
+    Smoother::StateVector x = Smoother::StateVector::Zero();
+    double rms_m = 0.0;
+    EXPECT_TRUE(Model::FitPose(sim.body, input.FrameAt(f), x.data(), &rms_m, &error)) << error;
+    return x;
+  };
+  const Smoother::StateVector before = fit(149), after = fit(200);
+  EXPECT_EQ(whole[149], before);
+  EXPECT_EQ(whole[200], after);
+  EXPECT_EQ(whole[0], fit(30));
+  EXPECT_EQ(whole[n - 1], fit(n - 21));
+  Smoother::TangentVector d;
+  Model::Minus(after.data(), before.data(), d.data());
+  const double alpha = (input.time_s(175) - input.time_s(149)) / (input.time_s(200) - input.time_s(149));
+  const Smoother::TangentVector step = alpha * d;
+  Smoother::StateVector middle;
+  Model::Plus(before.data(), step.data(), middle.data());
+  EXPECT_EQ(whole[175], middle);
+  EXPECT_GT((whole[175] - before).norm(), 1e-3) << "the gap's middle is interpolated, not held";
+  for (const auto& [first, end] : std::vector<std::pair<int, int>>{
+           {0, 40}, {10, 160}, {149, 201}, {150, 200}, {160, 190}, {175, 176}, {199, n}, {n - 25, n}, {0, n}}) {
+    SCOPED_TRACE("frames " + std::to_string(first) + ".." + std::to_string(end));
+    const std::vector<Smoother::StateVector> chunk = smoother->Initialization(input, first, end);
+    ASSERT_EQ(static_cast<int>(chunk.size()), end - first);
+    for (int f = first; f < end; ++f) ASSERT_EQ(chunk[f - first], whole[f]) << "frame " << f;
+  }
 }
 
 // A capture longer than likelihood_s (30 s): the likelihood is taken over ten

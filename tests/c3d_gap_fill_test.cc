@@ -61,7 +61,7 @@ std::vector<C3dSampleFill> FillsOfBody(const Recording& recording, const std::ve
   std::vector<int> frames;
   for (int f = 0; f < recording.num_frames(); ++f) frames.push_back(f);
   std::vector<C3dSampleFill> fills;
-  CollectBodyGapFills(recording, points, frames, estimates, &fills);
+  CollectBodyGapFills(body_recording, points, frames, estimates, &fills);
   return fills;
 }
 
@@ -251,12 +251,13 @@ TEST(GapFillTest, CollectFillsOnlyMissingSamplesOfInitialisedEstimates) {
   estimates[2].marker_world_m[1] = Eigen::Vector3d::Constant(NAN);
   // Body = points {2, 0}; estimates describe frames 1, 1 and 1 (and one none).
   std::vector<C3dSampleFill> fills;
-  CollectBodyGapFills(recording, {2, 0}, {1, 1, 1}, estimates, &fills);
+  const Recording body_recording = recording.SelectMarkers({2, 0});
+  CollectBodyGapFills(body_recording, {2, 0}, {1, 1, 1}, estimates, &fills);
   ASSERT_EQ(fills.size(), 2u);  // estimate 0 uninitialised; point 0 is seen in frame 1
   EXPECT_EQ(fills[0].frame, 1);
   EXPECT_EQ(fills[0].point, 2);
   fills.clear();
-  CollectBodyGapFills(recording, {2, 0}, {-1, -1, -1}, estimates, &fills);
+  CollectBodyGapFills(body_recording, {2, 0}, {-1, -1, -1}, estimates, &fills);
   EXPECT_TRUE(fills.empty());
 }
 

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -256,6 +257,68 @@ TEST_F(TrackingJobTest, BatchRefinesALayoutGivenByABodyDefinition) {
                                                   hidden, testing_util::TruthMarkers(sim), 3);
   std::printf("body definition 3 mm off, refined by the job's batch: hidden marker %.3f mm\n", 1e3 * rmse_m);
   EXPECT_LT(rmse_m, 2.0 * noise_m);
+}
+
+// --mode=batch to a gap-filled C3D with keep_estimates false (as the tools run
+// it) turns each estimate into its fills as the batch hands it over, chunk by
+// chunk, and keeps none: the same file, bit for bit, the same per-body counts
+// and the same summary as the run that keeps every estimate and fills from
+// them afterwards. Chunks of 2 s over the 6 s capture, so that the stream
+// crosses seams; two threads, so that both bodies stream at once.
+TEST_F(TrackingJobTest, StreamedBatchFillWritesTheFileOfTheKeptEstimates) {
+  const std::string input = dir_ + "/capture.c3d";
+  std::string error;
+  ASSERT_TRUE(WriteC3d(capture_.recording, input, C3dWriteOptions(), &error)) << error;
+  TrackingJobResult results[2];
+  std::string summaries[2];
+  std::vector<uint8_t> files[2];
+  for (int r = 0; r < 2; ++r) {
+    TrackingJobOptions options = Options("batch");
+    options.input = input;
+    options.config.rate_hz = 0.0;
+    options.config.batch.chunk_s = 2.0;
+    options.config.batch.overlap_s = 0.5;
+    options.output = dir_ + "/filled_" + std::to_string(r) + ".c3d";
+    options.threads = 2;
+    options.keep_estimates = r == 0;
+    ASSERT_EQ(std::fseek(summary_, 0, SEEK_END), 0);
+    const long summary_start = std::ftell(summary_);
+    ASSERT_EQ(RunTrackingJob(options, &results[r], &error), 0) << error;
+    summaries[r] = ReadBack(summary_).substr(static_cast<size_t>(summary_start));
+    std::ifstream in(options.output, std::ios::binary);
+    files[r].assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const TrackingJobResult& kept = results[0];
+  const TrackingJobResult& streamed = results[1];
+  ASSERT_EQ(kept.estimates.size(), 2u);
+  ASSERT_EQ(streamed.estimates.size(), 2u);
+  for (int b = 0; b < 2; ++b) {
+    EXPECT_EQ(static_cast<int>(kept.estimates[b].size()), capture_.recording.num_frames()) << b;
+    EXPECT_TRUE(streamed.estimates[b].empty()) << b;
+  }
+  EXPECT_EQ(streamed.frames, kept.frames);
+  EXPECT_GT(kept.gap_fill.file.filled, 0);
+  EXPECT_EQ(streamed.gap_fill.file.filled, kept.gap_fill.file.filled);
+  EXPECT_EQ(streamed.gap_fill.filled_per_body, kept.gap_fill.filled_per_body);
+  EXPECT_EQ(streamed.gap_fill.missing_per_body, kept.gap_fill.missing_per_body);
+  // Every missing sample of the two bodies is filled (the batch has a pose for
+  // every frame).
+  EXPECT_EQ(kept.gap_fill.filled_per_body, kept.gap_fill.missing_per_body);
+  ASSERT_FALSE(files[0].empty());
+  EXPECT_TRUE(files[0] == files[1]) << "the streamed run's file differs";
+  // The summaries agree but for the solve times (wall time) and the output's name.
+  auto without_solve_times = [](std::string text) {
+    const size_t name = text.find("filled_1.c3d");
+    if (name != std::string::npos) text.replace(name, 12, "filled_0.c3d");
+    std::stringstream in(text);
+    std::string kept_lines;
+    for (std::string line; std::getline(in, line);) {
+      if (line.find("solve time per tick") == std::string::npos) kept_lines += line + "\n";
+    }
+    return kept_lines;
+  };
+  EXPECT_NE(summaries[0].find("2 bodies, mode batch"), std::string::npos) << summaries[0];
+  EXPECT_EQ(without_solve_times(summaries[1]), without_solve_times(summaries[0]));
 }
 
 TEST_F(TrackingJobTest, ThreadsBelowOneAreRefused) {

@@ -266,6 +266,7 @@ BatchFileResult RunOneFile(const BatchFilesOptions& options, const std::string& 
     error = "cannot capture the job's messages (open_memstream failed)";
   } else {
     TrackingJobOptions job = options.job;
+    job.keep_estimates = false;  // the report needs the counts, not the estimates
     job.input = input;
     job.output = output;
     job.log = log.file();

@@ -2,27 +2,46 @@
 
 namespace mocap {
 
-bool WriteGapFilledCapture(const std::string& input_path, const Recording& recording,
-                           const std::vector<std::vector<int>>& ticks,
-                           const std::vector<BodySelection>& bodies,
+std::vector<int> EstimateFrames(const std::vector<std::vector<int>>& ticks) {
+  std::vector<int> frames;
+  frames.reserve(ticks.size());
+  for (const std::vector<int>& tick : ticks) frames.push_back(tick.empty() ? -1 : tick.back());
+  return frames;
+}
+
+bool WriteGapFilledCapture(const std::string& input_path, const std::vector<std::vector<int>>& ticks,
+                           const std::vector<GapFillBody>& bodies,
                            const std::vector<const std::vector<Estimate>*>& estimates,
-                           const std::string& output_path, GapFillSummary* summary,
-                           std::string* error) {
+                           const std::string& output_path, GapFillSummary* summary, std::string* error) {
+  const std::vector<int> estimate_frames = EstimateFrames(ticks);
+  std::vector<std::vector<C3dSampleFill>> fills(bodies.size());
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    CollectBodyGapFills(*bodies[b].recording, bodies[b].selection->indices, estimate_frames, *estimates[b],
+                        &fills[b]);
+  }
+  return WriteGapFilledCapture(input_path, bodies, fills, output_path, summary, error);
+}
+
+bool WriteGapFilledCapture(const std::string& input_path, const std::vector<GapFillBody>& bodies,
+                           const std::vector<std::vector<C3dSampleFill>>& fills,
+                           const std::string& output_path, GapFillSummary* summary, std::string* error) {
   summary->filled_per_body.assign(bodies.size(), 0);
   summary->missing_per_body.assign(bodies.size(), 0);
-  // Estimate k describes the newest frame of tick k.
-  std::vector<int> estimate_frames;
-  for (const std::vector<int>& tick : ticks) estimate_frames.push_back(tick.empty() ? -1 : tick.back());
-  std::vector<C3dSampleFill> fills;
+  size_t total = 0;
+  for (const std::vector<C3dSampleFill>& body_fills : fills) total += body_fills.size();
+  std::vector<C3dSampleFill> all;
+  all.reserve(total);
   for (size_t b = 0; b < bodies.size(); ++b) {
-    const size_t before = fills.size();
-    CollectBodyGapFills(recording, bodies[b].indices, estimate_frames, *estimates[b], &fills);
-    summary->filled_per_body[b] = static_cast<int>(fills.size() - before);
+    all.insert(all.end(), fills[b].begin(), fills[b].end());
+    summary->filled_per_body[b] = static_cast<int>(fills[b].size());
+    const Recording& recording = *bodies[b].recording;
     for (int f = 0; f < recording.num_frames(); ++f) {
-      for (int point : bodies[b].indices) summary->missing_per_body[b] += recording.IsSeen(f, point) ? 0 : 1;
+      for (int j = 0; j < recording.num_markers(); ++j) {
+        summary->missing_per_body[b] += recording.IsSeen(f, j) ? 0 : 1;
+      }
     }
   }
-  return WriteGapFilledC3d(input_path, fills, output_path, &summary->file, error);
+  return WriteGapFilledC3d(input_path, all, output_path, &summary->file, error);
 }
 
 }  // namespace mocap

@@ -14,26 +14,28 @@ nlohmann::json BodyRunSummary::ToJson() const {
           {"solve_us", {{"mean", solve_us_mean}, {"p99", solve_us_p99}}}};
 }
 
-BodyRunSummary SummarizeBodyRun(const Estimate* estimates, size_t count, int num_markers) {
-  BodyRunSummary out;
-  out.ticks = static_cast<int64_t>(count);
-  out.ticks_by_predicted.assign(static_cast<size_t>(num_markers) + 1, 0);
-  std::vector<double> solve_us;
-  solve_us.reserve(count);
-  for (size_t i = 0; i < count; ++i) {
-    const Estimate& e = estimates[i];
-    if (!HasPose(e.status)) {
-      ++out.uninitialized;
-    } else {
-      ++out.ticks_by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),
-                                          MarkerSource::kPredicted)];
-    }
-    out.lost += e.status == EstimateStatus::kLost ? 1 : 0;
-    out.overruns += e.status == EstimateStatus::kOverrun ? 1 : 0;
-    out.markers_rejected += e.markers_rejected;
-    solve_us.push_back(e.solve_us);
+BodyRunSummarizer::BodyRunSummarizer(int num_markers) {
+  counts_.ticks_by_predicted.assign(static_cast<size_t>(num_markers) + 1, 0);
+}
+
+void BodyRunSummarizer::Add(const Estimate& e) {
+  if (!HasPose(e.status)) {
+    ++counts_.uninitialized;
+  } else {
+    ++counts_.ticks_by_predicted[std::count(e.marker_source.begin(), e.marker_source.end(),
+                                            MarkerSource::kPredicted)];
   }
-  if (!solve_us.empty()) {
+  counts_.lost += e.status == EstimateStatus::kLost ? 1 : 0;
+  counts_.overruns += e.status == EstimateStatus::kOverrun ? 1 : 0;
+  counts_.markers_rejected += e.markers_rejected;
+  solve_us_.push_back(e.solve_us);
+}
+
+BodyRunSummary BodyRunSummarizer::Summary() const {
+  BodyRunSummary out = counts_;
+  out.ticks = ticks();
+  if (!solve_us_.empty()) {
+    std::vector<double> solve_us = solve_us_;
     std::sort(solve_us.begin(), solve_us.end());
     double sum_us = 0.0;
     for (double us : solve_us) sum_us += us;
@@ -41,6 +43,12 @@ BodyRunSummary SummarizeBodyRun(const Estimate* estimates, size_t count, int num
     out.solve_us_p99 = solve_us[std::min(solve_us.size() - 1, static_cast<size_t>(0.99 * solve_us.size()))];
   }
   return out;
+}
+
+BodyRunSummary SummarizeBodyRun(const Estimate* estimates, size_t count, int num_markers) {
+  BodyRunSummarizer summarizer(num_markers);
+  for (size_t i = 0; i < count; ++i) summarizer.Add(estimates[i]);
+  return summarizer.Summary();
 }
 
 nlohmann::json LiveStatsToJson(const LiveStats& stats) {

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -48,22 +49,57 @@ struct BodyRun {
   std::unique_ptr<LayoutBootstrapEstimator> bootstrap;
   Estimator* active() const { return bootstrap ? bootstrap.get() : estimator.get(); }
   std::vector<Estimate> estimates;
+  // A streamed run (keep_estimates false, see StreamedFill): the estimates
+  // went into the fills and the summary as the batch made them; `estimates`
+  // stays empty.
+  bool streamed = false;
+  std::vector<C3dSampleFill> fills;
+  std::optional<BodyRunSummarizer> streamed_summary;
   // Set by the body's own task of the parallel run.
   bool ran = false;
   std::string run_error;
+  int64_t num_estimates() const {
+    return streamed ? streamed_summary->ticks() : static_cast<int64_t>(estimates.size());
+  }
 };
+
+// A batch to a gap-filled C3D that keeps no estimates: the frame each
+// tick's estimate describes.
+struct StreamedFill {
+  std::vector<int> estimate_frames;
+};
+
+// The body's batch: its estimates in run->estimates, or (stream not null)
+// each one turned into its fills and counted in the summary as it comes.
+bool RunBatch(const BatchProgress& progress, const StreamedFill* stream, BodyRun* run) {
+  if (stream == nullptr) {
+    return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
+  }
+  run->streamed = true;
+  run->fills.clear();
+  run->streamed_summary.emplace(run->recording.num_markers());
+  size_t k = 0;
+  const BatchEstimateSink sink = [stream, run, &k](Estimate&& e) {
+    const int frame = k < stream->estimate_frames.size() ? stream->estimate_frames[k] : -1;
+    CollectGapFills(run->recording, run->selection.indices, frame, e, &run->fills);
+    run->streamed_summary->Add(e);
+    ++k;
+  };
+  return SmoothBatch(run->recording, run->config, run->body, sink, &run->run_error, progress);
+}
 
 // --smooth or --mode=batch: the body's estimates of every frame at once, the
 // batch with its progress (pass, chunk) on the log or to on_batch_progress
-// (body `index` of `num_bodies`).
-bool RunWholeCapture(const TrackingJobOptions& options, int index, int num_bodies, BodyRun* run) {
+// (body `index` of `num_bodies`), streamed into its fills where stream is set.
+bool RunWholeCapture(const TrackingJobOptions& options, int index, int num_bodies, const StreamedFill* stream,
+                     BodyRun* run) {
   if (!IsBatch(options)) return SmoothOffline(run->recording, run->config, run->body, &run->estimates, &run->run_error);
   if (options.on_batch_progress) {
     const auto& report = options.on_batch_progress;
     const BatchProgress progress = [&report, index, num_bodies](int pass, int passes, int chunk, int chunks) {
       report(index, num_bodies, static_cast<double>((pass - 1) * chunks + chunk - 1) / (passes * chunks));
     };
-    return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
+    return RunBatch(progress, stream, run);
   }
   const std::string name = run->selection.name;
   FILE* log = options.log;
@@ -72,7 +108,7 @@ bool RunWholeCapture(const TrackingJobOptions& options, int index, int num_bodie
                  passes, chunk, chunks);
     std::fflush(log);
   };
-  return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
+  return RunBatch(progress, stream, run);
 }
 
 // The recordings a job reads besides the input.
@@ -150,8 +186,10 @@ bool SetUpTruckActuator(const TrackingJobOptions& options, const BodyRun& run,
 
 // The per-body lines of the summary: ticks, markers predicted, gate, solve time.
 void PrintBodySummary(FILE* summary, const BodyRun& run, const char* indent) {
-  const BodyRunSummary s =
-      SummarizeBodyRun(run.estimates.data(), run.estimates.size(), run.recording.num_markers());
+  const BodyRunSummary s = run.streamed
+                               ? run.streamed_summary->Summary()
+                               : SummarizeBodyRun(run.estimates.data(), run.estimates.size(),
+                                                  run.recording.num_markers());
   std::fprintf(summary, "%sticks: %lld (%lld uninitialized, %lld lost, %lld over the --max_solve_ms budget)\n",
                indent, static_cast<long long>(s.ticks), static_cast<long long>(s.uninitialized),
                static_cast<long long>(s.lost), static_cast<long long>(s.overruns));
@@ -305,7 +343,7 @@ void RunBodiesPaced(const TrackingJobOptions& options, const std::string& mode_n
   if (whole_capture) {
     ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
       BodyRun& run = (*runs)[b];
-      run.ran = RunWholeCapture(options, b, static_cast<int>(runs->size()), &run);
+      run.ran = RunWholeCapture(options, b, static_cast<int>(runs->size()), /*stream=*/nullptr, &run);
     });
     for (const BodyRun& run : *runs) {
       if (!run.ran) return;
@@ -396,14 +434,15 @@ bool StartLiveView(const TrackingJobOptions& options, const nlohmann::json& init
   return true;
 }
 
-// Every body through the whole recording, the bodies in parallel.
-void RunBodies(const TrackingJobOptions& options, std::vector<BodyRun>* runs) {
+// Every body through the whole recording, the bodies in parallel (a batch
+// streamed into its fills where stream is set).
+void RunBodies(const TrackingJobOptions& options, const StreamedFill* stream, std::vector<BodyRun>* runs) {
   OfflineRunOptions run_options;
   run_options.rate_hz = options.config.rate_hz;
   ParallelFor(static_cast<int>(runs->size()), options.threads, [&](int b) {
     BodyRun& run = (*runs)[b];
     run.ran = options.smooth || IsBatch(options)
-                  ? RunWholeCapture(options, b, static_cast<int>(runs->size()), &run)
+                  ? RunWholeCapture(options, b, static_cast<int>(runs->size()), stream, &run)
                   : RunOffline(run.recording, run_options, run.active(), &run.estimates, &run.run_error);
   });
 }
@@ -429,8 +468,8 @@ int CheckBodyRuns(const TrackingJobOptions& options, size_t num_ticks, const std
                    run.selection.name.c_str(), run.bootstrap->calibration_frames(),
                    run.bootstrap->calibration_time_s());
     }
-    if (run.estimates.size() != num_ticks) {
-      *error = body + std::to_string(run.estimates.size()) + " estimates for " +
+    if (run.num_estimates() != static_cast<int64_t>(num_ticks)) {
+      *error = body + std::to_string(run.num_estimates()) + " estimates for " +
                std::to_string(num_ticks) + " ticks";
       return kExitFailure;
     }
@@ -757,6 +796,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   std::vector<BodyRun> runs;
   const int set_up = SetUpBodies(options, recording, body_file, selections, captures, &runs, error);
   if (set_up != 0) return set_up;
+  captures = AuxiliaryCaptures();  // the layouts and actuator models are the bodies' now
   if (!options.save_body_def.empty()) {
     if (runs.size() != 1) {
       *error = "--save_body_def writes one body; " + std::to_string(runs.size()) +
@@ -782,6 +822,10 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
       IsBatch(options) ? "batch" : runs.front().active()->name() + (options.smooth ? "_smoothed" : "");
   std::vector<double> tick_time_s;
   const std::vector<std::vector<int>> ticks = GroupFramesIntoTicks(recording, config.rate_hz, &tick_time_s);
+  // Each body holds its own markers; the file's points are not needed again
+  // (the gap fill reads the file anew).
+  const int num_frames = recording.num_frames();
+  recording = Recording();
   if (options.serve && !StartLiveView(options,
                                       FileRunStatsJson(options, runs, 0, ticks.size(), 0,
                                                        tick_time_s.empty() ? 0.0 : tick_time_s[0], 0.0, 0.0, 0.0),
@@ -791,8 +835,12 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   PacedRun paced;
   if (options.speed > 0.0 || view != nullptr) {
     RunBodiesPaced(options, mode_name, ticks, tick_time_s, view.get(), &runs, &paced);
+  } else if (to_c3d && IsBatch(options) && !options.keep_estimates) {
+    StreamedFill stream;
+    stream.estimate_frames = EstimateFrames(ticks);
+    RunBodies(options, &stream, &runs);
   } else {
-    RunBodies(options, &runs);
+    RunBodies(options, /*stream=*/nullptr, &runs);
   }
   const int checked = CheckBodyRuns(options, ticks.size(), runs, error);
   if (checked != 0) return checked;
@@ -803,16 +851,19 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
 
   GapFillSummary gap_fill;
   if (to_c3d) {
-    std::vector<BodySelection> bodies;
+    std::vector<GapFillBody> bodies;
     std::vector<const std::vector<Estimate>*> estimates;
-    for (const BodyRun& run : runs) {
-      bodies.push_back(run.selection);
+    std::vector<std::vector<C3dSampleFill>> fills;
+    for (BodyRun& run : runs) {
+      bodies.push_back({&run.selection, &run.recording});
       estimates.push_back(&run.estimates);
+      fills.push_back(std::move(run.fills));
     }
-    if (!WriteGapFilledCapture(input, recording, ticks, bodies, estimates, options.output, &gap_fill,
-                               error)) {
-      return kExitFailure;
-    }
+    const bool written = runs.front().streamed
+                             ? WriteGapFilledCapture(input, bodies, fills, options.output, &gap_fill, error)
+                             : WriteGapFilledCapture(input, ticks, bodies, estimates, options.output, &gap_fill,
+                                                     error);
+    if (!written) return kExitFailure;
     if (gap_fill.file.not_representable > 0) {
       std::fprintf(options.log, "mocap_estimator: warning: %d estimated sample(s) cannot be stored in %s "
                    "(outside its int16/VAX range or at (0, 0, 0)) and stay missing (the per-body counts "
@@ -826,7 +877,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
   PrintSummary(options, mode_name, runs, paced, to_c3d ? &gap_fill : nullptr);
   if (result != nullptr) {
     result->mode_name = mode_name;
-    result->frames = recording.num_frames();
+    result->frames = num_frames;
     result->gap_fill = to_c3d ? gap_fill : GapFillSummary();
     result->bodies.clear();
     result->estimates.clear();

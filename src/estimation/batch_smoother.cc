@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include <ceres/loss_function.h>
 #include <ceres/problem.h>
@@ -20,6 +21,22 @@
 #include "mocap/model/tangent_linearization.h"
 
 namespace mocap {
+
+namespace {
+
+// The estimates that `run` hands to its sink, in *estimates (cleared first;
+// empty when run fails).
+bool CollectEstimates(int num_frames, std::vector<Estimate>* estimates,
+                      const std::function<bool(const BatchEstimateSink&)>& run) {
+  CHECK(estimates != nullptr);
+  estimates->clear();
+  estimates->reserve(num_frames);
+  const bool ok = run([estimates](Estimate&& e) { estimates->push_back(std::move(e)); });
+  if (!ok) estimates->clear();
+  return ok;
+}
+
+}  // namespace
 
 bool BatchOptions::IsValid(std::string* error) const {
   if (!Positive(chunk_s) || !std::isfinite(overlap_s) || overlap_s < 0.0 || overlap_s >= chunk_s) {
@@ -151,14 +168,14 @@ bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& c
     problem.SetParameterBlockConstant(params_.data());
   }
   for (int f = chunk.first; f < chunk.end; ++f) {
-    double* x = (*states)[f].data();
+    double* x = (*states)[f - chunk.first].data();
     problem.AddParameterBlock(x, kStateSize, &manifold);
     if (f == chunk.first) {
       problem.AddResidualBlock(MarginalizationPrior<Model>::Initial(
                                    x, options_.first_state_stddev_scale * Model::InitialStddev(options_.init)),
                                nullptr, x);
     } else {
-      double* previous = (*states)[f - 1].data();
+      double* previous = (*states)[f - 1 - chunk.first].data();
       const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
       ceres::CostFunction* process = ProcessFactor<Model>::Create(
           Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s,
@@ -231,9 +248,11 @@ typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
       const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
       const auto input = Model::InputAt(controls_, options_.model, recording.time_s(f - 1));
       TangentVector e;
-      Model::ProcessError(states[f - 1].data(), states[f].data(), params_.data(), input, dt_s, e.data());
+      const double* x0 = states[f - 1 - frames.first].data();
+      const double* x1 = states[f - frames.first].data();
+      Model::ProcessError(x0, x1, params_.data(), input, dt_s, e.data());
       TangentMatrix A, B;
-      Linearization::ProcessJacobians(states[f - 1].data(), states[f].data(), params_.data(), input, dt_s, &A, &B);
+      Linearization::ProcessJacobians(x0, x1, params_.data(), input, dt_s, &A, &B);
       const Eigen::PartialPivLU<TangentMatrix> B_lu(B);
       const TangentMatrix B_inverse = B_lu.inverse();
       typename Linearized::Step step;
@@ -248,7 +267,7 @@ typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
       if (!recording.IsSeen(f, i)) continue;
       typename Linearized::Observation observation;
       typename Linearized::MarkerVector z;
-      Linearization::Marker(states[f].data(), layout_m_[i].data(), &z, &observation.H);
+      Linearization::Marker(states[f - frames.first].data(), layout_m_[i].data(), &z, &observation.H);
       observation.y = recording.Position(f, i).template head<kMarkerDim>() - z;
       if (observation.y.squaredNorm() > gate2) continue;  // as the marker-noise estimate: an outlier
       linearized.observations.push_back(observation);
@@ -320,61 +339,109 @@ std::vector<typename BatchSmoother<Model>::Chunk> BatchSmoother<Model>::Likeliho
 }
 
 template <class Model>
-void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
-                                              const std::vector<StateVector>& states) {
+struct BatchSmoother<Model>::NoiseStatistics {
+  // [0]: the steps between frames where every marker is seen and those
+  // frames; [1]: the same where at least kMinMarkersForFit are.
+  int min_seen[2] = {0, 0};
+  TangentVector sum[2] = {TangentVector::Zero(), TangentVector::Zero()};
+  int steps[2] = {0, 0};
+  double squared_m2[2] = {0.0, 0.0};
+  int components[2] = {0, 0};
+  int frames[2] = {0, 0};
+  // The solution on the likelihood's spans (span_states[s][i]: frame spans[s].first + i).
+  std::vector<Chunk> spans;
+  std::vector<std::vector<StateVector>> span_states;
+  // The last frame added and its state.
+  int previous_frame = -1;
+  StateVector previous = StateVector::Zero();
+};
+
+template <class Model>
+typename BatchSmoother<Model>::NoiseStatistics BatchSmoother<Model>::StartNoiseStatistics(
+    const Recording& recording) const {
+  NoiseStatistics statistics;
+  statistics.min_seen[0] = recording.num_markers();
+  statistics.min_seen[1] = Model::kMinMarkersForFit;
+  if (options_.intensity_by_likelihood) {
+    statistics.spans = LikelihoodSpans(recording);
+    statistics.span_states.resize(statistics.spans.size());
+  }
+  return statistics;
+}
+
+template <class Model>
+void BatchSmoother<Model>::AddToNoiseStatistics(const Recording& recording, int f, const StateVector& x,
+                                                NoiseStatistics* statistics) const {
+  CHECK_EQ(f, statistics->previous_frame + 1) << "frames in order";
+  auto num_seen = [&recording](int frame) {
+    int seen = 0;
+    for (int m = 0; m < recording.num_markers(); ++m) seen += recording.IsSeen(frame, m) ? 1 : 0;
+    return seen;
+  };
+  const int seen = num_seen(f);
+  const int seen_before = f > 0 ? num_seen(f - 1) : 0;
+  for (int tier = 0; tier < 2; ++tier) {
+    const int min_seen = statistics->min_seen[tier];
+    if (f > 0 && seen_before >= min_seen && seen >= min_seen) {
+      const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
+      TangentVector e;
+      Model::ProcessError(statistics->previous.data(), x.data(), params_.data(),
+                          Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s, e.data());
+      const TangentVector variance = Model::ProcessCovariance(options_.model, dt_s).diagonal();
+      statistics->sum[tier] += e.cwiseAbs2().cwiseQuotient(variance);
+      ++statistics->steps[tier];
+    }
+    if (seen < min_seen || !options_.estimate_marker_noise) continue;
+    ++statistics->frames[tier];
+    for (int m = 0; m < recording.num_markers(); ++m) {
+      if (!recording.IsSeen(f, m)) continue;
+      Eigen::Matrix<double, kMarkerDim, 1> world;
+      Model::MarkerWorld(x.data(), layout_m_[m].data(), world.data());
+      const double r2 = (recording.Position(f, m).template head<kMarkerDim>() - world).squaredNorm();
+      if (r2 > options_.outlier_gate_m * options_.outlier_gate_m) continue;
+      statistics->squared_m2[tier] += r2;
+      statistics->components[tier] += kMarkerDim;
+    }
+  }
+  for (size_t i = 0; i < statistics->spans.size(); ++i) {
+    const Chunk& span = statistics->spans[i];
+    if (f >= span.first && f < span.end) statistics->span_states[i].push_back(x);
+  }
+  statistics->previous_frame = f;
+  statistics->previous = x;
+}
+
+template <class Model>
+void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const NoiseStatistics& statistics) {
+  CHECK_EQ(statistics.previous_frame + 1, recording.num_frames()) << "every frame added";
   summary_.likelihood_factor = 1.0;
   summary_.likelihood_frames = 0;
   // The steps between frames where every marker is seen, else where a pose fit is possible.
-  for (const int min_seen : {recording.num_markers(), Model::kMinMarkersForFit}) {
-    TangentVector sum = TangentVector::Zero();
-    int steps = 0;
-    for (int f = 1; f < recording.num_frames(); ++f) {
-      if (recording.FrameAt(f - 1).NumSeen() < min_seen || recording.FrameAt(f).NumSeen() < min_seen) {
-        continue;
-      }
-      const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
-      TangentVector e;
-      Model::ProcessError(states[f - 1].data(), states[f].data(), params_.data(),
-                          Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s,
-                          e.data());
-      const TangentVector variance = Model::ProcessCovariance(options_.model, dt_s).diagonal();
-      sum += e.cwiseAbs2().cwiseQuotient(variance);
-      ++steps;
-    }
+  for (int tier = 0; tier < 2; ++tier) {
+    const int steps = statistics.steps[tier];
     if (steps == 0) continue;
     // Relative to the configured covariance (whatever earlier passes found).
-    noise_scale_ = (sum / steps).cwiseMax(1e-8).cwiseMin(1e8);
+    noise_scale_ = (statistics.sum[tier] / steps).cwiseMax(1e-8).cwiseMin(1e8);
     summary_.noise_steps = steps;
     if (!options_.estimate_marker_noise) break;
     // The marker noise from the residuals of the same frames, less the pose's
     // degrees of freedom of each frame.
-    double squared_m2 = 0.0;
-    int components = 0, frames = 0;
-    for (int f = 0; f < recording.num_frames(); ++f) {
-      if (recording.FrameAt(f).NumSeen() < min_seen) continue;
-      ++frames;
-      for (int m = 0; m < recording.num_markers(); ++m) {
-        if (!recording.IsSeen(f, m)) continue;
-        Eigen::Matrix<double, kMarkerDim, 1> world;
-        Model::MarkerWorld(states[f].data(), layout_m_[m].data(), world.data());
-        const double r2 = (recording.Position(f, m).template head<kMarkerDim>() - world).squaredNorm();
-        if (r2 > options_.outlier_gate_m * options_.outlier_gate_m) continue;
-        squared_m2 += r2;
-        components += kMarkerDim;
-      }
+    const int dof = statistics.components[tier] - statistics.frames[tier] * Model::kPoseTangentSize;
+    if (dof > 0) {
+      marker_noise_m_ =
+          std::clamp(std::sqrt(statistics.squared_m2[tier] / dof), kMinMarkerNoiseM, kMaxMarkerNoiseM);
     }
-    const int dof = components - frames * Model::kPoseTangentSize;
-    if (dof > 0) marker_noise_m_ = std::clamp(std::sqrt(squared_m2 / dof), kMinMarkerNoiseM, kMaxMarkerNoiseM);
     break;
   }
   if (!options_.intensity_by_likelihood || summary_.noise_steps == 0) return;
-  // lambda on a grid of half decades, then golden-section search on log
-  // lambda between the best point's neighbours (to 0.01 decade).
+  // The likelihood's spans, linearised at the solution.
   std::vector<Linearized> spans;
   int likelihood_frames = 0;
   bool informative = false;  // a seen marker after a span's first frame: lambda matters
-  for (const Chunk& span : LikelihoodSpans(recording)) {
-    spans.push_back(Linearize(recording, states, span));
+  for (size_t i = 0; i < statistics.spans.size(); ++i) {
+    const Chunk& span = statistics.spans[i];
+    CHECK_EQ(static_cast<int>(statistics.span_states[i].size()), span.end - span.first);
+    spans.push_back(Linearize(recording, statistics.span_states[i], span));
     likelihood_frames += span.end - span.first;
     const Linearized& added = spans.back();
     informative = informative || (added.first_observation.size() > 2 &&
@@ -387,6 +454,8 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording,
     for (const Linearized& span : spans) sum += LogLikelihood(span, std::pow(10.0, log10_lambda));
     return sum;
   };
+  // lambda on a grid of half decades, then golden-section search on log
+  // lambda between the best point's neighbours (to 0.01 decade).
   constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.5;
   double best = kLowest, best_value = -std::numeric_limits<double>::infinity();
   double worst_value = std::numeric_limits<double>::infinity();
@@ -453,10 +522,90 @@ Estimate BatchSmoother<Model>::MakeEstimate(const Recording& recording, int fram
 }
 
 template <class Model>
+bool BatchSmoother<Model>::FitInitialPose(const Recording& recording, int f, StateVector* x) const {
+  const Frame frame = recording.FrameAt(f);
+  std::string fit_error;
+  double rms_m = 0.0;
+  return frame.NumSeen() >= Model::kMinMarkersForFit &&
+         Model::FitPose(body_, frame, x->data(), &rms_m, &fit_error) && rms_m < options_.outlier_gate_m;
+}
+
+template <class Model>
+std::vector<int> BatchSmoother<Model>::FittedFrames(const Recording& recording) const {
+  std::vector<int> fitted;
+  for (int f = 0; f < recording.num_frames(); ++f) {
+    StateVector x = StateVector::Zero();
+    if (FitInitialPose(recording, f, &x)) fitted.push_back(f);
+  }
+  return fitted;
+}
+
+template <class Model>
+std::vector<typename BatchSmoother<Model>::StateVector> BatchSmoother<Model>::Initialization(
+    const Recording& recording, int first, int end) const {
+  CHECK(0 <= first && first <= end && end <= recording.num_frames());
+  CHECK_EQ(recording.num_markers(), body_.num_markers());
+  const std::vector<int> fitted = FittedFrames(recording);
+  if (fitted.empty()) return {};
+  Chunk frames;
+  frames.first = first;
+  frames.end = end;
+  return InitialStates(recording, fitted, frames);
+}
+
+template <class Model>
+std::vector<typename BatchSmoother<Model>::StateVector> BatchSmoother<Model>::InitialStates(
+    const Recording& recording, const std::vector<int>& fitted, const Chunk& chunk) const {
+  CHECK(!fitted.empty());
+  auto fit = [this, &recording](int f) {
+    StateVector x = StateVector::Zero();
+    CHECK(FitInitialPose(recording, f, &x)) << "frame " << f << " was fitted before";
+    return x;
+  };
+  // The knots a (the last fitted frame <= f, -1: none) and b (the first > f, -1: none).
+  size_t k = std::upper_bound(fitted.begin(), fitted.end(), chunk.first) - fitted.begin();
+  int a = k > 0 ? fitted[k - 1] : -1;
+  int b = k < fitted.size() ? fitted[k] : -1;
+  StateVector xa = a >= 0 ? fit(a) : StateVector::Zero();
+  StateVector xb = b >= 0 ? fit(b) : StateVector::Zero();
+  std::vector<StateVector> states(chunk.end - chunk.first);
+  for (int f = chunk.first; f < chunk.end; ++f) {
+    if (b >= 0 && f >= b) {
+      a = b;
+      xa = xb;
+      ++k;
+      b = k < fitted.size() ? fitted[k] : -1;
+      if (b >= 0) xb = fit(b);
+    }
+    StateVector& x = states[f - chunk.first];
+    if (a == f || b < 0) {
+      x = xa;  // a fit, or held after the last
+    } else if (a < 0) {
+      x = xb;  // held before the first
+    } else {
+      TangentVector d;
+      Model::Minus(xb.data(), xa.data(), d.data());
+      const double alpha =
+          (recording.time_s(f) - recording.time_s(a)) / (recording.time_s(b) - recording.time_s(a));
+      const TangentVector step = alpha * d;
+      Model::Plus(xa.data(), step.data(), x.data());
+    }
+  }
+  return states;
+}
+
+template <class Model>
 bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estimate>* estimates,
                                   std::string* error, const BatchProgress& progress) {
-  CHECK(estimates != nullptr && error != nullptr);
-  estimates->clear();
+  CHECK(error != nullptr);
+  return CollectEstimates(recording.num_frames(), estimates,
+                          [&](const BatchEstimateSink& sink) { return Smooth(recording, sink, error, progress); });
+}
+
+template <class Model>
+bool BatchSmoother<Model>::Smooth(const Recording& recording, const BatchEstimateSink& sink, std::string* error,
+                                  const BatchProgress& progress) {
+  CHECK(sink && error != nullptr);
   summary_ = BatchSummary();
   noise_scale_.setOnes();
   marker_noise_m_ = options_.marker_noise_stddev_m;
@@ -487,40 +636,13 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
     return false;
   }
 
-  // Initialisation: pose fits where enough markers are seen, interpolated between.
-  std::vector<StateVector> initial(n, StateVector::Zero());
-  std::vector<int> fitted;
-  for (int f = 0; f < n; ++f) {
-    const Frame frame = recording.FrameAt(f);
-    std::string fit_error;
-    double rms_m = 0.0;
-    if (frame.NumSeen() >= Model::kMinMarkersForFit &&
-        Model::FitPose(body_, frame, initial[f].data(), &rms_m, &fit_error) && rms_m < options_.outlier_gate_m) {
-      fitted.push_back(f);
-    }
-  }
+  // Initialisation: pose fits where enough markers are seen, interpolated
+  // between (InitialStates, per chunk).
+  const std::vector<int> fitted = FittedFrames(recording);
   if (fitted.empty()) {
     *error = "batch: no frame has the " + std::to_string(Model::kMinMarkersForFit) +
              " markers a pose fit needs (a fit within " + std::to_string(options_.outlier_gate_m) + " m)";
     return false;
-  }
-  for (size_t i = 0; i + 1 <= fitted.size(); ++i) {
-    const int a = fitted[i];
-    const int b = i + 1 < fitted.size() ? fitted[i + 1] : n;
-    if (i == 0) {
-      for (int f = 0; f < a; ++f) initial[f] = initial[a];
-    }
-    if (b == n) {
-      for (int f = a + 1; f < n; ++f) initial[f] = initial[a];
-      break;
-    }
-    TangentVector d;
-    Model::Minus(initial[b].data(), initial[a].data(), d.data());
-    for (int f = a + 1; f < b; ++f) {
-      const double alpha = (recording.time_s(f) - recording.time_s(a)) / (recording.time_s(b) - recording.time_s(a));
-      const TangentVector step = alpha * d;
-      Model::Plus(initial[a].data(), step.data(), initial[f].data());
-    }
   }
 
   const std::vector<Chunk> chunks = MakeChunks(recording);
@@ -530,8 +652,15 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
   const bool can_refine =
       options_.refine_layout && LayoutGaugeFactorOf<kMarkerDim>::CanHold(body_.LayoutHead<kMarkerDim>());
   const bool one_chunk = chunks.size() == 1;
-  std::vector<StateVector> solution(n);
+  // The passes before the last gather the statistics of their solution for the
+  // re-estimation, frame by frame; the last hands each chunk's frames to the
+  // sink as it solves them. Neither keeps a state per frame of the capture.
+  double earlier_passes_ms = 0.0;
+  double unshared_ms = 0.0;  // the last pass's solve time of chunks that gave no frame
   for (int pass = 1; pass <= passes; ++pass) {
+    const bool last_pass = pass == passes;
+    NoiseStatistics statistics;
+    if (!last_pass) statistics = StartNoiseStatistics(recording);
     // One chunk: refined in every solve. Several: refined in the passes before
     // the last, each chunk from the same layout, then their mean held.
     const bool refine = can_refine && (one_chunk || pass < passes);
@@ -541,8 +670,10 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
     std::vector<double> layout_weight(layout_m_.size(), 0.0);
     for (size_t c = 0; c < chunks.size(); ++c) {
       if (progress) progress(pass, passes, static_cast<int>(c) + 1, static_cast<int>(chunks.size()));
-      std::vector<StateVector> states = initial;  // each chunk from the initialisation
+      // Each chunk from the initialisation.
+      std::vector<StateVector> states = InitialStates(recording, fitted, chunks[c]);
       layout_m_ = pass_layout;
+      const double solved_ms = summary_.solve_ms;
       if (!SolveChunk(recording, chunks[c], refine, &states)) {
         *error = "batch: the solve of chunk " + std::to_string(c + 1) + " of " + std::to_string(chunks.size()) +
                  " failed";
@@ -559,7 +690,25 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
       // Frames of the chunk up to the middle of its overlap with the next.
       const int from = c == 0 ? chunks[c].first : (chunks[c].first + chunks[c - 1].end) / 2;
       const int to = c + 1 == chunks.size() ? chunks[c].end : (chunks[c + 1].first + chunks[c].end) / 2;
-      for (int f = from; f < to; ++f) solution[f] = states[f];
+      if (!last_pass) {
+        for (int f = from; f < to; ++f) {
+          AddToNoiseStatistics(recording, f, states[f - chunks[c].first], &statistics);
+        }
+        continue;
+      }
+      // In the last pass every chunk has the same layout (held, or refined in
+      // the one chunk): these frames are final. The solve time is shared over
+      // the frames: the earlier passes' evenly, this chunk's over its frames
+      // (the sum over the frames is summary_.solve_ms).
+      unshared_ms += summary_.solve_ms - solved_ms;
+      if (to <= from) continue;  // a chunk whose frames all went to its neighbours
+      const double solve_us_per_frame = 1e3 * (earlier_passes_ms / n + unshared_ms / (to - from));
+      unshared_ms = 0.0;
+      for (int f = from; f < to; ++f) {
+        Estimate e = MakeEstimate(recording, f, states[f - chunks[c].first]);
+        e.solve_us = solve_us_per_frame;
+        sink(std::move(e));
+      }
     }
     if (refine && !one_chunk) {
       for (size_t i = 0; i < layout_m_.size(); ++i) {
@@ -568,7 +717,10 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
       }
     }
     summary_.layout_refined = summary_.layout_refined || refine;
-    if (pass < passes) EstimateNoiseScale(recording, solution);
+    if (!last_pass) {
+      EstimateNoiseScale(recording, statistics);
+      earlier_passes_ms = summary_.solve_ms;
+    }
   }
   summary_.layout_body_m = body_.markers_body_m();
   for (size_t i = 0; i < layout_m_.size(); ++i) {
@@ -579,13 +731,6 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, std::vector<Estima
   }
   summary_.process_noise_scale = noise_scale_;
   summary_.marker_noise_m = marker_noise_m_;
-  estimates->reserve(n);
-  // The solves' time shared evenly over the frames (no frame has a tick of its own).
-  const double solve_us_per_frame = 1e3 * summary_.solve_ms / n;
-  for (int f = 0; f < n; ++f) {
-    estimates->push_back(MakeEstimate(recording, f, solution[f]));
-    estimates->back().solve_us = solve_us_per_frame;
-  }
   return true;
 }
 
@@ -597,16 +742,15 @@ namespace {
 
 template <class Model>
 bool SmoothBatchWith(const Recording& recording, const EstimatorConfig& config,
-                     const typename Model::Options& model, const RigidBody& body,
-                     std::vector<Estimate>* estimates, std::string* error, const BatchProgress& progress,
-                     BatchSummary* summary) {
+                     const typename Model::Options& model, const RigidBody& body, const BatchEstimateSink& sink,
+                     std::string* error, const BatchProgress& progress, BatchSummary* summary) {
   BatchSmootherOptions<Model> options;
   static_cast<BatchOptions&>(options) = config.batch;
   options.marker_noise_stddev_m = config.marker_noise_stddev_m;
   options.model = model;
   std::unique_ptr<BatchSmoother<Model>> smoother = BatchSmoother<Model>::Create(options, body, error);
   if (smoother == nullptr) return false;
-  const bool ok = smoother->Smooth(recording, estimates, error, progress);
+  const bool ok = smoother->Smooth(recording, sink, error, progress);
   if (summary != nullptr) *summary = smoother->summary();
   return ok;
 }
@@ -614,19 +758,28 @@ bool SmoothBatchWith(const Recording& recording, const EstimatorConfig& config,
 }  // namespace
 
 bool SmoothBatch(const Recording& recording, const EstimatorConfig& config, const RigidBody& body,
-                 std::vector<Estimate>* estimates, std::string* error, const BatchProgress& progress,
+                 const BatchEstimateSink& sink, std::string* error, const BatchProgress& progress,
                  BatchSummary* summary) {
-  CHECK(estimates != nullptr && error != nullptr);
+  CHECK(sink && error != nullptr);
   if (config.spatial) {
-    return SmoothBatchWith<ConstantVelocity3dModel>(recording, config, config.model_3d, body, estimates, error,
+    return SmoothBatchWith<ConstantVelocity3dModel>(recording, config, config.model_3d, body, sink, error,
                                                     progress, summary);
   }
   if (config.model.kind == ProcessModelKind::kTruck) {
-    return SmoothBatchWith<TruckModel>(recording, config, config.model.truck, body, estimates, error, progress,
+    return SmoothBatchWith<TruckModel>(recording, config, config.model.truck, body, sink, error, progress,
                                        summary);
   }
-  return SmoothBatchWith<UnicycleModel>(recording, config, config.model.unicycle, body, estimates, error,
-                                        progress, summary);
+  return SmoothBatchWith<UnicycleModel>(recording, config, config.model.unicycle, body, sink, error, progress,
+                                        summary);
+}
+
+bool SmoothBatch(const Recording& recording, const EstimatorConfig& config, const RigidBody& body,
+                 std::vector<Estimate>* estimates, std::string* error, const BatchProgress& progress,
+                 BatchSummary* summary) {
+  CHECK(error != nullptr);
+  return CollectEstimates(recording.num_frames(), estimates, [&](const BatchEstimateSink& sink) {
+    return SmoothBatch(recording, config, body, sink, error, progress, summary);
+  });
 }
 
 }  // namespace mocap

@@ -102,22 +102,25 @@ bool WriteGapFilledC3d(const std::string& input_path, const std::vector<C3dSampl
   return file.Commit(error);
 }
 
-void CollectBodyGapFills(const Recording& recording, const std::vector<int>& body_points,
-                         const std::vector<int>& estimate_frames,
-                         const std::vector<Estimate>& estimates, std::vector<C3dSampleFill>* fills) {
+void CollectGapFills(const Recording& body_recording, const std::vector<int>& body_points, int frame,
+                     const Estimate& estimate, std::vector<C3dSampleFill>* fills) {
   CHECK(fills != nullptr);
+  CHECK_EQ(static_cast<size_t>(body_recording.num_markers()), body_points.size());
+  if (frame < 0 || !HasPose(estimate.status)) return;
+  CHECK_LT(frame, body_recording.num_frames());
+  CHECK_EQ(estimate.marker_world_m.size(), body_points.size());
+  for (size_t j = 0; j < body_points.size(); ++j) {
+    if (body_recording.IsSeen(frame, static_cast<int>(j)) || !estimate.marker_world_m[j].allFinite()) continue;
+    fills->push_back({frame, body_points[j], estimate.marker_world_m[j]});
+  }
+}
+
+void CollectBodyGapFills(const Recording& body_recording, const std::vector<int>& body_points,
+                         const std::vector<int>& estimate_frames, const std::vector<Estimate>& estimates,
+                         std::vector<C3dSampleFill>* fills) {
   CHECK_EQ(estimate_frames.size(), estimates.size());
   for (size_t k = 0; k < estimates.size(); ++k) {
-    const Estimate& estimate = estimates[k];
-    const int frame = estimate_frames[k];
-    if (frame < 0 || !HasPose(estimate.status)) continue;
-    CHECK_LT(frame, recording.num_frames());
-    CHECK_EQ(estimate.marker_world_m.size(), body_points.size());
-    for (size_t j = 0; j < body_points.size(); ++j) {
-      const int point = body_points[j];
-      if (recording.IsSeen(frame, point) || !estimate.marker_world_m[j].allFinite()) continue;
-      fills->push_back({frame, point, estimate.marker_world_m[j]});
-    }
+    CollectGapFills(body_recording, body_points, estimate_frames[k], estimates[k], fills);
   }
 }
 

@@ -201,6 +201,7 @@ int main(int argc, char** argv) {
 
   std::string error;
   mocap::TrackingJobOptions job;
+  job.keep_estimates = false;  // the tool writes them out; a batch to C3D streams them
   mocap::EstimatorConfig& config = job.config;
   // A gap-filled C3D is filled by the batch smoother unless a mode (or --smooth) is asked for.
   const bool many_files = FlagGiven("output_dir");

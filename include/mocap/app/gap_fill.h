@@ -18,16 +18,31 @@ struct GapFillSummary {
   std::vector<int> missing_per_body;  // samples not seen in the input, per body
 };
 
-// recording: the input C3D as read (every point); ticks: the frames of each
-// tick (as GroupFramesIntoTicks gives them); estimates[b][k]: body b's estimate
-// of tick k, which describes the newest frame of the tick. Writes output_path
-// atomically; false with *error when the input cannot be read or the output
+// One body of the gap fill: its points in the file and its markers as read
+// (Recording::SelectMarkers of those points).
+struct GapFillBody {
+  const BodySelection* selection = nullptr;
+  const Recording* recording = nullptr;
+};
+
+// ticks: the frames of each tick (as GroupFramesIntoTicks gives them);
+// estimates[b][k]: body b's estimate of tick k, which describes the newest
+// frame of the tick. Writes output_path atomically (a copy of input_path with
+// the fills); false with *error when the input cannot be read or the output
 // written.
-bool WriteGapFilledCapture(const std::string& input_path, const Recording& recording,
-                           const std::vector<std::vector<int>>& ticks,
-                           const std::vector<BodySelection>& bodies,
+bool WriteGapFilledCapture(const std::string& input_path, const std::vector<std::vector<int>>& ticks,
+                           const std::vector<GapFillBody>& bodies,
                            const std::vector<const std::vector<Estimate>*>& estimates,
-                           const std::string& output_path, GapFillSummary* summary,
-                           std::string* error);
+                           const std::string& output_path, GapFillSummary* summary, std::string* error);
+
+// The frame that each tick's estimate describes: the newest frame of the tick
+// (-1 for a tick without frames).
+std::vector<int> EstimateFrames(const std::vector<std::vector<int>>& ticks);
+
+// The same from fills already collected: fills[b] those of body b
+// (CollectGapFills).
+bool WriteGapFilledCapture(const std::string& input_path, const std::vector<GapFillBody>& bodies,
+                           const std::vector<std::vector<C3dSampleFill>>& fills,
+                           const std::string& output_path, GapFillSummary* summary, std::string* error);
 
 }  // namespace mocap

@@ -30,6 +30,20 @@ struct BodyRunSummary {
   nlohmann::json ToJson() const;
 };
 
+// A body's run summarised estimate by estimate, as the estimates come (a
+// run that streams them keeps only this: a solve time per tick).
+class BodyRunSummarizer {
+ public:
+  explicit BodyRunSummarizer(int num_markers);
+  void Add(const Estimate& estimate);
+  BodyRunSummary Summary() const;
+  int64_t ticks() const { return static_cast<int64_t>(solve_us_.size()); }
+
+ private:
+  BodyRunSummary counts_;  // every field but the solve times
+  std::vector<double> solve_us_;
+};
+
 // The first `count` estimates of a body's run.
 BodyRunSummary SummarizeBodyRun(const Estimate* estimates, size_t count, int num_markers);
 

@@ -78,6 +78,13 @@ struct TrackingJobOptions {
   // solves done (0 <= fraction < 1), and `log` gets no progress lines; else
   // each chunk's solve prints "batch: body 'NAME': pass P of Q, chunk C of D".
   std::function<void(int body, int bodies, double fraction_done)> on_batch_progress;
+  // Return every body's estimate of every tick in TrackingJobResult::estimates.
+  // False: a run that can stream them does and keeps none: --mode=batch to a
+  // gap-filled C3D (not paced, no live view) turns each estimate into its
+  // fills as the batch makes it, so that its memory does not grow with the
+  // capture by an estimate per frame and body (the tools set it false; the
+  // output is the same either way).
+  bool keep_estimates = true;
 };
 
 // What an offline job estimated: the bodies tracked (those skipped under
@@ -85,7 +92,7 @@ struct TrackingJobOptions {
 struct TrackingJobResult {
   std::string mode_name;  // as the output names it (ekf, window, window_smoothed, ...)
   std::vector<BodySelection> bodies;
-  std::vector<std::vector<Estimate>> estimates;
+  std::vector<std::vector<Estimate>> estimates;  // empty per body when streamed (keep_estimates)
   int frames = 0;  // frames of the input
   // The gap-filled C3D output (--output=*.c3d): the samples filled, per body
   // and in all; empty otherwise.

@@ -35,7 +35,9 @@
 // the model's ProcessCovariance over the step) gives a scale s_i; the
 // covariance becomes D C D with D = diag(sqrt(s_i)) (S' = S D^-1). The marker
 // noise is re-estimated from the same frames (the residual sum of squares over
-// its degrees of freedom, observations less kPoseTangentSize per frame). The
+// its degrees of freedom, observations less kPoseTangentSize per frame; with a
+// layout refined over several chunks, each chunk's residuals under the layout
+// that chunk was solved with). The
 // moments of smoothed residuals are biased low (E[e e^T] = C - Cov(e | data):
 // with dense, accurate markers most of a step's process noise is explained
 // away), so with intensity_by_likelihood the scale is then multiplied by the
@@ -53,9 +55,13 @@
 // first and after the last fit.
 //
 // Long captures: overlapping chunks of chunk_s with overlap_s; each chunk is
-// its own problem (bounded memory), and a frame in an overlap takes the
-// estimate of the chunk whose boundary is farther from it (the cut at the
-// overlap's midpoint), so each output frame is at least overlap_s / 2 from a
+// its own problem (bounded memory: the solver holds one chunk, each chunk's
+// initialisation is made from the pose fits of its own frames, the passes
+// before the last gather the re-estimation's statistics frame by frame, and the
+// last pass hands each chunk's estimates to the caller's sink; no state per
+// frame of the capture is kept), and a frame in an overlap takes the estimate
+// of the chunk whose boundary is farther from it (the cut at the overlap's
+// midpoint), so each output frame is at least overlap_s / 2 from a
 // chunk end. The intensity is estimated once over the whole capture (first
 // pass over every chunk) so that every chunk uses the same prior.
 //
@@ -163,6 +169,11 @@ struct BatchSummary {
 // Called before each chunk's solve: pass (1 .. noise_passes + 1), chunk (1 .. chunks).
 using BatchProgress = std::function<void(int pass, int passes, int chunk, int chunks)>;
 
+// Receives a batch run's estimates one frame at a time, in frame order, as the
+// last pass solves each chunk: a caller that writes them out as they come holds
+// a chunk's states and not the capture's estimates.
+using BatchEstimateSink = std::function<void(Estimate&& estimate)>;
+
 template <class Model>
 class BatchSmoother {
  public:
@@ -185,8 +196,17 @@ class BatchSmoother {
   // whose times do not increase.
   bool Smooth(const Recording& body_recording, std::vector<Estimate>* estimates, std::string* error,
               const BatchProgress& progress = nullptr);
+  // The same estimates, each handed to sink once it is final (every frame once,
+  // in order). On failure (false) the sink may have had the frames of the
+  // chunks solved before it; the caller discards them.
+  bool Smooth(const Recording& body_recording, const BatchEstimateSink& sink, std::string* error,
+              const BatchProgress& progress = nullptr);
 
   const BatchSummary& summary() const { return summary_; }
+  // The initialisation of frames [first, end) of body_recording (i: frame
+  // first + i) that every chunk's solve starts from (see above), so that each
+  // frame's value does not depend on the chunk; empty where no frame has a fit.
+  std::vector<StateVector> Initialization(const Recording& body_recording, int first, int end) const;
 
  private:
   BatchSmoother(const Options& options, const RigidBody& body);
@@ -196,16 +216,36 @@ class BatchSmoother {
   };
   std::vector<Chunk> MakeChunks(const Recording& recording) const;
   // Solves frames [chunk.first, chunk.end) from states (initialisation in,
-  // solution out, indexed by frame), the layout refined (layout_m_ in and out)
-  // or held.
+  // solution out; states[i] is frame chunk.first + i), the layout refined
+  // (layout_m_ in and out) or held.
   bool SolveChunk(const Recording& recording, const Chunk& chunk, bool refine_layout,
                   std::vector<StateVector>* states);
-  void EstimateNoiseScale(const Recording& recording, const std::vector<StateVector>& states);
+  // The pose fit of frame f for the initialisation (enough markers seen, the
+  // fit within outlier_gate_m); false where there is none.
+  bool FitInitialPose(const Recording& recording, int f, StateVector* x) const;
+  // The frames with such a fit, ascending.
+  std::vector<int> FittedFrames(const Recording& recording) const;
+  // The initialisation of the chunk's frames (states[i]: frame chunk.first +
+  // i): the fits of the frames `fitted` (ascending, every frame with a fit),
+  // interpolated on the manifold between them, held before the first and
+  // after the last.
+  std::vector<StateVector> InitialStates(const Recording& recording, const std::vector<int>& fitted,
+                                         const Chunk& chunk) const;
+  // What the re-estimation of the noise needs from a pass's solution,
+  // gathered frame by frame in frame order (AddToNoiseStatistics), so that no
+  // pass keeps a state per frame: the moment sums over the seen steps and
+  // frames, and the solution on the likelihood's spans.
+  struct NoiseStatistics;
+  NoiseStatistics StartNoiseStatistics(const Recording& recording) const;
+  void AddToNoiseStatistics(const Recording& recording, int f, const StateVector& x,
+                            NoiseStatistics* statistics) const;
+  void EstimateNoiseScale(const Recording& recording, const NoiseStatistics& statistics);
   // The spans of frames of likelihood_s (above).
   std::vector<Chunk> LikelihoodSpans(const Recording& recording) const;
-  // The model linearised at `states` over frames [frames.first, frames.end):
-  // per step its transition and the process covariance at noise_scale_, per
-  // seen marker (residual within outlier_gate_m) its residual and Jacobian.
+  // The model linearised at `states` (states[i]: frame frames.first + i) over
+  // frames [frames.first, frames.end): per step its transition and the process
+  // covariance at noise_scale_, per seen marker (residual within
+  // outlier_gate_m) its residual and Jacobian.
   struct Linearized;
   Linearized Linearize(const Recording& recording, const std::vector<StateVector>& states,
                        const Chunk& frames) const;
@@ -240,5 +280,10 @@ struct EstimatorConfig;
 bool SmoothBatch(const Recording& body_recording, const EstimatorConfig& config, const RigidBody& body,
                  std::vector<Estimate>* estimates, std::string* error,
                  const BatchProgress& progress = nullptr, BatchSummary* summary = nullptr);
+// The same with the estimates handed to sink as they are made (see
+// BatchSmoother::Smooth).
+bool SmoothBatch(const Recording& body_recording, const EstimatorConfig& config, const RigidBody& body,
+                 const BatchEstimateSink& sink, std::string* error, const BatchProgress& progress = nullptr,
+                 BatchSummary* summary = nullptr);
 
 }  // namespace mocap

@@ -59,14 +59,19 @@ bool WriteGapFilledC3d(const std::string& input_path, const std::vector<C3dSampl
                        const std::string& output_path, C3dGapFillResult* result,
                        std::string* error);
 
-// The fills of one body from its estimates. recording: the whole file as read
-// (every point); body_points[j]: the file point of body marker j;
+// The fills of one body from its estimates. body_recording: the body's
+// markers as read (marker j is the file's point body_points[j], as
+// Recording::SelectMarkers(body_points) of the whole file gives them);
 // estimate_frames[k]: the frame that estimates[k] describes (-1: none).
 // A sample is filled when the estimate has a pose (status not uninitialized),
 // the point is not seen in that frame and the estimated marker is finite.
 // Appends to *fills.
-void CollectBodyGapFills(const Recording& recording, const std::vector<int>& body_points,
-                         const std::vector<int>& estimate_frames,
-                         const std::vector<Estimate>& estimates, std::vector<C3dSampleFill>* fills);
+void CollectBodyGapFills(const Recording& body_recording, const std::vector<int>& body_points,
+                         const std::vector<int>& estimate_frames, const std::vector<Estimate>& estimates,
+                         std::vector<C3dSampleFill>* fills);
+
+// The same for one estimate, of frame `frame` (-1: none).
+void CollectGapFills(const Recording& body_recording, const std::vector<int>& body_points, int frame,
+                     const Estimate& estimate, std::vector<C3dSampleFill>* fills);
 
 }  // namespace mocap
