@@ -207,7 +207,14 @@ TEST_F(TrackingJobTest, FourThreadsGiveTheEstimatesAndTheFileOfOne) {
     }
   }
   const std::string summary = ReadBack(summary_);
-  EXPECT_NE(summary.find(input_ + ", 2 bodies, mode window, model constant_velocity_3d, 20 Hz ticks"),
+  // The window's summary names its solve (5 active ticks of the default 20; the full solve).
+  for (const std::string window : {"incremental solve: 5 active of 20 ticks", "full solve of 20 ticks"}) {
+    EXPECT_NE(summary.find(input_ + ", 2 bodies, mode window (" + window +
+                           "), model constant_velocity_3d, 20 Hz ticks"),
+              std::string::npos)
+        << summary;
+  }
+  EXPECT_NE(summary.find(input_ + ", 2 bodies, mode ekf, model constant_velocity_3d, 20 Hz ticks"),
             std::string::npos)
       << summary;
 }

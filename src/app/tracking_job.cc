@@ -506,14 +506,28 @@ void PrintSummary(const TrackingJobOptions& options, const std::string& mode_nam
   }
   const char* input = options.input.c_str();
   const char* model = options.model_name.c_str();
+  // The window's solve beside its name (window_smoothed, too: both its passes solve alike).
+  std::string mode_text = mode_name;
+  if (options.config.mode == "window") {
+    WindowOptions window = options.config.spatial ? options.config.window_3d : options.config.window;
+    window.lag_ticks = options.config.lag_ticks;  // as CreateEstimator sets it
+    char solve_text[96];
+    if (window.window_solve == WindowSolve::kIncremental) {
+      std::snprintf(solve_text, sizeof(solve_text), " (incremental solve: %d active of %d ticks)",
+                    window.ActiveTicks(), window.window_ticks);
+    } else {
+      std::snprintf(solve_text, sizeof(solve_text), " (full solve of %d ticks)", window.window_ticks);
+    }
+    mode_text += solve_text;
+  }
   if (runs.size() == 1) {
     std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %s\n", input,
-                 runs[0].selection.name.c_str(), runs[0].recording.num_markers(), mode_name.c_str(),
+                 runs[0].selection.name.c_str(), runs[0].recording.num_markers(), mode_text.c_str(),
                  model, ticks_text);
     PrintBodySummary(summary, runs[0], "");
   } else {
     std::fprintf(summary, "mocap_estimator: %s, %zu bodies, mode %s, model %s, %s\n", input,
-                 runs.size(), mode_name.c_str(), model, ticks_text);
+                 runs.size(), mode_text.c_str(), model, ticks_text);
     for (const BodyRun& run : runs) {
       std::fprintf(summary, "body '%s' (%d markers):\n", run.selection.name.c_str(),
                    run.recording.num_markers());
