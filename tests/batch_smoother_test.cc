@@ -282,6 +282,20 @@ TEST(BatchSmootherTest, RefinedLayoutUndoesABadCalibration) {
     EXPECT_LT(refined_distance_error_m, 1e-4);
     EXPECT_GT(refined_summary.layout_change_m, 0.0);
     EXPECT_LT(refined_summary.layout_change_m, offset_m.norm());
+    // The marker noise re-estimated between passes, under the refined layout
+    // (with several chunks: each chunk's residuals under the layout it was
+    // solved with), is what the true layout gives; held, the calibration
+    // error inflates it.
+    std::vector<Estimate> exact;
+    BatchSummary exact_summary;
+    config.batch.refine_layout = false;
+    ASSERT_TRUE(SmoothBatch(input, config, sim.body, &exact, &error, nullptr, &exact_summary)) << error;
+    std::printf("marker noise: simulated %.3f mm; true layout %.3f mm, held %.3f mm, refined %.3f mm\n",
+                1e3 * options.marker_noise_stddev_m, 1e3 * exact_summary.marker_noise_m,
+                1e3 * held_summary.marker_noise_m, 1e3 * refined_summary.marker_noise_m);
+    EXPECT_NEAR(exact_summary.marker_noise_m, options.marker_noise_stddev_m, 0.2 * options.marker_noise_stddev_m);
+    EXPECT_NEAR(refined_summary.marker_noise_m, exact_summary.marker_noise_m, 0.05 * exact_summary.marker_noise_m);
+    EXPECT_GT(held_summary.marker_noise_m, 1.5 * exact_summary.marker_noise_m);
   }
 }
 

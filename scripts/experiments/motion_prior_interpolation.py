@@ -137,6 +137,25 @@ def main():
         print(f'{name:6s} ' + ' '.join(f'{v:8.2f}' for v in values) +
               f'   best {values[best]:.2f} at {lambdas[best]:.0e}')
 
+    # Two-fold cross-validation over the windows: the prior (and lambda) that
+    # is best on the even windows fills the odd ones and the reverse, so the
+    # choice never sees the gaps it is scored on. "wna|wnj" chooses among both.
+    folds = [np.arange(len(starts)) % 2 == f for f in (0, 1)]
+
+    def cross_validated(names):
+        keys = [(name, lam) for name in names for lam in lambdas]
+        held_out, chosen = [], []
+        for f in (0, 1):
+            fit, score = folds[f], folds[1 - f]
+            key = min(keys, key=lambda k: np.mean(np.asarray(squared[k])[fit]))
+            chosen.append(f'{key[0]} {key[1]:.0e}')
+            held_out.extend(np.asarray(squared[key])[score])
+        return rmse_mm(held_out), chosen
+
+    for names in (('wna',), ('wnj',), ('wna', 'wnj')):
+        value, chosen = cross_validated(names)
+        print(f'cross-validated {"|".join(names):8s} {value:8.2f}  (chose {", ".join(chosen)})')
+
 
 if __name__ == '__main__':
     main()
