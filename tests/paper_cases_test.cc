@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 
 #include <Eigen/Dense>
@@ -189,6 +190,53 @@ TEST(EvaluationReportTest, ManySeedsGiveIntervalsAndTies) {
             std::string::npos)
       << csv;
   EXPECT_NE(csv.find("\n1,hold,0,3,"), std::string::npos) << csv;
+}
+
+// The table's columns are as wide as their widest cell: a p99 of tens of
+// milliseconds with a wide interval (a loaded machine) stays right-aligned
+// under its header instead of shifting the rest of its row, and every line of
+// the table has the header's length.
+TEST(EvaluationReportTest, SeedTableColumnsHoldTheirWidestCell) {
+  PaperSeedRuns runs;
+  runs.cases = {4};
+  runs.methods = {"window", "hold"};
+  runs.offline = {false, false};
+  runs.seeds = 3;
+  runs.metrics.assign(1, std::vector<std::vector<PaperCaseMetrics>>(2, std::vector<PaperCaseMetrics>(3)));
+  runs.overruns.assign(1, std::vector<std::vector<int>>(2, std::vector<int>(3, 0)));
+  runs.full_resolves = runs.overruns;
+  const double p99_us[3] = {5e3, 4e4, 9e4};
+  for (int s = 0; s < 3; ++s) {
+    for (int m = 0; m < 2; ++m) {
+      PaperCaseMetrics& metrics = runs.metrics[0][m][s];
+      metrics.rmse_pos_m = 0.001 * (s + 1);
+      metrics.hidden_marker_rmse_m = 0.002 * (s + 1);
+      metrics.p99_solve_us = m == 0 ? p99_us[s] : NAN;
+    }
+  }
+  char* buffer = nullptr;
+  size_t size = 0;
+  std::FILE* out = open_memstream(&buffer, &size);
+  ASSERT_NE(out, nullptr);
+  PrintPaperSeedTable(runs, "table", out);
+  std::fclose(out);
+  const std::string text(buffer, size);
+  std::free(buffer);
+  std::vector<std::string> lines;
+  for (size_t begin = 0, end; (end = text.find('\n', begin)) != std::string::npos; begin = end + 1) {
+    lines.push_back(text.substr(begin, end - begin));
+  }
+  ASSERT_GE(lines.size(), 4u) << text;
+  const std::string& header = lines[1];
+  ASSERT_EQ(header.rfind("case method", 0), 0u) << text;
+  // The window's p99 cell: mean 45 ms, its interval over 3 drives wider still.
+  const size_t at = lines[2].find(" 45000.00 +- ");
+  ASSERT_NE(at, std::string::npos) << text;
+  const size_t cell_end = lines[2].find(' ', at + std::strlen(" 45000.00 +- "));
+  ASSERT_NE(cell_end, std::string::npos) << text;
+  EXPECT_GT(cell_end - at - 1, 16u) << text;  // wider than the default column
+  EXPECT_EQ(header.find("p99_us") + std::strlen("p99_us"), cell_end) << text;  // right-aligned
+  for (int row : {2, 3}) EXPECT_EQ(lines[row].size(), header.size()) << "line " << row << "\n" << text;
 }
 
 // Requests that cannot run are refused with exit code 2.

@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "mocap/core/recording.h"
@@ -201,8 +202,6 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
                       const PaperCaseOptions& base_options, std::FILE* out, int* exit_code,
                       std::string* error);
 bool ParseLagList(const std::string& text, std::vector<int>* lags, std::string* error);
-void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, std::FILE* out);
-
 bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
               std::string* error) {
   std::vector<int> cases;
@@ -367,6 +366,8 @@ std::string FormatInterval(const MeanInterval& value, double scale) {
   return text;
 }
 
+}  // namespace
+
 // The paper table over many drives: each cell the mean and 95% interval over
 // the drives (overruns summed); then, per case, the lowest RMSE_pos and
 // hidden_RMSE and the methods tied with it (intervals that overlap).
@@ -432,15 +433,29 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
                "per tick, us; overruns summed over the drives; resolves: the incremental window's "
                "ticks solved over the whole window, per drive.\n",
                runs.seeds, first, last);
-  std::fprintf(out, "%-4s %-20s", "case", "method");
-  for (const Column& column : columns) std::fprintf(out, " %16s", column.table_name);
-  std::fprintf(out, " %8s %8s\n", "overruns", "resolves");
+  // Every cell formatted first: a column is as wide as its widest cell (at
+  // least 16), so that a long cell (a p99 under load) does not shift the rest
+  // of its row out of line with the header.
+  std::vector<std::vector<std::string>> cells;  // per row (case, method), per column
+  std::vector<int> widths(columns.size(), 16);
   for (size_t c = 0; c < runs.cases.size(); ++c) {
     for (size_t m = 0; m < runs.methods.size(); ++m) {
-      std::fprintf(out, "%-4d %-20s", runs.cases[c], MethodLabel(runs.methods[m], runs.offline[m]).c_str());
-      for (const Column& column : columns) {
-        std::fprintf(out, " %16s", FormatInterval(interval(c, m, column), column.table_scale).c_str());
+      cells.emplace_back();
+      for (size_t k = 0; k < columns.size(); ++k) {
+        cells.back().push_back(FormatInterval(interval(c, m, columns[k]), columns[k].table_scale));
+        widths[k] = std::max({widths[k], static_cast<int>(cells.back().back().size()),
+                              static_cast<int>(std::strlen(columns[k].table_name))});
       }
+    }
+  }
+  std::fprintf(out, "%-4s %-20s", "case", "method");
+  for (size_t k = 0; k < columns.size(); ++k) std::fprintf(out, " %*s", widths[k], columns[k].table_name);
+  std::fprintf(out, " %8s %8s\n", "overruns", "resolves");
+  size_t row = 0;
+  for (size_t c = 0; c < runs.cases.size(); ++c) {
+    for (size_t m = 0; m < runs.methods.size(); ++m, ++row) {
+      std::fprintf(out, "%-4d %-20s", runs.cases[c], MethodLabel(runs.methods[m], runs.offline[m]).c_str());
+      for (size_t k = 0; k < columns.size(); ++k) std::fprintf(out, " %*s", widths[k], cells[row][k].c_str());
       std::fprintf(out, " %8d %8.1f\n", overruns(c, m), resolves(c, m));
     }
   }
@@ -478,6 +493,8 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
     std::fprintf(out, "%s\n", line.c_str());
   }
 }
+
+namespace {
 
 // Accuracy against lag on the paper cases: per case, mode and lag, the
 // position RMSE and the hidden-marker RMSE over `seeds` drives, mean and 95%

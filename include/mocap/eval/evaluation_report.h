@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <string>
 
+#include "mocap/eval/paper_cases.h"
+
 namespace mocap {
 
 struct EvaluationRequest {
@@ -56,5 +58,11 @@ struct EvaluationRequest {
 // *error; *exit_code is 2 for a bad request (flags), 1 for a failure of the run.
 bool RunEvaluation(const EvaluationRequest& request, std::FILE* out, int* exit_code,
                    std::string* error);
+
+// The paper table over many drives (--seeds above 1) as "table" (fixed-width
+// columns, each as wide as its widest cell) or "csv": each cell the mean and
+// 95% interval over the drives, then per case the lowest RMSE_pos and
+// hidden_RMSE and the methods tied with it.
+void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, std::FILE* out);
 
 }  // namespace mocap
