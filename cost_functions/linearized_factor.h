@@ -7,8 +7,8 @@
 // accepted point, so after a usable solve the copies are the linearisation at
 // the solution: the newest-state covariance and the next tick's
 // marginalization reuse them instead of evaluating every factor again. (After
-// a failed solve the smoother restores the warm start and evaluates the
-// copies again on use, Relinearize.) The Jacobians are kept with respect to
+// a failed solve the smoother restores the warm start and re-evaluates the
+// factors into the copies on use, Relinearize.) The Jacobians are kept with respect to
 // the ambient parameters, as Ceres asks for them; the window's linear system
 // maps the state blocks to their tangent. Asked again at the parameters of
 // its copies (the same bits), the factor answers from them (see Evaluate).

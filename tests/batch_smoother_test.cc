@@ -285,7 +285,11 @@ TEST(BatchSmootherTest, RefinedLayoutUndoesABadCalibration) {
     // The marker noise re-estimated between passes, under the refined layout
     // (with several chunks: each chunk's residuals under the layout it was
     // solved with), is what the true layout gives; held, the calibration
-    // error inflates it.
+    // error inflates it. (Even with the true layout it reads about 18 % above
+    // the simulated noise, a bias not examined here; a likely cause: the
+    // residuals are taken at the smoothed poses, which the motion prior holds
+    // off the per-frame fits, while the poses' degrees of freedom are
+    // subtracted as if each frame were fitted alone.)
     std::vector<Estimate> exact;
     BatchSummary exact_summary;
     config.batch.refine_layout = false;

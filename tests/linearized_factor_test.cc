@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include <ceres/sized_cost_function.h>
@@ -88,7 +89,7 @@ TEST(LinearizedFactorTest, AnswersFromItsCopiesOnlyAtTheirPoint) {
   ASSERT_EQ(f.num_residuals(), 2);
   ASSERT_EQ(f.parameter_block_sizes(), (std::vector<int32_t>{2, 1}));
   const Point x{{1.5, -2.0}, 0.25};
-  const Point y{{1.5, -2.0}, 0.25 + 1e-15};  // one bit or so away in b
+  const Point y{{1.5, -2.0}, std::nextafter(0.25, 1.0)};  // one bit away in b
 
   // Nothing kept yet: the factor is evaluated, with or without Jacobians.
   ExpectAnswer(Evaluate(f, x, false, false, /*residuals_only=*/true), Expected(x), false, false);

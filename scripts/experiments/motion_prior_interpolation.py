@@ -7,14 +7,20 @@ rigid body: the gap protocol of ../shared/data/REFERENCE.md with every marker
 of the body hidden, filled by
   - spline: the reference, a cubic spline through 10 frames either side;
   - wna:    the smoother of a white-noise-acceleration prior (constant velocity;
-            the batch smoother's prior today), the seen frames of
-            [s - history, s + L + 10) as observations;
+            the batch smoother's prior today), the frames of
+            [s - history, s + L + 10) where every marker of the body is seen
+            as observations (a frame with one marker hidden is left out whole);
   - wnj:    the same with a white-noise-jerk prior (constant acceleration).
 Each smoother is the exact least-squares solution of its prior and the
 observations; only the ratio lambda = q / sigma^2 (prior intensity over marker
 noise variance, sigma in metres) matters, and the table gives the RMSE at each
 lambda of a grid: the best of each row is what an intensity estimate can reach
-at most, not what it reaches.
+at most, not what it reaches. The last lines give a two-fold cross-validation
+over the windows: the prior and lambda best on the even windows fill the odd
+ones and the reverse (each window scored once, by a choice made without it),
+for each prior alone and for a choice between both. The same lambda grid serves
+both priors (their lambdas have different units, 1/s^3 and 1/s^5); a best
+lambda at the grid's edge is flagged.
 
 Input: a marker CSV (build/mocap_convert CAPTURE.c3d OUT.csv --markers=...).
 Needs python3-numpy and python3-scipy (Debian packages).
@@ -36,7 +42,7 @@ def read_marker_csv(path):
 
 
 def gap_starts(positions_m, seen, dt_s, gap_frames, rng, trials):
-    """The protocol's candidates (every marker seen over [s - 0.2 s, s + L + 10],
+    """The protocol's candidates (every marker seen over [s - 0.2 s, s + L + 10),
     mean marker speed over the gap above 0.2 m/s), `trials` drawn at random."""
     n = positions_m.shape[0]
     before = int(round(0.2 / dt_s))
@@ -81,7 +87,7 @@ def smooth(y, observed, order, dt_s, lam):
     for k in np.flatnonzero(observed):
         H[k * d, k * d] += 1.0
         b[k * d] += y[k]
-    H += 1e-12 * np.eye(n * d)  # the diffuse start
+    H += 1e-12 * np.eye(n * d)  # a ridge on every state, against round-off (the start is diffuse)
     return np.linalg.solve(H, b)[0::d]
 
 
@@ -134,8 +140,9 @@ def main():
     for name in ('wna', 'wnj'):
         values = [rmse_mm(squared[(name, lam)]) for lam in lambdas]
         best = int(np.argmin(values))
+        edge = '  (at the grid\'s edge)' if best in (0, len(lambdas) - 1) else ''
         print(f'{name:6s} ' + ' '.join(f'{v:8.2f}' for v in values) +
-              f'   best {values[best]:.2f} at {lambdas[best]:.0e}')
+              f'   best {values[best]:.2f} at {lambdas[best]:.0e}{edge}')
 
     # Two-fold cross-validation over the windows: the prior (and lambda) that
     # is best on the even windows fills the odd ones and the reverse, so the

@@ -434,8 +434,8 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
                "ticks solved over the whole window, per drive.\n",
                runs.seeds, first, last);
   // Every cell formatted first: a column is as wide as its widest cell (at
-  // least 16), so that a long cell (a p99 under load) does not shift the rest
-  // of its row out of line with the header.
+  // least 16; the methods at least 20), so that a long cell (a p99 under
+  // load) does not shift the rest of its row out of line with the header.
   std::vector<std::vector<std::string>> cells;  // per row (case, method), per column
   std::vector<int> widths(columns.size(), 16);
   for (size_t c = 0; c < runs.cases.size(); ++c) {
@@ -448,13 +448,18 @@ void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, s
       }
     }
   }
-  std::fprintf(out, "%-4s %-20s", "case", "method");
+  int method_width = 20;
+  for (size_t m = 0; m < runs.methods.size(); ++m) {
+    method_width = std::max(method_width, static_cast<int>(MethodLabel(runs.methods[m], runs.offline[m]).size()));
+  }
+  std::fprintf(out, "%-4s %-*s", "case", method_width, "method");
   for (size_t k = 0; k < columns.size(); ++k) std::fprintf(out, " %*s", widths[k], columns[k].table_name);
   std::fprintf(out, " %8s %8s\n", "overruns", "resolves");
   size_t row = 0;
   for (size_t c = 0; c < runs.cases.size(); ++c) {
     for (size_t m = 0; m < runs.methods.size(); ++m, ++row) {
-      std::fprintf(out, "%-4d %-20s", runs.cases[c], MethodLabel(runs.methods[m], runs.offline[m]).c_str());
+      std::fprintf(out, "%-4d %-*s", runs.cases[c], method_width,
+                   MethodLabel(runs.methods[m], runs.offline[m]).c_str());
       for (size_t k = 0; k < columns.size(); ++k) std::fprintf(out, " %*s", widths[k], cells[row][k].c_str());
       std::fprintf(out, " %8d %8.1f\n", overruns(c, m), resolves(c, m));
     }

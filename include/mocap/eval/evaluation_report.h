@@ -7,9 +7,9 @@
 #include <cstdio>
 #include <string>
 
-#include "mocap/eval/paper_cases.h"
-
 namespace mocap {
+
+struct PaperSeedRuns;  // paper_cases.h
 
 struct EvaluationRequest {
   std::string cases;        // "paper" or "1,2,5"; empty: real capture
