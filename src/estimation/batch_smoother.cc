@@ -737,6 +737,7 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, const BatchEstimat
 template class BatchSmoother<TruckModel>;
 template class BatchSmoother<UnicycleModel>;
 template class BatchSmoother<ConstantVelocity3dModel>;
+template class BatchSmoother<ConstantAcceleration3dModel>;
 
 namespace {
 
@@ -761,6 +762,10 @@ bool SmoothBatch(const Recording& recording, const EstimatorConfig& config, cons
                  const BatchEstimateSink& sink, std::string* error, const BatchProgress& progress,
                  BatchSummary* summary) {
   CHECK(sink && error != nullptr);
+  if (config.spatial && config.spatial_model == SpatialModelKind::kConstantAcceleration) {
+    return SmoothBatchWith<ConstantAcceleration3dModel>(recording, config, config.model_ca_3d, body, sink,
+                                                        error, progress, summary);
+  }
   if (config.spatial) {
     return SmoothBatchWith<ConstantVelocity3dModel>(recording, config, config.model_3d, body, sink, error,
                                                     progress, summary);

@@ -44,6 +44,11 @@ EkfOptions DefaultEkfOptions<ConstantVelocity3dModel>() {
   return options;
 }
 
+template <>
+EkfOptions DefaultEkfOptions<ConstantAcceleration3dModel>() {
+  return DefaultEkfOptions<ConstantVelocity3dModel>();
+}
+
 bool EkfOptions::IsValid(std::string* error) const {
   const bool positive = CheckAllPositive(
       {
@@ -525,5 +530,6 @@ Estimate EkfEstimator<Model>::Update(const std::vector<Frame>& frames, double ti
 template class EkfEstimator<TruckModel>;
 template class EkfEstimator<UnicycleModel>;
 template class EkfEstimator<ConstantVelocity3dModel>;
+template class EkfEstimator<ConstantAcceleration3dModel>;
 
 }  // namespace mocap

@@ -39,7 +39,49 @@ std::unique_ptr<Estimator> CreateFor(const EstimatorConfig& config, const EkfOpt
   return CreateWith<WindowSmoother<Model>>(config, window, model, body, error);
 }
 
+// "a, b, c or d".
+std::string JoinNames(const std::vector<std::string>& names) {
+  std::string text;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (i > 0) text += i + 1 == names.size() ? " or " : ", ";
+    text += names[i];
+  }
+  return text;
+}
+
 }  // namespace
+
+const std::vector<std::string>& ModelNames() {
+  static const std::vector<std::string> names = {
+      ToString(ProcessModelKind::kTruck), ToString(ProcessModelKind::kUnicycle),
+      ConstantVelocity3dModel::kName, ConstantAcceleration3dModel::kName};
+  return names;
+}
+
+bool SetModelByName(const std::string& name, EstimatorConfig* config, std::string* error) {
+  CHECK(config != nullptr && error != nullptr);
+  if (name == ConstantVelocity3dModel::kName || name == ConstantAcceleration3dModel::kName) {
+    config->spatial = true;
+    config->spatial_model = name == ConstantVelocity3dModel::kName
+                                ? SpatialModelKind::kConstantVelocity
+                                : SpatialModelKind::kConstantAcceleration;
+    return true;
+  }
+  std::string ignored;
+  if (ParseProcessModelKind(name, &config->model.kind, &ignored)) {
+    config->spatial = false;
+    return true;
+  }
+  *error = "unknown model '" + name + "' (expected " + JoinNames(ModelNames()) + ")";
+  return false;
+}
+
+std::string ModelName(const EstimatorConfig& config) {
+  if (!config.spatial) return ToString(config.model.kind);
+  return config.spatial_model == SpatialModelKind::kConstantAcceleration
+             ? ConstantAcceleration3dModel::kName
+             : ConstantVelocity3dModel::kName;
+}
 
 bool ParseFramesOption(const std::string& text, bool* newest_frame_only, std::string* error) {
   if (text != "all" && text != "newest") {
@@ -74,7 +116,9 @@ bool EstimatorConfig::IsValid(std::string* error) const {
       return false;
     }
   }
-  return spatial ? model_3d.IsValid(error) : model.IsValid(error);
+  if (!spatial) return model.IsValid(error);
+  return spatial_model == SpatialModelKind::kConstantAcceleration ? model_ca_3d.IsValid(error)
+                                                                  : model_3d.IsValid(error);
 }
 
 std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const RigidBody& body,
@@ -84,6 +128,10 @@ std::unique_ptr<Estimator> CreateEstimator(const EstimatorConfig& config, const 
   if (config.mode == "batch") {
     *error = "mode batch solves the whole capture at once (SmoothBatch), not tick by tick";
     return nullptr;
+  }
+  if (config.spatial && config.spatial_model == SpatialModelKind::kConstantAcceleration) {
+    return CreateFor<ConstantAcceleration3dModel>(config, config.ekf_3d, config.window_3d,
+                                                  config.model_ca_3d, body, error);
   }
   if (config.spatial) {
     return CreateFor<ConstantVelocity3dModel>(config, config.ekf_3d, config.window_3d,

@@ -268,6 +268,11 @@ WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>() {
   return options;
 }
 
+template <>
+WindowOptions DefaultWindowOptions<ConstantAcceleration3dModel>() {
+  return DefaultWindowOptions<ConstantVelocity3dModel>();
+}
+
 bool WindowOptions::IsValid(std::string* error) const {
   if (window_ticks < 2) {
     *error = "window_ticks must be >= 2, got " + std::to_string(window_ticks);
@@ -1558,5 +1563,6 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
 template class WindowSmoother<TruckModel>;
 template class WindowSmoother<UnicycleModel>;
 template class WindowSmoother<ConstantVelocity3dModel>;
+template class WindowSmoother<ConstantAcceleration3dModel>;
 
 }  // namespace mocap

@@ -638,11 +638,21 @@ bool RunPaperLagStudy(const EvaluationRequest& request, const std::vector<int>& 
 
 // ------------------------------------------------------------ real captures
 
-// Sets the estimator configuration to the spatial constant-velocity model.
-bool ConfigureSpatialModel(EstimatorConfig* config, std::string* error) {
-  config->spatial = true;
+}  // namespace
+
+bool SetRealCaptureModel(const std::string& model, EstimatorConfig* config,
+                         RigidBodyCalibrationOptions* calibration, std::string* error) {
+  if (!SetModelByName(model, config, error) ||
+      (!config->spatial && config->model.kind == ProcessModelKind::kTruck)) {
+    *error = "--model='" + model + "': expected unicycle, constant_velocity_3d or constant_acceleration_3d";
+    return false;
+  }
+  calibration->planar = !config->spatial;
+  if (config->spatial) calibration->align_x_with_motion = false;
   return config->IsValid(error);
 }
+
+namespace {
 
 // The estimator as a fill method: runs on the frames it is given (every frame a
 // tick) and fills each hidden sample with the estimate's marker of that frame.
@@ -803,16 +813,8 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     }
     RigidBody body;
     RigidBodyCalibrationOptions calibration;
-    if (model == "unicycle") {
-      config.model.kind = ProcessModelKind::kUnicycle;
-      calibration.planar = true;
-    } else if (model == "constant_velocity_3d") {
-      if (!ConfigureSpatialModel(&config, error)) return Fail(2, *error, exit_code, error);
-      calibration.planar = false;
-      calibration.align_x_with_motion = false;
-    } else {
-      return Fail(2, "--model='" + model + "': expected unicycle or constant_velocity_3d",
-                  exit_code, error);
+    if (!SetRealCaptureModel(model, &config, &calibration, error)) {
+      return Fail(2, *error, exit_code, error);
     }
     if (!RigidBody::Calibrate(body_recording, calibration, &body, error)) {
       return Fail(1, request.input + ": layout calibration: " + *error, exit_code, error);

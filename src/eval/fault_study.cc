@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "mocap/estimation/offline_run.h"
+#include "mocap/eval/evaluation_report.h"
 #include "mocap/eval/paper_cases.h"
 #include "mocap/io/recording_file.h"
 #include "mocap/sim/truck_simulator.h"
@@ -368,10 +369,6 @@ bool RunFaultStudyRequest(const FaultStudyRequest& request, std::FILE* out, int*
       return false;
     }
     const std::string model = request.model.empty() ? "constant_velocity_3d" : request.model;
-    if (model != "constant_velocity_3d" && model != "unicycle") {
-      *error = "--model='" + model + "': expected unicycle or constant_velocity_3d";
-      return false;
-    }
     *exit_code = 1;
     Recording recording;
     if (!ReadRecording(request.input, &recording, error)) return false;
@@ -392,13 +389,9 @@ bool RunFaultStudyRequest(const FaultStudyRequest& request, std::FILE* out, int*
     config.window.max_solve_ms = kOfflineBudgetMs;
     config.window_3d.max_solve_ms = kOfflineBudgetMs;
     RigidBodyCalibrationOptions calibration;
-    if (model == "unicycle") {
-      config.model.kind = ProcessModelKind::kUnicycle;
-      calibration.planar = true;
-    } else {
-      config.spatial = true;
-      calibration.planar = false;
-      calibration.align_x_with_motion = false;
+    if (!SetRealCaptureModel(model, &config, &calibration, error)) {
+      *exit_code = 2;
+      return false;
     }
     RigidBody body;
     if (!RigidBody::Calibrate(body_recording, calibration, &body, error)) {

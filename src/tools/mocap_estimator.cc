@@ -93,9 +93,10 @@ DEFINE_string(origin_weights, "", "the body point the estimators track, P = a M1
               "a,b,c: one weight per marker in the body's order, summing to 1 (the paper's P; default "
               "the layout's centroid); the truck model's kinematics hold at the rear axle");
 DEFINE_string(model, "truck", "process model: truck (the paper's; needs u_throttle,u_steering in "
-              "the input), unicycle (planar, control-free: x, y, yaw, v, w) or "
+              "the input), unicycle (planar, control-free: x, y, yaw, v, w), "
               "constant_velocity_3d (spatial bodies: position, orientation, linear and angular "
-              "velocity)");
+              "velocity; white-noise acceleration) or constant_acceleration_3d (the same with "
+              "linear and angular acceleration; white-noise jerk)");
 DEFINE_double(rate_hz, 10.0, "tick rate, Hz (the paper's 10; 0 = every frame); the newest frame "
               "of each tick is used; --output=*.c3d defaults to 0 (every frame filled) unless "
               "given");
@@ -156,7 +157,8 @@ int main(int argc, char** argv) {
       "tracks rigid bodies through a capture and writes one estimate per tick and body\n"
       "  mocap_estimator --mode=ekf --input=CAPTURE.c3d|.csv --output=ESTIMATES.csv|-\n"
       "                  [--body_prefix=NAME[,NAME...] | --markers=A,B,C[/D,E,F...] | --bodies=all]\n"
-      "                  [--model=truck|unicycle|constant_velocity_3d] [--rate_hz=10]\n"
+      "                  [--model=truck|unicycle|constant_velocity_3d|constant_acceleration_3d]\n"
+      "                  [--rate_hz=10]\n"
       "  mocap_estimator --input=CAPTURE.c3d --output=FILLED.c3d --model=constant_velocity_3d ...\n"
       "                  (gap-filled copy of the capture; one tick per frame unless --rate_hz)\n"
       "  mocap_estimator      (no arguments: the main job on the bundled data/truck_markers.csv)\n"
@@ -298,9 +300,8 @@ int main(int argc, char** argv) {
   if (config.mode != "ekf" && config.mode != "window" && !batch) {
     return Fail(mocap::kExitUsage, "--mode='" + FLAGS_mode + "': expected ekf, window or batch");
   }
-  config.spatial = FLAGS_model == "constant_velocity_3d";
-  if (!config.spatial && !mocap::ParseProcessModelKind(FLAGS_model, &config.model.kind, &error)) {
-    return Fail(mocap::kExitUsage, "--model: " + error + " (or constant_velocity_3d for spatial bodies)");
+  if (!mocap::SetModelByName(FLAGS_model, &config, &error)) {
+    return Fail(mocap::kExitUsage, "--model: " + error);
   }
   if (!std::isfinite(FLAGS_rate_hz) || FLAGS_rate_hz < 0.0) {
     return Fail(mocap::kExitUsage, "--rate_hz=" + std::to_string(FLAGS_rate_hz) + ": must be >= 0 (0 = every frame)");

@@ -32,8 +32,9 @@ DEFINE_string(format, "table", "output: table (aligned text) or csv (the method'
 DEFINE_string(plots, "", "folder to write SVG figures to (created if absent)");
 DEFINE_uint64(seed, 1, "seed of the simulated drives and of the random gap draw");
 DEFINE_string(path, "circle", "simulated drive: circle (the paper's), figure8 or random");
-DEFINE_string(model, "", "process model for --input: unicycle (planar ground vehicles) or "
-              "constant_velocity_3d (spatial bodies; default for --input)");
+DEFINE_string(model, "", "process model for --input: unicycle (planar ground vehicles), "
+              "constant_velocity_3d (spatial bodies; default for --input) or "
+              "constant_acceleration_3d (spatial, white-noise jerk)");
 DEFINE_string(gaps_s, "0.25,0.5,1,2", "--input: gap lengths, s");
 DEFINE_int32(max_trials, 60, "--input: gap windows drawn per (hidden count, gap length)");
 DEFINE_double(history_s, 2.0, "--input: seconds of capture before each gap given to every "

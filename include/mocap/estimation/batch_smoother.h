@@ -81,6 +81,7 @@
 #include "mocap/core/estimate.h"
 #include "mocap/core/recording.h"
 #include "mocap/estimation/window_smoother.h"  // RobustLossType
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/rigid_body.h"
 #include "mocap/model/state_model.h"
@@ -271,6 +272,7 @@ class BatchSmoother {
 extern template class BatchSmoother<TruckModel>;
 extern template class BatchSmoother<UnicycleModel>;
 extern template class BatchSmoother<ConstantVelocity3dModel>;
+extern template class BatchSmoother<ConstantAcceleration3dModel>;
 
 struct EstimatorConfig;
 

@@ -62,6 +62,7 @@
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
 #include "mocap/estimation/model_options.h"
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -118,6 +119,8 @@ template <>
 EkfOptions DefaultEkfOptions<UnicycleModel>();
 template <>
 EkfOptions DefaultEkfOptions<ConstantVelocity3dModel>();
+template <>
+EkfOptions DefaultEkfOptions<ConstantAcceleration3dModel>();  // the same as constant_velocity_3d's
 
 template <class Model>
 using EkfEstimatorOptions = ModelEstimatorOptions<EkfOptions, Model, &DefaultEkfOptions<Model>>;
@@ -239,5 +242,6 @@ using SpatialEkf = EkfEstimator<ConstantVelocity3dModel>;
 extern template class EkfEstimator<TruckModel>;
 extern template class EkfEstimator<UnicycleModel>;
 extern template class EkfEstimator<ConstantVelocity3dModel>;
+extern template class EkfEstimator<ConstantAcceleration3dModel>;
 
 }  // namespace mocap

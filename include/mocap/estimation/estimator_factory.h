@@ -5,16 +5,21 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/ekf.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/window_smoother.h"
+#include "mocap/model/constant_acceleration_3d.h"
 #include "mocap/model/constant_velocity_3d.h"
 #include "mocap/model/process_model.h"
 #include "mocap/model/rigid_body.h"
 
 namespace mocap {
+
+// The spatial models (--model=constant_velocity_3d | constant_acceleration_3d).
+enum class SpatialModelKind { kConstantVelocity, kConstantAcceleration };
 
 struct EstimatorConfig {
   // "ekf" (the paper's baseline), "window", or "batch" (offline, the whole
@@ -44,9 +49,13 @@ struct EstimatorConfig {
 
   EkfOptions ekf = DefaultEkfOptions<TruckModel>();  // planar models
   WindowOptions window = DefaultWindowOptions<TruckModel>();  // planar models
-  // --model=constant_velocity_3d: the spatial estimators (the planar `model` is then unused).
+  // A spatial model (--model=constant_velocity_3d or constant_acceleration_3d,
+  // spatial_model): the spatial estimators (the planar `model` is then
+  // unused). Both spatial models share the options ekf_3d and window_3d.
   bool spatial = false;
+  SpatialModelKind spatial_model = SpatialModelKind::kConstantVelocity;
   ConstantVelocity3dOptions model_3d;
+  ConstantAcceleration3dOptions model_ca_3d;
   EkfOptions ekf_3d = DefaultEkfOptions<ConstantVelocity3dModel>();
   WindowOptions window_3d = DefaultWindowOptions<ConstantVelocity3dModel>();
   // --mode=batch, every model (its marker_noise_stddev_m is overwritten as above).
@@ -54,6 +63,15 @@ struct EstimatorConfig {
 
   bool IsValid(std::string* error) const;
 };
+
+// The --model names, in help order: truck, unicycle, constant_velocity_3d,
+// constant_acceleration_3d.
+const std::vector<std::string>& ModelNames();
+// Sets config's model (spatial, spatial_model, model.kind) from a --model
+// name; false with *error (naming the accepted ones) for another.
+bool SetModelByName(const std::string& name, EstimatorConfig* config, std::string* error);
+// The --model name of config's model.
+std::string ModelName(const EstimatorConfig& config);
 
 // The --frames value: "newest" (*newest_frame_only true) or "all" (false);
 // anything else false with *error.

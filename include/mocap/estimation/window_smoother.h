@@ -42,6 +42,7 @@
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
 #include "mocap/estimation/model_options.h"
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/control_history.h"
 #include "mocap/model/rigid_body.h"
@@ -243,6 +244,8 @@ template <>
 WindowOptions DefaultWindowOptions<UnicycleModel>();
 template <>
 WindowOptions DefaultWindowOptions<ConstantVelocity3dModel>();
+template <>
+WindowOptions DefaultWindowOptions<ConstantAcceleration3dModel>();  // constant_velocity_3d's
 
 template <class Model>
 using WindowSmootherOptions =
@@ -467,5 +470,6 @@ using SpatialWindowSmoother = WindowSmoother<ConstantVelocity3dModel>;
 extern template class WindowSmoother<TruckModel>;
 extern template class WindowSmoother<UnicycleModel>;
 extern template class WindowSmoother<ConstantVelocity3dModel>;
+extern template class WindowSmoother<ConstantAcceleration3dModel>;
 
 }  // namespace mocap

@@ -10,6 +10,8 @@
 namespace mocap {
 
 struct PaperSeedRuns;  // paper_cases.h
+struct EstimatorConfig;  // estimator_factory.h
+struct RigidBodyCalibrationOptions;  // rigid_body.h
 
 struct EvaluationRequest {
   std::string cases;        // "paper" or "1,2,5"; empty: real capture
@@ -64,5 +66,11 @@ bool RunEvaluation(const EvaluationRequest& request, std::FILE* out, int* exit_c
 // 95% interval over the drives, then per case the lowest RMSE_pos and
 // hidden_RMSE and the methods tied with it.
 void PrintPaperSeedTable(const PaperSeedRuns& runs, const std::string& format, std::FILE* out);
+
+// The real-capture protocol's --model (unicycle or a spatial model; the truck
+// needs controls a capture does not have) on config, and the layout
+// calibration it needs (planar or not); false with *error naming --model.
+bool SetRealCaptureModel(const std::string& model, EstimatorConfig* config,
+                         RigidBodyCalibrationOptions* calibration, std::string* error);
 
 }  // namespace mocap

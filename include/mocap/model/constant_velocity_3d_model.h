@@ -1,5 +1,6 @@
 // The spatial rigid body as a state model (state_model.h), the
-// constant_velocity_3d kinematics of constant_velocity_3d.h.
+// constant_velocity_3d kinematics of constant_velocity_3d.h. The manifold, the
+// marker map and the pose fits are SpatialModelBase's (spatial_model_base.h).
 //
 // State, one block of 13 parameters:
 //   [0, 3)   p  position_world_m
@@ -30,67 +31,20 @@
 
 #include "mocap/model/constant_velocity_3d.h"
 #include "mocap/model/control_history.h"
-#include "mocap/model/spatial_pose_fit.h"
+#include "mocap/model/spatial_model_base.h"
 #include "mocap/model/state_model.h"
 
 namespace mocap {
 
-struct ConstantVelocity3dModel {
+struct ConstantVelocity3dModel : SpatialModelBase<13> {
   using Options = ConstantVelocity3dOptions;
   static constexpr const char* kName = "constant_velocity_3d";
-  static constexpr int kStateSize = 13;
-  static constexpr int kTangentSize = kErrorStateSize;
-  static constexpr int kPoseTangentSize = 6;
-  static constexpr int kMarkerDim = 3;
-  static constexpr int kMinMarkersForFit = 3;
-  static constexpr int kParamSize = 0;
-  static constexpr bool kEuclideanChart = false;
+  static_assert(kTangentSize == kErrorStateSize, "the tangent is the EKF's error state");
   // The factors of the spatial window call the Jacobians below: automatic
   // differentiation of the 26-parameter process residual dominated the tick.
   static constexpr bool kAnalyticJacobians = true;
-  // Offsets into the state block.
-  enum StateIndex : int { kP = 0, kQ = 3, kV = 7, kW = 10 };
-  struct StepInput {};
-
-  template <typename T>
-  static void Plus(const T* x, const T* delta, T* x_plus_delta) {
-    const Eigen::Map<const Eigen::Quaternion<T>> q(x + kQ);
-    const Eigen::Matrix<T, 3, 1> dtheta(delta[kErrRotation], delta[kErrRotation + 1],
-                                        delta[kErrRotation + 2]);
-    const Eigen::Quaternion<T> q_plus = q * QuaternionExp(dtheta);
-    for (int a = 0; a < 3; ++a) {
-      x_plus_delta[kP + a] = x[kP + a] + delta[kErrPosition + a];
-      x_plus_delta[kV + a] = x[kV + a] + delta[kErrVelocity + a];
-      x_plus_delta[kW + a] = x[kW + a] + delta[kErrAngularVelocity + a];
-    }
-    Eigen::Map<Eigen::Quaternion<T>> q_out(x_plus_delta + kQ);
-    q_out = q_plus;
-  }
-  template <typename T>
-  static void Minus(const T* y, const T* x, T* y_minus_x) {
-    const Eigen::Map<const Eigen::Quaternion<T>> qy(y + kQ);
-    const Eigen::Map<const Eigen::Quaternion<T>> qx(x + kQ);
-    const Eigen::Matrix<T, 3, 1> dtheta = QuaternionLog(Eigen::Quaternion<T>(qx.conjugate() * qy));
-    for (int a = 0; a < 3; ++a) {
-      y_minus_x[kErrPosition + a] = y[kP + a] - x[kP + a];
-      y_minus_x[kErrRotation + a] = dtheta[a];
-      y_minus_x[kErrVelocity + a] = y[kV + a] - x[kV + a];
-      y_minus_x[kErrAngularVelocity + a] = y[kW + a] - x[kW + a];
-    }
-  }
-
-  // marker_world = R(q) marker_body + p.
-  template <typename T>
-  static void MarkerWorld(const T* x, const T* marker_body_m, T* marker_world_m) {
-    const Eigen::Map<const Eigen::Quaternion<T>> q(x + kQ);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> p(x + kP);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> l(marker_body_m);
-    Eigen::Map<Eigen::Matrix<T, 3, 1>> out(marker_world_m);
-    out = q * l + p;
-  }
-
-  static StepInput InputAt(const ControlHistory&, const Options&, double) { return {}; }
-  static double ControlHorizonS(const Options&) { return 0.0; }
+  // Offset of the angular velocity in the state block (kP, kQ, kV: the base's).
+  static constexpr int kW = 10;
 
   template <typename T>
   static void ProcessError(const T* x0, const T* x1, const T* /*params*/, const StepInput&,
@@ -113,17 +67,6 @@ struct ConstantVelocity3dModel {
     std::copy(out, out + kStateSize, next);
   }
 
-  // The estimators' default prior of a first state: a rigid fit of >= 3
-  // markers gives the pose to about 2 mm and 0.02 rad; a body at rest or in
-  // motion (a head, a limb) turns at up to a few rad/s.
-  static InitialUncertainty DefaultInitialUncertainty() {
-    InitialUncertainty u;
-    u.position_m = 0.002;
-    u.rotation_rad = 0.02;
-    u.velocity_mps = 1.0;
-    u.angular_velocity_radps = 3.0;
-    return u;
-  }
   static Eigen::Matrix<double, kTangentSize, 1> InitialStddev(const InitialUncertainty& u) {
     Eigen::Matrix<double, kTangentSize, 1> stddev;
     stddev.segment<3>(kErrPosition).setConstant(u.position_m);
@@ -131,51 +74,6 @@ struct ConstantVelocity3dModel {
     stddev.segment<3>(kErrVelocity).setConstant(u.velocity_mps);
     stddev.segment<3>(kErrAngularVelocity).setConstant(u.angular_velocity_radps);
     return stddev;
-  }
-
-  static bool FitPose(const RigidBody& body, const Frame& frame, double* x, double* rms_m,
-                      std::string* error) {
-    Eigen::Vector3d p;
-    Eigen::Quaterniond q;
-    if (!FitSpatialPose(body, frame, &p, &q, rms_m, error)) return false;
-    std::fill(x, x + kStateSize, 0.0);
-    Eigen::Map<Eigen::Vector3d> p_out(x + kP);
-    p_out = p;
-    Eigen::Map<Eigen::Quaterniond> q_out(x + kQ);
-    q_out = q.normalized();
-    return true;
-  }
-  // Two or more seen markers on one line (FitPose refuses them): the pose
-  // nearest the predicted one in x that puts the line of their layout points
-  // onto the seen line (AlignSpatialPoseToSeenLine); the rotation about the
-  // line, kept from x, is *kept_rotation (its unit direction, body frame).
-  static bool AlignPoseToSeenMarkers(const RigidBody& body, const Frame& frame, double* x,
-                                     KeptRotation<3>* kept_rotation, double* rms_m,
-                                     std::string* error) {
-    Eigen::Vector3d p, axis;
-    Eigen::Quaterniond q;
-    if (!AlignSpatialPoseToSeenLine(body, frame, Eigen::Map<const Eigen::Quaterniond>(x + kQ), &p,
-                                    &q, rms_m, error, &axis)) {
-      return false;
-    }
-    Eigen::Map<Eigen::Vector3d>(x + kP) = p;
-    Eigen::Map<Eigen::Quaterniond>(x + kQ) = q.normalized();
-    *kept_rotation = axis;
-    return true;
-  }
-  static void SetPose(const double* from, double* to) { std::copy(from, from + kV, to); }
-  static double PositionDistanceM(const double* a, const double* b) {
-    return (Eigen::Map<const Eigen::Vector3d>(a + kP) - Eigen::Map<const Eigen::Vector3d>(b + kP))
-        .norm();
-  }
-  static void FillPose(const double* x, const double* /*params*/, const StepInput&,
-                       Eigen::Vector3d* position_world_m, double* yaw_rad,
-                       Eigen::Quaterniond* q_world_body, Eigen::Vector3d* velocity_world_mps) {
-    *position_world_m = Eigen::Map<const Eigen::Vector3d>(x + kP);
-    *q_world_body = Eigen::Map<const Eigen::Quaterniond>(x + kQ).normalized();
-    const Eigen::Matrix3d R = q_world_body->toRotationMatrix();
-    *yaw_rad = std::atan2(R(1, 0), R(0, 0));
-    *velocity_world_mps = Eigen::Map<const Eigen::Vector3d>(x + kV);
   }
 
   // ---- Jacobians (kAnalyticJacobians), with respect to the ambient parameters,

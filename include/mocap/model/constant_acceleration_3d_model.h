@@ -1,0 +1,106 @@
+// The spatial rigid body with white-noise jerk as a state model
+// (state_model.h): the constant_acceleration_3d kinematics of
+// constant_acceleration_3d.h on SpatialModelBase's manifold, marker map and
+// pose fits (spatial_model_base.h).
+//
+// State, one block of 19 parameters:
+//   [0, 3)   p      position_world_m
+//   [3, 7)   q      q_world_body, Eigen storage order (x, y, z, w)
+//   [7, 10)  v      velocity_world_mps
+//   [10, 13) w      angular_velocity_body_radps
+//   [13, 16) a      acceleration_world_mps2
+//   [16, 19) alpha  angular_acceleration_body_radps2
+// Tangent, 18 (ConstantAcceleration3dTangentIndex): dp, dtheta, dv, dw, da,
+// dalpha (SpatialModelBase's Plus and Minus).
+//
+// Process residual of a step k -> k+1 (dt): Minus(x1, Predict(x0)) with the
+// mean step of constant_acceleration_3d.h, in tangent order; its covariance
+// ConstantAcceleration3dProcessNoise. The factors differentiate it with Jets
+// (no analytic Jacobians: the model serves the offline batch first, where the
+// 38-parameter residual's automatic derivative is affordable).
+#pragma once
+
+#include <algorithm>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "mocap/model/constant_acceleration_3d.h"
+#include "mocap/model/constant_velocity_3d.h"  // QuaternionExp
+#include "mocap/model/spatial_model_base.h"
+#include "mocap/model/state_model.h"
+
+namespace mocap {
+
+struct ConstantAcceleration3dModel : SpatialModelBase<19> {
+  using Options = ConstantAcceleration3dOptions;
+  static constexpr const char* kName = "constant_acceleration_3d";
+  static_assert(kTangentSize == kCaTangentSize, "the tangent of constant_acceleration_3d.h");
+  static constexpr bool kAnalyticJacobians = false;
+  // Offsets in the state block of the angular velocity and the accelerations
+  // (kP, kQ, kV: the base's).
+  static constexpr int kW = 10;
+  static constexpr int kA = 13;
+  static constexpr int kAlpha = 16;
+  // The prior of a first state's accelerations (InitialUncertainty has none):
+  // a pose fit says nothing of them; a limb or head accelerates at up to a
+  // few g and tens of rad/s^2.
+  static constexpr double kInitialAccelerationStddevMps2 = 30.0;
+  static constexpr double kInitialAngularAccelerationStddevRadps2 = 100.0;
+
+  // The mean step of constant_acceleration_3d.h (out may alias x).
+  template <typename T>
+  static void Step(const T* x, double dt_s, T* out) {
+    using Vector3 = Eigen::Matrix<T, 3, 1>;
+    const T dt(dt_s);
+    const T half_dt2(0.5 * dt_s * dt_s);
+    const Eigen::Map<const Vector3> p(x + kP), v(x + kV), w(x + kW), a(x + kA), alpha(x + kAlpha);
+    const Eigen::Map<const Eigen::Quaternion<T>> q(x + kQ);
+    const Vector3 rotation_vector = w * dt + alpha * half_dt2;
+    const Eigen::Quaternion<T> q_next = q * QuaternionExp(rotation_vector);
+    // Through temporaries: out may alias x.
+    const Vector3 p_next = p + v * dt + a * half_dt2;
+    const Vector3 v_next = v + a * dt;
+    const Vector3 w_next = w + alpha * dt;
+    const Vector3 a_next = a;
+    const Vector3 alpha_next = alpha;
+    Eigen::Map<Vector3>(out + kP) = p_next;
+    Eigen::Map<Eigen::Quaternion<T>>(out + kQ) = q_next;
+    Eigen::Map<Vector3>(out + kV) = v_next;
+    Eigen::Map<Vector3>(out + kW) = w_next;
+    Eigen::Map<Vector3>(out + kA) = a_next;
+    Eigen::Map<Vector3>(out + kAlpha) = alpha_next;
+  }
+
+  template <typename T>
+  static void ProcessError(const T* x0, const T* x1, const T* /*params*/, const StepInput&,
+                           double dt_s, T* error) {
+    T predicted[kStateSize];
+    Step(x0, dt_s, predicted);
+    Minus(x1, predicted, error);
+  }
+  static Eigen::Matrix<double, kTangentSize, kTangentSize> ProcessCovariance(const Options& options,
+                                                                             double dt_s) {
+    return ConstantAcceleration3dProcessNoise(options, dt_s);
+  }
+  static void Predict(const double* x, const double* /*params*/, const StepInput&, double dt_s,
+                      double* next) {
+    double out[kStateSize];
+    Step(x, dt_s, out);
+    Eigen::Map<Eigen::Quaterniond>(out + kQ).normalize();
+    std::copy(out, out + kStateSize, next);
+  }
+
+  static Eigen::Matrix<double, kTangentSize, 1> InitialStddev(const InitialUncertainty& u) {
+    Eigen::Matrix<double, kTangentSize, 1> stddev;
+    stddev.segment<3>(kCaPosition).setConstant(u.position_m);
+    stddev.segment<3>(kCaRotation).setConstant(u.rotation_rad);
+    stddev.segment<3>(kCaVelocity).setConstant(u.velocity_mps);
+    stddev.segment<3>(kCaAngularVelocity).setConstant(u.angular_velocity_radps);
+    stddev.segment<3>(kCaAcceleration).setConstant(kInitialAccelerationStddevMps2);
+    stddev.segment<3>(kCaAngularAcceleration).setConstant(kInitialAngularAccelerationStddevRadps2);
+    return stddev;
+  }
+};
+
+}  // namespace mocap
