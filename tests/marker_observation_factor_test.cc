@@ -14,6 +14,7 @@
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "factor_test_util.h"
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/tangent_linearization.h"
 #include "mocap/model/truck_model.h"
@@ -115,7 +116,8 @@ TEST(MarkerObservationFactorTest, UnicycleStateBlockIgnoresSpeeds) {
 
 template <class Model>
 class MarkerObservationAllModelsTest : public ::testing::Test {};
-using AllModels = ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel>;
+using AllModels =
+    ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel, ConstantAcceleration3dModel>;
 TYPED_TEST_SUITE(MarkerObservationAllModelsTest, AllModels);
 
 TYPED_TEST(MarkerObservationAllModelsTest, ValueAgainstHandMarkerMapAndGradients) {

@@ -15,6 +15,7 @@
 #include "cost_functions/state_manifold.h"
 #include "cost_functions/whitening.h"
 #include "factor_test_util.h"
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/truck_model.h"
 #include "mocap/model/unicycle_model.h"
@@ -313,7 +314,8 @@ std::vector<double> RandomState(std::mt19937* rng) {
 
 template <class Model>
 class ProcessFactorAllModelsTest : public ::testing::Test {};
-using AllModels = ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel>;
+using AllModels =
+    ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel, ConstantAcceleration3dModel>;
 TYPED_TEST_SUITE(ProcessFactorAllModelsTest, AllModels);
 
 TYPED_TEST(ProcessFactorAllModelsTest, LayoutValuesAndGradients) {

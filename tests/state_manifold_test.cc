@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mocap/model/constant_acceleration_3d_model.h"
 #include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/model/truck_model.h"
 #include "mocap/model/unicycle_model.h"
@@ -127,7 +128,8 @@ TangentVector<Model> RandomDelta(std::mt19937* rng) {
 
 template <class Model>
 class StateManifoldAllModelsTest : public ::testing::Test {};
-using AllModels = ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel>;
+using AllModels =
+    ::testing::Types<TruckModel, UnicycleModel, ConstantVelocity3dModel, ConstantAcceleration3dModel>;
 TYPED_TEST_SUITE(StateManifoldAllModelsTest, AllModels);
 
 TYPED_TEST(StateManifoldAllModelsTest, MinusInvertsPlus) {

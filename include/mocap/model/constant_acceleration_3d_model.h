@@ -15,9 +15,7 @@
 //
 // Process residual of a step k -> k+1 (dt): Minus(x1, Predict(x0)) with the
 // mean step of constant_acceleration_3d.h, in tangent order; its covariance
-// ConstantAcceleration3dProcessNoise. The factors differentiate it with Jets
-// (no analytic Jacobians: the model serves the offline batch first, where the
-// 38-parameter residual's automatic derivative is affordable).
+// ConstantAcceleration3dProcessNoise; its Jacobians ProcessErrorWithJacobians.
 #pragma once
 
 #include <algorithm>
@@ -36,7 +34,10 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
   using Options = ConstantAcceleration3dOptions;
   static constexpr const char* kName = "constant_acceleration_3d";
   static_assert(kTangentSize == kCaTangentSize, "the tangent of constant_acceleration_3d.h");
-  static constexpr bool kAnalyticJacobians = false;
+  // The factors call ProcessErrorWithJacobians and the base's marker and
+  // manifold Jacobians (automatic differentiation of the 38-parameter process
+  // residual made its batch 6 times slower than constant_velocity_3d's).
+  static constexpr bool kAnalyticJacobians = true;
   // Offsets in the state block of the angular velocity and the accelerations
   // (kP, kQ, kV: the base's).
   static constexpr int kW = 10;
@@ -78,6 +79,59 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
     T predicted[kStateSize];
     Step(x0, dt_s, predicted);
     Minus(x1, predicted, error);
+  }
+  // ProcessError and its Jacobians J0, J1 (18 x 19 each). Every component but
+  // e_theta is linear in the states:
+  //   e_p = p1 - p0 - v0 dt - a0 dt^2/2,  e_v = v1 - v0 - a0 dt,
+  //   e_w = w1 - w0 - alpha0 dt,  e_a = a1 - a0,  e_alpha = alpha1 - alpha0;
+  // e_theta and its Jacobians with respect to q0, q1 and the step's rotation
+  // vector phi = w0 dt + alpha0 dt^2/2 are RotationErrorWithJacobians'
+  // (spatial_model_base.h), chained through d phi / d w0 = dt I and
+  // d phi / d alpha0 = dt^2/2 I.
+  static void ProcessErrorWithJacobians(const double* x0, const double* x1, const StepInput&,
+                                        double dt_s, double* error, double* jacobian_0,
+                                        double* jacobian_1) {
+    const double half_dt2 = 0.5 * dt_s * dt_s;
+    const Eigen::Map<const Eigen::Vector3d> w0(x0 + kW), alpha0(x0 + kAlpha);
+    const bool jacobians = jacobian_0 != nullptr || jacobian_1 != nullptr;
+    const RotationError rotation =
+        RotationErrorWithJacobians(x0, x1, w0 * dt_s + alpha0 * half_dt2, jacobians);
+    for (int i = 0; i < 3; ++i) {
+      error[kCaPosition + i] = x1[kP + i] - x0[kP + i] - x0[kV + i] * dt_s - x0[kA + i] * half_dt2;
+      error[kCaRotation + i] = rotation.e_theta[i];
+      error[kCaVelocity + i] = x1[kV + i] - x0[kV + i] - x0[kA + i] * dt_s;
+      error[kCaAngularVelocity + i] = x1[kW + i] - x0[kW + i] - x0[kAlpha + i] * dt_s;
+      error[kCaAcceleration + i] = x1[kA + i] - x0[kA + i];
+      error[kCaAngularAcceleration + i] = x1[kAlpha + i] - x0[kAlpha + i];
+    }
+    using Jacobian = Eigen::Map<Eigen::Matrix<double, kTangentSize, kStateSize, Eigen::RowMajor>>;
+    const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+    if (jacobian_0 != nullptr) {
+      Jacobian j(jacobian_0);
+      j.setZero();
+      j.block<3, 3>(kCaPosition, kP) = -I;
+      j.block<3, 3>(kCaPosition, kV) = -dt_s * I;
+      j.block<3, 3>(kCaPosition, kA) = -half_dt2 * I;
+      j.block<3, 4>(kCaRotation, kQ) = rotation.d_q0;
+      j.block<3, 3>(kCaRotation, kW) = rotation.d_rotation_vector * dt_s;
+      j.block<3, 3>(kCaRotation, kAlpha) = rotation.d_rotation_vector * half_dt2;
+      j.block<3, 3>(kCaVelocity, kV) = -I;
+      j.block<3, 3>(kCaVelocity, kA) = -dt_s * I;
+      j.block<3, 3>(kCaAngularVelocity, kW) = -I;
+      j.block<3, 3>(kCaAngularVelocity, kAlpha) = -dt_s * I;
+      j.block<3, 3>(kCaAcceleration, kA) = -I;
+      j.block<3, 3>(kCaAngularAcceleration, kAlpha) = -I;
+    }
+    if (jacobian_1 != nullptr) {
+      Jacobian j(jacobian_1);
+      j.setZero();
+      j.block<3, 3>(kCaPosition, kP) = I;
+      j.block<3, 4>(kCaRotation, kQ) = rotation.d_q1;
+      j.block<3, 3>(kCaVelocity, kV) = I;
+      j.block<3, 3>(kCaAngularVelocity, kW) = I;
+      j.block<3, 3>(kCaAcceleration, kA) = I;
+      j.block<3, 3>(kCaAngularAcceleration, kAlpha) = I;
+    }
   }
   static Eigen::Matrix<double, kTangentSize, kTangentSize> ProcessCovariance(const Options& options,
                                                                              double dt_s) {
