@@ -20,6 +20,8 @@
 //   1  --mode=ekf --smooth (the two-filter EKF smoother; the yardstick)
 //   2  --mode=window --smooth (the two-filter window smoother; Vicon only, it
 //      costs a window solve per frame and direction)
+//   3  --mode=batch --model=constant_acceleration_3d (the batch with the
+//      white-noise-jerk prior; every other method runs constant_velocity_3d)
 // process:
 //   0  in this process: RunTrackingJob (the library function the tool's main
 //      calls) with the options the tool's flags give; the file is read inside
@@ -102,7 +104,7 @@ namespace {
 #endif
 
 constexpr int kCaptureVicon = 0;
-enum MethodArg : int { kMethodBatch = 0, kMethodEkfSmooth = 1, kMethodWindowSmooth = 2 };
+enum MethodArg : int { kMethodBatch = 0, kMethodEkfSmooth = 1, kMethodWindowSmooth = 2, kMethodBatchJerk = 3 };
 enum ProcessArg : int { kInProcess = 0, kChildProcess = 1 };
 
 constexpr int kSimBodies = 4;
@@ -248,6 +250,8 @@ std::vector<std::string> ModeFlags(int method) {
   switch (method) {
     case kMethodBatch:
       return {"--mode=batch"};
+    case kMethodBatchJerk:
+      return {"--mode=batch", "--model=constant_acceleration_3d"};
     case kMethodEkfSmooth:
       return {"--mode=ekf", "--smooth"};
     default:
@@ -259,6 +263,8 @@ const char* MethodName(int method) {
   switch (method) {
     case kMethodBatch:
       return "batch";
+    case kMethodBatchJerk:
+      return "batch_jerk";
     case kMethodEkfSmooth:
       return "ekf_smooth";
     default:
@@ -274,11 +280,13 @@ TrackingJobOptions JobOptions(const CaptureInput& input, int method, const std::
                               FILE* log) {
   TrackingJobOptions job;
   EstimatorConfig& config = job.config;
-  config.mode = method == kMethodBatch ? "batch" : method == kMethodEkfSmooth ? "ekf" : "window";
+  const bool batch = method == kMethodBatch || method == kMethodBatchJerk;
+  config.mode = batch ? "batch" : method == kMethodEkfSmooth ? "ekf" : "window";
   config.rate_hz = 0.0;
   config.spatial = true;
-  job.smooth = method != kMethodBatch;
-  job.model_name = "constant_velocity_3d";
+  if (method == kMethodBatchJerk) config.spatial_model = SpatialModelKind::kConstantAcceleration;
+  job.smooth = !batch;
+  job.model_name = ModelName(config);
   job.input = input.path;
   job.output = output;
   job.selection = input.selection;
@@ -391,8 +399,8 @@ void BM_BatchSmoothCapture(benchmark::State& state) {
   const std::string output_path = TempPath("filled_" + tag + ".c3d");
   const std::string log_path = TempPath("log_" + tag + ".txt");
   const std::string result_path = TempPath("rusage_" + tag + ".txt");
-  std::vector<std::string> args = {"--model=constant_velocity_3d", "--input=" + input.path,
-                                   "--output=" + output_path};
+  std::vector<std::string> args = {"--input=" + input.path, "--output=" + output_path};
+  if (method != kMethodBatchJerk) args.push_back("--model=constant_velocity_3d");
   for (const std::string& flag : ModeFlags(method)) args.push_back(flag);
   for (const std::string& flag : input.selection_flags) args.push_back(flag);
 
@@ -446,7 +454,7 @@ void BM_BatchSmoothCapture(benchmark::State& state) {
     state.counters["peak_rss_mb"] = ReadProcStatusMiB("VmHWM");
     state.counters["rss_growth_mb"] = ReadProcStatusMiB("VmRSS") - rss_before_mib;
     state.counters["read_ms"] = read_ms;
-    if (method == kMethodBatch) state.counters["solve_s"] = solve_s;
+    if (method == kMethodBatch || method == kMethodBatchJerk) state.counters["solve_s"] = solve_s;
     state.counters["filled"] = filled;
   } else {
     state.counters["peak_rss_mb"] = peak_rss_bytes / kMiB;
@@ -466,6 +474,7 @@ BENCHMARK(BM_BatchSmoothCapture)
     ->Args({kCaptureVicon, kMethodBatch, kChildProcess})
     ->Args({kCaptureVicon, kMethodEkfSmooth, kChildProcess})
     ->Args({kCaptureVicon, kMethodWindowSmooth, kChildProcess})
+    ->Args({kCaptureVicon, kMethodBatchJerk, kChildProcess})
     ->Iterations(5)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
@@ -475,6 +484,7 @@ BENCHMARK(BM_BatchSmoothCapture)
 BENCHMARK(BM_BatchSmoothCapture)
     ->ArgNames({"capture", "method", "process"})
     ->Args({1, kMethodBatch, kChildProcess})
+    ->Args({1, kMethodBatchJerk, kChildProcess})
     ->Args({10, kMethodBatch, kChildProcess})
     ->Args({10, kMethodEkfSmooth, kChildProcess})
     ->Iterations(1)

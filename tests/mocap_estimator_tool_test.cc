@@ -494,6 +494,26 @@ TEST_F(MultiBodyToolTest, BatchIsTheDefaultGapFillAndBeatsTheTwoFilterSmoother) 
   EXPECT_LT(batch_rms_m, smoothed_rms_m) << "batch " << batch_rms_m << " m, two-filter " << smoothed_rms_m << " m";
 }
 
+// --model=constant_acceleration_3d reaches the gap fill: every missing sample
+// of A filled within the fill bounds by the batch with the jerk prior, and
+// the summary names the model; an unknown model is refused with the names.
+TEST_F(MultiBodyToolTest, ConstantAccelerationModelFillsTheGaps) {
+  const std::string jerk = Estimator() + " --model=constant_acceleration_3d --marker_noise_m=" +
+                           std::to_string(mocap::testing_util::kNoiseStddevM);
+  std::string log;
+  mocap::testing_util::FillErrors errors;
+  const double rms_m = FilledRmsM(jerk, dir_ + "/tool_filled_jerk.c3d", &log, &errors);
+  EXPECT_NE(log.find("mode batch"), std::string::npos) << log;
+  EXPECT_NE(log.find("model constant_acceleration_3d"), std::string::npos) << log;
+  EXPECT_TRUE(errors.WithinBounds());
+  EXPECT_LT(rms_m, 0.005);
+  EXPECT_EQ(RunCapture(Estimator() + " --model=constant_jerk_3d --input=" + two_bodies_, &log), 2);
+  EXPECT_NE(log.find("--model: unknown model 'constant_jerk_3d' (expected truck, unicycle, constant_velocity_3d "
+                     "or constant_acceleration_3d)"),
+            std::string::npos)
+      << log;
+}
+
 // --mode=batch: offline input only, one estimate per frame, flags in range.
 TEST_F(MultiBodyToolTest, BatchRefusesLiveInputAndFlagsOutOfRange) {
   const std::string batch = Estimator() + " --model=constant_velocity_3d --mode=batch --body_prefix=A";
