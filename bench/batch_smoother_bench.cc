@@ -1,5 +1,6 @@
 // BM_BatchSmoothCapture/capture/method/process: the wall time of what
 // `mocap_estimator --mode=batch --model=constant_velocity_3d --output=FILLED.c3d`
+// (or constant_acceleration_3d, method 3)
 // does for one capture file (issue 15, "Speed": the 5.8 s Vicon capture, body
 // boite, within 2 s; a simulated 10-minute 100 Hz capture of 4 bodies of 4
 // markers within 60 s on the 2-core machine, with bounded memory).
@@ -251,7 +252,7 @@ std::vector<std::string> ModeFlags(int method) {
     case kMethodBatch:
       return {"--mode=batch"};
     case kMethodBatchJerk:
-      return {"--mode=batch", "--model=constant_acceleration_3d"};
+      return {"--mode=batch"};
     case kMethodEkfSmooth:
       return {"--mode=ekf", "--smooth"};
     default:
@@ -273,7 +274,8 @@ const char* MethodName(int method) {
 }
 
 // The options mocap_estimator's main makes of
-//   --model=constant_velocity_3d <ModelFlags> <selection> --input=IN --output=OUT.c3d
+//   --model=constant_velocity_3d (constant_acceleration_3d for method 3) <ModelFlags>
+//   <selection> --input=IN --output=OUT.c3d
 // (the flags' defaults otherwise: marker noise 1 mm, the window's loss, a tick
 // per frame for a gap-filled C3D, --threads = the cores).
 TrackingJobOptions JobOptions(const CaptureInput& input, int method, const std::string& output,
@@ -399,8 +401,9 @@ void BM_BatchSmoothCapture(benchmark::State& state) {
   const std::string output_path = TempPath("filled_" + tag + ".c3d");
   const std::string log_path = TempPath("log_" + tag + ".txt");
   const std::string result_path = TempPath("rusage_" + tag + ".txt");
-  std::vector<std::string> args = {"--input=" + input.path, "--output=" + output_path};
-  if (method != kMethodBatchJerk) args.push_back("--model=constant_velocity_3d");
+  const std::string model =
+      method == kMethodBatchJerk ? ConstantAcceleration3dModel::kName : ConstantVelocity3dModel::kName;
+  std::vector<std::string> args = {"--model=" + model, "--input=" + input.path, "--output=" + output_path};
   for (const std::string& flag : ModeFlags(method)) args.push_back(flag);
   for (const std::string& flag : input.selection_flags) args.push_back(flag);
 

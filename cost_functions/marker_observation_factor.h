@@ -4,7 +4,7 @@
 //   r = S ( Model::MarkerWorld(x, l_i) - z )            (kMarkerDim residuals)
 //
 // planar models: MarkerWorld = R(yaw) l_i + (x, y), z the seen (x, y);
-// constant_velocity_3d: R(q_world_body) l_i + p, z the seen (x, y, z).
+// spatial models: R(q_world_body) l_i + p, z the seen (x, y, z).
 // S is the square-root information of the marker noise (I / sigma for the
 // isotropic noise of the options). A robust loss is attached by the caller.
 //

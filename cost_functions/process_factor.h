@@ -4,7 +4,8 @@
 //   r = S Model::ProcessError(x_k, x_k+1, params; u, dt)      (kTangentSize residuals)
 //
 // where ProcessError is the model's process residual (truck_model.h,
-// unicycle_model.h, constant_velocity_3d_model.h state it with its frames), u
+// unicycle_model.h, constant_velocity_3d_model.h, constant_acceleration_3d_model.h
+// state it with its frames), u
 // the step's exogenous input (the truck's delayed commands) and S the
 // square-root information of the step's process noise
 // (ProcessSqrtInformation<Model> of state_model.h, from the model's
@@ -16,7 +17,8 @@
 //
 // Jacobians: automatic differentiation of the templated ProcessError, or the
 // model's ProcessErrorWithJacobians where it has them (kAnalyticJacobians: the
-// spatial model, whose 26-parameter residual made Jets the cost of a tick).
+// spatial models, whose 26- and 38-parameter residuals made Jets the cost of a
+// tick).
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>

@@ -4,6 +4,7 @@
 // spline, in the batch and as a causal estimator.
 #include "mocap/model/constant_acceleration_3d.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -13,11 +14,14 @@
 
 #include <gtest/gtest.h>
 
+#include "cost_functions/process_factor.h"
+#include "factor_test_util.h"
 #include "mocap/estimation/batch_smoother.h"
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/eval/reference_fill.h"
 #include "mocap/model/constant_acceleration_3d_model.h"
+#include "mocap/model/tangent_linearization.h"
 #include "gap_fill_test_util.h"
 
 namespace mocap {
@@ -147,6 +151,97 @@ TEST(ConstantAcceleration3dTest, ProcessNoiseMatchesMonteCarlo) {
   }
   EXPECT_NEAR(sample(kCaPosition, kCaAcceleration) / Q(kCaPosition, kCaAcceleration), 1.0, 0.1);
   EXPECT_NEAR(sample(kCaVelocity, kCaAcceleration) / Q(kCaVelocity, kCaAcceleration), 1.0, 0.1);
+}
+
+// The analytic process factor (ProcessErrorWithJacobians) against automatic
+// differentiation of the templated ProcessError: at the prediction, off it,
+// at residual rotations near pi, as -q, off the unit sphere, with a tiny step,
+// each Jacobian requested alone and both.
+TEST(ConstantAcceleration3dTest, AnalyticProcessFactorEqualsAutoDiff) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (const double dt_s : {0.01, 0.05, 1e-6}) {
+    const auto S = ProcessSqrtInformation<Ca>(ConstantAcceleration3dOptions{}, dt_s);
+    std::unique_ptr<ceres::CostFunction> analytic(ProcessFactor<Ca>::Create({}, dt_s, S));
+    std::unique_ptr<ceres::CostFunction> autodiff(ProcessFactor<Ca>::CreateAutoDiff({}, dt_s, S));
+    const double tolerance = 1e-13 * S.cwiseAbs().maxCoeff();
+    for (int trial = 0; trial < 6; ++trial) {
+      State x0 = GenericState();
+      for (int i = Ca::kV; i < Ca::kStateSize; ++i) x0[i] = 3.0 * normal(rng);
+      x0.segment<4>(Ca::kQ) =
+          QuaternionExp(Eigen::Vector3d(normal(rng), normal(rng), normal(rng))).coeffs();
+      const State at = Predict(x0, dt_s);
+      std::vector<State> cases = {at};
+      for (const double angle : {0.3, kPi - 1e-3, kPi + 1e-3}) {
+        State x = at;
+        x.segment<4>(Ca::kQ) =
+            (Rotation(at) * QuaternionExp(Eigen::Vector3d(angle * Eigen::Vector3d(0.6, -0.48, 0.64))))
+                .coeffs();
+        for (int i = Ca::kV; i < Ca::kStateSize; ++i) x[i] += 0.1 * normal(rng);
+        cases.push_back(x);
+        x.segment<4>(Ca::kQ) = -x.segment<4>(Ca::kQ);
+        cases.push_back(x);
+      }
+      State scaled = cases[1];
+      scaled.segment<4>(Ca::kQ) *= 1.01;
+      cases.push_back(scaled);
+      for (const State& x1 : cases) {
+        const std::vector<const double*> blocks = {x0.data(), x1.data()};
+        const testing_util::Evaluation reference = testing_util::EvaluateNanFilled(*autodiff, blocks);
+        for (int only : {-1, 0, 1}) {
+          testing_util::Evaluation a = testing_util::EvaluateNanFilled(*analytic, blocks);
+          if (only >= 0) {  // one Jacobian requested, the other pointer nullptr
+            std::vector<double*> jacobians = {nullptr, nullptr};
+            std::fill(a.jacobians[only].begin(), a.jacobians[only].end(), std::nan(""));
+            std::fill(a.residuals.begin(), a.residuals.end(), std::nan(""));
+            jacobians[only] = a.jacobians[only].data();
+            ASSERT_TRUE(analytic->Evaluate(blocks.data(), a.residuals.data(), jacobians.data()));
+          }
+          ASSERT_TRUE(a.ok && reference.ok);
+          for (int i = 0; i < Ca::kTangentSize; ++i) {
+            EXPECT_NEAR(a.residuals[i], reference.residuals[i], tolerance * (1.0 + std::abs(reference.residuals[i])))
+                << "dt " << dt_s << " residual " << i;
+          }
+          for (int block = 0; block < 2; ++block) {
+            if (only >= 0 && block != only) continue;
+            double scale = 1.0;
+            for (double v : reference.jacobians[block]) scale = std::max(scale, std::abs(v));
+            for (size_t i = 0; i < a.jacobians[block].size(); ++i) {
+              EXPECT_NEAR(a.jacobians[block][i], reference.jacobians[block][i], 1e-12 * scale)
+                  << "dt " << dt_s << " block " << block << " entry " << i;
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+// AmbientToTangent (the structured product the linearisations use) is
+// J * PlusJacobianAtZero(x), and PlusJacobianAtZero is the Jets' derivative
+// of Plus at zero.
+TEST(ConstantAcceleration3dTest, AmbientToTangentIsTheProductWithThePlusJacobian) {
+  std::mt19937 rng(43);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    double x[Ca::kStateSize];
+    for (double& v : x) v = normal(rng);
+    if (trial % 2 == 0) Eigen::Map<Eigen::Quaterniond>(x + Ca::kQ).normalize();
+    Eigen::Matrix<double, Ca::kStateSize, Ca::kTangentSize, Eigen::RowMajor> plus, plus_jets;
+    Ca::PlusJacobianAtZero(x, plus.data());
+    using Jet = ceres::Jet<double, Ca::kTangentSize>;
+    Jet x_jet[Ca::kStateSize], delta[Ca::kTangentSize], x_plus[Ca::kStateSize];
+    for (int i = 0; i < Ca::kStateSize; ++i) x_jet[i] = Jet(x[i]);
+    for (int i = 0; i < Ca::kTangentSize; ++i) delta[i] = Jet(0.0, i);
+    Ca::Plus(x_jet, delta, x_plus);
+    for (int r = 0; r < Ca::kStateSize; ++r) plus_jets.row(r) = x_plus[r].v.transpose();
+    EXPECT_LT((plus - plus_jets).cwiseAbs().maxCoeff(), 1e-14);
+    Eigen::Matrix<double, 3, Ca::kStateSize, Eigen::RowMajor> J;
+    for (int i = 0; i < J.size(); ++i) J.data()[i] = normal(rng);
+    const Eigen::Matrix<double, 3, Ca::kTangentSize> expected = J * plus;
+    EXPECT_LT((Ca::AmbientToTangent(x, J) - expected).cwiseAbs().maxCoeff(), 1e-14);
+    EXPECT_LT((TangentLinearization<Ca>::ToTangent(x, J) - expected).cwiseAbs().maxCoeff(), 1e-14);
+  }
 }
 
 TEST(ConstantAcceleration3dTest, OptionsAndModelNamesAreChecked) {

@@ -186,6 +186,11 @@ TEST_P(NatNetLiveIntegrationTest, ReplayServesNatNetWithFaultsIntoTheLiveEstimat
   EXPECT_NE(log.find("1 marker sets: truck (3)"), std::string::npos) << log;
   EXPECT_NE(log.find("protocol faults: truncated"), std::string::npos) << log;
   EXPECT_NE(log.find("unknown_message"), std::string::npos) << log;
+  // The start line names the mode and, for the window, its solve (the default: 10 active of 20 ticks).
+  EXPECT_NE(log.find(mode == "window" ? "mode window (incremental solve: 10 active of 20 ticks), 10 Hz ticks"
+                                      : "mode ekf, 10 Hz ticks"),
+            std::string::npos)
+      << log;
   ExpectLiveTracksLikeOffline(run, "natnet");
 }
 

@@ -192,14 +192,17 @@ int RunLive(const LiveJobOptions& options, const std::string& body_name,
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
   std::signal(SIGPIPE, SIG_IGN);
+  std::string mode_text = estimator->name();
+  const std::string solve = estimator->SolveDescription();
+  if (!solve.empty()) mode_text += " (" + solve + ")";
   if (source->labels_known()) {
     std::fprintf(stderr, "mocap_estimator: live from %s, body '%s' (%zu markers), mode %s, "
                  "%.4g Hz ticks; Ctrl-C to stop\n", source->name().c_str(), body_name.c_str(),
-                 source->labels().size(), estimator->name().c_str(), runner_options.rate_hz);
+                 source->labels().size(), mode_text.c_str(), runner_options.rate_hz);
   } else {
     std::fprintf(stderr, "mocap_estimator: live from %s, body '%s' (the markers '%s:*' of the stream), "
                  "mode %s, %.4g Hz ticks; Ctrl-C to stop\n", source->name().c_str(), body_name.c_str(),
-                 source_options.body_prefix.c_str(), estimator->name().c_str(), runner_options.rate_hz);
+                 source_options.body_prefix.c_str(), mode_text.c_str(), runner_options.rate_hz);
   }
   if (online != nullptr) {
     const LayoutBootstrapOptions& b = calibration->bootstrap;

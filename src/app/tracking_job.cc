@@ -506,20 +506,12 @@ void PrintSummary(const TrackingJobOptions& options, const std::string& mode_nam
   }
   const char* input = options.input.c_str();
   const char* model = options.model_name.c_str();
-  // The window's solve beside its name (window_smoothed, too: both its passes solve alike).
+  // The estimator's solve beside its name (window_smoothed, too: both its
+  // passes solve as the body's estimator does).
   std::string mode_text = mode_name;
-  if (options.config.mode == "window") {
-    WindowOptions window = options.config.spatial ? options.config.window_3d : options.config.window;
-    window.lag_ticks = options.config.lag_ticks;  // as CreateEstimator sets it
-    char solve_text[96];
-    if (window.window_solve == WindowSolve::kIncremental) {
-      std::snprintf(solve_text, sizeof(solve_text), " (incremental solve: %d active of %d ticks)",
-                    window.ActiveTicks(), window.window_ticks);
-    } else {
-      std::snprintf(solve_text, sizeof(solve_text), " (full solve of %d ticks)", window.window_ticks);
-    }
-    mode_text += solve_text;
-  }
+  const Estimator* estimator = runs.empty() ? nullptr : runs[0].active();
+  const std::string solve = estimator != nullptr ? estimator->SolveDescription() : std::string();
+  if (!solve.empty()) mode_text += " (" + solve + ")";
   if (runs.size() == 1) {
     std::fprintf(summary, "mocap_estimator: %s, body '%s' (%d markers), mode %s, model %s, %s\n", input,
                  runs[0].selection.name.c_str(), runs[0].recording.num_markers(), mode_text.c_str(),
@@ -761,7 +753,7 @@ int RunTrackingJob(const TrackingJobOptions& options, TrackingJobResult* result,
     *error = online_by_default
                  ? "--input=" + input + " (live) with no --body_def or --layout_from calibrates the layout "
                    "online, and the truck model's actuator fit needs the layout first; use "
-                   "--model=unicycle (or constant_velocity_3d), --body_def=FILE.json or "
+                   "--model=unicycle (or a spatial model), --body_def=FILE.json or "
                    "--layout_from=CAPTURE"
                  : "--layout_from=online: the truck model's actuator fit needs the layout first; use "
                    "--model=unicycle or a layout capture";

@@ -205,7 +205,7 @@ bool SmoothOffline(const Recording& body_recording, const EstimatorConfig& confi
   estimates->clear();
   if (!config.spatial && config.model.kind == ProcessModelKind::kTruck) {
     *error = "smoothing: the truck model is driven by delayed commands and cannot run backwards in "
-             "time; use --model=unicycle (or constant_velocity_3d)";
+             "time; use --model=unicycle (or a spatial model)";
     return false;
   }
   if (body_recording.num_markers() != body.num_markers()) {

@@ -1560,6 +1560,15 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   return output;
 }
 
+template <class Model>
+std::string WindowSmoother<Model>::SolveDescription() const {
+  if (options_.window_solve == WindowSolve::kIncremental) {
+    return "incremental solve: " + std::to_string(options_.ActiveTicks()) + " active of " +
+           std::to_string(options_.window_ticks) + " ticks";
+  }
+  return "full solve of " + std::to_string(options_.window_ticks) + " ticks";
+}
+
 template class WindowSmoother<TruckModel>;
 template class WindowSmoother<UnicycleModel>;
 template class WindowSmoother<ConstantVelocity3dModel>;

@@ -644,7 +644,13 @@ bool SetRealCaptureModel(const std::string& model, EstimatorConfig* config,
                          RigidBodyCalibrationOptions* calibration, std::string* error) {
   if (!SetModelByName(model, config, error) ||
       (!config->spatial && config->model.kind == ProcessModelKind::kTruck)) {
-    *error = "--model='" + model + "': expected unicycle, constant_velocity_3d or constant_acceleration_3d";
+    // Every model but the truck, which needs controls.
+    std::string names;
+    for (const std::string& name : ModelNames()) {
+      if (name == ToString(ProcessModelKind::kTruck)) continue;
+      names += (names.empty() ? "" : ", ") + name;
+    }
+    *error = "--model='" + model + "': expected one of " + names;
     return false;
   }
   calibration->planar = !config->spatial;

@@ -369,6 +369,10 @@ bool RunFaultStudyRequest(const FaultStudyRequest& request, std::FILE* out, int*
       return false;
     }
     const std::string model = request.model.empty() ? "constant_velocity_3d" : request.model;
+    // The model before the capture is read: a bad --model is a usage error.
+    EstimatorConfig config;
+    RigidBodyCalibrationOptions calibration;
+    if (!SetRealCaptureModel(model, &config, &calibration, error)) return false;
     *exit_code = 1;
     Recording recording;
     if (!ReadRecording(request.input, &recording, error)) return false;
@@ -384,15 +388,9 @@ bool RunFaultStudyRequest(const FaultStudyRequest& request, std::FILE* out, int*
       return false;
     }
     const Recording body_recording = recording.SelectMarkers(indices);
-    EstimatorConfig config;
     config.rate_hz = 0.0;  // every frame a tick, as the gap protocol
     config.window.max_solve_ms = kOfflineBudgetMs;
     config.window_3d.max_solve_ms = kOfflineBudgetMs;
-    RigidBodyCalibrationOptions calibration;
-    if (!SetRealCaptureModel(model, &config, &calibration, error)) {
-      *exit_code = 2;
-      return false;
-    }
     RigidBody body;
     if (!RigidBody::Calibrate(body_recording, calibration, &body, error)) {
       *error = request.input + ": layout calibration: " + *error;

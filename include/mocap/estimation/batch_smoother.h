@@ -1,14 +1,14 @@
 // Offline gap filling as one Ceres problem over the whole capture
 // (--mode=batch), written once for every state model (state_model.h:
-// TruckModel, UnicycleModel, ConstantVelocity3dModel). The math is in
+// TruckModel, UnicycleModel, ConstantVelocity3dModel, ConstantAcceleration3dModel). The math is in
 // docs/formulation_batch.md.
 //
 // One state per frame (every frame of the capture, no decimation) on the
 // model's StateManifold; factors, all existing ones:
 //   - the model's process factor between consecutive frames
 //     (ProcessFactor<Model>: white-noise acceleration on the model's manifold
-//     for the unicycle and constant_velocity_3d models, the truck's
-//     command-driven pose random walk), its whitening scaled per tangent
+//     for the unicycle and constant_velocity_3d models, white-noise jerk for
+//     constant_acceleration_3d, the truck's command-driven pose random walk), its whitening scaled per tangent
 //     component by an intensity estimated from the seen frames (below);
 //   - a marker observation for every seen marker (MarkerObservationFactor<Model>)
 //     with a robust loss (Huber or Cauchy, scale in metres);

@@ -1,6 +1,6 @@
 // The error-state extended Kalman filter (--mode=ekf), written once for every
 // state model (mocap/model/state_model.h: TruckModel, the paper's baseline;
-// UnicycleModel; ConstantVelocity3dModel).
+// UnicycleModel; ConstantVelocity3dModel, ConstantAcceleration3dModel).
 //
 // - State: the model's state x (kStateSize parameters) and the covariance P of
 //   the error e in its tangent (x_true = x [+] e; kTangentSize). Planar models:

@@ -27,6 +27,10 @@ class Estimator {
   // pending ones, are one estimate per tick.
   virtual std::vector<Estimate> Flush() { return {}; }
   virtual std::string name() const = 0;
+  // How a tick is solved, for a run's summary beside name() (the window:
+  // "incremental solve: 10 active of 20 ticks" or "full solve of 20 ticks");
+  // empty where there is nothing to say (the filter).
+  virtual std::string SolveDescription() const { return {}; }
 };
 
 }  // namespace mocap

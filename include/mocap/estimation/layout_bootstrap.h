@@ -73,6 +73,10 @@ class LayoutBootstrapEstimator : public Estimator {
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
   std::vector<Estimate> Flush() override { return inner_ != nullptr ? inner_->Flush() : std::vector<Estimate>(); }
   std::string name() const override { return options_.config.mode; }
+  // The inner estimator's, once calibrated (empty before).
+  std::string SolveDescription() const override {
+    return inner_ != nullptr ? inner_->SolveDescription() : std::string();
+  }
 
   bool calibrated() const { return inner_ != nullptr; }
   // The layout calibrated from the first frames (valid once calibrated()).

@@ -23,8 +23,8 @@
 // of 2 there). Inside gaps, where the fill matters, the two estimates share no
 // measurement; their priors overlap only through the layout.
 //
-// The process model must run backwards: the unicycle and constant_velocity_3d
-// models do (time reversal flips the velocities); the truck model, driven by
+// The process model must run backwards: the unicycle and the spatial models
+// do (time reversal flips the velocities, and keeps the accelerations); the truck model, driven by
 // delayed commands, does not and is refused.
 #pragma once
 

@@ -1,6 +1,6 @@
 // The fixed-lag sliding-window smoother (--mode=window), written once for every
 // state model (mocap/model/state_model.h: TruckModel, UnicycleModel,
-// ConstantVelocity3dModel): a factor graph over the states of the last
+// ConstantVelocity3dModel, ConstantAcceleration3dModel): a factor graph over the states of the last
 // window_ticks ticks, solved with Ceres at every tick. The formulation (states,
 // factors, gauge, marginalization, covariance, real-time policy) is written down
 // with its math in docs/formulation.md (planar) and docs/formulation_3d.md.
@@ -68,8 +68,9 @@ const char* ToString(WindowSolve solve);
 bool ParseWindowSolve(const std::string& text, WindowSolve* solve, std::string* error);
 
 // The options every model's window shares. The defaults are the planar
-// models'; WindowSmootherOptions<ConstantVelocity3dModel> starts from the
-// spatial defaults (DefaultWindowOptions).
+// models'; WindowSmootherOptions of a spatial model (ConstantVelocity3dModel,
+// ConstantAcceleration3dModel) starts from the spatial defaults
+// (DefaultWindowOptions).
 struct WindowOptions {
   // Window length in ticks (the states of this many ticks are kept, in the
   // problem or, with kIncremental, partly stored outside it). 20, measured
@@ -312,6 +313,7 @@ class WindowSmoother : public WindowEstimator {
   Estimate Update(const std::vector<Frame>& frames, double tick_time_s) override;
   std::vector<Estimate> Flush() override;
   std::string name() const override { return "window"; }
+  std::string SolveDescription() const override;
 
   const WindowTickSummary& last_summary() const override { return last_summary_; }
   int total_overruns() const override { return total_overruns_; }

@@ -23,7 +23,7 @@ struct EvaluationRequest {
   std::string plots_dir;    // empty: no figures
   uint64_t seed = 1;
   std::string path = "circle";
-  std::string model;        // --input: unicycle | constant_velocity_3d (default)
+  std::string model;        // --input: unicycle | constant_velocity_3d (default) | constant_acceleration_3d
   std::string gaps_s = "0.25,0.5,1,2";
   int max_trials = 60;
   double history_s = 2.0;

@@ -102,7 +102,7 @@ struct FaultStudyRequest {
   std::string input;        // real capture; empty: the simulated paper drive
   std::string body_prefix;
   std::string markers;
-  std::string model;        // --input: constant_velocity_3d (default) or unicycle
+  std::string model;        // --input: constant_velocity_3d (default), constant_acceleration_3d or unicycle
   std::string methods;      // empty: ekf,window,ekf@10,window@10
   uint64_t seed = 1;
   int seeds = 1;            // simulated drives

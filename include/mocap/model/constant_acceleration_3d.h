@@ -15,8 +15,9 @@
 // Discrete mean step over dt:
 //   p' = p + v dt + a dt^2 / 2,   q' = q (x) Exp(w dt + alpha dt^2 / 2),
 //   v' = v + a dt,  w' = w + alpha dt,  a' = a,  alpha' = alpha
-// (the rotation is exact where w and alpha are parallel, and to first order in
-// dt^2 |w x alpha| otherwise, which the noise covers at motion-capture rates).
+// (the rotation is exact where w and alpha are parallel; otherwise it misses a
+// term of order dt^3 |w x alpha| / 12, which the noise covers at
+// motion-capture rates).
 //
 // Process noise of a step (per axis, the triply integrated white noise):
 //   Q[p,v,a]         = q_j       [dt^5/20, dt^4/8, dt^3/6;

@@ -93,9 +93,8 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
                                         double* jacobian_1) {
     const double half_dt2 = 0.5 * dt_s * dt_s;
     const Eigen::Map<const Eigen::Vector3d> w0(x0 + kW), alpha0(x0 + kAlpha);
-    const bool jacobians = jacobian_0 != nullptr || jacobian_1 != nullptr;
-    const RotationError rotation =
-        RotationErrorWithJacobians(x0, x1, w0 * dt_s + alpha0 * half_dt2, jacobians);
+    const RotationError rotation = RotationErrorWithJacobians(
+        x0, x1, w0 * dt_s + alpha0 * half_dt2, jacobian_0 != nullptr, jacobian_1 != nullptr);
     for (int i = 0; i < 3; ++i) {
       error[kCaPosition + i] = x1[kP + i] - x0[kP + i] - x0[kV + i] * dt_s - x0[kA + i] * half_dt2;
       error[kCaRotation + i] = rotation.e_theta[i];

@@ -88,8 +88,8 @@ struct ConstantVelocity3dModel : SpatialModelBase<13> {
                                         double dt_s, double* error, double* jacobian_0,
                                         double* jacobian_1) {
     const Eigen::Map<const Eigen::Vector3d> w0(x0 + kW);
-    const bool jacobians = jacobian_0 != nullptr || jacobian_1 != nullptr;
-    RotationError rotation = RotationErrorWithJacobians(x0, x1, w0 * dt_s, jacobians);
+    const RotationError rotation =
+        RotationErrorWithJacobians(x0, x1, w0 * dt_s, jacobian_0 != nullptr, jacobian_1 != nullptr);
     for (int a = 0; a < 3; ++a) {
       error[kErrPosition + a] = x1[kP + a] - x0[kP + a] - x0[kV + a] * dt_s;
       error[kErrRotation + a] = rotation.e_theta[a];

@@ -182,7 +182,9 @@ struct SpatialModelBase {
   //   d e_theta / d phi = G Right(q0* (x) q1) C dExp(phi),
   // C = diag(-1, -1, -1, 1) (the conjugate) and G = d Log / d r
   // (QuaternionLogJacobian), all in Eigen's (x, y, z, w) order. Each model
-  // chains d phi / d(its rates) onto d_rotation_vector.
+  // chains d phi / d(its rates) onto d_rotation_vector. Only what is asked is
+  // computed: d_q0 and d_rotation_vector with jacobian_0 (the first state's),
+  // d_q1 with jacobian_1.
   struct RotationError {
     Eigen::Vector3d e_theta;
     Eigen::Matrix<double, 3, 4> d_q0, d_q1;
@@ -190,23 +192,25 @@ struct SpatialModelBase {
   };
   static RotationError RotationErrorWithJacobians(const double* x0, const double* x1,
                                                   const Eigen::Vector3d& rotation_vector,
-                                                  bool jacobians) {
+                                                  bool jacobian_0, bool jacobian_1) {
     const Eigen::Map<const Eigen::Quaterniond> q0(x0 + kQ), q1(x1 + kQ);
     const Eigen::Quaterniond step = QuaternionExp(rotation_vector);
     const Eigen::Quaterniond predicted = q0 * step;
     const Eigen::Quaterniond r = predicted.conjugate() * q1;
     RotationError out;
     out.e_theta = QuaternionLog(r);
-    if (!jacobians) return out;
+    if (!jacobian_0 && !jacobian_1) return out;
     const Eigen::Matrix<double, 3, 4> G = QuaternionLogJacobian(r, out.e_theta);
-    const Eigen::Vector4d conjugate(-1.0, -1.0, -1.0, 1.0);
-    const Eigen::Matrix4d left_step_right_q1 =
-        QuaternionLeftMatrix(step.conjugate()) * QuaternionRightMatrix(Eigen::Quaterniond(q1));
-    out.d_q0 = (G * left_step_right_q1) * conjugate.asDiagonal();
-    const Eigen::Matrix4d right_relative = QuaternionRightMatrix(Eigen::Quaterniond(q0.conjugate() * q1));
-    out.d_rotation_vector =
-        (G * right_relative) * conjugate.asDiagonal() * QuaternionExpJacobian(rotation_vector);
-    out.d_q1 = G * QuaternionLeftMatrix(predicted.conjugate());
+    if (jacobian_0) {
+      const Eigen::Vector4d conjugate(-1.0, -1.0, -1.0, 1.0);
+      const Eigen::Matrix4d left_step_right_q1 =
+          QuaternionLeftMatrix(step.conjugate()) * QuaternionRightMatrix(Eigen::Quaterniond(q1));
+      out.d_q0 = (G * left_step_right_q1) * conjugate.asDiagonal();
+      const Eigen::Matrix4d right_relative = QuaternionRightMatrix(Eigen::Quaterniond(q0.conjugate() * q1));
+      out.d_rotation_vector =
+          (G * right_relative) * conjugate.asDiagonal() * QuaternionExpJacobian(rotation_vector);
+    }
+    if (jacobian_1) out.d_q1 = G * QuaternionLeftMatrix(predicted.conjugate());
     return out;
   }
 
