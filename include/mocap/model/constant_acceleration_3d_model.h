@@ -18,7 +18,6 @@
 // ConstantAcceleration3dProcessNoise; its Jacobians ProcessErrorWithJacobians.
 #pragma once
 
-#include <algorithm>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -30,7 +29,7 @@
 
 namespace mocap {
 
-struct ConstantAcceleration3dModel : SpatialModelBase<19> {
+struct ConstantAcceleration3dModel : SpatialModelBase<ConstantAcceleration3dModel, 19> {
   using Options = ConstantAcceleration3dOptions;
   static constexpr const char* kName = "constant_acceleration_3d";
   static_assert(kTangentSize == kCaTangentSize, "the tangent of constant_acceleration_3d.h");
@@ -38,9 +37,8 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
   // manifold Jacobians (automatic differentiation of the 38-parameter process
   // residual made its batch 6 times slower than constant_velocity_3d's).
   static constexpr bool kAnalyticJacobians = true;
-  // Offsets in the state block of the angular velocity and the accelerations
-  // (kP, kQ, kV: the base's).
-  static constexpr int kW = 10;
+  // Offsets in the state block of the accelerations (kP, kQ, kV, kW: the
+  // base's).
   static constexpr int kA = 13;
   static constexpr int kAlpha = 16;
   // The prior of a first state's accelerations (InitialUncertainty has none):
@@ -49,7 +47,8 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
   static constexpr double kInitialAccelerationStddevMps2 = 30.0;
   static constexpr double kInitialAngularAccelerationStddevRadps2 = 100.0;
 
-  // The mean step of constant_acceleration_3d.h (out may alias x).
+  // The mean step of constant_acceleration_3d.h (out may alias x; the base's
+  // ProcessError and Predict call it).
   template <typename T>
   static void Step(const T* x, double dt_s, T* out) {
     using Vector3 = Eigen::Matrix<T, 3, 1>;
@@ -73,13 +72,6 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
     Eigen::Map<Vector3>(out + kAlpha) = alpha_next;
   }
 
-  template <typename T>
-  static void ProcessError(const T* x0, const T* x1, const T* /*params*/, const StepInput&,
-                           double dt_s, T* error) {
-    T predicted[kStateSize];
-    Step(x0, dt_s, predicted);
-    Minus(x1, predicted, error);
-  }
   // ProcessError and its Jacobians J0, J1 (18 x 19 each). Every component but
   // e_theta is linear in the states:
   //   e_p = p1 - p0 - v0 dt - a0 dt^2/2,  e_v = v1 - v0 - a0 dt,
@@ -136,22 +128,12 @@ struct ConstantAcceleration3dModel : SpatialModelBase<19> {
                                                                              double dt_s) {
     return ConstantAcceleration3dProcessNoise(options, dt_s);
   }
-  static void Predict(const double* x, const double* /*params*/, const StepInput&, double dt_s,
-                      double* next) {
-    double out[kStateSize];
-    Step(x, dt_s, out);
-    Eigen::Map<Eigen::Quaterniond>(out + kQ).normalize();
-    std::copy(out, out + kStateSize, next);
-  }
 
   static Eigen::Matrix<double, kTangentSize, 1> InitialStddev(const InitialUncertainty& u) {
     Eigen::Matrix<double, kTangentSize, 1> stddev;
-    stddev.segment<3>(kCaPosition).setConstant(u.position_m);
-    stddev.segment<3>(kCaRotation).setConstant(u.rotation_rad);
-    stddev.segment<3>(kCaVelocity).setConstant(u.velocity_mps);
-    stddev.segment<3>(kCaAngularVelocity).setConstant(u.angular_velocity_radps);
-    stddev.segment<3>(kCaAcceleration).setConstant(kInitialAccelerationStddevMps2);
-    stddev.segment<3>(kCaAngularAcceleration).setConstant(kInitialAngularAccelerationStddevRadps2);
+    stddev << PoseAndTwistInitialStddev(u),
+        Eigen::Vector3d::Constant(kInitialAccelerationStddevMps2),
+        Eigen::Vector3d::Constant(kInitialAngularAccelerationStddevRadps2);
     return stddev;
   }
 };

@@ -36,44 +36,28 @@
 
 namespace mocap {
 
-struct ConstantVelocity3dModel : SpatialModelBase<13> {
+struct ConstantVelocity3dModel : SpatialModelBase<ConstantVelocity3dModel, 13> {
   using Options = ConstantVelocity3dOptions;
   static constexpr const char* kName = "constant_velocity_3d";
   static_assert(kTangentSize == kErrorStateSize, "the tangent is the EKF's error state");
+  static_assert(kW - 1 == kErrAngularVelocity, "the base's twist is the EKF's error state");
   // The factors of the spatial window call the Jacobians below: automatic
   // differentiation of the 26-parameter process residual dominated the tick.
   static constexpr bool kAnalyticJacobians = true;
-  // Offset of the angular velocity in the state block (kP, kQ, kV: the base's).
-  static constexpr int kW = 10;
 
+  // The mean step of constant_velocity_3d.h (the base's ProcessError and
+  // Predict call it).
   template <typename T>
-  static void ProcessError(const T* x0, const T* x1, const T* /*params*/, const StepInput&,
-                           double dt_s, T* error) {
-    T predicted[kStateSize];
-    ConstantVelocity3dStep(x0 + kP, x0 + kQ, x0 + kV, x0 + kW, dt_s, predicted + kP,
-                           predicted + kQ, predicted + kV, predicted + kW);
-    Minus(x1, predicted, error);
+  static void Step(const T* x, double dt_s, T* out) {
+    ConstantVelocity3dStep(x + kP, x + kQ, x + kV, x + kW, dt_s, out + kP, out + kQ, out + kV,
+                           out + kW);
   }
   // Covariance of ProcessError over a step of dt_s: ConstantVelocity3dProcessNoise.
   static ErrorStateMatrix ProcessCovariance(const Options& options, double dt_s) {
     return ConstantVelocity3dProcessNoise(options, dt_s);
   }
-  static void Predict(const double* x, const double* /*params*/, const StepInput&, double dt_s,
-                      double* next) {
-    double out[kStateSize];
-    ConstantVelocity3dStep(x + kP, x + kQ, x + kV, x + kW, dt_s, out + kP, out + kQ, out + kV,
-                           out + kW);
-    Eigen::Map<Eigen::Quaterniond>(out + kQ).normalize();
-    std::copy(out, out + kStateSize, next);
-  }
-
   static Eigen::Matrix<double, kTangentSize, 1> InitialStddev(const InitialUncertainty& u) {
-    Eigen::Matrix<double, kTangentSize, 1> stddev;
-    stddev.segment<3>(kErrPosition).setConstant(u.position_m);
-    stddev.segment<3>(kErrRotation).setConstant(u.rotation_rad);
-    stddev.segment<3>(kErrVelocity).setConstant(u.velocity_mps);
-    stddev.segment<3>(kErrAngularVelocity).setConstant(u.angular_velocity_radps);
-    return stddev;
+    return PoseAndTwistInitialStddev(u);
   }
 
   // ---- Jacobians (kAnalyticJacobians), with respect to the ambient parameters,

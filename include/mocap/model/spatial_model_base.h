@@ -5,7 +5,8 @@
 //
 // State, kSize parameters: position_world_m p [0, 3), q_world_body q [3, 7)
 // (Eigen storage x, y, z, w), then kSize - 7 Euclidean entries that begin with
-// velocity_world_mps v [7, 10) (each model names the rest).
+// the twist, velocity_world_mps v [7, 10) and angular_velocity_body_radps
+// w [10, 13) (each model names the rest).
 // Tangent, kSize - 1: dp (world, m), dtheta (body frame, rad), then the
 // Euclidean entries in state order (state index i >= 7 is tangent index i - 1):
 //   Plus(x, d):  p + dp,  q (x) Exp(dtheta),  rest + drest
@@ -13,6 +14,11 @@
 // (the right, body-frame perturbation; Log takes the shorter rotation). The
 // same convention serves the EKF, the window, its prior and its covariance.
 // Markers: marker_world = R(q) marker_body + p.
+//
+// A model derives as `struct M : SpatialModelBase<M, kSize>` and supplies its
+// mean step, `template <typename T> static void Step(const T* x, double dt_s,
+// T* out)`; the process residual Minus(x1, Step(x0)) and the EKF's Predict are
+// the base's, written once for every spatial model.
 #pragma once
 
 #include <algorithm>
@@ -31,9 +37,9 @@
 
 namespace mocap {
 
-template <int kSize>
+template <class Model, int kSize>
 struct SpatialModelBase {
-  static_assert(kSize >= 10, "a spatial state holds at least the pose and the velocity");
+  static_assert(kSize >= 13, "a spatial state holds at least the pose and the twist");
   static constexpr int kStateSize = kSize;
   static constexpr int kTangentSize = kSize - 1;
   static constexpr int kPoseTangentSize = 6;
@@ -41,10 +47,12 @@ struct SpatialModelBase {
   static constexpr int kMinMarkersForFit = 3;
   static constexpr int kParamSize = 0;
   static constexpr bool kEuclideanChart = false;
-  // Offsets into the state block: position, orientation, velocity.
+  // Offsets into the state block: position, orientation, velocity, angular
+  // velocity.
   static constexpr int kP = 0;
   static constexpr int kQ = 3;
   static constexpr int kV = 7;
+  static constexpr int kW = 10;
   // Tangent offsets of dp and dtheta; the Euclidean rest starts at kV - 1.
   static constexpr int kTangentPosition = 0;
   static constexpr int kTangentRotation = 3;
@@ -72,6 +80,35 @@ struct SpatialModelBase {
       y_minus_x[kTangentRotation + a] = dtheta[a];
     }
     for (int i = kV; i < kSize; ++i) y_minus_x[i - 1] = y[i] - x[i];
+  }
+
+  // The process residual of a step k -> k+1 (dt_s), in tangent order:
+  // Minus(x1, Model::Step(x0)).
+  template <typename T>
+  static void ProcessError(const T* x0, const T* x1, const T* /*params*/, const StepInput&,
+                           double dt_s, T* error) {
+    T predicted[kSize];
+    Model::Step(x0, dt_s, predicted);
+    Minus(x1, predicted, error);
+  }
+  // The mean step with a unit quaternion (the EKF's prediction; next may alias x).
+  static void Predict(const double* x, const double* /*params*/, const StepInput&, double dt_s,
+                      double* next) {
+    double out[kSize];
+    Model::Step(x, dt_s, out);
+    Eigen::Map<Eigen::Quaterniond>(out + kQ).normalize();
+    std::copy(out, out + kSize, next);
+  }
+
+  // The first 12 entries of a model's InitialStddev (the pose and the twist,
+  // in tangent order: dp, dtheta, dv, dw).
+  static Eigen::Matrix<double, 12, 1> PoseAndTwistInitialStddev(const InitialUncertainty& u) {
+    Eigen::Matrix<double, 12, 1> stddev;
+    stddev.segment<3>(kTangentPosition).setConstant(u.position_m);
+    stddev.segment<3>(kTangentRotation).setConstant(u.rotation_rad);
+    stddev.segment<3>(kV - 1).setConstant(u.velocity_mps);
+    stddev.segment<3>(kW - 1).setConstant(u.angular_velocity_radps);
+    return stddev;
   }
 
   // marker_world = R(q) marker_body + p.
