@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <memory>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -13,8 +14,10 @@
 
 #include "mocap/estimation/estimator_factory.h"
 #include "mocap/estimation/two_filter_smoother.h"
+#include "mocap/eval/nees_study.h"
 #include "mocap/eval/reference_fill.h"
 #include "mocap/model/actuator_fit.h"
+#include "mocap/model/constant_velocity_3d_model.h"
 #include "mocap/sim/rigid_body_simulator_3d.h"
 #include "mocap/sim/truck_simulator.h"
 #include "gap_fill_test_util.h"
@@ -39,7 +42,11 @@ void ExpectSeenSamplesUnchanged(const Recording& input, const std::vector<Estima
   ASSERT_EQ(static_cast<int>(estimates.size()), input.num_frames());
   for (int f = 0; f < input.num_frames(); ++f) {
     EXPECT_NE(estimates[f].status, EstimateStatus::kUninitialized);
-    EXPECT_FALSE(estimates[f].covariance_valid);
+    ASSERT_TRUE(estimates[f].covariance_valid) << "frame " << f;
+    const Eigen::MatrixXd& P = estimates[f].pose_covariance;
+    ASSERT_EQ(P.rows(), P.cols());
+    EXPECT_TRUE(P.allFinite());
+    EXPECT_EQ(Eigen::LLT<Eigen::MatrixXd>(P).info(), Eigen::Success) << "frame " << f;
     for (int m = 0; m < input.num_markers(); ++m) {
       if (!input.IsSeen(f, m)) {
         EXPECT_EQ(estimates[f].marker_source[m], MarkerSource::kPredicted);
@@ -57,6 +64,119 @@ void ExpectBatchBeats(double batch_rmse_m, double smoothed_rmse_m, double spline
   EXPECT_LT(batch_rmse_m, smoothed_rmse_m);
   EXPECT_LT(batch_rmse_m, spline_rmse_m);
   EXPECT_LT(batch_rmse_m, 2.0 * noise_m);
+}
+
+// The covariance is the solve's linearised posterior. Bodies are drawn from
+// the model the batch smooths with (constant_velocity_3d: each step is
+// Step(x) [+] w with w ~ N(0, Q), the markers carry the assumed noise) and
+// the noise is held (no re-estimation), so the pose NEES of a frame is
+// chi-square with 6 dof: over 40 seeds its mean lies in the 95 % band, at a
+// seen frame and in the middle of a 0.3 s gap with every marker hidden, whose
+// covariance is far larger. (Truth unlike the model is the evaluation's: this
+// checks the computation.)
+TEST(BatchSmootherTest, CovarianceIsConsistentOnBodiesDrawnFromTheModel) {
+  using Model = ConstantVelocity3dModel;
+  constexpr int kSeeds = 40, kFrames = 240, kGapFirst = 120, kGapEnd = 150;
+  constexpr int kSeenFrame = 60, kGapFrame = 135;
+  constexpr double kDtS = 0.01, kNoiseM = 0.0005;
+  const std::vector<Eigen::Vector3d> layout_m = {
+      {0.08, 0.0, 0.0}, {-0.05, 0.07, 0.0}, {-0.03, -0.06, 0.02}, {0.0, 0.01, 0.09}};
+  RigidBody body;
+  std::string error;
+  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c", "d"}, layout_m, &body, &error)) << error;
+  BatchSmootherOptions<Model> options;
+  options.noise_passes = 0;
+  options.marker_noise_stddev_m = kNoiseM;
+  const Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> Q =
+      Model::ProcessCovariance(options.model, kDtS);
+  const Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> L = Q.llt().matrixL();
+  auto smoother = BatchSmoother<Model>::Create(options, body, &error);
+  ASSERT_NE(smoother, nullptr) << error;
+
+  double nees_sum[2] = {0.0, 0.0};
+  double position_variance_m2[2] = {0.0, 0.0};
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> normal;
+    std::vector<Eigen::Matrix<double, Model::kStateSize, 1>> truth(kFrames);
+    truth[0] << 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 1.0, 0.3, -0.1, 0.05, 0.5, -0.3, 1.0;
+    Recording recording(body.labels(), 1.0 / kDtS);
+    for (int f = 0; f < kFrames; ++f) {
+      if (f > 0) {
+        double mean[Model::kStateSize];
+        Model::Step(truth[f - 1].data(), kDtS, mean);
+        Eigen::Matrix<double, Model::kTangentSize, 1> w;
+        for (int j = 0; j < Model::kTangentSize; ++j) w[j] = normal(rng);
+        const Eigen::Matrix<double, Model::kTangentSize, 1> step = L * w;
+        Model::Plus(mean, step.data(), truth[f].data());
+      }
+      recording.AddFrame(f * kDtS);
+      for (int i = 0; i < body.num_markers(); ++i) {
+        if (f >= kGapFirst && f < kGapEnd) {
+          recording.SetMissing(f, i);
+          continue;
+        }
+        Eigen::Vector3d world;
+        Model::MarkerWorld(truth[f].data(), layout_m[i].data(), world.data());
+        recording.SetPosition(f, i, world + kNoiseM * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+      }
+    }
+    std::vector<Estimate> estimates;
+    ASSERT_TRUE(smoother->Smooth(recording, &estimates, &error)) << error;
+    ASSERT_EQ(smoother->summary().covariance_failures, 0);
+    int k = 0;
+    for (int f : {kSeenFrame, kGapFrame}) {
+      const Estimate& e = estimates[f];
+      ASSERT_TRUE(e.covariance_valid) << "seed " << seed << " frame " << f;
+      Eigen::Matrix<double, Model::kStateSize, 1> x = Eigen::Matrix<double, Model::kStateSize, 1>::Zero();
+      x.head<3>() = e.position_world_m;
+      x.segment<4>(Model::kQ) = e.q_world_body.coeffs();
+      Eigen::Matrix<double, Model::kTangentSize, 1> d;
+      Model::Minus(truth[f].data(), x.data(), d.data());
+      const Eigen::Matrix<double, 6, 1> pose_error = d.head<6>();
+      const Eigen::Matrix<double, 6, 6> P = e.pose_covariance;
+      nees_sum[k] += pose_error.dot(P.ldlt().solve(pose_error));
+      position_variance_m2[k] += P.topLeftCorner<3, 3>().trace() / kSeeds;
+      ++k;
+    }
+  }
+  const double low = ChiSquareQuantile(0.025, 6 * kSeeds) / kSeeds;
+  const double high = ChiSquareQuantile(0.975, 6 * kSeeds) / kSeeds;
+  const char* names[2] = {"seen frame", "gap middle"};
+  for (int k = 0; k < 2; ++k) {
+    const double mean_nees = nees_sum[k] / kSeeds;
+    std::printf("%s: mean pose NEES %.2f (band [%.2f, %.2f]), position stddev %.2f mm\n", names[k], mean_nees,
+                low, high, 1e3 * std::sqrt(position_variance_m2[k] / 3.0));
+    EXPECT_GE(mean_nees, low) << names[k];
+    EXPECT_LE(mean_nees, high) << names[k];
+  }
+  // The gap's covariance is the grown one, not the seen frames'.
+  EXPECT_GT(position_variance_m2[1], 25.0 * position_variance_m2[0]);
+}
+
+// The covariance can be turned off; the estimates are otherwise the same.
+TEST(BatchSmootherTest, CovarianceOffLeavesTheEstimates) {
+  const SimulatedBody3d sim = testing_util::SeededBody3d(3, 2.0);
+  BatchSmootherOptions<ConstantVelocity3dModel> options;
+  options.marker_noise_stddev_m = RigidBodySimulator3dOptions().marker_noise_stddev_m;
+  std::string error;
+  std::vector<Estimate> with, without;
+  auto smoother = BatchSmoother<ConstantVelocity3dModel>::Create(options, sim.body, &error);
+  ASSERT_NE(smoother, nullptr) << error;
+  ASSERT_TRUE(smoother->Smooth(sim.recording, &with, &error)) << error;
+  std::printf("%d frames: solves %.1f ms, covariance %.1f ms\n", smoother->summary().frames,
+              smoother->summary().solve_ms, smoother->summary().covariance_ms);
+  options.compute_covariance = false;
+  smoother = BatchSmoother<ConstantVelocity3dModel>::Create(options, sim.body, &error);
+  ASSERT_NE(smoother, nullptr) << error;
+  ASSERT_TRUE(smoother->Smooth(sim.recording, &without, &error)) << error;
+  ASSERT_EQ(with.size(), without.size());
+  for (size_t f = 0; f < with.size(); ++f) {
+    EXPECT_TRUE(with[f].covariance_valid);
+    EXPECT_FALSE(without[f].covariance_valid);
+    EXPECT_EQ(with[f].position_world_m, without[f].position_world_m);
+    EXPECT_EQ(with[f].marker_world_m, without[f].marker_world_m);
+  }
 }
 
 // A 4-marker body, one and then two markers hidden for 0.6 s: the batch beats

@@ -75,6 +75,9 @@ bool RunBatch(const BatchProgress& progress, const StreamedFill* stream, BodyRun
   if (stream == nullptr) {
     return SmoothBatch(run->recording, run->config, run->body, &run->estimates, &run->run_error, progress);
   }
+  // The fills and the summary use no covariance: not computed.
+  EstimatorConfig config = run->config;
+  config.batch.compute_covariance = false;
   run->streamed = true;
   run->fills.clear();
   run->streamed_summary.emplace(run->recording.num_markers());
@@ -85,7 +88,7 @@ bool RunBatch(const BatchProgress& progress, const StreamedFill* stream, BodyRun
     run->streamed_summary->Add(e);
     ++k;
   };
-  return SmoothBatch(run->recording, run->config, run->body, sink, &run->run_error, progress);
+  return SmoothBatch(run->recording, config, run->body, sink, &run->run_error, progress);
 }
 
 // --smooth or --mode=batch: the body's estimates of every frame at once, the

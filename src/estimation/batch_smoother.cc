@@ -278,13 +278,19 @@ typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
 }
 
 template <class Model>
-double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double lambda) {
-  using TangentMatrix = typename Linearized::TangentMatrix;
+double BatchSmoother<Model>::FilterPass(const Linearized& linearized, double lambda,
+                                        std::vector<TangentMatrix>* filtered,
+                                        std::vector<TangentMatrix>* predicted) {
   using MarkerMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
   TangentVector m = TangentVector::Zero();
   TangentMatrix P = linearized.P0;
   double log_likelihood = 0.0;
   const int frames = static_cast<int>(linearized.first_observation.size()) - 1;
+  const bool keep = filtered != nullptr && predicted != nullptr;
+  if (keep) {
+    filtered->resize(frames);
+    predicted->resize(frames);
+  }
   for (int k = 0; k < frames; ++k) {
     if (k > 0) {
       const typename Linearized::Step& step = linearized.steps[k - 1];
@@ -293,6 +299,7 @@ double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double 
       const TangentMatrix FP = step.F.lazyProduct(P);
       P = FP.lazyProduct(step.F.transpose()) + lambda * step.Q;
       P = 0.5 * (P + P.transpose()).eval();
+      if (keep) (*predicted)[k] = P;
     }
     for (int o = linearized.first_observation[k]; o < linearized.first_observation[k + 1]; ++o) {
       const typename Linearized::Observation& observation = linearized.observations[o];
@@ -312,8 +319,29 @@ double BatchSmoother<Model>::LogLikelihood(const Linearized& linearized, double 
           linearized.marker_variance_m2 * K.lazyProduct(K.transpose());
       P = 0.5 * (P + P.transpose()).eval();
     }
+    if (keep) (*filtered)[k] = P;
   }
   return log_likelihood;
+}
+
+template <class Model>
+bool BatchSmoother<Model>::SmoothedCovariances(const Linearized& linearized,
+                                               std::vector<TangentMatrix>* covariances) {
+  std::vector<TangentMatrix> predicted;
+  if (!std::isfinite(FilterPass(linearized, 1.0, covariances, &predicted))) return false;
+  // Back from the last frame: with the gain C = P_k F^T (P_k+1|k)^-1,
+  // P_k|N = P_k + C (P_k+1|N - P_k+1|k) C^T.
+  for (int k = static_cast<int>(covariances->size()) - 2; k >= 0; --k) {
+    const TangentMatrix& P = (*covariances)[k];
+    const Eigen::LDLT<TangentMatrix> predicted_ldlt(predicted[k + 1]);
+    if (predicted_ldlt.info() != Eigen::Success) return false;
+    const TangentMatrix FP = linearized.steps[k].F.lazyProduct(P);
+    const TangentMatrix C = predicted_ldlt.solve(FP).transpose();
+    const TangentMatrix smoothed = P + C * ((*covariances)[k + 1] - predicted[k + 1]) * C.transpose();
+    (*covariances)[k] = 0.5 * (smoothed + smoothed.transpose());
+    if (!(*covariances)[k].allFinite()) return false;
+  }
+  return true;
 }
 
 template <class Model>
@@ -491,13 +519,24 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const 
 }
 
 template <class Model>
-Estimate BatchSmoother<Model>::MakeEstimate(const Recording& recording, int frame,
-                                            const StateVector& x) const {
+Estimate BatchSmoother<Model>::MakeEstimate(const Recording& recording, int frame, const StateVector& x,
+                                            const TangentMatrix* covariance) const {
   Estimate e;
   e.time_s = recording.time_s(frame);
   Model::FillPose(x.data(), params_.data(), Model::InputAt(controls_, options_.model, e.time_s),
                   &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
-  e.covariance_valid = false;
+  e.covariance_valid = covariance != nullptr;
+  if (covariance != nullptr) {
+    // As the EKF's and the window's: the pose block, and the whole state with
+    // its motion part (the tangent entries after the pose, the state's
+    // trailing parameters).
+    constexpr int kPose = Model::kPoseTangentSize;
+    e.pose_covariance = covariance->template topLeftCorner<kPose, kPose>();
+    if constexpr (kTangentSize > kPose) {
+      e.motion = x.template tail<kTangentSize - kPose>();
+      e.state_covariance = *covariance;
+    }
+  }
   const int m = recording.num_markers();
   e.marker_world_m.assign(m, Eigen::Vector3d::Zero());
   e.marker_source.assign(m, MarkerSource::kPredicted);
@@ -702,10 +741,21 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, const BatchEstimat
       // (the sum over the frames is summary_.solve_ms).
       unshared_ms += summary_.solve_ms - solved_ms;
       if (to <= from) continue;  // a chunk whose frames all went to its neighbours
+      // The covariance of the chunk's states, linearised at its solution.
+      std::vector<TangentMatrix> covariances;
+      bool with_covariance = false;
+      if (options_.compute_covariance) {
+        const auto covariance_start = std::chrono::steady_clock::now();
+        with_covariance = SmoothedCovariances(Linearize(recording, states, chunks[c]), &covariances);
+        if (!with_covariance) ++summary_.covariance_failures;
+        summary_.covariance_ms +=
+            1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - covariance_start).count();
+      }
       const double solve_us_per_frame = 1e3 * (earlier_passes_ms / n + unshared_ms / (to - from));
       unshared_ms = 0.0;
       for (int f = from; f < to; ++f) {
-        Estimate e = MakeEstimate(recording, f, states[f - chunks[c].first]);
+        const int i = f - chunks[c].first;
+        Estimate e = MakeEstimate(recording, f, states[i], with_covariance ? &covariances[i] : nullptr);
         e.solve_us = solve_us_per_frame;
         sink(std::move(e));
       }

@@ -67,8 +67,10 @@
 //
 // Output: one Estimate per frame as the other modes give (pose, velocity,
 // every marker with its source: seen markers measured and unchanged, the
-// others predicted from the state). No covariance (covariance_valid = false):
-// the marginals of a banded system are cheap but not written yet.
+// others predicted from the state) and the state's covariance given every
+// marker of its chunk (compute_covariance: the Rauch-Tung-Striebel pass over
+// the model linearised at the chunk's solution, the marginals of the solve's
+// block-tridiagonal Gauss-Newton system).
 #pragma once
 
 #include <functional>
@@ -135,6 +137,13 @@ struct BatchOptions {
   // decide).
   InitialUncertainty init;
   double first_state_stddev_scale = 100.0;
+  // Each estimate's covariance (pose_covariance, state_covariance): the
+  // Rauch-Tung-Striebel smoother of the model linearised at each chunk's
+  // solution, with the noise of its solve (the passes' intensity and marker
+  // noise). The robust loss is not in it (markers past outlier_gate_m are
+  // left out, the rest count in full), nor is the layout's uncertainty where
+  // it is refined. About one filter pass per chunk.
+  bool compute_covariance = true;
 
   bool IsValid(std::string* error) const;
 };
@@ -165,6 +174,10 @@ struct BatchSummary {
   // the layout of the output (body frame; planar: the calibration's height).
   double layout_change_m = 0.0;
   std::vector<Eigen::Vector3d> layout_body_m;
+  // Chunks whose covariance failed (their estimates carry none), and the
+  // time spent on the covariance (linearisation and smoother), ms.
+  int covariance_failures = 0;
+  double covariance_ms = 0.0;
 };
 
 // Called before each chunk's solve: pass (1 .. noise_passes + 1), chunk (1 .. chunks).
@@ -250,11 +263,28 @@ class BatchSmoother {
   struct Linearized;
   Linearized Linearize(const Recording& recording, const std::vector<StateVector>& states,
                        const Chunk& frames) const;
-  // The log-likelihood of its seen markers (Kalman filter, the first frame's
-  // state diffuse: the chunk prior's spread) with the process covariance
-  // times lambda.
-  static double LogLikelihood(const Linearized& linearized, double lambda);
-  Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x) const;
+  using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
+  // The Kalman filter over `linearized` (the first frame's state diffuse: the
+  // chunk prior's spread) with the process covariance times lambda: the
+  // log-likelihood of its seen markers (-infinity where an innovation's
+  // covariance is not positive definite). With `filtered` and `predicted`,
+  // per frame its filtered covariance and (frames after the first; entry 0
+  // unused) the predicted one.
+  static double FilterPass(const Linearized& linearized, double lambda,
+                           std::vector<TangentMatrix>* filtered = nullptr,
+                           std::vector<TangentMatrix>* predicted = nullptr);
+  static double LogLikelihood(const Linearized& linearized, double lambda) {
+    return FilterPass(linearized, lambda);
+  }
+  // The covariance of each frame's state error given every seen marker of
+  // the frames (a Rauch-Tung-Striebel pass back over FilterPass): the
+  // Gauss-Newton posterior of the solve linearised at its solution. False
+  // where the filter fails.
+  static bool SmoothedCovariances(const Linearized& linearized, std::vector<TangentMatrix>* covariances);
+  // The estimate of frame `frame` at state x, with the state's covariance
+  // where `covariance` is given.
+  Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x,
+                        const TangentMatrix* covariance = nullptr) const;
 
   Options options_;
   RigidBody body_;
