@@ -140,6 +140,16 @@ foreach(tool_source ${MOCAP_TOOL_SOURCES})
   target_compile_options(${tool_name} PRIVATE ${MOCAP_WARNINGS})
 endforeach()
 
+# Experiments: every scripts/experiments/<name>.cc is experiment_<name> (a
+# measurement for docs/RESULTS.md, built with the tools so that it cannot rot).
+file(GLOB MOCAP_EXPERIMENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/scripts/experiments/*.cc)
+foreach(experiment_source ${MOCAP_EXPERIMENT_SOURCES})
+  get_filename_component(experiment_name ${experiment_source} NAME_WE)
+  add_executable(experiment_${experiment_name} ${experiment_source})
+  target_link_libraries(experiment_${experiment_name} PRIVATE mocap)
+  target_compile_options(experiment_${experiment_name} PRIVATE ${MOCAP_WARNINGS})
+endforeach()
+
 if(MOCAP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
