@@ -150,8 +150,9 @@ TEST(BatchSmootherTest, CovarianceIsConsistentOnBodiesDrawnFromTheModel) {
     EXPECT_GE(mean_nees, low) << names[k];
     EXPECT_LE(mean_nees, high) << names[k];
   }
-  // The gap's covariance is the grown one, not the seen frames'.
-  EXPECT_GT(position_variance_m2[1], 25.0 * position_variance_m2[0]);
+  // The gap's covariance is the grown one, not the seen frames' (measured:
+  // about 11000 times the variance).
+  EXPECT_GT(position_variance_m2[1], 1000.0 * position_variance_m2[0]);
 }
 
 // The covariance can be turned off; the estimates are otherwise the same.
@@ -293,7 +294,7 @@ TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
   ASSERT_EQ(whole.size(), chunked.size());
   // Seen markers are copied from the input in both: compare the poses of every
   // frame, and the markers they place (seen or not).
-  double max_position_m = 0.0, max_marker_m = 0.0, max_rotation_rad = 0.0;
+  double max_position_m = 0.0, max_marker_m = 0.0, max_rotation_rad = 0.0, max_covariance_change = 0.0;
   for (size_t f = 0; f < whole.size(); ++f) {
     max_position_m = std::max(max_position_m, (whole[f].position_world_m - chunked[f].position_world_m).norm());
     for (int m = 0; m < 4; ++m) {
@@ -304,7 +305,15 @@ TEST_P(BatchSeamTest, ChunkSeamsMatchOneUnchunkedSolve) {
     }
     max_rotation_rad =
         std::max(max_rotation_rad, whole[f].q_world_body.angularDistance(chunked[f].q_world_body));
+    // The covariance, from the chunk whose estimate the frame takes, is the
+    // unchunked solve's too.
+    ASSERT_TRUE(whole[f].covariance_valid && chunked[f].covariance_valid) << "frame " << f;
+    max_covariance_change = std::max(
+        max_covariance_change, (whole[f].pose_covariance - chunked[f].pose_covariance).norm() /
+                                   whole[f].pose_covariance.norm());
   }
+  std::printf("chunk seams: max relative pose covariance difference %.2e\n", max_covariance_change);
+  EXPECT_LT(max_covariance_change, 0.02);
   std::printf("chunk seams: max position difference %.2e m, marker %.2e m, rotation %.2e rad\n", max_position_m,
               max_marker_m, max_rotation_rad);
   EXPECT_LT(max_position_m, 5e-5);

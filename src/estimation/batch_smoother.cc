@@ -236,7 +236,6 @@ template <class Model>
 typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
     const Recording& recording, const std::vector<StateVector>& states, const Chunk& frames) const {
   using Linearization = TangentLinearization<Model>;
-  using TangentMatrix = typename Linearized::TangentMatrix;
   Linearized linearized;
   const TangentVector initial_stddev = options_.first_state_stddev_scale * Model::InitialStddev(options_.init);
   linearized.P0 = initial_stddev.cwiseAbs2().asDiagonal();
@@ -286,7 +285,8 @@ double BatchSmoother<Model>::FilterPass(const Linearized& linearized, double lam
   TangentMatrix P = linearized.P0;
   double log_likelihood = 0.0;
   const int frames = static_cast<int>(linearized.first_observation.size()) - 1;
-  const bool keep = filtered != nullptr && predicted != nullptr;
+  CHECK_EQ(filtered == nullptr, predicted == nullptr) << "FilterPass keeps both or neither";
+  const bool keep = filtered != nullptr;
   if (keep) {
     filtered->resize(frames);
     predicted->resize(frames);
@@ -333,13 +333,18 @@ bool BatchSmoother<Model>::SmoothedCovariances(const Linearized& linearized,
   // P_k|N = P_k + C (P_k+1|N - P_k+1|k) C^T.
   for (int k = static_cast<int>(covariances->size()) - 2; k >= 0; --k) {
     const TangentMatrix& P = (*covariances)[k];
-    const Eigen::LDLT<TangentMatrix> predicted_ldlt(predicted[k + 1]);
-    if (predicted_ldlt.info() != Eigen::Success) return false;
+    // P_k+1|k is positive definite (F P F^T + Q with Q > 0): Cholesky, which
+    // also tells where it is not.
+    const Eigen::LLT<TangentMatrix> predicted_llt(predicted[k + 1]);
+    if (predicted_llt.info() != Eigen::Success) return false;
     const TangentMatrix FP = linearized.steps[k].F.lazyProduct(P);
-    const TangentMatrix C = predicted_ldlt.solve(FP).transpose();
+    const TangentMatrix C = predicted_llt.solve(FP).transpose();
     const TangentMatrix smoothed = P + C * ((*covariances)[k + 1] - predicted[k + 1]) * C.transpose();
     (*covariances)[k] = 0.5 * (smoothed + smoothed.transpose());
-    if (!(*covariances)[k].allFinite()) return false;
+    // The difference form can lose definiteness to rounding: refused then.
+    if (!(*covariances)[k].allFinite() || Eigen::LLT<TangentMatrix>((*covariances)[k]).info() != Eigen::Success) {
+      return false;
+    }
   }
   return true;
 }
@@ -527,15 +532,11 @@ Estimate BatchSmoother<Model>::MakeEstimate(const Recording& recording, int fram
                   &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
   e.covariance_valid = covariance != nullptr;
   if (covariance != nullptr) {
-    // As the EKF's and the window's: the pose block, and the whole state with
-    // its motion part (the tangent entries after the pose, the state's
-    // trailing parameters).
+    // The pose block only: an estimate is kept per frame of the capture where
+    // the output keeps them, and no consumer of the batch's reads the whole
+    // state's (the two-filter smoother fuses the EKF's and the window's).
     constexpr int kPose = Model::kPoseTangentSize;
     e.pose_covariance = covariance->template topLeftCorner<kPose, kPose>();
-    if constexpr (kTangentSize > kPose) {
-      e.motion = x.template tail<kTangentSize - kPose>();
-      e.state_covariance = *covariance;
-    }
   }
   const int m = recording.num_markers();
   e.marker_world_m.assign(m, Eigen::Vector3d::Zero());

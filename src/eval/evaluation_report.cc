@@ -873,6 +873,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     }
     EstimatorConfig batch_config = config;
     batch_config.mode = "batch";
+    batch_config.batch.compute_covariance = false;  // the fills use none
     all.push_back({"batch", true,
                    OfflineFill(batch_config, body,
                                [](const Recording& recording, const EstimatorConfig& c, const RigidBody& b,

@@ -181,7 +181,7 @@ int main(int argc, char** argv) {
       "--smooth (the two-filter smoother, docs/smoothing.md) is given.\n"
       "batch (--mode=batch, offline input only): one estimate per frame from every frame before\n"
       "and after it; long captures in chunks of --batch_chunk_s overlapping by --batch_overlap_s,\n"
-      "progress (pass, chunk) on stderr; no pose covariance (cov_* columns empty).\n"
+      "progress (pass, chunk) on stderr; the pose covariance of each frame (the cov_* columns).\n"
       "live view (--serve=127.0.0.1:8080, then open http://127.0.0.1:8080/): the bodies in 3D with\n"
       "measured and predicted markers, axes, the 95% position ellipse and a trail, a panel per body\n"
       "(status, markers, tick-time histogram) and the frame counters; a file input is replayed at\n"

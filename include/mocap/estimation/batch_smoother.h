@@ -67,7 +67,7 @@
 //
 // Output: one Estimate per frame as the other modes give (pose, velocity,
 // every marker with its source: seen markers measured and unchanged, the
-// others predicted from the state) and the state's covariance given every
+// others predicted from the state) and the pose's covariance given every
 // marker of its chunk (compute_covariance: the Rauch-Tung-Striebel pass over
 // the model linearised at the chunk's solution, the marginals of the solve's
 // block-tridiagonal Gauss-Newton system).
@@ -137,12 +137,12 @@ struct BatchOptions {
   // decide).
   InitialUncertainty init;
   double first_state_stddev_scale = 100.0;
-  // Each estimate's covariance (pose_covariance, state_covariance): the
-  // Rauch-Tung-Striebel smoother of the model linearised at each chunk's
-  // solution, with the noise of its solve (the passes' intensity and marker
-  // noise). The robust loss is not in it (markers past outlier_gate_m are
-  // left out, the rest count in full), nor is the layout's uncertainty where
-  // it is refined. About one filter pass per chunk.
+  // Each estimate's pose_covariance: the Rauch-Tung-Striebel smoother of the
+  // model linearised at each chunk's solution, with the noise of its solve
+  // (the passes' intensity and marker noise, taken as known), given the
+  // layout (held or refined: its own error is not in it). The robust loss is
+  // not in it either: markers past outlier_gate_m are left out, the rest
+  // count in full. About one filter pass per chunk.
   bool compute_covariance = true;
 
   bool IsValid(std::string* error) const;

@@ -13,11 +13,10 @@
 // Tangent, 18 (ConstantAcceleration3dTangentIndex): dp, dtheta, dv, dw, da,
 // dalpha (SpatialModelBase's Plus and Minus).
 //
-// Process residual of a step k -> k+1 (dt): Minus(x1, Predict(x0)) with the
+// Process residual of a step k -> k+1 (dt): Minus(x1, Step(x0)) with the
 // mean step of constant_acceleration_3d.h, in tangent order; its covariance
 // ConstantAcceleration3dProcessNoise; its Jacobians ProcessErrorWithJacobians.
 #pragma once
-
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
