@@ -85,14 +85,10 @@ int main(int argc, char** argv) {
       std::vector<double> nees;
       double sum = 0.0, error2 = 0.0, pose_variance = 0.0, noise_variance = 0.0;
       for (const GapTrial& trial : trials) {
-        const int first =
-            std::max(0, trial.start_frame - static_cast<int>(std::lround(protocol.history_s * rate_hz)));
-        const int last = std::min(body_recording.num_frames() - 1, trial.window_last_frame);
-        const Recording truth = SliceFrames(body_recording, first, last);
-        HiddenMask hidden(truth.num_frames(), truth.num_markers());
-        for (int m : trial.hidden_markers) {
-          hidden.HideFrames(m, trial.start_frame - first, trial.start_frame - first + trial.gap_frames);
-        }
+        const GapTrialFrames frames = TrialFrames(body_recording, trial, protocol);
+        const int first = frames.first;
+        const Recording& truth = frames.truth;
+        const HiddenMask& hidden = frames.hidden;
         std::vector<Estimate> estimates;
         BatchSummary summary;
         if (!SmoothBatch(ApplyHiddenMask(truth, hidden), config, body, &estimates, &error, nullptr, &summary)) {

@@ -179,20 +179,28 @@ Recording SliceFrames(const Recording& recording, int first_frame, int last_fram
   return out;
 }
 
+GapTrialFrames TrialFrames(const Recording& body, const GapTrial& trial, const GapProtocolOptions& options) {
+  GapTrialFrames frames;
+  if (options.history_s >= 0.0) {
+    frames.first = std::max(0, trial.start_frame -
+                                   static_cast<int>(std::lround(options.history_s * body.rate_hz())));
+  }
+  const int last = std::min(body.num_frames() - 1, trial.window_last_frame + options.extra_frames_after);
+  frames.truth = SliceFrames(body, frames.first, last);
+  frames.hidden = HiddenMask(frames.truth.num_frames(), frames.truth.num_markers());
+  for (int m : trial.hidden_markers) {
+    frames.hidden.HideFrames(m, trial.start_frame - frames.first,
+                             trial.start_frame - frames.first + trial.gap_frames);
+  }
+  return frames;
+}
+
 void RunGapTrial(const Recording& body, const GapTrial& trial, const GapProtocolOptions& options,
                  const FillMethod& method, RmseAccumulator* rmse, int* unfilled) {
   CHECK(rmse != nullptr && unfilled != nullptr);
-  int first = 0;
-  if (options.history_s >= 0.0) {
-    first = std::max(0, trial.start_frame -
-                            static_cast<int>(std::lround(options.history_s * body.rate_hz())));
-  }
-  const int last = std::min(body.num_frames() - 1, trial.window_last_frame + options.extra_frames_after);
-  const Recording truth = SliceFrames(body, first, last);
-  HiddenMask hidden(truth.num_frames(), truth.num_markers());
-  for (int m : trial.hidden_markers) {
-    hidden.HideFrames(m, trial.start_frame - first, trial.start_frame - first + trial.gap_frames);
-  }
+  const GapTrialFrames frames = TrialFrames(body, trial, options);
+  const Recording& truth = frames.truth;
+  const HiddenMask& hidden = frames.hidden;
   const Recording input = ApplyHiddenMask(truth, hidden);
   const Recording filled = method(input, hidden);
   CHECK_EQ(filled.num_frames(), truth.num_frames()) << "fill method changed the frame count";

@@ -281,8 +281,8 @@ class BatchSmoother {
   // Gauss-Newton posterior of the solve linearised at its solution. False
   // where the filter fails.
   static bool SmoothedCovariances(const Linearized& linearized, std::vector<TangentMatrix>* covariances);
-  // The estimate of frame `frame` at state x, with the state's covariance
-  // where `covariance` is given.
+  // The estimate of frame `frame` at state x, with the pose block of the
+  // state's covariance where `covariance` is given.
   Estimate MakeEstimate(const Recording& recording, int frame, const StateVector& x,
                         const TangentMatrix* covariance = nullptr) const;
 

@@ -78,6 +78,17 @@ std::vector<int> CandidateStartFrames(const Recording& body, int hidden_count, i
 std::vector<GapTrial> DrawGapTrials(const Recording& body, int hidden_count, int gap_frames,
                                     const GapProtocolOptions& options);
 
+// The frames a trial's method is given (step 4; history_s and
+// extra_frames_after as in the options): the capture's slice, its frame 0
+// being frame `first` of the body, and the mask of the trial's hidden samples
+// in the slice's frames.
+struct GapTrialFrames {
+  int first = 0;
+  Recording truth;
+  HiddenMask hidden;
+};
+GapTrialFrames TrialFrames(const Recording& body, const GapTrial& trial, const GapProtocolOptions& options);
+
 // Runs one trial of one method and adds its squared errors over the hidden
 // samples to *rmse; samples left unfilled (non-finite) are counted in *unfilled.
 void RunGapTrial(const Recording& body, const GapTrial& trial, const GapProtocolOptions& options,
