@@ -4,6 +4,7 @@
 #include "mocap/estimation/batch_smoother.h"
 
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -66,6 +67,76 @@ void ExpectBatchBeats(double batch_rmse_m, double smoothed_rmse_m, double spline
   EXPECT_LT(batch_rmse_m, 2.0 * noise_m);
 }
 
+// A body of four markers, for the captures drawn from the model below.
+RigidBody FourMarkerBody(std::vector<Eigen::Vector3d>* layout_m) {
+  *layout_m = {{0.08, 0.0, 0.0}, {-0.05, 0.07, 0.0}, {-0.03, -0.06, 0.02}, {0.0, 0.01, 0.09}};
+  RigidBody body;
+  std::string error;
+  CHECK(RigidBody::FromLayout({"a", "b", "c", "d"}, *layout_m, &body, &error)) << error;
+  return body;
+}
+
+// A capture drawn from constant_velocity_3d itself at 100 Hz: each step
+// Step(x) [+] sqrt(intensity(f)) w with w ~ N(0, Q) (Q the model's at
+// `model`), each marker not hidden[f][i] seen with noise_m per axis; truth
+// per frame (state and markers).
+struct ModelDrawnCapture {
+  std::vector<Eigen::Matrix<double, ConstantVelocity3dModel::kStateSize, 1>> truth;
+  std::vector<std::vector<Eigen::Vector3d>> truth_m;
+  Recording recording;
+};
+constexpr double kModelDrawnDtS = 0.01;
+ModelDrawnCapture DrawFromTheModel(const RigidBody& body, const std::vector<Eigen::Vector3d>& layout_m,
+                                   const ConstantVelocity3dModel::Options& model, int frames, double noise_m,
+                                   uint64_t seed, const std::function<double(int)>& intensity,
+                                   const std::function<bool(int, int)>& hidden) {
+  using Model = ConstantVelocity3dModel;
+  const Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> L =
+      Model::ProcessCovariance(model, kModelDrawnDtS).llt().matrixL();
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  ModelDrawnCapture capture{{}, {}, Recording(body.labels(), 1.0 / kModelDrawnDtS)};
+  capture.truth.resize(frames);
+  capture.truth_m.resize(frames);
+  capture.truth[0] << 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 1.0, 0.3, -0.1, 0.05, 0.5, -0.3, 1.0;
+  for (int f = 0; f < frames; ++f) {
+    if (f > 0) {
+      double mean[Model::kStateSize];
+      Model::Step(capture.truth[f - 1].data(), kModelDrawnDtS, mean);
+      Eigen::Matrix<double, Model::kTangentSize, 1> w;
+      for (int j = 0; j < Model::kTangentSize; ++j) w[j] = normal(rng);
+      const Eigen::Matrix<double, Model::kTangentSize, 1> step = std::sqrt(intensity(f)) * (L * w);
+      Model::Plus(mean, step.data(), capture.truth[f].data());
+    }
+    capture.recording.AddFrame(f * kModelDrawnDtS);
+    for (int i = 0; i < body.num_markers(); ++i) {
+      Eigen::Vector3d world;
+      Model::MarkerWorld(capture.truth[f].data(), layout_m[i].data(), world.data());
+      capture.truth_m[f].push_back(world);
+      if (hidden(f, i)) {
+        capture.recording.SetMissing(f, i);
+        continue;
+      }
+      capture.recording.SetPosition(f, i,
+                                    world + noise_m * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+    }
+  }
+  return capture;
+}
+
+// The pose NEES (6 dof) of estimate e against the true state.
+double PoseNees(const Estimate& e, const Eigen::Matrix<double, ConstantVelocity3dModel::kStateSize, 1>& truth) {
+  using Model = ConstantVelocity3dModel;
+  Eigen::Matrix<double, Model::kStateSize, 1> x = Eigen::Matrix<double, Model::kStateSize, 1>::Zero();
+  x.head<3>() = e.position_world_m;
+  x.segment<4>(Model::kQ) = e.q_world_body.coeffs();
+  Eigen::Matrix<double, Model::kTangentSize, 1> d;
+  Model::Minus(truth.data(), x.data(), d.data());
+  const Eigen::Matrix<double, 6, 1> pose_error = d.head<6>();
+  const Eigen::Matrix<double, 6, 6> P = e.pose_covariance;
+  return pose_error.dot(P.ldlt().solve(pose_error));
+}
+
 // The covariance is the solve's linearised posterior. Bodies are drawn from
 // the model the batch smooths with (constant_velocity_3d: each step is
 // Step(x) [+] w with w ~ N(0, Q), the markers carry the assumed noise) and
@@ -78,65 +149,31 @@ TEST(BatchSmootherTest, CovarianceIsConsistentOnBodiesDrawnFromTheModel) {
   using Model = ConstantVelocity3dModel;
   constexpr int kSeeds = 40, kFrames = 240, kGapFirst = 120, kGapEnd = 150;
   constexpr int kSeenFrame = 60, kGapFrame = 135;
-  constexpr double kDtS = 0.01, kNoiseM = 0.0005;
-  const std::vector<Eigen::Vector3d> layout_m = {
-      {0.08, 0.0, 0.0}, {-0.05, 0.07, 0.0}, {-0.03, -0.06, 0.02}, {0.0, 0.01, 0.09}};
-  RigidBody body;
+  constexpr double kNoiseM = 0.0005;
+  std::vector<Eigen::Vector3d> layout_m;
+  const RigidBody body = FourMarkerBody(&layout_m);
   std::string error;
-  ASSERT_TRUE(RigidBody::FromLayout({"a", "b", "c", "d"}, layout_m, &body, &error)) << error;
   BatchSmootherOptions<Model> options;
   options.noise_passes = 0;
   options.marker_noise_stddev_m = kNoiseM;
-  const Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> Q =
-      Model::ProcessCovariance(options.model, kDtS);
-  const Eigen::Matrix<double, Model::kTangentSize, Model::kTangentSize> L = Q.llt().matrixL();
   auto smoother = BatchSmoother<Model>::Create(options, body, &error);
   ASSERT_NE(smoother, nullptr) << error;
 
   double nees_sum[2] = {0.0, 0.0};
   double position_variance_m2[2] = {0.0, 0.0};
   for (int seed = 1; seed <= kSeeds; ++seed) {
-    std::mt19937_64 rng(seed);
-    std::normal_distribution<double> normal;
-    std::vector<Eigen::Matrix<double, Model::kStateSize, 1>> truth(kFrames);
-    truth[0] << 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 1.0, 0.3, -0.1, 0.05, 0.5, -0.3, 1.0;
-    Recording recording(body.labels(), 1.0 / kDtS);
-    for (int f = 0; f < kFrames; ++f) {
-      if (f > 0) {
-        double mean[Model::kStateSize];
-        Model::Step(truth[f - 1].data(), kDtS, mean);
-        Eigen::Matrix<double, Model::kTangentSize, 1> w;
-        for (int j = 0; j < Model::kTangentSize; ++j) w[j] = normal(rng);
-        const Eigen::Matrix<double, Model::kTangentSize, 1> step = L * w;
-        Model::Plus(mean, step.data(), truth[f].data());
-      }
-      recording.AddFrame(f * kDtS);
-      for (int i = 0; i < body.num_markers(); ++i) {
-        if (f >= kGapFirst && f < kGapEnd) {
-          recording.SetMissing(f, i);
-          continue;
-        }
-        Eigen::Vector3d world;
-        Model::MarkerWorld(truth[f].data(), layout_m[i].data(), world.data());
-        recording.SetPosition(f, i, world + kNoiseM * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
-      }
-    }
+    const ModelDrawnCapture capture = DrawFromTheModel(
+        body, layout_m, options.model, kFrames, kNoiseM, seed, [](int) { return 1.0; },
+        [](int f, int) { return f >= kGapFirst && f < kGapEnd; });
     std::vector<Estimate> estimates;
-    ASSERT_TRUE(smoother->Smooth(recording, &estimates, &error)) << error;
+    ASSERT_TRUE(smoother->Smooth(capture.recording, &estimates, &error)) << error;
     ASSERT_EQ(smoother->summary().covariance_failures, 0);
     int k = 0;
     for (int f : {kSeenFrame, kGapFrame}) {
       const Estimate& e = estimates[f];
       ASSERT_TRUE(e.covariance_valid) << "seed " << seed << " frame " << f;
-      Eigen::Matrix<double, Model::kStateSize, 1> x = Eigen::Matrix<double, Model::kStateSize, 1>::Zero();
-      x.head<3>() = e.position_world_m;
-      x.segment<4>(Model::kQ) = e.q_world_body.coeffs();
-      Eigen::Matrix<double, Model::kTangentSize, 1> d;
-      Model::Minus(truth[f].data(), x.data(), d.data());
-      const Eigen::Matrix<double, 6, 1> pose_error = d.head<6>();
-      const Eigen::Matrix<double, 6, 6> P = e.pose_covariance;
-      nees_sum[k] += pose_error.dot(P.ldlt().solve(pose_error));
-      position_variance_m2[k] += P.topLeftCorner<3, 3>().trace() / kSeeds;
+      nees_sum[k] += PoseNees(e, capture.truth[f]);
+      position_variance_m2[k] += e.pose_covariance.topLeftCorner<3, 3>().trace() / kSeeds;
       ++k;
     }
   }
@@ -568,6 +605,94 @@ TEST(BatchSmootherTest, LikelihoodSpansSpreadOverALongCapture) {
   EXPECT_NE(error.find("likelihood_s"), std::string::npos) << error;
 }
 
+// Local levels (intensity_bandwidth_s): a body drawn from constant_velocity_3d
+// whose intensity changes halfway, 0.1 times the model's in the first 2 s and
+// 10 times in the last 2 s (the model's own noise otherwise: the truth is the
+// model's where its level is right), every marker hidden for 0.3 s in the
+// middle of each half, the noise re-estimated (one pass). One level for the
+// capture sits between the halves: too rough a bridge in the slow gap, too
+// stiff in the fast one, and its covariance too large in the one and too
+// small in the other. The local levels follow the halves (their range spans
+// more than a factor 20), fill the slow gap better over 20 seeds (by more
+// than 10 %) and the fast one no worse (a tie: 0.6 %); their pose NEES in the fast gap is inside the 95 %
+// band, where the one level's is above it, and in the slow gap (below the
+// band with either) more than twice the one level's.
+TEST(BatchSmootherTest, LocalLevelsFollowAnIntensityThatChanges) {
+  using Model = ConstantVelocity3dModel;
+  constexpr int kSeeds = 20, kFrames = 400, kHalf = 200, kGapFrames = 30;
+  constexpr int kGapFirst[2] = {85, 285};
+  constexpr double kNoiseM = 0.0005;
+  constexpr double kIntensity[2] = {0.01, 1.0};
+  std::vector<Eigen::Vector3d> layout_m;
+  const RigidBody body = FourMarkerBody(&layout_m);
+  std::string error;
+  BatchSmootherOptions<Model> options;
+  options.marker_noise_stddev_m = kNoiseM;
+  std::unique_ptr<BatchSmoother<Model>> smoothers[2];
+  for (int local = 0; local < 2; ++local) {
+    options.intensity_bandwidth_s = local == 1 ? 0.5 : 0.0;
+    smoothers[local] = BatchSmoother<Model>::Create(options, body, &error);
+    ASSERT_NE(smoothers[local], nullptr) << error;
+  }
+  // [one level, local levels][slow gap, fast gap]
+  double squared_m2[2][2] = {{0.0, 0.0}, {0.0, 0.0}};
+  int samples[2] = {0, 0};
+  double nees_sum[2][2] = {{0.0, 0.0}, {0.0, 0.0}};
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    const auto in_gap = [&kGapFirst](int f, int) {
+      for (int g = 0; g < 2; ++g) {
+        if (f >= kGapFirst[g] && f < kGapFirst[g] + kGapFrames) return true;
+      }
+      return false;
+    };
+    const ModelDrawnCapture capture = DrawFromTheModel(
+        body, layout_m, options.model, kFrames, kNoiseM, 100 + seed,
+        [&kIntensity](int f) { return kIntensity[f >= kHalf]; }, in_gap);
+    for (int local = 0; local < 2; ++local) {
+      std::vector<Estimate> estimates;
+      ASSERT_TRUE(smoothers[local]->Smooth(capture.recording, &estimates, &error)) << error;
+      const BatchSummary& summary = smoothers[local]->summary();
+      if (local == 0) {
+        EXPECT_EQ(summary.local_factor_min, summary.likelihood_factor);
+        EXPECT_EQ(summary.local_factor_max, summary.likelihood_factor);
+      } else {
+        EXPECT_GT(summary.local_factor_max, 20.0 * summary.local_factor_min) << "seed " << seed;
+      }
+      for (int g = 0; g < 2; ++g) {
+        for (int f = kGapFirst[g]; f < kGapFirst[g] + kGapFrames; ++f) {
+          for (int i = 0; i < body.num_markers(); ++i) {
+            squared_m2[local][g] += (estimates[f].marker_world_m[i] - capture.truth_m[f][i]).squaredNorm();
+          }
+          if (local == 0) ++samples[g];
+        }
+        const int middle = kGapFirst[g] + kGapFrames / 2;
+        ASSERT_TRUE(estimates[middle].covariance_valid);
+        nees_sum[local][g] += PoseNees(estimates[middle], capture.truth[middle]) / kSeeds;
+      }
+    }
+  }
+  const char* names[2] = {"one level", "local levels"};
+  double rmse_m[2][2];
+  for (int local = 0; local < 2; ++local) {
+    for (int g = 0; g < 2; ++g) rmse_m[local][g] = std::sqrt(squared_m2[local][g] / (samples[g] * 4));
+    std::printf("%s: hidden RMSE slow gap %.3f mm, fast gap %.3f mm; mean pose NEES %.2f, %.2f\n", names[local],
+                1e3 * rmse_m[local][0], 1e3 * rmse_m[local][1], nees_sum[local][0], nees_sum[local][1]);
+  }
+  // Measured: one level 4.86 / 30.48 mm, NEES 0.53 / 14.05; local levels
+  // 4.03 / 30.28 mm, NEES 3.50 / 6.53 (the slow half's level is still pulled
+  // up by the fast half's frames within the kernel: its covariance too large).
+  const double low = ChiSquareQuantile(0.025, 6 * kSeeds) / kSeeds;
+  const double high = ChiSquareQuantile(0.975, 6 * kSeeds) / kSeeds;
+  std::printf("95 %% band of the mean NEES: [%.2f, %.2f]\n", low, high);
+  EXPECT_LT(rmse_m[1][0], 0.9 * rmse_m[0][0]) << "slow gap";
+  EXPECT_LT(rmse_m[1][1], rmse_m[0][1]) << "fast gap";
+  EXPECT_GT(nees_sum[0][1], high) << "one level: too small a covariance in the fast gap";
+  EXPECT_GE(nees_sum[1][1], low) << "local levels, fast gap";
+  EXPECT_LE(nees_sum[1][1], high) << "local levels, fast gap";
+  EXPECT_LT(nees_sum[0][0], low) << "one level: too large a covariance in the slow gap";
+  EXPECT_GT(nees_sum[1][0], 2.0 * nees_sum[0][0]) << "local levels, slow gap";
+}
+
 // Where the likelihood cannot tell the intensities apart, the factor stays 1
 // (the moments as they are), not the edge of its search range: spans of one
 // frame each (likelihood_s 0.1 s on a 40 s capture: ten spans of 10 ms at
@@ -599,6 +724,10 @@ TEST(BatchSmootherTest, RefusesBadOptionsAndInput) {
   config.batch.noise_passes = -1;
   EXPECT_FALSE(config.IsValid(&error));
   EXPECT_NE(error.find("noise_passes"), std::string::npos) << error;
+  config.batch = BatchOptions();
+  config.batch.intensity_bandwidth_s = -0.5;
+  EXPECT_FALSE(config.IsValid(&error));
+  EXPECT_NE(error.find("intensity_bandwidth_s"), std::string::npos) << error;
   config.batch = BatchOptions();
   config.batch.distance_stddev_m = 0.0;
   EXPECT_FALSE(config.IsValid(&error));

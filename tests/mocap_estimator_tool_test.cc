@@ -531,6 +531,9 @@ TEST_F(MultiBodyToolTest, BatchRefusesLiveInputAndFlagsOutOfRange) {
   EXPECT_NE(log.find("chunk_s must be > 0"), std::string::npos) << log;
   EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --batch_noise_passes=11", &log), 2);
   EXPECT_NE(log.find("noise_passes must be in 0..10"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --batch_intensity_bandwidth_s=-0.5", &log), 2);
+  EXPECT_NE(log.find("intensity_bandwidth_s must be >= 0 s"), std::string::npos) << log;
+  EXPECT_NE(log.find("--batch_intensity_bandwidth_s"), std::string::npos) << log;
   EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --rate_hz=10", &log), 2);
   EXPECT_NE(log.find("--mode=batch gives one estimate per frame"), std::string::npos) << log;
   EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --smooth", &log), 2);

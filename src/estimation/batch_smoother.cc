@@ -53,6 +53,10 @@ bool BatchOptions::IsValid(std::string* error) const {
              std::to_string(distance_stddev_m) + " and " + std::to_string(layout_gauge_stddev_m);
     return false;
   }
+  if (!(intensity_bandwidth_s >= 0.0) || !std::isfinite(intensity_bandwidth_s)) {
+    *error = "batch: intensity_bandwidth_s must be >= 0 s, got " + std::to_string(intensity_bandwidth_s);
+    return false;
+  }
   if (!Positive(likelihood_s)) {
     *error = "batch: likelihood_s must be > 0 s, got " + std::to_string(likelihood_s);
     return false;
@@ -179,7 +183,7 @@ bool BatchSmoother<Model>::SolveChunk(const Recording& recording, const Chunk& c
       const double dt_s = recording.time_s(f) - recording.time_s(f - 1);
       ceres::CostFunction* process = ProcessFactor<Model>::Create(
           Model::InputAt(controls_, options_.model, recording.time_s(f - 1)), dt_s,
-          ProcessSqrtInformation<Model>(options_.model, dt_s) * unscale);
+          ProcessSqrtInformation<Model>(options_.model, dt_s) * unscale / std::sqrt(StepScale(f)));
       if constexpr (kParamSize > 0) {
         problem.AddResidualBlock(process, nullptr, previous, x, params_.data());
       } else {
@@ -257,7 +261,8 @@ typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
       typename Linearized::Step step;
       step.F = -B_inverse * A;
       step.g = -B_inverse * e;
-      step.Q = B_inverse * D * Model::ProcessCovariance(options_.model, dt_s) * D * B_inverse.transpose();
+      step.Q = StepScale(f) * B_inverse * D * Model::ProcessCovariance(options_.model, dt_s) * D *
+               B_inverse.transpose();
       step.Q = 0.5 * (step.Q + step.Q.transpose()).eval();
       linearized.steps.push_back(step);
     }
@@ -279,7 +284,8 @@ typename BatchSmoother<Model>::Linearized BatchSmoother<Model>::Linearize(
 template <class Model>
 double BatchSmoother<Model>::FilterPass(const Linearized& linearized, double lambda,
                                         std::vector<TangentMatrix>* filtered,
-                                        std::vector<TangentMatrix>* predicted) {
+                                        std::vector<TangentMatrix>* predicted,
+                                        std::vector<double>* frame_log_likelihood) {
   using MarkerMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
   TangentVector m = TangentVector::Zero();
   TangentMatrix P = linearized.P0;
@@ -291,6 +297,7 @@ double BatchSmoother<Model>::FilterPass(const Linearized& linearized, double lam
     filtered->resize(frames);
     predicted->resize(frames);
   }
+  if (frame_log_likelihood != nullptr) frame_log_likelihood->assign(frames, 0.0);
   for (int k = 0; k < frames; ++k) {
     if (k > 0) {
       const typename Linearized::Step& step = linearized.steps[k - 1];
@@ -310,7 +317,9 @@ double BatchSmoother<Model>::FilterPass(const Linearized& linearized, double lam
       const Eigen::LLT<MarkerMatrix> S_llt(S);
       if (S_llt.info() != Eigen::Success) return -std::numeric_limits<double>::infinity();
       const typename Linearized::MarkerVector whitened = S_llt.matrixL().solve(innovation);
-      log_likelihood -= 0.5 * whitened.squaredNorm() + S_llt.matrixLLT().diagonal().array().log().sum();
+      const double term = -0.5 * whitened.squaredNorm() - S_llt.matrixLLT().diagonal().array().log().sum();
+      log_likelihood += term;
+      if (frame_log_likelihood != nullptr) (*frame_log_likelihood)[k] += term;
       const Eigen::Matrix<double, kTangentSize, kMarkerDim> K = S_llt.solve(PHt.transpose()).transpose();
       m += K * innovation;
       // Joseph form (as the EKF): P stays positive definite next to a diffuse start.
@@ -449,6 +458,8 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const 
   CHECK_EQ(statistics.previous_frame + 1, recording.num_frames()) << "every frame added";
   summary_.likelihood_factor = 1.0;
   summary_.likelihood_frames = 0;
+  summary_.local_factor_min = summary_.local_factor_max = 1.0;
+  step_scale_.clear();  // the likelihood below is taken at the moments' shape, one level
   // The steps between frames where every marker is seen, else where a pose fit is possible.
   for (int tier = 0; tier < 2; ++tier) {
     const int steps = statistics.steps[tier];
@@ -481,10 +492,17 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const 
                                   added.first_observation.back() > added.first_observation[1]);
   }
   if (!informative) return;  // the moment estimate as it is
-  // Each span from its own diffuse start: their likelihoods add up.
-  const auto log_likelihood = [&spans](double log10_lambda) {
+  // Each span from its own diffuse start: their likelihoods add up. With
+  // local levels, each frame's terms at each level of the grid are kept
+  // (terms[span][level][frame]).
+  const bool local = options_.intensity_bandwidth_s > 0.0;
+  std::vector<std::vector<std::vector<double>>> terms(spans.size());
+  const auto log_likelihood = [&spans, &terms](double log10_lambda, bool keep_terms) {
     double sum = 0.0;
-    for (const Linearized& span : spans) sum += LogLikelihood(span, std::pow(10.0, log10_lambda));
+    for (size_t s = 0; s < spans.size(); ++s) {
+      std::vector<double>* frame_terms = keep_terms ? &terms[s].emplace_back() : nullptr;
+      sum += FilterPass(spans[s], std::pow(10.0, log10_lambda), nullptr, nullptr, frame_terms);
+    }
     return sum;
   };
   // lambda on a grid of half decades, then golden-section search on log
@@ -492,8 +510,10 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const 
   constexpr double kLowest = -2.0, kHighest = 4.0, kGridStep = 0.5;
   double best = kLowest, best_value = -std::numeric_limits<double>::infinity();
   double worst_value = std::numeric_limits<double>::infinity();
+  std::vector<double> grid;
   for (double x = kLowest; x <= kHighest + 1e-9; x += kGridStep) {
-    const double value = log_likelihood(x);
+    grid.push_back(x);
+    const double value = log_likelihood(x, local);
     if (!std::isfinite(value)) return;  // a failed filter pass: the moment estimate as it is
     worst_value = std::min(worst_value, value);
     if (value > best_value) {
@@ -506,21 +526,94 @@ void BatchSmoother<Model>::EstimateNoiseScale(const Recording& recording, const 
   double a = std::max(kLowest, best - kGridStep), b = std::min(kHighest, best + kGridStep);
   const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
   double c = b - golden * (b - a), d = a + golden * (b - a);
-  double fc = log_likelihood(c), fd = log_likelihood(d);
+  double fc = log_likelihood(c, false), fd = log_likelihood(d, false);
   for (int iteration = 0; iteration < 10; ++iteration) {
     if (fc > fd) {
       b = d, d = c, fd = fc;
-      c = b - golden * (b - a), fc = log_likelihood(c);
+      c = b - golden * (b - a), fc = log_likelihood(c, false);
     } else {
       a = c, c = d, fc = fd;
-      d = a + golden * (b - a), fd = log_likelihood(d);
+      d = a + golden * (b - a), fd = log_likelihood(d, false);
     }
   }
   const double refined = fc > fd ? c : d;
   if (std::max(fc, fd) > best_value) best = refined;
   summary_.likelihood_factor = std::pow(10.0, best);
   summary_.likelihood_frames = likelihood_frames;
+  summary_.local_factor_min = summary_.local_factor_max = summary_.likelihood_factor;
+  if (local) EstimateLocalLevels(recording, statistics.spans, spans, terms, grid, best);
   noise_scale_ = (summary_.likelihood_factor * noise_scale_).cwiseMax(1e-8).cwiseMin(1e8);
+}
+
+template <class Model>
+void BatchSmoother<Model>::EstimateLocalLevels(const Recording& recording, const std::vector<Chunk>& spans,
+                                               const std::vector<Linearized>& linearized,
+                                               const std::vector<std::vector<std::vector<double>>>& terms,
+                                               const std::vector<double>& log10_levels,
+                                               double global_log10_level) {
+  const int levels = static_cast<int>(log10_levels.size());
+  CHECK_GE(levels, 3);
+  CHECK_EQ(spans.size(), linearized.size());
+  const double h = options_.intensity_bandwidth_s;
+  const double reach_s = 4.0 * h;  // the kernel beyond is below exp(-8)
+  std::vector<double> scale(recording.num_frames(), 1.0);
+  for (size_t s = 0; s < spans.size(); ++s) {
+    const Chunk& span = spans[s];
+    const int frames = span.end - span.first;
+    CHECK_EQ(static_cast<int>(terms[s].size()), levels);
+    const std::vector<int>& first_observation = linearized[s].first_observation;
+    int low = 0, high = 0;  // the frames within reach of frame k: [low, high)
+    for (int k = 0; k < frames; ++k) {
+      const double t_s = recording.time_s(span.first + k);
+      while (recording.time_s(span.first + low) < t_s - reach_s) ++low;
+      while (high < frames && recording.time_s(span.first + high) <= t_s + reach_s) ++high;
+      std::vector<double> score(levels, 0.0);
+      double weight = 0.0;  // of the frames with a seen marker
+      for (int j = low; j < high; ++j) {
+        if (first_observation[j + 1] == first_observation[j]) continue;  // nothing seen
+        const double u = (recording.time_s(span.first + j) - t_s) / h;
+        const double w = std::exp(-0.5 * u * u);
+        weight += w;
+        for (int g = 0; g < levels; ++g) score[g] += w * terms[s][g][j];
+      }
+      // The first frame has no step into it, and a frame with no seen marker
+      // near enough keeps the one level.
+      if (k == 0 || weight < 1e-3) continue;
+      const int best = static_cast<int>(std::max_element(score.begin(), score.end()) - score.begin());
+      double log10_level = log10_levels[best];
+      if (best > 0 && best + 1 < levels) {
+        // The vertex of the parabola through the best level and its neighbours.
+        const double a = score[best - 1], b = score[best], c = score[best + 1];
+        const double curvature = a - 2.0 * b + c;
+        if (curvature < 0.0) {
+          const double offset = std::clamp(0.5 * (a - c) / curvature, -0.5, 0.5);
+          log10_level += offset * (log10_levels[best + 1] - log10_levels[best]);
+        }
+      }
+      scale[span.first + k] = std::pow(10.0, log10_level - global_log10_level);
+    }
+    // Through a run of frames with nothing seen, one level: the one at its
+    // middle, on every step of the bridge (into its frames and into the first
+    // seen frame after it). Nothing in the gap tells how the level changes
+    // across it; with one level the bridge is the model's own interpolant (a
+    // cubic for white-noise acceleration), not one bent by the kernel's
+    // blend of the two ends.
+    for (int k = 1; k < frames;) {
+      if (first_observation[k + 1] > first_observation[k]) {
+        ++k;
+        continue;
+      }
+      int end = k;
+      while (end < frames && first_observation[end + 1] == first_observation[end]) ++end;
+      const double middle = scale[span.first + (k + end - 1) / 2];
+      for (int j = k; j <= std::min(end, frames - 1); ++j) scale[span.first + j] = middle;
+      k = end + 1;
+    }
+  }
+  step_scale_ = std::move(scale);
+  const auto [lowest, highest] = std::minmax_element(step_scale_.begin(), step_scale_.end());
+  summary_.local_factor_min = summary_.likelihood_factor * *lowest;
+  summary_.local_factor_max = summary_.likelihood_factor * *highest;
 }
 
 template <class Model>
@@ -648,6 +741,7 @@ bool BatchSmoother<Model>::Smooth(const Recording& recording, const BatchEstimat
   CHECK(sink && error != nullptr);
   summary_ = BatchSummary();
   noise_scale_.setOnes();
+  step_scale_.clear();
   marker_noise_m_ = options_.marker_noise_stddev_m;
   layout_m_ = body_.LayoutHead<kMarkerDim>();
   const int n = recording.num_frames();

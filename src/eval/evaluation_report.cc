@@ -874,6 +874,9 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
     EstimatorConfig batch_config = config;
     batch_config.mode = "batch";
     batch_config.batch.compute_covariance = false;  // the fills use none
+    if (request.batch_intensity_bandwidth_s >= 0.0) {
+      batch_config.batch.intensity_bandwidth_s = request.batch_intensity_bandwidth_s;
+    }
     all.push_back({"batch", true,
                    OfflineFill(batch_config, body,
                                [](const Recording& recording, const EstimatorConfig& c, const RigidBody& b,

@@ -34,6 +34,10 @@ DEFINE_double(batch_overlap_s, 2.0, "batch: overlap of consecutive chunks, s (>=
               "frame is at least half of it from a chunk end)");
 DEFINE_int32(batch_noise_passes, 1, "batch: re-estimations of the motion prior's intensity from the "
              "seen frames, each followed by a solve (0..10; 0: the model's configured noise)");
+DEFINE_double(batch_intensity_bandwidth_s, mocap::BatchOptions().intensity_bandwidth_s,
+              "batch: the motion prior's level per step, from the likelihood of the seen markers "
+              "within a Gaussian kernel of this standard deviation in time, s (one level through "
+              "each stretch with nothing seen; 0: one level for the whole capture)");
 DEFINE_int32(window, 20, "window: length of the fixed-lag window, ticks (>= 2, and > "
              "--lag_ticks; 20 ties 50 and 100 in accuracy at lags up to 10: docs/RESULTS.md)");
 DEFINE_string(window_solve, "incremental", "window: full (every state of the window re-solved at "
@@ -229,8 +233,10 @@ int main(int argc, char** argv) {
   config.batch.chunk_s = FLAGS_batch_chunk_s;
   config.batch.overlap_s = FLAGS_batch_overlap_s;
   config.batch.noise_passes = FLAGS_batch_noise_passes;
+  config.batch.intensity_bandwidth_s = FLAGS_batch_intensity_bandwidth_s;
   if (!config.batch.IsValid(&error)) {
-    return Fail(mocap::kExitUsage, error + " (--batch_chunk_s, --batch_overlap_s, --batch_noise_passes)");
+    return Fail(mocap::kExitUsage, error + " (--batch_chunk_s, --batch_overlap_s, --batch_noise_passes, "
+                                           "--batch_intensity_bandwidth_s)");
   }
   if (FLAGS_smooth && config.rate_hz != 0.0) {
     return Fail(mocap::kExitUsage, "--smooth gives one estimate per frame: leave --rate_hz out (or 0)");

@@ -48,6 +48,9 @@ DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0:
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");
+DEFINE_double(batch_intensity_bandwidth_s, -1.0, "batch: the motion prior's local level, the "
+              "standard deviation of its likelihood's kernel in time, s (0: one level per capture; < 0: "
+              "the default of mocap_estimator --batch_intensity_bandwidth_s)");
 DEFINE_string(frames, "", "--cases: frames of a tick both estimators use: all or newest "
               "(default: each estimator's: the newest, every frame for the spatial ekf); with "
               "--lags, the frames study of RESULTS.md");
@@ -189,6 +192,7 @@ int main(int argc, char** argv) {
   request.active_ticks = FLAGS_active_ticks;
   request.max_solve_ms = FLAGS_max_solve_ms;
   request.max_iterations = FLAGS_max_iterations;
+  request.batch_intensity_bandwidth_s = FLAGS_batch_intensity_bandwidth_s;
   request.frames = FLAGS_frames;
   request.lags = FLAGS_lags;
   request.seeds = FLAGS_seeds;

@@ -121,6 +121,17 @@ struct BatchOptions {
   // length, s; a longer capture gives ten spans of a tenth of it, evenly spread
   // (independent of the chunks, so that a chunked run uses the same prior).
   double likelihood_s = 30.0;
+  // With intensity_by_likelihood: 0 gives one level for the capture (the
+  // factor above); > 0 gives each step its own level, the one that maximises
+  // the likelihood of the seen markers near it, each frame's terms weighted
+  // by a Gaussian kernel of this standard deviation in time, s (a local
+  // likelihood; docs/formulation_batch.md), and every step through a stretch
+  // of frames with nothing seen the level at its middle. A step with no seen
+  // marker within the kernel's reach (4 standard deviations; outside the
+  // likelihood's spans of a long capture) keeps the one level. 0.5 s was set
+  // before any capture was run with it: wide enough for many seen frames at
+  // the rates of optical systems, narrow next to the gaps it bridges.
+  double intensity_bandwidth_s = 0.5;
   // Refine the layout (see above); else it is held at the calibration. Off by
   // default: a calibration from the capture being smoothed has used its frames
   // already, and refining it again from them made the fill worse on the shared
@@ -174,6 +185,10 @@ struct BatchSummary {
   // the layout of the output (body frame; planar: the calibration's height).
   double layout_change_m = 0.0;
   std::vector<Eigen::Vector3d> layout_body_m;
+  // With local levels (intensity_bandwidth_s > 0): the range of the steps'
+  // factors on the moment estimate (both likelihood_factor without).
+  double local_factor_min = 1.0;
+  double local_factor_max = 1.0;
   // Chunks whose covariance failed (their estimates carry none), and the
   // time spent on the covariance (linearisation and smoother), ms.
   int covariance_failures = 0;
@@ -254,13 +269,25 @@ class BatchSmoother {
   void AddToNoiseStatistics(const Recording& recording, int f, const StateVector& x,
                             NoiseStatistics* statistics) const;
   void EstimateNoiseScale(const Recording& recording, const NoiseStatistics& statistics);
+  // intensity_bandwidth_s > 0: step_scale_ from the local likelihood of the
+  // seen markers, from each frame's terms of the filter pass at each level of
+  // the grid (terms[span][level][frame]; levels log10_levels, relative to
+  // noise_scale_; the capture's one level global_log10_level) over the
+  // linearised spans.
+  struct Linearized;
+  void EstimateLocalLevels(const Recording& recording, const std::vector<Chunk>& spans,
+                           const std::vector<Linearized>& linearized,
+                           const std::vector<std::vector<std::vector<double>>>& terms,
+                           const std::vector<double>& log10_levels, double global_log10_level);
+  // The factor on the process covariance of the step into frame f (1 without
+  // local levels).
+  double StepScale(int f) const { return step_scale_.empty() ? 1.0 : step_scale_[f]; }
   // The spans of frames of likelihood_s (above).
   std::vector<Chunk> LikelihoodSpans(const Recording& recording) const;
   // The model linearised at `states` (states[i]: frame frames.first + i) over
   // frames [frames.first, frames.end): per step its transition and the process
   // covariance at noise_scale_, per seen marker (residual within
   // outlier_gate_m) its residual and Jacobian.
-  struct Linearized;
   Linearized Linearize(const Recording& recording, const std::vector<StateVector>& states,
                        const Chunk& frames) const;
   using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
@@ -270,9 +297,11 @@ class BatchSmoother {
   // covariance is not positive definite). With `filtered` and `predicted`,
   // per frame its filtered covariance and (frames after the first; entry 0
   // unused) the predicted one.
+  // With `frame_log_likelihood`, per frame the terms of its seen markers.
   static double FilterPass(const Linearized& linearized, double lambda,
                            std::vector<TangentMatrix>* filtered = nullptr,
-                           std::vector<TangentMatrix>* predicted = nullptr);
+                           std::vector<TangentMatrix>* predicted = nullptr,
+                           std::vector<double>* frame_log_likelihood = nullptr);
   static double LogLikelihood(const Linearized& linearized, double lambda) {
     return FilterPass(linearized, lambda);
   }
@@ -292,6 +321,9 @@ class BatchSmoother {
   Eigen::Matrix<double, kParamSize, 1> params_;
   ControlHistory controls_;
   TangentVector noise_scale_ = TangentVector::Ones();
+  // Per frame f, the local level of the step into f relative to noise_scale_
+  // (intensity_bandwidth_s > 0); empty: 1 throughout.
+  std::vector<double> step_scale_;
   // The marker noise in use (estimated within these bounds), m.
   static constexpr double kMinMarkerNoiseM = 1e-5;
   static constexpr double kMaxMarkerNoiseM = 0.05;

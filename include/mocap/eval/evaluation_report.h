@@ -37,6 +37,8 @@ struct EvaluationRequest {
   int active_ticks = 0;
   double max_solve_ms = 0.0;
   int max_iterations = 0;
+  // batch: BatchOptions::intensity_bandwidth_s (< 0: the library's default).
+  double batch_intensity_bandwidth_s = -1.0;
   // Frames of a tick both estimators use (--frames): "all", "newest", or
   // empty for each estimator's default (estimator_factory.h).
   std::string frames;
