@@ -220,7 +220,7 @@ struct BatchSmoother<Model>::Linearized {
   // The error d_k = x_k [-] xhat_k about the solution. The process residual
   // e(xhat_k [+] a, xhat_k+1 [+] b) ~= ehat + A a + B b = w, w ~ N(0, Sigma),
   // gives d_k+1 = F d_k + g + B^-1 w: F = -B^-1 A, g = -B^-1 ehat, and
-  // Q = B^-1 Sigma B^-T at noise_scale_.
+  // Q = B^-1 Sigma B^-T at noise_scale_ and the step's StepScale.
   struct Step {
     TangentMatrix F, Q;
     TangentVector g;
@@ -554,9 +554,11 @@ void BatchSmoother<Model>::EstimateLocalLevels(const Recording& recording, const
   const int levels = static_cast<int>(log10_levels.size());
   CHECK_GE(levels, 3);
   CHECK_EQ(spans.size(), linearized.size());
-  const double h = options_.intensity_bandwidth_s;
-  const double reach_s = 4.0 * h;  // the kernel beyond is below exp(-8)
+  const double bandwidth_s = options_.intensity_bandwidth_s;
+  const double reach_s = 4.0 * bandwidth_s;  // the kernel beyond is below exp(-8)
   std::vector<double> scale(recording.num_frames(), 1.0);
+  std::vector<double> score(levels);
+  double lowest = std::numeric_limits<double>::infinity(), highest = 0.0;  // of the levels set
   for (size_t s = 0; s < spans.size(); ++s) {
     const Chunk& span = spans[s];
     const int frames = span.end - span.first;
@@ -567,18 +569,19 @@ void BatchSmoother<Model>::EstimateLocalLevels(const Recording& recording, const
       const double t_s = recording.time_s(span.first + k);
       while (recording.time_s(span.first + low) < t_s - reach_s) ++low;
       while (high < frames && recording.time_s(span.first + high) <= t_s + reach_s) ++high;
-      std::vector<double> score(levels, 0.0);
+      std::fill(score.begin(), score.end(), 0.0);
       double weight = 0.0;  // of the frames with a seen marker
       for (int j = low; j < high; ++j) {
         if (first_observation[j + 1] == first_observation[j]) continue;  // nothing seen
-        const double u = (recording.time_s(span.first + j) - t_s) / h;
+        const double u = (recording.time_s(span.first + j) - t_s) / bandwidth_s;
         const double w = std::exp(-0.5 * u * u);
         weight += w;
         for (int g = 0; g < levels; ++g) score[g] += w * terms[s][g][j];
       }
-      // The first frame has no step into it, and a frame with no seen marker
-      // near enough keeps the one level.
-      if (k == 0 || weight < 1e-3) continue;
+      // The capture's first frame has no step into it, and a frame whose
+      // kernel weights of seen frames sum below 1e-3 (none within about 3.7
+      // bandwidths) keeps the one level.
+      if (span.first + k == 0 || weight < 1e-3) continue;
       const int best = static_cast<int>(std::max_element(score.begin(), score.end()) - score.begin());
       double log10_level = log10_levels[best];
       if (best > 0 && best + 1 < levels) {
@@ -609,11 +612,16 @@ void BatchSmoother<Model>::EstimateLocalLevels(const Recording& recording, const
       for (int j = k; j <= std::min(end, frames - 1); ++j) scale[span.first + j] = middle;
       k = end + 1;
     }
+    for (int k = span.first == 0 ? 1 : 0; k < frames; ++k) {
+      lowest = std::min(lowest, scale[span.first + k]);
+      highest = std::max(highest, scale[span.first + k]);
+    }
   }
   step_scale_ = std::move(scale);
-  const auto [lowest, highest] = std::minmax_element(step_scale_.begin(), step_scale_.end());
-  summary_.local_factor_min = summary_.likelihood_factor * *lowest;
-  summary_.local_factor_max = summary_.likelihood_factor * *highest;
+  if (highest > 0.0) {
+    summary_.local_factor_min = summary_.likelihood_factor * lowest;
+    summary_.local_factor_max = summary_.likelihood_factor * highest;
+  }
 }
 
 template <class Model>

@@ -46,7 +46,12 @@
 // decomposition; exact for the linearised model, no solve per lambda), on the
 // frames of the first likelihood_s of the capture (or ten spans spread over
 // it), searched over lambda in [1e-2, 1e4] (log10 lambda in [-2, 4]; lambda = 1 where
-// the seen markers do not depend on it). Then the
+// the seen markers do not depend on it). With intensity_bandwidth_s > 0 (the
+// default) each step then gets its own level, from the same filter passes:
+// the level of the grid (refined by a parabola) that maximises the seen
+// markers' likelihood terms of the frames near it, weighted by a Gaussian
+// kernel in time (a local likelihood), one level through each stretch of
+// frames with nothing seen (the level at its middle). Then the
 // problem is solved again (noise_passes times). Nothing is tuned to a capture.
 //
 // Initialisation: the model's pose fit (FitPose) of every frame where at least
@@ -286,7 +291,7 @@ class BatchSmoother {
   std::vector<Chunk> LikelihoodSpans(const Recording& recording) const;
   // The model linearised at `states` (states[i]: frame frames.first + i) over
   // frames [frames.first, frames.end): per step its transition and the process
-  // covariance at noise_scale_, per seen marker (residual within
+  // covariance at noise_scale_ and StepScale, per seen marker (residual within
   // outlier_gate_m) its residual and Jacobian.
   Linearized Linearize(const Recording& recording, const std::vector<StateVector>& states,
                        const Chunk& frames) const;
@@ -302,9 +307,6 @@ class BatchSmoother {
                            std::vector<TangentMatrix>* filtered = nullptr,
                            std::vector<TangentMatrix>* predicted = nullptr,
                            std::vector<double>* frame_log_likelihood = nullptr);
-  static double LogLikelihood(const Linearized& linearized, double lambda) {
-    return FilterPass(linearized, lambda);
-  }
   // The covariance of each frame's state error given every seen marker of
   // the frames (a Rauch-Tung-Striebel pass back over FilterPass): the
   // Gauss-Newton posterior of the solve linearised at its solution. False
