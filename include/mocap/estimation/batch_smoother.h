@@ -131,9 +131,10 @@ struct BatchOptions {
   // the likelihood of the seen markers near it, each frame's terms weighted
   // by a Gaussian kernel of this standard deviation in time, s (a local
   // likelihood; docs/formulation_batch.md), and every step through a stretch
-  // of frames with nothing seen the level at its middle. A step with no seen
-  // marker within the kernel's reach (4 standard deviations; outside the
-  // likelihood's spans of a long capture) keeps the one level. 0.5 s was set
+  // of frames with nothing seen the level at its middle. A step whose kernel
+  // weights of seen frames sum below 1e-3 (no seen frame within about 3.7
+  // standard deviations), and every step outside the likelihood's spans of a
+  // long capture, keeps the one level. 0.5 s was set
   // before any capture was run with it: wide enough for many seen frames at
   // the rates of optical systems, narrow next to the gaps it bridges.
   double intensity_bandwidth_s = 0.5;
