@@ -639,13 +639,13 @@ TEST(BatchSmootherTest, LocalLevelsFollowAnIntensityThatChanges) {
   int samples[2] = {0, 0};
   double nees_sum[2][2] = {{0.0, 0.0}, {0.0, 0.0}};
   double range_log10[2] = {0.0, 0.0};  // of the local levels: mean and largest, decades
+  const auto in_gap = [&kGapFirst](int f, int) {
+    for (int g = 0; g < 2; ++g) {
+      if (f >= kGapFirst[g] && f < kGapFirst[g] + kGapFrames) return true;
+    }
+    return false;
+  };
   for (int seed = 1; seed <= kSeeds; ++seed) {
-    const auto in_gap = [&kGapFirst](int f, int) {
-      for (int g = 0; g < 2; ++g) {
-        if (f >= kGapFirst[g] && f < kGapFirst[g] + kGapFrames) return true;
-      }
-      return false;
-    };
     const ModelDrawnCapture capture = DrawFromTheModel(
         body, layout_m, options.model, kFrames, kNoiseM, 100 + seed,
         [&kIntensity](int f) { return kIntensity[f >= kHalf]; }, in_gap);
@@ -655,8 +655,9 @@ TEST(BatchSmootherTest, LocalLevelsFollowAnIntensityThatChanges) {
       const BatchSummary& summary = smoothers[local]->summary();
       if (local == 1) {
         EXPECT_GT(summary.local_factor_max, 20.0 * summary.local_factor_min) << "seed " << seed;
-        range_log10[0] += std::log10(summary.local_factor_max / summary.local_factor_min) / kSeeds;
-        range_log10[1] = std::max(range_log10[1], std::log10(summary.local_factor_max / summary.local_factor_min));
+        const double decades = std::log10(summary.local_factor_max / summary.local_factor_min);
+        range_log10[0] += decades / kSeeds;
+        range_log10[1] = std::max(range_log10[1], decades);
       }
       for (int g = 0; g < 2; ++g) {
         for (int f = kGapFirst[g]; f < kGapFirst[g] + kGapFrames; ++f) {
