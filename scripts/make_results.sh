@@ -78,10 +78,13 @@ echo "incremental window: lag study ($lag_seeds seeds)..." >&2
 "$build"/mocap_evaluate --cases=paper --lags=$lags --window=30 --seeds="$lag_seeds" --window_solve=full \
   --quiet >"$work/full_window_lags.txt"
 nees_seeds=${MOCAP_RESULTS_NEES_SEEDS:-20}
-for noise in model fitted; do
+for noise in model fitted adaptive; do
   echo "NEES study: --nees=$noise ($nees_seeds seeds)..." >&2
   "$build"/mocap_evaluate --nees=$noise --seeds="$nees_seeds" --quiet >"$work/nees_$noise.txt"
 done
+# The level fitted online, also on seeds 101.. (first run after its defaults were set).
+"$build"/mocap_evaluate --nees=adaptive --seed=101 --seeds="$nees_seeds" --quiet \
+  >"$work/nees_adaptive_101.txt"
 if [ -d "$data_dir" ]; then
   for i in "${!specs[@]}"; do
     spec=${specs[$i]}
@@ -325,10 +328,17 @@ fi
   echo "least one hidden. A consistent estimator reads 3 with 95% of the ticks inside the band."
   echo "\`--nees=fitted\`: the same with the process noise fitted on the calibration drive"
   echo "(mocap/model/process_noise_fit.h); the last lines give the dead-reckoning NEES per horizon"
-  echo "on that drive for the estimators' noise and for the fitted one."
+  echo "on that drive for the estimators' noise and for the fitted one. \`--nees=adaptive\`: both"
+  echo "modes fit their process noise's level online on their own dead reckoning while markers are"
+  echo "seen (\`--adapt_process_noise\`, mocap/estimation/dead_reckoning_level.h; docs/formulation.md),"
+  echo "on seeds 1.. and on seeds 101.. (first run only after the defaults were set)."
   echo
-  for noise in model fitted; do
-    echo "\`$build/mocap_evaluate --nees=$noise --seeds=$nees_seeds\`"
+  for noise in model fitted adaptive adaptive_101; do
+    if [ "$noise" = adaptive_101 ]; then
+      echo "\`$build/mocap_evaluate --nees=adaptive --seed=101 --seeds=$nees_seeds\`"
+    else
+      echo "\`$build/mocap_evaluate --nees=$noise --seeds=$nees_seeds\`"
+    fi
     echo
     echo '```'
     cat "$work/nees_$noise.txt"

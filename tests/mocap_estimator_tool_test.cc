@@ -536,6 +536,9 @@ TEST_F(MultiBodyToolTest, BatchRefusesLiveInputAndFlagsOutOfRange) {
   EXPECT_NE(log.find("--batch_intensity_bandwidth_s"), std::string::npos) << log;
   EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --rate_hz=10", &log), 2);
   EXPECT_NE(log.find("--mode=batch gives one estimate per frame"), std::string::npos) << log;
+  EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --adapt_process_noise", &log), 2);
+  EXPECT_NE(log.find("--adapt_process_noise is for --mode=ekf and --mode=window"), std::string::npos)
+      << log;
   EXPECT_EQ(RunCapture(batch + " --input=" + two_bodies_ + " --smooth", &log), 2);
   EXPECT_NE(log.find("leave --smooth out"), std::string::npos) << log;
   // The estimate CSV: one row per frame, mode batch.

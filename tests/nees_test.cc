@@ -5,6 +5,8 @@
 // reported instead, nees_study.h): the ANEES while markers are hidden (case 4,
 // all three hidden for 15 s: about 0.13 EKF and 0.04 window, the covariance
 // far too large; case 6, two hidden: about 2.0, at the band's lower edge).
+// With the level fitted online (PoseNeesWithTheLevelFittedOnline) case 6 is
+// inside the band and case 4 closer to it.
 #include "mocap/eval/nees_study.h"
 
 #include <string>
@@ -67,6 +69,47 @@ TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
     EXPECT_LT(row.seen.mean_anees, result.band_high);
     // 95% of the ticks expected in the band; ticks are correlated, so a margin.
     EXPECT_GE(row.seen.fraction_in_band, 0.90);
+  }
+}
+
+// Both modes with the process noise's level fitted online on their own dead
+// reckoning (--nees=adaptive; dead_reckoning_level.h), seeds 1..20. Asserted:
+// with markers seen, the ANEES in the band at 85% of the ticks (89-92%
+// measured; the level moves, so fewer than with the fixed noise); in case 6
+// (two markers hidden 2 s, three times) inside the band for both modes (3.19
+// EKF, 3.66 window; was 1.98 / 1.97 at the model's noise, below it); in case
+// 4 (all hidden 15 s) the window's within a factor 2 of 3 (5.76: too small
+// now, but 0.04 at the model's noise). Not asserted: the EKF in case 4 (12.8;
+// it does not estimate the actuator model, so its dead reckoning drifts with
+// the actuator's error on the circle, which no level of white noise follows
+// over 15 s; docs/formulation.md).
+TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
+  NeesStudyOptions options;
+  options.cases = {4, 6};
+  options.adapt_process_noise = true;
+  options.paper.estimator.window.max_solve_ms = 1000.0;  // bounded by iterations, not load
+  NeesStudyResult result;
+  std::string error;
+  ASSERT_TRUE(RunNeesStudy(options, &result, &error)) << error;
+  ASSERT_EQ(result.rows.size(), 4u);
+  for (const NeesStudyRow& row : result.rows) {
+    SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
+    std::printf("adaptive: case %d %-6s seen: ANEES %.3f in band %.0f%%; hidden: ANEES %.3f in "
+                "band %.0f%%\n",
+                row.case_number, row.method.c_str(), row.seen.mean_anees,
+                100.0 * row.seen.fraction_in_band, row.hidden.mean_anees,
+                100.0 * row.hidden.fraction_in_band);
+    EXPECT_GT(row.seen.mean_anees, result.band_low);
+    EXPECT_LT(row.seen.mean_anees, result.band_high);
+    EXPECT_GE(row.seen.fraction_in_band, 0.85);
+    if (row.case_number == 6) {
+      EXPECT_GT(row.hidden.mean_anees, result.band_low);
+      EXPECT_LT(row.hidden.mean_anees, result.band_high);
+    }
+    if (row.case_number == 4 && row.method == "window") {
+      EXPECT_GT(row.hidden.mean_anees, 1.5);
+      EXPECT_LT(row.hidden.mean_anees, 6.0);
+    }
   }
 }
 

@@ -60,6 +60,7 @@ bool EkfOptions::IsValid(std::string* error) const {
       },
       "ekf: ", error);
   if (!positive || !init.IsValid(error)) return false;
+  if (!process_noise_level.IsValid(error)) return false;
   if (lag_ticks < 0 || lag_ticks > kMaxLagTicks) {
     *error = "ekf: lag_ticks must be in [0, " + std::to_string(kMaxLagTicks) + "], got " +
              std::to_string(lag_ticks);
@@ -85,7 +86,8 @@ std::unique_ptr<EkfEstimator<Model>> EkfEstimator<Model>::Create(const Options& 
 
 template <class Model>
 EkfEstimator<Model>::EkfEstimator(const Options& options, const RigidBody& body)
-    : options_(options), body_(body), lagged_(options.lag_ticks) {
+    : options_(options), body_(body), lagged_(options.lag_ticks),
+      level_(options.process_noise_level) {
   params_.setZero();
   if constexpr (Model::kParamSize > 0) Model::InitialParams(options_.model, params_.data());
   x_.setZero();
@@ -232,9 +234,16 @@ void EkfEstimator<Model>::PredictTo(double time_s) {
   if (steps) EndStep();
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
+    if (options_.process_noise_level.enabled) {
+      level_.Predict(state_time_s_, dt_s,
+                     [this](const StateVector& x, double t_s, double step_s, StateVector* x_next,
+                            TangentMatrix* F_step, TangentMatrix* Q_step) {
+                       PredictStep(x, t_s, step_s, x_next, F_step, Q_step);
+                     });
+    }
     PredictStep(x_, state_time_s_, dt_s, &next, &F, &Q);
     x_ = next;
-    P_ = F * P_ * F.transpose() + Q;
+    P_ = F * P_ * F.transpose() + level_.level() * Q;
     F_total = F * F_total;
     state_time_s_ += dt_s;
   }
@@ -489,6 +498,13 @@ Estimate EkfEstimator<Model>::Update(const std::vector<Frame>& frames, double ti
       total_rejected_ += rejected_again - rejected;
       if (AnyTrue(used_)) last_fused_time_s_ = frame.time_s;
     }
+  }
+  if (options_.process_noise_level.enabled && initialized_ && last_frame != nullptr &&
+      std::abs(last_frame->time_s - state_time_s_) < kMinStepS) {
+    // Every posterior with markers fused scores and starts predictions, also
+    // one re-anchored or re-initialised in this tick (each prediction carries
+    // its own state, so the ones under way go on across the jump).
+    level_.Posterior(state_time_s_, x_, P_, AnyTrue(used_));
   }
   double estimate_time_s = last_frame != nullptr ? last_frame->time_s : tick_time_s;
   if (initialized_ && last_frame == nullptr && tick_time_s > state_time_s_) PredictTo(tick_time_s);

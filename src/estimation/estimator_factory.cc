@@ -92,6 +92,13 @@ bool ParseFramesOption(const std::string& text, bool* newest_frame_only, std::st
   return true;
 }
 
+void SetProcessNoiseLevelEnabled(bool enabled, EstimatorConfig* config) {
+  config->ekf.process_noise_level.enabled = enabled;
+  config->ekf_3d.process_noise_level.enabled = enabled;
+  config->window.process_noise_level.enabled = enabled;
+  config->window_3d.process_noise_level.enabled = enabled;
+}
+
 bool EstimatorConfig::IsValid(std::string* error) const {
   if (mode != "ekf" && mode != "window" && mode != "batch") {
     *error = "unknown mode '" + mode + "' (expected ekf, window or batch)";

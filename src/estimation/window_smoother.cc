@@ -347,6 +347,7 @@ bool WindowOptions::IsValid(std::string* error) const {
              std::to_string(layout_random_walk_m_per_sqrt_s);
     return false;
   }
+  if (!process_noise_level.IsValid(error)) return false;
   return init.IsValid(error);
 }
 
@@ -374,6 +375,7 @@ struct WindowSmoother<Model>::State {
   // The process factor's input and step (to put a stored state back).
   typename Model::StepInput input_to_next;
   double dt_to_next_s = 0.0;
+  double process_level = 1.0;  // the factor on the factor's covariance
   // kIncremental: the prior this state had as the oldest state of the problem.
   std::unique_ptr<EntryPrior> entry_prior;
   bool has_frame = false;
@@ -452,7 +454,8 @@ std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Optio
 
 template <class Model>
 WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& body)
-    : options_(options), body_(body), lagged_(options.lag_ticks) {
+    : options_(options), body_(body), lagged_(options.lag_ticks),
+      level_(options.process_noise_level) {
   ceres::Problem::Options problem_options;
   problem_options.enable_fast_removal = true;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -608,6 +611,16 @@ template <class Model>
 void WindowSmoother<Model>::AddProcessFactor(State* from, State* to) {
   from->input_to_next = Model::InputAt(controls_, options_.model, from->time_s);
   from->dt_to_next_s = to->time_s - from->time_s;
+  from->process_level = level_.level();
+  if (options_.process_noise_level.enabled) {
+    level_.Predict(from->time_s, from->dt_to_next_s,
+                   [this](const StateVector& x, double t_s, double dt_s, StateVector* next,
+                          TangentMatrix* F, TangentMatrix* Q) {
+                     TangentLinearization<Model>::Step(
+                         x.data(), params_.data(), Model::InputAt(controls_, options_.model, t_s),
+                         options_.model, dt_s, next->data(), F, Q);
+                   });
+  }
   AttachProcessFactor(from, to);
 }
 
@@ -615,7 +628,8 @@ template <class Model>
 void WindowSmoother<Model>::AttachProcessFactor(State* from, State* to) {
   const double dt_s = from->dt_to_next_s;
   ceres::CostFunction* process = Linearized(ProcessFactor<Model>::Create(
-      from->input_to_next, dt_s, ProcessSqrtInformation<Model>(options_.model, dt_s)));
+      from->input_to_next, dt_s,
+      ProcessSqrtInformation<Model>(options_.model, dt_s) / std::sqrt(from->process_level)));
   if constexpr (kParamSize > 0) {
     from->process_to_next =
         problem_->AddResidualBlock(process, nullptr, from->x, to->x, params_.data());
@@ -921,7 +935,7 @@ void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* in
   if constexpr (kParamSize > 0) {
     if (lin.param_offset >= 0) {
       variance_rate.segment(first_global + lin.param_offset, kParamSize) =
-          Model::ParamsRandomWalk(options_.model).array().square().matrix();
+          level_.level() * Model::ParamsRandomWalk(options_.model).array().square().matrix();
     }
   }
   std::vector<int> walking;
@@ -1531,8 +1545,9 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   // The gate's covariance of the newest state, when the estimate does not
   // compute it (MakeEstimate keeps it when it does).
   const bool lagged_output = options_.lag_ticks > 0;
-  const bool needs_newest_covariance =
-      options_.use_gate || options_.window_solve == WindowSolve::kIncremental;
+  const bool needs_newest_covariance = options_.use_gate ||
+                                       options_.window_solve == WindowSolve::kIncremental ||
+                                       options_.process_noise_level.enabled;
   if (needs_newest_covariance && (lagged_output || !options_.compute_covariance)) {
     gate_covariance_valid_ = ComputeStateCovariance(newest_index, &gate_covariance_);
     gate_covariance_time_s_ = newest.time_s;
@@ -1541,6 +1556,12 @@ Estimate WindowSmoother<Model>::Update(const std::vector<Frame>& frames, double 
   // output lag_ticks later; the output is the estimate of the tick due.
   const bool lagged = options_.lag_ticks > 0;
   Estimate e = MakeEstimate(newest_index, x, overrun, !lagged, &summary);
+  if (options_.process_noise_level.enabled && !overrun && gate_covariance_valid_ &&
+      std::abs(gate_covariance_time_s_ - newest.time_s) < kMinStepS) {
+    const bool fused = std::any_of(e.marker_source.begin(), e.marker_source.end(),
+                                   [](MarkerSource s) { return s == MarkerSource::kMeasured; });
+    level_.Posterior(newest.time_s, Eigen::Map<const StateVector>(x), gate_covariance_, fused);
+  }
   Estimate output;
   if (!lagged) {
     output = std::move(e);

@@ -251,6 +251,7 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
   }
   if (request.max_solve_ms > 0) options.estimator.window.max_solve_ms = request.max_solve_ms;
   if (request.max_iterations > 0) options.estimator.window.max_iterations = request.max_iterations;
+  SetProcessNoiseLevelEnabled(request.adapt_process_noise, &options.estimator);
   if (!request.frames.empty()) {
     bool newest_frame_only = false;
     if (!ParseFramesOption(request.frames, &newest_frame_only, error)) {
@@ -817,6 +818,7 @@ bool RunRealCapture(const EvaluationRequest& request, std::FILE* out, int* exit_
       config.window.max_iterations = request.max_iterations;
       config.window_3d.max_iterations = request.max_iterations;
     }
+    SetProcessNoiseLevelEnabled(request.adapt_process_noise, &config);
     RigidBody body;
     RigidBodyCalibrationOptions calibration;
     if (!SetRealCaptureModel(model, &config, &calibration, error)) {

@@ -173,6 +173,7 @@ bool RunNeesStudy(const NeesStudyOptions& options, NeesStudyResult* result, std:
   *result = NeesStudyResult();
   result->seeds = options.seeds;
   result->fitted_process_noise = options.use_fitted_process_noise;
+  result->adapt_process_noise = options.adapt_process_noise;
   {
     TruckSimulation calibration;
     if (!SimulateCalibrationDrive(options.paper.calibration_seed,
@@ -197,6 +198,7 @@ bool RunNeesStudy(const NeesStudyOptions& options, NeesStudyResult* result, std:
   }
   AneesBand95(kPoseDof, options.seeds, &result->band_low, &result->band_high);
   EstimatorConfig base_config = options.paper.estimator;
+  if (options.adapt_process_noise) SetProcessNoiseLevelEnabled(true, &base_config);
   if (options.use_fitted_process_noise) {
     TruckModelOptions& truck = base_config.model.truck;
     truck.speed_noise_m_per_sqrt_s = result->calibration_fit.speed_noise_m_per_sqrt_s;
@@ -278,6 +280,10 @@ void PrintNeesStudy(const NeesStudyResult& result, std::FILE* out) {
   if (result.fitted_process_noise) {
     std::fprintf(out, "The estimators ran with the process noise fitted on the calibration drive.\n");
   }
+  if (result.adapt_process_noise) {
+    std::fprintf(out, "Both modes fitted their process noise's level online on their own dead "
+                      "reckoning (--adapt_process_noise, dead_reckoning_level.h).\n");
+  }
   std::fprintf(out, "%-5s %-10s | %-48s | %-48s\n", "", "", "markers seen", "markers hidden");
   std::fprintf(out, "%-5s %-10s | %6s %8s %7s %15s %8s | %6s %8s %7s %15s %8s\n", "case",
                "method", "ticks", "ANEES", "inband", "mean NEES", "RMSE_mm", "ticks", "ANEES",
@@ -318,12 +324,14 @@ bool RunNeesStudyFlags(const std::string& noise, const std::string& cases,
                        const std::string& methods, uint64_t first_seed, int seeds, bool progress,
                        std::FILE* out, std::string* error) {
   NeesStudyOptions options;
-  if (noise != "model" && noise != "fitted") {
-    *error = "'" + noise + "': expected model (the estimators' process noise) or fitted (fitted on "
-             "the calibration drive)";
+  if (noise != "model" && noise != "fitted" && noise != "adaptive") {
+    *error = "'" + noise + "': expected model (the estimators' process noise), fitted (fitted on "
+             "the calibration drive) or adaptive (its level fitted online on each estimator's own "
+             "dead reckoning)";
     return false;
   }
   options.use_fitted_process_noise = noise == "fitted";
+  options.adapt_process_noise = noise == "adaptive";
   auto split = [](const std::string& text) {
     std::vector<std::string> items;
     size_t begin = 0;

@@ -128,6 +128,10 @@ DEFINE_double(marker_noise_m, 0.001, "marker noise, standard deviation per axis,
 DEFINE_double(gate_chi2, 13.8, "ekf and window: gate, the squared Mahalanobis distance of a "
               "marker's innovation above which it is rejected (planar: 2 dof, default 13.8; "
               "spatial: 3 dof, default 16.27 unless given; docs/formulation.md, \"Gate\")");
+DEFINE_bool(adapt_process_noise, false, "ekf and window: fit the process noise's level online on "
+            "the estimator's own dead reckoning while markers are seen (its covariance then "
+            "follows how well the model predicts this capture; "
+            "mocap/estimation/dead_reckoning_level.h)");
 DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused marker, s");
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
@@ -260,6 +264,12 @@ int main(int argc, char** argv) {
                                    "the whole capture; give one of them");
   }
   config.lag_ticks = FLAGS_lag_ticks;
+  if (FLAGS_adapt_process_noise && config.mode == "batch") {
+    return Fail(mocap::kExitUsage, "--adapt_process_noise is for --mode=ekf and --mode=window; the "
+                                   "batch fits its motion prior's level itself "
+                                   "(--batch_intensity_bandwidth_s)");
+  }
+  mocap::SetProcessNoiseLevelEnabled(FLAGS_adapt_process_noise, &config);
   if (FlagGiven("frames")) {
     bool newest_frame_only = false;
     if (!mocap::ParseFramesOption(FLAGS_frames, &newest_frame_only, &error)) {

@@ -48,6 +48,9 @@ DEFINE_int32(active_ticks, 0, "incremental window: ticks kept in the problem (0:
 DEFINE_double(max_solve_ms, 0.0, "window: tick budget, ms (0: 1000 ms, so that offline results "
               "do not depend on the machine's load; the iterations bound each tick)");
 DEFINE_int32(max_iterations, 0, "window: iterations per tick (0: the mode's default)");
+DEFINE_bool(adapt_process_noise, false, "ekf and window: the process noise's level fitted online "
+            "on each estimator's own dead reckoning (mocap/estimation/dead_reckoning_level.h); "
+            "--nees=adaptive does the same for the NEES study");
 DEFINE_double(batch_intensity_bandwidth_s, -1.0, "batch: the motion prior's local level, the "
               "standard deviation of its likelihood's kernel in time, s (0: one level per capture; < 0: "
               "the default of mocap_estimator --batch_intensity_bandwidth_s)");
@@ -69,11 +72,12 @@ DEFINE_string(truth, "model", "--cases: the simulated truck: model (as the estim
 DEFINE_string(origin_weights, "", "--cases: the estimators' body point P = a M1 + b M2 + c M3 as "
               "a,b,c (summing to 1; default the marker centroid, 1/3 each); scored against the truth "
               "of that point");
-DEFINE_string(nees, "", "model or fitted: pose NEES study (mocap/eval/nees_study.h): ekf and window (or --methods, "
+DEFINE_string(nees, "", "model, fitted or adaptive: pose NEES study (mocap/eval/nees_study.h): ekf and window (or --methods, "
             "lags as ekf@5) on --cases (paper: 1..7; default 1,4,6) over --seeds drives (default 20 "
             "with --nees) from --seed: ANEES, fraction of ticks in the chi-square 95% band, mean NEES; "
-              "the estimators with their own process noise (model) or with the one fitted on the "
-              "calibration drive (fitted)");
+              "the estimators with their own process noise (model), with the one fitted on the "
+              "calibration drive (fitted), or with its level fitted online on each estimator's own "
+              "dead reckoning (adaptive, --adapt_process_noise)");
 DEFINE_bool(quiet, false, "no progress on stderr");
 DEFINE_string(faults, "", "fault study (src/eval/fault_study.h): comma-separated faults among "
               "swap, ghost, jump, reacquire, injected at seeded random times into the simulated "
@@ -164,6 +168,11 @@ int main(int argc, char** argv) {
   }
   if (!FLAGS_nees.empty()) {
     std::string error;
+    if (FLAGS_adapt_process_noise) {
+      std::fprintf(stderr, "mocap_evaluate: --nees: give --nees=adaptive for the study with the "
+                           "level fitted online, not --adapt_process_noise\n");
+      return 2;
+    }
     const bool seeds_default = gflags::GetCommandLineFlagInfoOrDie("seeds").is_default;
     if (!mocap::RunNeesStudyFlags(FLAGS_nees, FLAGS_cases, FLAGS_methods, FLAGS_seed,
                                   seeds_default ? 20 : FLAGS_seeds, !FLAGS_quiet, stdout,
@@ -193,6 +202,7 @@ int main(int argc, char** argv) {
   request.max_solve_ms = FLAGS_max_solve_ms;
   request.max_iterations = FLAGS_max_iterations;
   request.batch_intensity_bandwidth_s = FLAGS_batch_intensity_bandwidth_s;
+  request.adapt_process_noise = FLAGS_adapt_process_noise;
   request.frames = FLAGS_frames;
   request.lags = FLAGS_lags;
   request.seeds = FLAGS_seeds;

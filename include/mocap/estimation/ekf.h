@@ -59,6 +59,7 @@
 
 #include <Eigen/Core>
 
+#include "mocap/estimation/dead_reckoning_level.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
 #include "mocap/estimation/model_options.h"
@@ -103,6 +104,10 @@ struct EkfOptions {
   // (see the file comment), and the RMS fit residual under which they agree, m.
   bool reanchor = false;
   double reanchor_fit_rms_m = 0.003;
+  // The process noise's level fitted online on the filter's own dead
+  // reckoning (dead_reckoning_level.h): every Q is multiplied by it. Off: the
+  // model's Q as configured.
+  DeadReckoningLevelOptions process_noise_level;
 
   bool IsValid(std::string* error) const;
 };
@@ -162,6 +167,8 @@ class EkfEstimator : public Estimator {
   bool initialized() const { return initialized_; }
   int total_markers_rejected() const { return total_rejected_; }
   int total_reanchors() const { return total_reanchors_; }
+  // The factor on Q (1 unless process_noise_level.enabled).
+  double process_noise_level() const { return level_.level(); }
 
  private:
   EkfEstimator(const Options& options, const RigidBody& body);
@@ -217,6 +224,7 @@ class EkfEstimator : public Estimator {
   bool initialized_ = false;
   StateVector x_;
   TangentMatrix P_;
+  DeadReckoningLevel<Model> level_;
   TangentVector initial_variance_;
   // Per-tick work lists, reused (no allocation once grown).
   std::vector<bool> used_;

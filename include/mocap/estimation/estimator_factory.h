@@ -64,6 +64,11 @@ struct EstimatorConfig {
   bool IsValid(std::string* error) const;
 };
 
+// --adapt_process_noise: the process noise's level fitted online on each
+// estimator's own dead reckoning (dead_reckoning_level.h), for both modes and
+// every model (ekf, window, ekf_3d, window_3d).
+void SetProcessNoiseLevelEnabled(bool enabled, EstimatorConfig* config);
+
 // The --model names, in help order: truck, unicycle, constant_velocity_3d,
 // constant_acceleration_3d.
 const std::vector<std::string>& ModelNames();

@@ -39,6 +39,7 @@
 #include <ceres/problem.h>
 #include <Eigen/Core>
 
+#include "mocap/estimation/dead_reckoning_level.h"
 #include "mocap/estimation/estimator.h"
 #include "mocap/estimation/lagged_ticks.h"
 #include "mocap/estimation/model_options.h"
@@ -209,6 +210,11 @@ struct WindowOptions {
   // walk only bounds the information). The model's own blocks have theirs in
   // the model options (the truck's ActuatorPriorOptions).
   double layout_random_walk_m_per_sqrt_s = 1e-5;
+  // The process noise's level fitted online on the window's own dead
+  // reckoning from its newest states (dead_reckoning_level.h): each new
+  // process factor's covariance, and the model parameters' random walk, are
+  // multiplied by the level of its tick. Off: the model's as configured.
+  DeadReckoningLevelOptions process_noise_level;
 
   // Prior of the first state (initialised from a pose fit, at rest).
   InitialUncertainty init;
@@ -331,6 +337,8 @@ class WindowSmoother : public WindowEstimator {
   RigidBody layout() const override;
   // The model's persistent parameters (the truck's h, m, k, n).
   ParamVector params() const { return params_; }
+  // The factor on the process noise (1 unless process_noise_level.enabled).
+  double process_noise_level() const { return level_.level(); }
   // The chi-square gate's counts over the run: markers gated when their
   // state was added, gated ones admitted again later (gate_revisit), admitted
   // ones taken out later (gate_revisit), and ticks whose gated markers were
@@ -439,7 +447,8 @@ class WindowSmoother : public WindowEstimator {
   std::vector<double> last_observed_time_s_;  // per marker, -inf before the first
   double body_radius_m_ = 0.0;                // of the calibrated layout
   std::vector<MarkerVector> layout_m_;  // parameter blocks, never reallocated
-  ParamVector params_;                  // parameter block (kParamSize > 0)
+  ParamVector params_;
+  DeadReckoningLevel<Model> level_;                  // parameter block (kParamSize > 0)
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
   bool prior_unevaluated_ = false;  // prior_id_ made since the last usable solve
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, parameter prior

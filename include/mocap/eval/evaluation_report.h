@@ -37,6 +37,9 @@ struct EvaluationRequest {
   int active_ticks = 0;
   double max_solve_ms = 0.0;
   int max_iterations = 0;
+  // Both modes' process noise level fitted online (--adapt_process_noise,
+  // SetProcessNoiseLevelEnabled).
+  bool adapt_process_noise = false;
   // batch: BatchOptions::intensity_bandwidth_s (< 0: the library's default).
   double batch_intensity_bandwidth_s = -1.0;
   // Frames of a tick both estimators use (--frames): "all", "newest", or

@@ -42,6 +42,9 @@ struct NeesStudyOptions {
   // true: the estimators run with the process noise fitted on the calibration
   // drive (calibration_fit below) instead of their own.
   bool use_fitted_process_noise = false;
+  // true: both modes fit their process noise's level online on their own dead
+  // reckoning (SetProcessNoiseLevelEnabled, dead_reckoning_level.h).
+  bool adapt_process_noise = false;
 
   bool IsValid(std::string* error) const;
 };
@@ -68,6 +71,7 @@ struct NeesStudyRow {
 struct NeesStudyResult {
   int seeds = 0;
   bool fitted_process_noise = false;
+  bool adapt_process_noise = false;
   // On the calibration drive (process_noise_fit.h): the dead-reckoning NEES
   // per horizon of the estimators' process noise, and the fitted intensities.
   ProcessNoiseFitResult calibration_model, calibration_fit;
