@@ -53,7 +53,7 @@ double FittedLevel(typename Estimator::Options options, double intensity, uint64
 
 // Truth drawn at a tenth and at ten times the model's Q: the fitted level is
 // the truth's within a factor 2 (geometric mean over the seeds; measured: EKF
-// 0.11 and 14.0, window 0.11 and 12.8).
+// 0.11 and 13.9, window 0.11 and 12.8).
 template <class Estimator>
 void ExpectLevelFound(const typename Estimator::Options& options, int seeds, int frames,
                       const char* name) {

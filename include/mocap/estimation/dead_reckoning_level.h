@@ -15,28 +15,35 @@
 // h at a tick where markers were fused again, it gives one sample
 //   e = x_pred [-] x_post,   A = Phi P_0 Phi^T + P_post,   B = sum Phi_k Q_k Phi_k^T
 // (Phi the transition from the start, Q_k the model's Q of each step at level
-// 1, P_post the posterior covariance now). The level lambda solves
-//   mean over the newest samples of e^T (A + lambda B)^-1 e = n   (n = tangent size),
-// the mean NEES of the estimator's own dead reckoning equal to its dof. The
-// left side decreases with lambda, so bisection in log lambda; at the bounds
-// it is clamped. Until min_samples exist the level is 1 (the model's Q); with
-// nothing seen no sample arrives and the level stays as it was, so an
-// occlusion is predicted with the level learnt before it.
+// 1, P_post the posterior covariance now). The level lambda maximises the
+// newest samples' Gaussian likelihood, e ~ N(0, A + lambda B): a sample whose
+// start was uncertain (A large against B, just after an initialisation) says
+// little about lambda and weighs little, where a mean-NEES criterion would let
+// it pull the level down. Each sample is stored diagonalised once (A = L L^T,
+// L^-1 B L^-T = V diag(mu) V^T, w = V^T L^-1 e), so that with c_i = 1 + lambda
+// mu_i its log-likelihood is -1/2 sum_i (w_i^2 / c_i + log c_i), n terms per
+// sample and level: a grid in log lambda, refined by bisection on the sign of
+// the derivative; at the bounds it is clamped. Until min_samples exist the
+// level is 1 (the model's Q); with nothing seen no sample arrives and the
+// level stays as it was, so an occlusion is predicted with the level learnt
+// before it.
 //
 // The estimator multiplies every Q by level() (the window also the random walk
-// of its model parameters, a process noise too). This is covariance matching on
-// multi-step predictions (the same criterion as the offline fit on a
-// calibration drive, process_noise_fit.h), done on the capture itself.
+// of its model parameters, a process noise too). The criterion is the offline
+// fit's on a calibration drive (process_noise_fit.h: the Gaussian likelihood of
+// dead-reckoning errors over horizons), applied to the capture itself.
 #pragma once
 
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 
 namespace mocap {
 
@@ -110,16 +117,7 @@ class DeadReckoningLevel {
     for (Prediction& p : predictions_) {
       while (p.next_horizon < static_cast<int>(options_.horizons_s.size()) &&
              time_s - p.start_s >= options_.horizons_s[p.next_horizon] - kTolS) {
-        if (fused) {
-          Sample s;
-          Model::Minus(p.x.data(), x.data(), s.e.data());
-          s.A = p.A + P;
-          s.B = p.B;
-          if (s.e.allFinite() && s.A.allFinite() && s.B.allFinite()) {
-            samples_.push_back(s);
-            added = true;
-          }
-        }
+        if (fused && AddSample(p, x, P)) added = true;
         ++p.next_horizon;
       }
     }
@@ -140,14 +138,24 @@ class DeadReckoningLevel {
     if (added && static_cast<int>(samples_.size()) >= options_.min_samples) Refit();
   }
 
-  // The mean NEES of the kept samples at a level (for the tests).
-  double MeanNees(double level) const {
+  // The kept samples' Gaussian log-likelihood at a level, up to a constant:
+  // -1/2 sum (e^T C^-1 e + log det C), C = A + level B.
+  double LogLikelihood(double level) const {
     double sum = 0.0;
     for (const Sample& s : samples_) {
-      const TangentMatrix C = s.A + level * s.B;
-      sum += s.e.dot(C.ldlt().solve(s.e));
+      const Eigen::Array<double, kTangentSize, 1> c = 1.0 + level * s.mu.array();
+      sum -= 0.5 * (s.w2.array() / c + c.log()).sum();
     }
-    return samples_.empty() ? 0.0 : sum / samples_.size();
+    return sum;
+  }
+  // Its derivative in lambda: 1/2 sum mu_i / c_i (w_i^2 / c_i - 1).
+  double Score(double level) const {
+    double sum = 0.0;
+    for (const Sample& s : samples_) {
+      const Eigen::Array<double, kTangentSize, 1> c = 1.0 + level * s.mu.array();
+      sum += 0.5 * (s.mu.array() / c * (s.w2.array() / c - 1.0)).sum();
+    }
+    return sum;
   }
 
  private:
@@ -157,27 +165,58 @@ class DeadReckoningLevel {
     TangentMatrix A, B;
     int next_horizon = 0;
   };
+  // One sample diagonalised (file comment): w_i^2 and mu_i.
   struct Sample {
-    TangentVector e;
-    TangentMatrix A, B;
+    TangentVector w2, mu;
   };
 
+  // The sample of prediction p against the posterior (x, P); false when it is
+  // not finite or A is not positive definite.
+  bool AddSample(const Prediction& p, const StateVector& x, const TangentMatrix& P) {
+    TangentVector e;
+    Model::Minus(p.x.data(), x.data(), e.data());
+    const TangentMatrix A = p.A + P;
+    if (!e.allFinite() || !A.allFinite() || !p.B.allFinite()) return false;
+    const Eigen::LLT<TangentMatrix> llt(A);
+    if (llt.info() != Eigen::Success) return false;
+    const TangentMatrix L_inv_B = llt.matrixL().solve(p.B);
+    const TangentMatrix M = llt.matrixL().solve(L_inv_B.transpose());  // L^-1 B L^-T
+    const Eigen::SelfAdjointEigenSolver<TangentMatrix> eigen(0.5 * (M + M.transpose()));
+    if (eigen.info() != Eigen::Success) return false;
+    Sample s;
+    s.w2 = (eigen.eigenvectors().transpose() * llt.matrixL().solve(e)).array().square().matrix();
+    s.mu = eigen.eigenvalues().cwiseMax(0.0);
+    samples_.push_back(s);
+    return true;
+  }
+
+  // The maximum of the samples' log-likelihood over a grid in log lambda
+  // (kGridPerDecade points a decade), refined by bisection on the sign of
+  // its derivative in the bracket around it.
   void Refit() {
-    const double target = kTangentSize;
-    double low = std::log(options_.min_level), high = std::log(options_.max_level);
-    if (MeanNees(std::exp(low)) <= target) {
-      level_ = options_.min_level;
+    constexpr int kGridPerDecade = 8;
+    const double low = std::log(options_.min_level), high = std::log(options_.max_level);
+    const int points = 1 + static_cast<int>(std::ceil((high - low) / std::log(10.0) * kGridPerDecade));
+    const double step = (high - low) / (points - 1);
+    int best = 0;
+    double best_value = -std::numeric_limits<double>::infinity();
+    for (int i = 0; i < points; ++i) {
+      const double value = LogLikelihood(std::exp(low + i * step));
+      if (value > best_value) {
+        best_value = value;
+        best = i;
+      }
+    }
+    double a = low + std::max(best - 1, 0) * step, b = low + std::min(best + 1, points - 1) * step;
+    if (best == 0 || best == points - 1) {
+      level_ = std::exp(low + best * step);
       return;
     }
-    if (MeanNees(std::exp(high)) >= target) {
-      level_ = options_.max_level;
-      return;
+    for (int i = 0; i < 30 && b - a > 1e-4; ++i) {
+      const double mid = 0.5 * (a + b);
+      (Score(std::exp(mid)) > 0.0 ? a : b) = mid;
     }
-    for (int i = 0; i < 40 && high - low > 1e-3; ++i) {
-      const double mid = 0.5 * (low + high);
-      (MeanNees(std::exp(mid)) > target ? low : high) = mid;
-    }
-    level_ = std::exp(0.5 * (low + high));
+    level_ = std::exp(0.5 * (a + b));
   }
 
   DeadReckoningLevelOptions options_;
