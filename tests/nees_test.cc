@@ -6,7 +6,7 @@
 // all three hidden for 15 s: about 0.13 EKF and 0.04 window, the covariance
 // far too large; case 6, two hidden: about 2.0, at the band's lower edge).
 // With the level fitted online (PoseNeesWithTheLevelFittedOnline) case 6 is
-// inside the band and case 4 closer to it.
+// inside the band in both modes, case 4 in the window's.
 #include "mocap/eval/nees_study.h"
 
 #include <string>
@@ -74,14 +74,14 @@ TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
 
 // Both modes with the process noise's level fitted online on their own dead
 // reckoning (--nees=adaptive; dead_reckoning_level.h), seeds 1..20. Asserted:
-// with markers seen, the ANEES in the band at 85% of the ticks (89-91%
+// with markers seen, the ANEES in the band at 85% of the ticks (87-92%
 // measured; the level moves, so fewer than with the fixed noise); in case 6
-// (two markers hidden 2 s, three times) inside the band for both modes (3.15
-// EKF, 3.95 window; 1.98 / 1.97 at the model's noise, below it); in case 4
-// (all hidden 15 s) the window's within a factor 2.5 of 3 (6.57: too small
-// now, but 0.04 at the model's noise; 3.56 on seeds 101..120). Not asserted:
-// the EKF in case 4 (12.5; it does not estimate the actuator model, so its
-// dead reckoning drifts with the actuator's error on the circle, which no
+// (two markers hidden 2 s, three times) inside the band for both modes (2.71
+// EKF, 2.47 window; 1.98 / 1.97 at the model's noise, below it); in case 4
+// (all hidden 15 s) the window's inside the band (2.78, 97% of the ticks;
+// 0.04 at the model's noise; 2.24 on seeds 101..120). Not asserted: the EKF
+// in case 4 (8.1, over-confident; it does not estimate the actuator model, so
+// its dead reckoning drifts with the actuator's error on the circle, which no
 // level of white noise follows over 15 s; docs/formulation.md).
 TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
   NeesStudyOptions options;
@@ -107,8 +107,9 @@ TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
       EXPECT_LT(row.hidden.mean_anees, result.band_high);
     }
     if (row.case_number == 4 && row.method == "window") {
-      EXPECT_GT(row.hidden.mean_anees, 3.0 / 2.5);
-      EXPECT_LT(row.hidden.mean_anees, 3.0 * 2.5);
+      EXPECT_GT(row.hidden.mean_anees, result.band_low);
+      EXPECT_LT(row.hidden.mean_anees, result.band_high);
+      EXPECT_GE(row.hidden.fraction_in_band, 0.85);
     }
   }
 }

@@ -86,8 +86,8 @@ std::unique_ptr<EkfEstimator<Model>> EkfEstimator<Model>::Create(const Options& 
 
 template <class Model>
 EkfEstimator<Model>::EkfEstimator(const Options& options, const RigidBody& body)
-    : options_(options), body_(body), lagged_(options.lag_ticks),
-      level_(options.process_noise_level) {
+    : options_(options), body_(body), level_(options.process_noise_level),
+      lagged_(options.lag_ticks) {
   params_.setZero();
   if constexpr (Model::kParamSize > 0) Model::InitialParams(options_.model, params_.data());
   x_.setZero();

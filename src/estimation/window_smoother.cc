@@ -454,8 +454,8 @@ std::unique_ptr<WindowSmoother<Model>> WindowSmoother<Model>::Create(const Optio
 
 template <class Model>
 WindowSmoother<Model>::WindowSmoother(const Options& options, const RigidBody& body)
-    : options_(options), body_(body), lagged_(options.lag_ticks),
-      level_(options.process_noise_level) {
+    : options_(options), body_(body), level_(options.process_noise_level),
+      lagged_(options.lag_ticks) {
   ceres::Problem::Options problem_options;
   problem_options.enable_fast_removal = true;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -734,7 +734,7 @@ std::vector<int> WindowSmoother<Model>::GateMarkers(const State& previous, State
   TangentLinearization<Model>::Step(previous.x, params_.data(),
                                     Model::InputAt(controls_, options_.model, previous.time_s),
                                     options_.model, dt_s, next, &F, &Q);
-  TangentMatrix P = Congruence(F, gate_covariance_) + Q;
+  TangentMatrix P = Congruence(F, gate_covariance_) + previous.process_level * Q;
   const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
   const MarkerMatrix R = r * MarkerMatrix::Identity();
   std::vector<int> admitted;
@@ -876,7 +876,8 @@ void WindowSmoother<Model>::MarginalizeOldest() {
   Eigen::MatrixXd information_kept;
   Eigen::VectorXd gradient_kept;
   SchurComplement(lin.information, lin.gradient, n, &information_kept, &gradient_kept);
-  AddGlobalRandomWalk(next.time_s - oldest.time_s, &information_kept, &gradient_kept);
+  AddGlobalRandomWalk(next.time_s - oldest.time_s, oldest.process_level, &information_kept,
+                      &gradient_kept);
   prior_global_information_ = information_kept.bottomRightCorner(lin.num_global, lin.num_global);
   RemoveOldest();  // the old prior goes with the oldest state
   Eigen::MatrixXd jacobian;
@@ -912,7 +913,8 @@ void WindowSmoother<Model>::MarginalizeOldest() {
 }
 
 template <class Model>
-void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* information,
+void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, double process_level,
+                                                Eigen::MatrixXd* information,
                                                 Eigen::VectorXd* gradient) const {
   // The kept system is over [s, g] (g the globals, at their current values,
   // which are also the new prior's linearisation point). A random walk
@@ -935,7 +937,7 @@ void WindowSmoother<Model>::AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* in
   if constexpr (kParamSize > 0) {
     if (lin.param_offset >= 0) {
       variance_rate.segment(first_global + lin.param_offset, kParamSize) =
-          level_.level() * Model::ParamsRandomWalk(options_.model).array().square().matrix();
+          process_level * Model::ParamsRandomWalk(options_.model).array().square().matrix();
     }
   }
   std::vector<int> walking;

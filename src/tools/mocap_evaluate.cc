@@ -147,6 +147,12 @@ int main(int argc, char** argv) {
                          "--methods=window_full\n");
     return 2;
   }
+  if (!FLAGS_faults.empty() && FLAGS_adapt_process_noise) {
+    std::fprintf(stderr, "mocap_evaluate: --adapt_process_noise is an option of the paper table, "
+                         "the real-capture protocol and (as --nees=adaptive) the NEES study, not "
+                         "of --faults\n");
+    return 2;
+  }
   if (!FLAGS_faults.empty()) {
     mocap::FaultStudyRequest faults;
     faults.faults = FLAGS_faults;

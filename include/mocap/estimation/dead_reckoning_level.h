@@ -13,17 +13,20 @@
 // start_spacing_s a seen posterior x_0 (covariance P_0) starts an open-loop
 // prediction with the model's own step; when the prediction reaches a horizon
 // h at a tick where markers were fused again, it gives one sample
-//   e = x_pred [-] x_post,   A = Phi P_0 Phi^T + P_post,   B = sum Phi_k Q_k Phi_k^T
+//   d = x_pred [-] x_post,  Cov(d) = Phi P_0 Phi^T + lambda B - P_post,  B = sum Phi_k Q_k Phi_k^T
 // (Phi the transition from the start, Q_k the model's Q of each step at level
-// 1, P_post the posterior covariance now). The level lambda maximises the
-// newest samples' Gaussian likelihood, e ~ N(0, A + lambda B): a sample whose
-// start was uncertain (A large against B, just after an initialisation) says
-// little about lambda and weighs little, where a mean-NEES criterion would let
-// it pull the level down. Each sample is stored diagonalised once (A = L L^T,
-// L^-1 B L^-T = V diag(mu) V^T, w = V^T L^-1 e), so that with c_i = 1 + lambda
-// mu_i its log-likelihood is -1/2 sum_i (w_i^2 / c_i + log c_i), n terms per
-// sample and level: a grid in log lambda, refined by bisection on the sign of
-// the derivative; at the bounds it is clamped. Until min_samples exist the
+// 1, P_post the posterior covariance now; the posterior's error is orthogonal
+// to d, a function of the data, hence the minus). The level lambda maximises
+// the newest samples' Gaussian likelihood, d ~ N(0, Cov(d)): a sample whose
+// start was uncertain (just after an initialisation, the velocity not yet
+// known) says little about lambda and weighs little, where a mean-NEES
+// criterion would let it pull the level down. Each sample is stored
+// diagonalised once (B = L L^T, L^-1 (Phi P_0 Phi^T - P_post) L^-T = V diag(a)
+// V^T, w = V^T L^-1 d), so that its log-likelihood is, up to a constant,
+// -1/2 sum_i (w_i^2 / (a_i + lambda) + log(a_i + lambda)), n terms per sample
+// and level (minus infinity where some a_i + lambda <= 0: a level below what
+// the posterior itself needs): a grid in log lambda, refined by bisection on
+// the sign of the derivative; at the bounds it is clamped. Until min_samples exist the
 // level is 1 (the model's Q); with nothing seen no sample arrives and the
 // level stays as it was, so an occlusion is predicted with the level learnt
 // before it.
@@ -64,15 +67,19 @@ struct DeadReckoningLevelOptions {
 
   bool IsValid(std::string* error) const {
     if (!enabled) return true;
-    if (horizons_s.empty() || !std::is_sorted(horizons_s.begin(), horizons_s.end()) ||
-        !(horizons_s.front() > 0.0)) {
-      *error = "dead-reckoning level: horizons_s must be positive and ascending";
+    bool horizons_ok = !horizons_s.empty() && horizons_s.front() > 0.0;
+    for (size_t i = 0; i < horizons_s.size() && horizons_ok; ++i) {
+      horizons_ok = std::isfinite(horizons_s[i]) && (i == 0 || horizons_s[i] > horizons_s[i - 1]);
+    }
+    if (!horizons_ok) {
+      *error = "dead-reckoning level: horizons_s must be finite, positive and strictly ascending";
       return false;
     }
-    if (!(start_spacing_s > 0.0) || min_samples < 1 || max_samples < min_samples ||
-        !(min_level > 0.0) || !(max_level > min_level)) {
-      *error = "dead-reckoning level: needs start_spacing_s > 0, 1 <= min_samples <= "
-               "max_samples, 0 < min_level < max_level";
+    if (!(start_spacing_s > 0.0) || !std::isfinite(start_spacing_s) || min_samples < 1 ||
+        max_samples < min_samples || !(min_level > 0.0) || !(max_level > min_level) ||
+        !std::isfinite(max_level)) {
+      *error = "dead-reckoning level: needs a finite start_spacing_s > 0, 1 <= min_samples <= "
+               "max_samples, 0 < min_level < max_level finite";
       return false;
     }
     return true;
@@ -115,11 +122,15 @@ class DeadReckoningLevel {
     constexpr double kTolS = 1e-6;
     bool added = false;
     for (Prediction& p : predictions_) {
+      // Every horizon passed since the last call is done; one sample at most
+      // (a call after a pause would otherwise add the same one for each).
+      bool passed = false;
       while (p.next_horizon < static_cast<int>(options_.horizons_s.size()) &&
              time_s - p.start_s >= options_.horizons_s[p.next_horizon] - kTolS) {
-        if (fused && AddSample(p, x, P)) added = true;
+        passed = true;
         ++p.next_horizon;
       }
+      if (passed && fused && AddSample(p, x, P)) added = true;
     }
     const int last = static_cast<int>(options_.horizons_s.size());
     predictions_.erase(std::remove_if(predictions_.begin(), predictions_.end(),
@@ -139,21 +150,26 @@ class DeadReckoningLevel {
   }
 
   // The kept samples' Gaussian log-likelihood at a level, up to a constant:
-  // -1/2 sum (e^T C^-1 e + log det C), C = A + level B.
+  // -1/2 sum (d^T C^-1 d + log det C), C = Cov(d) at that level (file
+  // comment); minus infinity where some C is not positive definite.
   double LogLikelihood(double level) const {
     double sum = 0.0;
     for (const Sample& s : samples_) {
-      const Eigen::Array<double, kTangentSize, 1> c = 1.0 + level * s.mu.array();
+      const Eigen::Array<double, kTangentSize, 1> c = s.a.array() + level;
+      if (!(c.minCoeff() > 0.0)) return -std::numeric_limits<double>::infinity();
       sum -= 0.5 * (s.w2.array() / c + c.log()).sum();
     }
     return sum;
   }
-  // Its derivative in lambda: 1/2 sum mu_i / c_i (w_i^2 / c_i - 1).
+  // Its derivative in lambda: 1/2 sum (w_i^2 / c_i^2 - 1 / c_i), c_i = a_i + lambda;
+  // +infinity below the levels where every C is positive definite (the
+  // likelihood rises towards them).
   double Score(double level) const {
     double sum = 0.0;
     for (const Sample& s : samples_) {
-      const Eigen::Array<double, kTangentSize, 1> c = 1.0 + level * s.mu.array();
-      sum += 0.5 * (s.mu.array() / c * (s.w2.array() / c - 1.0)).sum();
+      const Eigen::Array<double, kTangentSize, 1> c = s.a.array() + level;
+      if (!(c.minCoeff() > 0.0)) return std::numeric_limits<double>::infinity();
+      sum += 0.5 * (s.w2.array() / c.square() - 1.0 / c).sum();
     }
     return sum;
   }
@@ -165,27 +181,31 @@ class DeadReckoningLevel {
     TangentMatrix A, B;
     int next_horizon = 0;
   };
-  // One sample diagonalised (file comment): w_i^2 and mu_i.
+  // One sample diagonalised (file comment): w_i^2 and a_i.
   struct Sample {
-    TangentVector w2, mu;
+    TangentVector w2, a;
   };
 
   // The sample of prediction p against the posterior (x, P); false when it is
-  // not finite or A is not positive definite.
+  // not finite, B is not positive definite (no process noise over it), or no
+  // level up to max_level makes its covariance positive definite (a posterior
+  // that is not the optimal one, such as one reset to a fit with the initial
+  // covariance, for which the minus in Cov(d) does not hold).
   bool AddSample(const Prediction& p, const StateVector& x, const TangentMatrix& P) {
-    TangentVector e;
-    Model::Minus(p.x.data(), x.data(), e.data());
-    const TangentMatrix A = p.A + P;
-    if (!e.allFinite() || !A.allFinite() || !p.B.allFinite()) return false;
-    const Eigen::LLT<TangentMatrix> llt(A);
+    TangentVector d;
+    Model::Minus(p.x.data(), x.data(), d.data());
+    const TangentMatrix A = p.A - P;
+    if (!d.allFinite() || !A.allFinite() || !p.B.allFinite()) return false;
+    const Eigen::LLT<TangentMatrix> llt(p.B);
     if (llt.info() != Eigen::Success) return false;
-    const TangentMatrix L_inv_B = llt.matrixL().solve(p.B);
-    const TangentMatrix M = llt.matrixL().solve(L_inv_B.transpose());  // L^-1 B L^-T
+    const TangentMatrix L_inv_A = llt.matrixL().solve(A);
+    const TangentMatrix M = llt.matrixL().solve(L_inv_A.transpose());  // L^-1 A L^-T
     const Eigen::SelfAdjointEigenSolver<TangentMatrix> eigen(0.5 * (M + M.transpose()));
     if (eigen.info() != Eigen::Success) return false;
     Sample s;
-    s.w2 = (eigen.eigenvectors().transpose() * llt.matrixL().solve(e)).array().square().matrix();
-    s.mu = eigen.eigenvalues().cwiseMax(0.0);
+    s.w2 = (eigen.eigenvectors().transpose() * llt.matrixL().solve(d)).array().square().matrix();
+    s.a = eigen.eigenvalues();
+    if (!(s.a.minCoeff() + options_.max_level > 0.0)) return false;
     samples_.push_back(s);
     return true;
   }
@@ -207,6 +227,7 @@ class DeadReckoningLevel {
         best = i;
       }
     }
+    if (!std::isfinite(best_value)) return;  // no level fits every sample: keep the last
     double a = low + std::max(best - 1, 0) * step, b = low + std::min(best + 1, points - 1) * step;
     if (best == 0 || best == points - 1) {
       level_ = std::exp(low + best * step);

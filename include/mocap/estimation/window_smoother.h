@@ -409,7 +409,7 @@ class WindowSmoother : public WindowEstimator {
   void RemoveOldest();
   // The random walk of the persistent blocks over dt_s (layout_random_walk_m_per_sqrt_s,
   // the model's ParamsRandomWalk) applied to the kept system [next state, globals].
-  void AddGlobalRandomWalk(double dt_s, Eigen::MatrixXd* information,
+  void AddGlobalRandomWalk(double dt_s, double process_level, Eigen::MatrixXd* information,
                            Eigen::VectorXd* gradient) const;
   // The index in states_ of the state of the tick ticks_back ticks before the
   // newest (the newest frame of that tick); -1 when the window holds none.
@@ -447,8 +447,8 @@ class WindowSmoother : public WindowEstimator {
   std::vector<double> last_observed_time_s_;  // per marker, -inf before the first
   double body_radius_m_ = 0.0;                // of the calibrated layout
   std::vector<MarkerVector> layout_m_;  // parameter blocks, never reallocated
-  ParamVector params_;
-  DeadReckoningLevel<Model> level_;                  // parameter block (kParamSize > 0)
+  ParamVector params_;  // parameter block (kParamSize > 0)
+  DeadReckoningLevel<Model> level_;  // the process noise's level (process_noise_level)
   ceres::ResidualBlockId prior_id_ = nullptr;  // the current prior (initial or marginalization)
   bool prior_unevaluated_ = false;  // prior_id_ made since the last usable solve
   std::vector<ceres::ResidualBlockId> global_factor_ids_;  // distance, gauge, parameter prior
