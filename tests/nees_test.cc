@@ -48,6 +48,20 @@ TEST(NeesTest, OptionsAreChecked) {
   EXPECT_NE(error.find("estimator methods only"), std::string::npos) << error;
 }
 
+// One row of a study on stdout, prefixed by `label`.
+void PrintRow(const char* label, const NeesStudyRow& row) {
+  std::printf("%scase %d %-6s seen: ANEES %.3f in band %.0f%%; hidden: ANEES %.3f in band %.0f%%\n",
+              label, row.case_number, row.method.c_str(), row.seen.mean_anees,
+              100.0 * row.seen.fraction_in_band, row.hidden.mean_anees,
+              100.0 * row.hidden.fraction_in_band);
+}
+
+// A split's mean ANEES inside the study's band.
+void ExpectMeanInBand(const NeesSplit& split, const NeesStudyResult& result) {
+  EXPECT_GT(split.mean_anees, result.band_low);
+  EXPECT_LT(split.mean_anees, result.band_high);
+}
+
 TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
   NeesStudyOptions options;  // cases 1, 4, 6; seeds 1..20
   // Both modes, the window solved incrementally (the default: its covariance
@@ -60,13 +74,9 @@ TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
   ASSERT_EQ(result.rows.size(), 9u);
   for (const NeesStudyRow& row : result.rows) {
     SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
-    std::printf("case %d %-6s seen: ANEES %.3f in band %.0f%%; hidden: ANEES %.3f in band %.0f%%\n",
-                row.case_number, row.method.c_str(), row.seen.mean_anees,
-                100.0 * row.seen.fraction_in_band, row.hidden.mean_anees,
-                100.0 * row.hidden.fraction_in_band);
+    PrintRow("", row);
     ASSERT_GT(row.seen.ticks, 400);
-    EXPECT_GT(row.seen.mean_anees, result.band_low);
-    EXPECT_LT(row.seen.mean_anees, result.band_high);
+    ExpectMeanInBand(row.seen, result);
     // 95% of the ticks expected in the band; ticks are correlated, so a margin.
     EXPECT_GE(row.seen.fraction_in_band, 0.90);
   }
@@ -94,21 +104,12 @@ TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
   ASSERT_EQ(result.rows.size(), 4u);
   for (const NeesStudyRow& row : result.rows) {
     SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
-    std::printf("adaptive: case %d %-6s seen: ANEES %.3f in band %.0f%%; hidden: ANEES %.3f in "
-                "band %.0f%%\n",
-                row.case_number, row.method.c_str(), row.seen.mean_anees,
-                100.0 * row.seen.fraction_in_band, row.hidden.mean_anees,
-                100.0 * row.hidden.fraction_in_band);
-    EXPECT_GT(row.seen.mean_anees, result.band_low);
-    EXPECT_LT(row.seen.mean_anees, result.band_high);
+    PrintRow("adaptive: ", row);
+    ExpectMeanInBand(row.seen, result);
     EXPECT_GE(row.seen.fraction_in_band, 0.85);
-    if (row.case_number == 6) {
-      EXPECT_GT(row.hidden.mean_anees, result.band_low);
-      EXPECT_LT(row.hidden.mean_anees, result.band_high);
-    }
+    if (row.case_number == 6) ExpectMeanInBand(row.hidden, result);
     if (row.case_number == 4 && row.method == "window") {
-      EXPECT_GT(row.hidden.mean_anees, result.band_low);
-      EXPECT_LT(row.hidden.mean_anees, result.band_high);
+      ExpectMeanInBand(row.hidden, result);
       EXPECT_GE(row.hidden.fraction_in_band, 0.85);
     }
   }
