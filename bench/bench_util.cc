@@ -98,6 +98,8 @@ const char* ModelName(int model) {
       return "unicycle";
     case kModel3d:
       return "cv3d";
+    case kModelTruckActuator:
+      return "truck+actuator";
   }
   return "?";
 }
@@ -193,8 +195,10 @@ std::unique_ptr<Estimator> MakeEstimator(const std::string& mode, int model, int
     config.window_3d.window_ticks = window_ticks;
     config.window_3d.max_solve_ms = 1000.0;
   } else {
-    config.model.kind =
-        model == kModelTruck ? ProcessModelKind::kTruck : ProcessModelKind::kUnicycle;
+    config.model.kind = model == kModelTruck || model == kModelTruckActuator
+                            ? ProcessModelKind::kTruck
+                            : ProcessModelKind::kUnicycle;
+    config.ekf.estimate_model_params = model == kModelTruckActuator;
     config.model.truck.actuator = actuator;
     config.window.window_ticks = window_ticks;
     config.window.max_solve_ms = 1000.0;

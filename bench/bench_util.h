@@ -36,6 +36,8 @@ enum ModelArg : int {
   kModelTruck = 0,     // planar, 3 markers, the paper's truck model with controls
   kModelUnicycle = 1,  // planar, 3 markers, no controls
   kModel3d = 2,        // spatial constant_velocity_3d, 3..8 markers
+  kModelTruckActuator = 3,  // the truck, its EKF with the actuator model in the state
+                            // (EkfOptions::estimate_model_params)
 };
 const char* ModelName(int model);
 

@@ -5,7 +5,8 @@
 //
 // Arguments: markers, hidden (0 every marker seen, 1 marker 1 hidden, 2 all
 // hidden = prediction only, during the timed ticks), model (0 truck, 1
-// unicycle: EkfEstimator<TruckModel|UnicycleModel> on the simulated truck, 3 markers; 2 cv3d:
+// unicycle: EkfEstimator<TruckModel|UnicycleModel> on the simulated truck, 3 markers; 3
+// truck+actuator: the truck's with the actuator model in its state; 2 cv3d:
 // EkfEstimator<ConstantVelocity3dModel> on rigid_body_simulator_3d, 4 or 8 markers). Inputs and the
 // estimator are built outside the timing loop; 20 ticks initialise the filter
 // before timing; each timed iteration is one tick (manual timing, which adds
@@ -62,7 +63,7 @@ void BM_EkfTick(benchmark::State& state) {
 
 void EkfSweep(benchmark::internal::Benchmark* b) {
   b->ArgNames({"markers", "hidden", "model"});
-  for (int model : {kModelTruck, kModelUnicycle}) {
+  for (int model : {kModelTruck, kModelTruckActuator, kModelUnicycle}) {
     for (int hidden : {kHiddenNone, kHiddenOne, kHiddenAll}) b->Args({3, hidden, model});
   }
   for (int markers : {4, 8}) {

@@ -168,7 +168,8 @@ fi
   echo "reference fills are not timed; load average when the table was made: $paper_load, the"
   echo "p99 means little above 1 on 2 cores). spline is offline (it uses frames after the gap). The"
   echo "lines after the table name, per case, the lowest RMSE_pos and hidden_RMSE and the methods"
-  echo "whose intervals overlap it: a tie."
+  echo "whose intervals overlap it: a tie. ekf is the paper's filter (its actuator model fixed at"
+  echo "the calibration), ekf_actuator the EKF with the actuator model in its state, as the window has it."
   echo
   echo '```'
   cat "$work/paper.txt"
@@ -326,6 +327,8 @@ fi
   echo "simulator's truth, averaged over $nees_seeds seeds (ANEES), on paper cases 1, 4 (all markers"
   echo "hidden 15 s) and 6 (two hidden, 2 s x 3); seen: ticks with every marker seen, hidden: at"
   echo "least one hidden. A consistent estimator reads 3 with 95% of the ticks inside the band."
+  echo "ekf_actuator: the EKF with the truck's actuator model in its state, as the window has it"
+  echo "(\`--ekf_estimate_actuator\`; docs/formulation.md, \"The actuator model in the EKF's state\")."
   echo "\`--nees=fitted\`: the same with the process noise fitted on the calibration drive"
   echo "(mocap/model/process_noise_fit.h); the last lines give the dead-reckoning NEES per horizon"
   echo "on that drive for the estimators' noise and for the fitted one. \`--nees=adaptive\`: both"

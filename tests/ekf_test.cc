@@ -395,6 +395,112 @@ TEST(EkfTest, UnicycleTracksWithoutControls) {
   EXPECT_GT(s7.mean_abs_error_x_m + s7.mean_abs_error_y_m, s1.mean_abs_error_x_m + s1.mean_abs_error_y_m);
 }
 
+// The filter and its estimates over one simulated drive.
+struct EkfRun {
+  TruckSimulation sim;
+  std::unique_ptr<TruckEkf> ekf;
+  std::vector<Estimate> estimates;
+};
+
+EkfRun RunCase(int case_number, const TruckEkf::Options& options, uint64_t seed = 1) {
+  EkfRun run;
+  TruckSimulatorOptions sim_options;
+  sim_options.seed = seed;
+  std::string error;
+  EXPECT_TRUE(OcclusionCase(case_number, &sim_options.occlusions, &error)) << error;
+  EXPECT_TRUE(SimulateTruck(sim_options, &run.sim, &error)) << error;
+  run.ekf = TruckEkf::Create(options, run.sim.body, &error);
+  EXPECT_TRUE(run.ekf != nullptr) << error;
+  EXPECT_TRUE(RunOffline(run.sim.markers, OfflineRunOptions(), run.ekf.get(), &run.estimates, &error))
+      << error;
+  return run;
+}
+
+// A calibration off by half the prior's offsets (0.05 m/s on the speed, 0.05
+// rad/s on the yaw rate): with the actuator model in the state, the filter
+// learns the yaw rate of the circle while the markers are seen (10 s) and
+// dead-reckons the 15 s of case 4 on it; fixed, it turns 0.75 rad off.
+TEST(EkfTest, ActuatorModelInTheStateCorrectsAWrongCalibration) {
+  TruckEkf::Options options = TruckOptions();
+  options.model.actuator.throttle_offset_mps -= 0.05;
+  options.model.actuator.steering_offset_radps += 0.05;
+  const EkfRun fixed = RunCase(4, options);
+  options.estimate_model_params = true;
+  const EkfRun estimated = RunCase(4, options);
+  ASSERT_FALSE(fixed.ekf->estimates_model_params());
+  ASSERT_TRUE(estimated.ekf->estimates_model_params());
+  const PoseErrorStats hidden_fixed = ComputePoseErrors(fixed.sim, fixed.estimates, true);
+  const PoseErrorStats hidden_estimated = ComputePoseErrors(estimated.sim, estimated.estimates, true);
+  std::printf("case 4, calibration off: hidden marker error %.4f m fixed, %.4f m estimated; "
+              "yaw MAE %.4f / %.4f rad\n",
+              hidden_fixed.mean_predicted_marker_error_m,
+              hidden_estimated.mean_predicted_marker_error_m, hidden_fixed.mean_abs_error_yaw_rad,
+              hidden_estimated.mean_abs_error_yaw_rad);
+  ASSERT_GT(hidden_fixed.ticks, 100);
+  EXPECT_LT(hidden_estimated.mean_predicted_marker_error_m,
+            0.2 * hidden_fixed.mean_predicted_marker_error_m);
+  EXPECT_LT(hidden_estimated.mean_abs_error_yaw_rad, 0.2 * hidden_fixed.mean_abs_error_yaw_rad);
+  // Fixed: the parameters as given, no variance. Estimated: the yaw rate at
+  // the circle's command back near the fitted model's, the block's variance
+  // below its prior and (the random walk) above zero.
+  const TruckActuatorModel& fitted = FittedActuator();
+  const TruckEkf::ParamVector given(options.model.actuator.throttle_gain_mps_per_unit,
+                                    options.model.actuator.throttle_offset_mps,
+                                    options.model.actuator.steering_gain_radps_per_unit,
+                                    options.model.actuator.steering_offset_radps);
+  EXPECT_EQ(fixed.ekf->params(), given);
+  EXPECT_EQ((fixed.ekf->error_covariance().bottomRightCorner<4, 4>().norm()), 0.0);
+  const TruckEkf::ParamVector& p = estimated.ekf->params();
+  const double u_steering = TruckSimulatorOptions().circle_steering;
+  const double w_fitted =
+      fitted.steering_gain_radps_per_unit * u_steering + fitted.steering_offset_radps;
+  const double w_estimated = p(kActSteeringGain) * u_steering + p(kActSteeringOffset);
+  std::printf("yaw rate at the circle: fitted %.4f, given %.4f, estimated %.4f rad/s\n", w_fitted,
+              w_fitted + 0.05, w_estimated);
+  EXPECT_LT(std::abs(w_estimated - w_fitted), 0.01);
+  const Eigen::Vector4d variance =
+      estimated.ekf->error_covariance().bottomRightCorner<4, 4>().diagonal();
+  const Eigen::Vector4d prior =
+      TruckModel::ParamsPriorStddev(options.model).array().square().matrix();
+  EXPECT_TRUE((variance.array() > 0.0).all()) << variance.transpose();
+  EXPECT_TRUE((variance.array() < prior.array()).all()) << variance.transpose();
+}
+
+// The parameters in the state cost nothing where the calibration is right:
+// case 1 (all seen) and case 6 within 10% of the fixed filter's errors, and
+// the lagged output (the Rauch-Tung-Striebel pass over the whole error state)
+// no worse than the newest one's in case 6.
+TEST(EkfTest, ActuatorModelInTheStateOnARightCalibration) {
+  TruckEkf::Options options = TruckOptions();
+  for (int case_number : {1, 6}) {
+    SCOPED_TRACE("case " + std::to_string(case_number));
+    options.estimate_model_params = false;
+    const EkfRun fixed_run = RunCase(case_number, options);
+    const PoseErrorStats fixed = ComputePoseErrors(fixed_run.sim, fixed_run.estimates);
+    options.estimate_model_params = true;
+    const EkfRun run = RunCase(case_number, options);
+    const PoseErrorStats estimated = ComputePoseErrors(run.sim, run.estimates);
+    const double fixed_m = fixed.mean_abs_error_x_m + fixed.mean_abs_error_y_m;
+    const double estimated_m = estimated.mean_abs_error_x_m + estimated.mean_abs_error_y_m;
+    std::printf("case %d: position MAE %.5f m fixed, %.5f m estimated; NEES %.2f / %.2f\n",
+                case_number, fixed_m, estimated_m, fixed.mean_nees, estimated.mean_nees);
+    EXPECT_LT(estimated_m, 1.1 * fixed_m);
+  }
+  options.estimate_model_params = true;
+  options.lag_ticks = 10;
+  const EkfRun lagged = RunCase(6, options);
+  options.lag_ticks = 0;
+  const EkfRun newest = RunCase(6, options);
+  ASSERT_EQ(lagged.estimates.size(), newest.estimates.size());
+  const PoseErrorStats lagged_hidden = ComputePoseErrors(lagged.sim, lagged.estimates, true);
+  const PoseErrorStats newest_hidden = ComputePoseErrors(newest.sim, newest.estimates, true);
+  std::printf("case 6 hidden marker error: newest %.5f m, lagged 10 ticks %.5f m\n",
+              newest_hidden.mean_predicted_marker_error_m,
+              lagged_hidden.mean_predicted_marker_error_m);
+  EXPECT_LT(lagged_hidden.mean_predicted_marker_error_m,
+            newest_hidden.mean_predicted_marker_error_m);
+}
+
 TEST(EkfTest, RejectsInvalidOptions) {
   std::string error;
   TruckEkf::Options options;  // truck with h = m = k = n = 0
@@ -407,6 +513,11 @@ TEST(EkfTest, RejectsInvalidOptions) {
   options = TruckOptions();
   options.model.speed_noise_m_per_sqrt_s = std::nan("");
   EXPECT_EQ(TruckEkf::Create(options, SimulatedTruckBody(), &error), nullptr);
+  // Parameters to estimate only where the model has them.
+  UnicycleEkf::Options unicycle;
+  unicycle.estimate_model_params = true;
+  EXPECT_EQ(UnicycleEkf::Create(unicycle, SimulatedTruckBody(), &error), nullptr);
+  EXPECT_NE(error.find("no parameters"), std::string::npos) << error;
 }
 
 }  // namespace

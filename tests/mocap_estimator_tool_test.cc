@@ -123,6 +123,25 @@ TEST_F(ToolTest, WritesOneRowPerTickWithEveryMarkerTagged) {
     two_predicted += row.marker_source[0] == "predicted" && row.marker_source[1] == "predicted" ? 1 : 0;
   }
   EXPECT_EQ(two_predicted, 60);  // case 6: M1 and M2 hidden 20 ticks, three times
+  // The actuator model in the filter's state: the same rows; the flag is the
+  // truck EKF's only.
+  ASSERT_EQ(RunCommand(Estimator() + " --mode=ekf --input=" + markers_ + " --output=" + output +
+                       " --body_prefix=truck --model=truck --rate_hz=10 --ekf_estimate_actuator"),
+            0);
+  ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
+  ASSERT_EQ(rows.size(), 601u);
+  for (const mocap::EstimateCsvRow& row : rows) EXPECT_EQ(row.status, "tracking");
+  std::string log;
+  EXPECT_EQ(RunCapture(Estimator() + " --mode=window --input=" + markers_ + " --ekf_estimate_actuator",
+                       &log),
+            2);
+  EXPECT_NE(log.find("--ekf_estimate_actuator is for --mode=ekf --model=truck"), std::string::npos)
+      << log;
+  EXPECT_EQ(RunCapture(Estimator() + " --mode=ekf --model=unicycle --input=" + markers_ +
+                           " --ekf_estimate_actuator",
+                       &log),
+            2);
+  EXPECT_NE(log.find("--model=unicycle"), std::string::npos) << log;
   // Every frame: 6001 rows.
   ASSERT_EQ(RunCommand(Estimator() + " --mode=ekf --input=" + markers_ + " --output=" + output +
                        " --rate_hz=0"),

@@ -66,12 +66,12 @@ TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
   NeesStudyOptions options;  // cases 1, 4, 6; seeds 1..20
   // Both modes, the window solved incrementally (the default: its covariance
   // from the active part and the summary of the stored states) and in full.
-  options.methods = {"ekf", "window", "window_full"};
+  options.methods = {"ekf", "ekf_actuator", "window", "window_full"};
   options.paper.estimator.window.max_solve_ms = 1000.0;  // bounded by iterations, not load
   NeesStudyResult result;
   std::string error;
   ASSERT_TRUE(RunNeesStudy(options, &result, &error)) << error;
-  ASSERT_EQ(result.rows.size(), 9u);
+  ASSERT_EQ(result.rows.size(), 12u);
   for (const NeesStudyRow& row : result.rows) {
     SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
     PrintRow("", row);
@@ -84,15 +84,17 @@ TEST(NeesTest, PoseNeesInsideTheBandWithMarkersSeenBothModes) {
 
 // Both modes with the process noise's level fitted online on their own dead
 // reckoning (--nees=adaptive; dead_reckoning_level.h), seeds 1..20. Asserted:
-// with markers seen, the ANEES in the band at 85% of the ticks (87-92%
+// with markers seen, the ANEES in the band at 85% of the ticks (88-92%
 // measured; the level moves, so fewer than with the fixed noise); in case 6
-// (two markers hidden 2 s, three times) inside the band for both modes (2.71
-// EKF, 2.47 window; 1.98 / 1.97 at the model's noise, below it); in case 4
-// (all hidden 15 s) the window's inside the band (2.78, 97% of the ticks;
-// 0.04 at the model's noise; 2.24 on seeds 101..120). Not asserted: the EKF
-// in case 4 (8.1, over-confident; it does not estimate the actuator model, so
-// its dead reckoning drifts with the actuator's error on the circle, which no
-// level of white noise follows over 15 s; docs/formulation.md).
+// (two markers hidden 2 s, three times) inside the band for every method
+// (2.71 EKF, 2.73 EKF with the actuator, 2.47 window; about 1.98 at the
+// model's noise, below it); in case 4 (all hidden 15 s) the estimators with
+// the actuator model in their state inside the band: the window (2.78, 97% of
+// the ticks) and ekf_actuator (3.12, 98%); 0.04 at the model's noise. Not
+// asserted: the paper's EKF in case 4 (8.1, over-confident; its actuator
+// model is fixed, so its dead reckoning drifts with the actuator's error on
+// the circle, which no level of white noise follows over 15 s;
+// docs/formulation.md).
 TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
   NeesStudyOptions options;
   options.cases = {4, 6};
@@ -101,14 +103,14 @@ TEST(NeesTest, PoseNeesWithTheLevelFittedOnline) {
   NeesStudyResult result;
   std::string error;
   ASSERT_TRUE(RunNeesStudy(options, &result, &error)) << error;
-  ASSERT_EQ(result.rows.size(), 4u);
+  ASSERT_EQ(result.rows.size(), 6u);
   for (const NeesStudyRow& row : result.rows) {
     SCOPED_TRACE("case " + std::to_string(row.case_number) + " " + row.method);
     PrintRow("adaptive: ", row);
     ExpectMeanInBand(row.seen, result);
     EXPECT_GE(row.seen.fraction_in_band, 0.85);
     if (row.case_number == 6) ExpectMeanInBand(row.hidden, result);
-    if (row.case_number == 4 && row.method == "window") {
+    if (row.case_number == 4 && row.method != "ekf") {
       ExpectMeanInBand(row.hidden, result);
       EXPECT_GE(row.hidden.fraction_in_band, 0.85);
     }

@@ -81,6 +81,11 @@ std::unique_ptr<EkfEstimator<Model>> EkfEstimator<Model>::Create(const Options& 
   CHECK(error != nullptr);
   if (!options.IsValid(error)) return nullptr;
   if (!CheckBodyAndModel<Model>("ekf", body, options.model, error)) return nullptr;
+  if (options.estimate_model_params && Model::kParamSize == 0) {
+    *error = std::string("ekf: estimate_model_params: the ") + Model::kName +
+             " model has no parameters to estimate (the truck's actuator model has)";
+    return nullptr;
+  }
   return std::unique_ptr<EkfEstimator>(new EkfEstimator(options, body));
 }
 
@@ -89,9 +94,19 @@ EkfEstimator<Model>::EkfEstimator(const Options& options, const RigidBody& body)
     : options_(options), body_(body), level_(options.process_noise_level),
       lagged_(options.lag_ticks) {
   params_.setZero();
-  if constexpr (Model::kParamSize > 0) Model::InitialParams(options_.model, params_.data());
+  params_variance_rate_.setZero();
   x_.setZero();
-  P_.setIdentity();
+  P_.setZero();
+  P_.template topLeftCorner<kTangentSize, kTangentSize>().setIdentity();
+  if constexpr (kParamSize > 0) {
+    Model::InitialParams(options_.model, params_.data());
+    estimate_params_ = options_.estimate_model_params && Model::EstimateParams(options_.model);
+    if (estimate_params_) {
+      P_.template bottomRightCorner<kParamSize, kParamSize>().diagonal() =
+          Model::ParamsPriorStddev(options_.model).array().square();
+      params_variance_rate_ = Model::ParamsRandomWalk(options_.model).array().square();
+    }
+  }
   initial_variance_ = Model::InitialStddev(options_.init).array().square();
 }
 
@@ -102,6 +117,29 @@ void EkfEstimator<Model>::PredictStep(const StateVector& x, double time_s, doubl
   TangentLinearization<Model>::Step(x.data(), params_.data(),
                                     Model::InputAt(controls_, options_.model, time_s),
                                     options_.model, dt_s, next->data(), F, Q);
+}
+
+template <class Model>
+void EkfEstimator<Model>::PredictErrorStep(const StateVector& x, const ParamVector& params,
+                                           double time_s, double dt_s, StateVector* next,
+                                           ErrorMatrix* F, ErrorMatrix* Q) const {
+  using Linearization = TangentLinearization<Model>;
+  TangentMatrix F_x, Q_x;
+  typename Linearization::ParamJacobian F_p;
+  Linearization::Step(x.data(), params.data(), Model::InputAt(controls_, options_.model, time_s),
+                      options_.model, dt_s, next->data(), &F_x, &Q_x,
+                      estimate_params_ ? &F_p : nullptr);
+  F->setIdentity();
+  F->template topLeftCorner<kTangentSize, kTangentSize>() = F_x;
+  Q->setZero();
+  Q->template topLeftCorner<kTangentSize, kTangentSize>() = Q_x;
+  if constexpr (kParamSize > 0) {
+    if (estimate_params_) {
+      F->template topRightCorner<kTangentSize, kParamSize>() = F_p;
+      Q->template bottomRightCorner<kParamSize, kParamSize>().diagonal() =
+          params_variance_rate_ * dt_s;
+    }
+  }
 }
 
 template <class Model>
@@ -132,14 +170,14 @@ bool EkfEstimator<Model>::TryInitialize(const Frame& frame) {
       PredictTo(frame.time_s);
     } else {
       EndStep();
-      BeginStep(true, TangentMatrix::Identity());
+      BeginStep(true, ErrorMatrix::Identity());
     }
   }
   const bool first = !initialized_;
   x_ = fitted;
-  P_ = initial_variance_.asDiagonal();
+  ResetStateCovariance();
   state_time_s_ = frame.time_s;
-  if (first) BeginStep(false, TangentMatrix::Identity());
+  if (first) BeginStep(false, ErrorMatrix::Identity());
   last_fused_time_s_ = frame.time_s;
   initialized_ = true;
   lost_ = false;
@@ -153,6 +191,13 @@ void EkfEstimator<Model>::ResetPoseCovariance() {
   P_.template topRows<kPose>().setZero();
   P_.template leftCols<kPose>().setZero();
   P_.template topLeftCorner<kPose, kPose>().diagonal() = initial_variance_.template head<kPose>();
+}
+
+template <class Model>
+void EkfEstimator<Model>::ResetStateCovariance() {
+  P_.template topRows<kTangentSize>().setZero();
+  P_.template leftCols<kTangentSize>().setZero();
+  P_.template topLeftCorner<kTangentSize, kTangentSize>().diagonal() = initial_variance_;
 }
 
 template <class Model>
@@ -218,7 +263,7 @@ bool EkfEstimator<Model>::TryReanchorFewMarkers(const Frame& frame) {
                            kept.transpose();
   }
   x_ = x;
-  P_ = initial_variance_.asDiagonal();
+  ResetStateCovariance();
   P_.template block<kRotation, kRotation>(kRotationOffset, kRotationOffset) =
       0.5 * (rotation_covariance + rotation_covariance.transpose());
   ++total_reanchors_;
@@ -228,20 +273,31 @@ bool EkfEstimator<Model>::TryReanchorFewMarkers(const Frame& frame) {
 template <class Model>
 void EkfEstimator<Model>::PredictTo(double time_s) {
   StateVector next;
-  TangentMatrix F, Q;
-  TangentMatrix F_total = TangentMatrix::Identity();
+  ErrorMatrix F, Q;
+  ErrorMatrix F_total = ErrorMatrix::Identity();
   const bool steps = time_s - state_time_s_ > kMinStepS;
   if (steps) EndStep();
   while (time_s - state_time_s_ > kMinStepS) {
     const double dt_s = std::min(options_.max_prediction_step_s, time_s - state_time_s_);
     if (options_.process_noise_level.enabled) {
-      level_.Predict(state_time_s_, dt_s,
-                     [this](const StateVector& x, double t_s, double step_s, StateVector* x_next,
-                            TangentMatrix* F_step, TangentMatrix* Q_step) {
-                       PredictStep(x, t_s, step_s, x_next, F_step, Q_step);
-                     });
+      // The open-loop predictions carry their own parameters (those of their
+      // start) where the filter estimates them.
+      if constexpr (kParamSize > 0) {
+        level_.Predict(state_time_s_, dt_s,
+                       [this](const StateVector& x, const ParamVector& params, double t_s,
+                              double step_s, StateVector* x_next, ErrorMatrix* F_step,
+                              ErrorMatrix* Q_step) {
+                         PredictErrorStep(x, params, t_s, step_s, x_next, F_step, Q_step);
+                       });
+      } else {
+        level_.Predict(state_time_s_, dt_s,
+                       [this](const StateVector& x, double t_s, double step_s, StateVector* x_next,
+                              ErrorMatrix* F_step, ErrorMatrix* Q_step) {
+                         PredictErrorStep(x, params_, t_s, step_s, x_next, F_step, Q_step);
+                       });
+      }
     }
-    PredictStep(x_, state_time_s_, dt_s, &next, &F, &Q);
+    PredictErrorStep(x_, params_, state_time_s_, dt_s, &next, &F, &Q);
     x_ = next;
     P_ = F * P_ * F.transpose() + level_.level() * Q;
     F_total = F * F_total;
@@ -271,7 +327,8 @@ int EkfEstimator<Model>::UpdateWithFrame(const Frame& frame, int* seen) {
     ++*seen;
     ObserveMarker(x_, i, &z_pred, &H);
     const MarkerVector innovation = z->template head<kMarkerDim>() - z_pred;
-    const InnovationMatrix S = H * P_ * H.transpose() + R;
+    const InnovationMatrix S =
+        H * P_.template topLeftCorner<kTangentSize, kTangentSize>() * H.transpose() + R;
     const double d2 = innovation.dot(S.ldlt().solve(innovation));
     if (!(d2 <= options_.gate_chi2)) {
       ++rejected;
@@ -293,28 +350,39 @@ int EkfEstimator<Model>::UpdateWithFrame(const Frame& frame, int* seen) {
   // done as one kMarkerDim-row update per marker: with every H_i and predicted
   // z_i taken at the prior state x0 and the innovation of marker i corrected by
   // the updates before it (nu_i - H_i dx), the sequence equals the batch Kalman
-  // update exactly (independent measurement blocks). Joseph form.
-  TangentVector dx = TangentVector::Zero();
-  TangentMatrix P = P_;
+  // update exactly (independent measurement blocks). Joseph form. The
+  // markers' Jacobian in the whole error state is [H 0] (they do not depend
+  // on the model's parameters).
+  ErrorVector dx = ErrorVector::Zero();
+  ErrorMatrix P = P_;
+  Eigen::Matrix<double, kMarkerDim, kErrorSize> H_error =
+      Eigen::Matrix<double, kMarkerDim, kErrorSize>::Zero();
   for (int i : accepted_) {
     ObserveMarker(x_, i, &z_pred, &H);
-    const MarkerVector innovation =
-        frame.marker_world_m[i]->template head<kMarkerDim>() - z_pred - H * dx;
-    const Eigen::Matrix<double, kTangentSize, kMarkerDim> PHt = P * H.transpose();
-    const InnovationMatrix S = H * PHt + R;
+    H_error.template leftCols<kTangentSize>() = H;
+    const MarkerVector innovation = frame.marker_world_m[i]->template head<kMarkerDim>() - z_pred -
+                                    H * dx.template head<kTangentSize>();
+    const Eigen::Matrix<double, kErrorSize, kMarkerDim> PHt =
+        P.template leftCols<kTangentSize>() * H.transpose();
+    const InnovationMatrix S = H * PHt.template topRows<kTangentSize>() + R;
     // K = P H^T S^-1, as (S^-1 (H P))^T with S and P symmetric.
-    const Eigen::Matrix<double, kTangentSize, kMarkerDim> K =
+    const Eigen::Matrix<double, kErrorSize, kMarkerDim> K =
         S.ldlt().solve(PHt.transpose()).transpose();
     dx += K * innovation;
-    const TangentMatrix I_KH = TangentMatrix::Identity() - K * H;
+    const ErrorMatrix I_KH = ErrorMatrix::Identity() - K * H_error;
     P = I_KH * P * I_KH.transpose() + r * K * K.transpose();  // K R K^T with R = r I
     used_[i] = true;
   }
-  // Inject the correction; the error is now about the corrected state.
-  const TangentMatrix G = TangentLinearization<Model>::ResetJacobian(x_.data(), dx);
+  // Inject the correction; the error is now about the corrected state (the
+  // parameters' chart is Euclidean: G is the identity on them).
+  const TangentVector dx_state = dx.template head<kTangentSize>();
+  ErrorMatrix G = ErrorMatrix::Identity();
+  G.template topLeftCorner<kTangentSize, kTangentSize>() =
+      TangentLinearization<Model>::ResetJacobian(x_.data(), dx_state);
   StateVector corrected;
-  Model::Plus(x_.data(), dx.data(), corrected.data());
+  Model::Plus(x_.data(), dx_state.data(), corrected.data());
   x_ = corrected;
+  if constexpr (kParamSize > 0) params_ += dx.template tail<kParamSize>();
   P = G * P * G.transpose();
   P_ = 0.5 * (P + P.transpose());
   return rejected;
@@ -328,7 +396,8 @@ void EkfEstimator<Model>::MarkSeenAsUsed(const Frame& frame) {
 
 template <class Model>
 Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame, const StateVector& x,
-                                           const TangentMatrix& P, double state_time_s,
+                                           const ParamVector& params, const ErrorMatrix& P,
+                                           double state_time_s,
                                            const std::vector<bool>& used) const {
   Estimate e;
   e.time_s = time_s;
@@ -345,7 +414,7 @@ Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame, co
     }
     return e;
   }
-  Model::FillPose(x.data(), params_.data(), Model::InputAt(controls_, options_.model, state_time_s),
+  Model::FillPose(x.data(), params.data(), Model::InputAt(controls_, options_.model, state_time_s),
                   &e.position_world_m, &e.yaw_rad, &e.q_world_body, &e.velocity_world_mps);
   constexpr int kPose = Model::kPoseTangentSize;
   e.pose_covariance = P.template topLeftCorner<kPose, kPose>();
@@ -354,7 +423,7 @@ Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame, co
     // The whole state, for the two-filter smoother: the motion (the tangent
     // entries after the pose) is the state's trailing parameters.
     e.motion = x.template tail<kTangentSize - kPose>();
-    e.state_covariance = P;
+    e.state_covariance = P.template topLeftCorner<kTangentSize, kTangentSize>();
   }
   const bool any_used = frame != nullptr && AnyTrue(used);
   for (int j = 0; j < num_markers; ++j) {
@@ -382,11 +451,13 @@ Estimate EkfEstimator<Model>::MakeEstimate(double time_s, const Frame* frame, co
 }
 
 template <class Model>
-void EkfEstimator<Model>::BeginStep(bool chained, const TangentMatrix& F) {
+void EkfEstimator<Model>::BeginStep(bool chained, const ErrorMatrix& F) {
   if (options_.lag_ticks == 0) return;
   Step step;
   step.id = next_step_id_++;
   step.x_prior = x_;
+  step.params_prior = params_;
+  step.params_posterior = params_;
   step.P_prior = P_;
   step.x_posterior = x_;
   step.P_posterior = P_;
@@ -400,6 +471,7 @@ template <class Model>
 void EkfEstimator<Model>::EndStep() {
   if (options_.lag_ticks == 0 || steps_.empty() || !initialized_) return;
   steps_.back().x_posterior = x_;
+  steps_.back().params_posterior = params_;
   steps_.back().P_posterior = P_;
 }
 
@@ -410,34 +482,54 @@ Estimate EkfEstimator<Model>::MakeLaggedEstimate(const LaggedTick& tick) const {
   // tick's step k, in the tangent (docs/formulation.md, "Lagged estimates"):
   //   C_k = P_k F_k+1^T (P_k+1^-)^-1,
   //   x_k^s = x_k [+] C_k (x_k+1^s [-] x_k+1^-),
-  //   P_k^s = P_k + C_k (P_k+1^s - P_k+1^-) C_k^T.
+  //   P_k^s = P_k + C_k (P_k+1^s - P_k+1^-) C_k^T,
+  // on the whole error state where the parameters are estimated (else on the
+  // model state's block: the parameters' block is zero, and stays so).
+  constexpr int kT = kTangentSize;
   const int64_t first_id = steps_.front().id;
   const int index = static_cast<int>(tick.step_id - first_id);
   CHECK(index >= 0 && index < static_cast<int>(steps_.size()));
   StateVector x = steps_.back().x_posterior;
-  TangentMatrix P = steps_.back().P_posterior;
+  ParamVector params = steps_.back().params_posterior;
+  ErrorMatrix P = steps_.back().P_posterior;
   for (int j = static_cast<int>(steps_.size()) - 1; j > index; --j) {
     const Step& next = steps_[j];
     const Step& step = steps_[j - 1];
     if (!next.chained) {
       x = step.x_posterior;
+      params = step.params_posterior;
       P = step.P_posterior;
       continue;
     }
     // C = P F^T (P^-)^-1, as ((P^-)^-1 F P)^T with both covariances symmetric.
-    const TangentMatrix C =
-        next.P_prior.ldlt().solve(next.F * step.P_posterior).transpose();
-    TangentVector delta;
+    ErrorMatrix C = ErrorMatrix::Zero();
+    if (estimate_params_) {
+      C = next.P_prior.ldlt().solve(next.F * step.P_posterior).transpose();
+    } else {
+      C.template topLeftCorner<kT, kT>() =
+          next.P_prior.template topLeftCorner<kT, kT>()
+              .ldlt()
+              .solve(next.F.template topLeftCorner<kT, kT>() *
+                     step.P_posterior.template topLeftCorner<kT, kT>())
+              .transpose();
+    }
+    ErrorVector delta;
     Model::Minus(x.data(), next.x_prior.data(), delta.data());
-    const TangentVector correction = C * delta;
+    if constexpr (kParamSize > 0) {
+      delta.template tail<kParamSize>() = params - next.params_prior;
+    }
+    const ErrorVector correction = C * delta;
+    const TangentVector correction_state = correction.template head<kT>();
     StateVector smoothed;
-    Model::Plus(step.x_posterior.data(), correction.data(), smoothed.data());
+    Model::Plus(step.x_posterior.data(), correction_state.data(), smoothed.data());
     x = smoothed;
+    params = step.params_posterior;
+    if constexpr (kParamSize > 0) params += correction.template tail<kParamSize>();
     P = step.P_posterior + C * (P - next.P_prior) * C.transpose();
     P = 0.5 * (P + P.transpose()).eval();
   }
-  Estimate e = MakeEstimate(tick.newest.time_s, tick.has_frame ? &tick.frame : nullptr, x, P,
-                            steps_[index].state_time_s, tick.used);
+  Estimate e = MakeEstimate(tick.newest.time_s, tick.has_frame ? &tick.frame : nullptr, x, params,
+                            P, steps_[index].state_time_s, tick.used);
   e.status = tick.newest.status;
   e.markers_rejected = tick.newest.markers_rejected;
   return e;
@@ -504,12 +596,16 @@ Estimate EkfEstimator<Model>::Update(const std::vector<Frame>& frames, double ti
     // Every posterior with markers fused scores and starts predictions, also
     // one re-anchored or re-initialised in this tick (each prediction carries
     // its own state, so the ones under way go on across the jump).
-    level_.Posterior(state_time_s_, x_, P_, AnyTrue(used_));
+    if constexpr (kParamSize > 0) {
+      level_.Posterior(state_time_s_, x_, params_, P_, AnyTrue(used_));
+    } else {
+      level_.Posterior(state_time_s_, x_, P_, AnyTrue(used_));
+    }
   }
   double estimate_time_s = last_frame != nullptr ? last_frame->time_s : tick_time_s;
   if (initialized_ && last_frame == nullptr && tick_time_s > state_time_s_) PredictTo(tick_time_s);
   if (initialized_) estimate_time_s = std::max(estimate_time_s, state_time_s_);
-  Estimate e = MakeEstimate(estimate_time_s, last_frame, x_, P_, state_time_s_, used_);
+  Estimate e = MakeEstimate(estimate_time_s, last_frame, x_, params_, P_, state_time_s_, used_);
   if (initialized_) {
     e.status = InitializedStatus(AnyTrue(used_), estimate_time_s - last_fused_time_s_,
                                  options_.lost_timeout_s);

@@ -224,8 +224,8 @@ bool RunPaper(const EvaluationRequest& request, std::FILE* out, int* exit_code,
     return Fail(2, "--lags runs both estimators at each lag: leave --methods out", exit_code, error);
   }
   if (methods.empty()) {
-    methods = {"ekf",   "window", "window_no_distance", "window_full", "window_no_prior",
-               "hold",  "cv",     "rigid",              "spline"};
+    methods = {"ekf",  "ekf_actuator", "window", "window_no_distance", "window_full",
+               "window_no_prior", "hold", "cv", "rigid", "spline"};
   }
   const std::vector<std::string>& known = PaperCaseMethodNames();
   for (const std::string& method : methods) {

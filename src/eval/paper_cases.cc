@@ -22,7 +22,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool IsEstimatorMethod(const std::string& method) {
   const std::string base = MethodWithoutLag(method, nullptr);
-  return base == "ekf" || base.rfind("window", 0) == 0;
+  return base.rfind("ekf", 0) == 0 || base.rfind("window", 0) == 0;
 }
 
 // The estimator configuration of an estimator method (ablations switch one
@@ -196,7 +196,9 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   EstimatorConfig config = base;
   const std::string method = MethodWithoutLag(lagged_method, &config.lag_ticks);
   config.model.truck.actuator = actuator;
-  config.mode = method == "ekf" ? "ekf" : "window";
+  config.mode = method.rfind("ekf", 0) == 0 ? "ekf" : "window";
+  // The EKF with the actuator model in its state, as the window has it.
+  if (method == "ekf_actuator") config.ekf.estimate_model_params = true;
   if (method == "window_no_distance") config.window.use_distance_factors = false;
   if (method == "window_no_prior") config.window.use_prior = false;
   if (method == "window_no_robust") config.window.use_robust_loss = false;
@@ -222,7 +224,7 @@ bool SimulatePaperCase(int case_number, const PaperCaseOptions& options, TruckSi
 
 const std::vector<std::string>& PaperCaseMethodNames() {
   static const std::vector<std::string> names = {
-      "ekf",  "window", "window_full", "window_no_distance", "window_no_prior",
+      "ekf",  "ekf_actuator", "window", "window_full", "window_no_distance", "window_no_prior",
       "window_no_robust", "hold", "cv", "rigid", "spline"};
   return names;
 }
@@ -250,7 +252,7 @@ bool ParseLaggedMethod(const std::string& method, std::string* base, int* lag_ti
     *error = "method '" + method + "': the lag after '@' must be a number of ticks >= 0";
     return false;
   }
-  if (*base != "ekf" && base->rfind("window", 0) != 0) {
+  if (base->rfind("ekf", 0) != 0 && base->rfind("window", 0) != 0) {
     *error = "method '" + method + "': only the estimators (ekf, window...) take a lag";
     return false;
   }

@@ -132,6 +132,10 @@ DEFINE_bool(adapt_process_noise, false, "ekf and window: fit the process noise's
             "the estimator's own dead reckoning while markers are seen (its covariance then "
             "follows how well the model predicts this capture; "
             "mocap/estimation/dead_reckoning_level.h)");
+DEFINE_bool(ekf_estimate_actuator, false, "--mode=ekf --model=truck: the actuator model (h, m, k, "
+            "n) in the filter's state, with the window's prior and random walk, as the window "
+            "estimates it (off: the paper's filter, the model fixed at its calibration; "
+            "mocap/estimation/ekf.h)");
 DEFINE_double(lost_timeout_s, 5.0, "status lost after this long without a fused marker, s");
 DEFINE_bool(smooth, false, "offline: smooth the whole capture (the estimator run forward and over "
             "the time-reversed capture, fused frame by frame: docs/smoothing.md); uses frames after "
@@ -319,6 +323,14 @@ int main(int argc, char** argv) {
   if (!mocap::SetModelByName(FLAGS_model, &config, &error)) {
     return Fail(mocap::kExitUsage, "--model: " + error);
   }
+  if (FLAGS_ekf_estimate_actuator &&
+      (config.mode != "ekf" || mocap::ModelName(config) != "truck")) {
+    return Fail(mocap::kExitUsage, "--ekf_estimate_actuator is for --mode=ekf --model=truck (the "
+                                   "only model with an actuator; the window estimates it always), "
+                                   "got --mode=" + config.mode + " --model=" +
+                                   mocap::ModelName(config));
+  }
+  config.ekf.estimate_model_params = FLAGS_ekf_estimate_actuator;
   if (!std::isfinite(FLAGS_rate_hz) || FLAGS_rate_hz < 0.0) {
     return Fail(mocap::kExitUsage, "--rate_hz=" + std::to_string(FLAGS_rate_hz) + ": must be >= 0 (0 = every frame)");
   }

@@ -24,7 +24,8 @@ DEFINE_string(body_prefix, "", "body selection: the markers labelled NAME:*");
 DEFINE_string(markers, "", "body selection: comma-separated marker labels");
 DEFINE_string(methods, "", "comma-separated methods (default: all for --cases; the references "
               "plus ekf, window, ekf_smoothed, window_smoothed and batch for --input). Known: ekf, "
-              "window, window_full (--window_solve=full), window_no_distance, window_no_prior (a "
+              "ekf_actuator (--cases and --nees: the EKF with the truck's actuator model in its "
+              "state, as the window has it), window, window_full (--window_solve=full), window_no_distance, window_no_prior (a "
               "full window), window_no_robust, hold, cv, rigid, spline (offline); --input only: "
               "ekf_smoothed, window_smoothed, batch (offline)");
 DEFINE_string(format, "table", "output: table (aligned text) or csv (the method's plain name and a "

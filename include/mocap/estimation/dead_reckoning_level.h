@@ -87,14 +87,22 @@ struct DeadReckoningLevelOptions {
 };
 
 // Model: a state model (mocap/model/state_model.h) for its sizes and Minus.
-template <class Model>
+// kExtraSize: Euclidean entries the estimator carries after the model's
+// tangent (the EKF's model parameters, EkfOptions::estimate_model_params):
+// the predictions run on the whole error state (covariances of kTangentSize +
+// kExtraSize), the samples are the model state's part of d, whose marginal
+// Cov(d) is the top-left block of each term (a marginal of a Gaussian).
+template <class Model, int kExtraSize = 0>
 class DeadReckoningLevel {
  public:
   static constexpr int kStateSize = Model::kStateSize;
   static constexpr int kTangentSize = Model::kTangentSize;
+  static constexpr int kErrorSize = kTangentSize + kExtraSize;
   using StateVector = Eigen::Matrix<double, kStateSize, 1>;
   using TangentVector = Eigen::Matrix<double, kTangentSize, 1>;
   using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
+  using ExtraVector = Eigen::Matrix<double, (kExtraSize > 0 ? kExtraSize : 1), 1>;
+  using ErrorMatrix = Eigen::Matrix<double, kErrorSize, kErrorSize>;
 
   explicit DeadReckoningLevel(const DeadReckoningLevelOptions& options) : options_(options) {}
 
@@ -103,13 +111,18 @@ class DeadReckoningLevel {
 
   // Every prediction step the estimator takes (dt_s from time_s), applied to
   // each open-loop prediction: step(x, time_s, dt_s, &next, &F, &Q) with Q at
-  // level 1.
+  // level 1 (with kExtraSize > 0: step(x, extra, time_s, dt_s, &next, &F, &Q),
+  // F and Q of the whole error state; the extra entries stay as they were).
   template <class StepFn>
   void Predict(double time_s, double dt_s, const StepFn& step) {
     StateVector next;
-    TangentMatrix F, Q;
+    ErrorMatrix F, Q;
     for (Prediction& p : predictions_) {
-      step(p.x, time_s, dt_s, &next, &F, &Q);
+      if constexpr (kExtraSize == 0) {
+        step(p.x, time_s, dt_s, &next, &F, &Q);
+      } else {
+        step(p.x, p.extra, time_s, dt_s, &next, &F, &Q);
+      }
       p.x = next;
       p.A = F * p.A * F.transpose();
       p.B = F * p.B * F.transpose() + Q;
@@ -118,7 +131,13 @@ class DeadReckoningLevel {
 
   // The estimator's posterior at time_s; fused: markers were fused into it.
   // Scores the predictions that reached a horizon, starts a new one, refits.
-  void Posterior(double time_s, const StateVector& x, const TangentMatrix& P, bool fused) {
+  // P: the covariance of the whole error state; extra: the extra entries.
+  void Posterior(double time_s, const StateVector& x, const ErrorMatrix& P, bool fused) {
+    static_assert(kExtraSize == 0, "give the extra entries");
+    Posterior(time_s, x, ExtraVector::Zero(), P, fused);
+  }
+  void Posterior(double time_s, const StateVector& x, const ExtraVector& extra,
+                 const ErrorMatrix& P, bool fused) {
     constexpr double kTolS = 1e-6;
     bool added = false;
     for (Prediction& p : predictions_) {
@@ -142,6 +161,7 @@ class DeadReckoningLevel {
       Prediction p;
       p.start_s = time_s;
       p.x = x;
+      p.extra = extra;
       p.A = P;
       p.B.setZero();
       predictions_.push_back(p);
@@ -178,7 +198,8 @@ class DeadReckoningLevel {
   struct Prediction {
     double start_s = 0.0;
     StateVector x;
-    TangentMatrix A, B;
+    ExtraVector extra;
+    ErrorMatrix A, B;
     int next_horizon = 0;
   };
   // One sample diagonalised (file comment): w_i^2 and a_i.
@@ -191,12 +212,13 @@ class DeadReckoningLevel {
   // level up to max_level makes its covariance positive definite (a posterior
   // that is not the optimal one, such as one reset to a fit with the initial
   // covariance, for which the minus in Cov(d) does not hold).
-  bool AddSample(const Prediction& p, const StateVector& x, const TangentMatrix& P) {
+  bool AddSample(const Prediction& p, const StateVector& x, const ErrorMatrix& P) {
     TangentVector d;
     Model::Minus(p.x.data(), x.data(), d.data());
-    const TangentMatrix A = p.A - P;
-    if (!d.allFinite() || !A.allFinite() || !p.B.allFinite()) return false;
-    const Eigen::LLT<TangentMatrix> llt(p.B);
+    const TangentMatrix A = (p.A - P).template topLeftCorner<kTangentSize, kTangentSize>();
+    const TangentMatrix B = p.B.template topLeftCorner<kTangentSize, kTangentSize>();
+    if (!d.allFinite() || !A.allFinite() || !B.allFinite()) return false;
+    const Eigen::LLT<TangentMatrix> llt(B);
     if (llt.info() != Eigen::Success) return false;
     const TangentMatrix L_inv_A = llt.matrixL().solve(A);
     const TangentMatrix M = llt.matrixL().solve(L_inv_A.transpose());  // L^-1 A L^-T

@@ -47,6 +47,16 @@
 //   back from the newest posterior. A re-initialisation or a re-anchoring is
 //   taken as the step's update (its posterior the fit), so the pass goes on
 //   across it; only the first initialisation starts the chain.
+// - Model parameters (estimate_model_params; the truck's actuator model
+//   (h, m, k, n)): the error state is the model's tangent followed by the
+//   parameter block, with the window's prior (Model::ParamsPriorStddev) and
+//   random walk (Model::ParamsRandomWalk, variance rate q^2 per s): the
+//   process step's transition of a parameter error is F_p = -B^-1 C
+//   (tangent_linearization.h), the markers do not depend on the block, and
+//   the update corrects it through its correlation with the pose. Off (the
+//   paper's filter; and for models without parameters) the block stays at its
+//   calibration with zero variance, and every number is the state-only
+//   filter's up to rounding.
 // - Speed: fixed-size matrices of the model's sizes (no heap allocation in the
 //   tick once its work lists have grown).
 #pragma once
@@ -108,6 +118,11 @@ struct EkfOptions {
   // reckoning (dead_reckoning_level.h): every Q is multiplied by it. Off: the
   // model's Q as configured.
   DeadReckoningLevelOptions process_noise_level;
+  // Estimate the model's parameter block (the truck's actuator model) as part
+  // of the state, as the window does (file comment); needs a model with
+  // parameters and the model's own switch on (TruckModelOptions::
+  // actuator_prior.estimate). false: the paper's filter, the block fixed.
+  bool estimate_model_params = false;
 
   bool IsValid(std::string* error) const;
 };
@@ -142,10 +157,18 @@ class EkfEstimator : public Estimator {
   using TangentMatrix = Eigen::Matrix<double, kTangentSize, kTangentSize>;
   using MarkerVector = Eigen::Matrix<double, kMarkerDim, 1>;
   using MarkerJacobian = Eigen::Matrix<double, kMarkerDim, kTangentSize>;
+  // The error state: the model's tangent, then its parameter block (file
+  // comment; its variance is 0 unless estimate_model_params).
+  static constexpr int kParamSize = Model::kParamSize;
+  static constexpr int kErrorSize = kTangentSize + kParamSize;
+  using ParamVector = Eigen::Matrix<double, (kParamSize > 0 ? kParamSize : 1), 1>;
+  using ErrorVector = Eigen::Matrix<double, kErrorSize, 1>;
+  using ErrorMatrix = Eigen::Matrix<double, kErrorSize, kErrorSize>;
 
   // Checks the options and the body (enough markers for the model's pose fit,
-  // no coincident ones, a truck actuator model that is not all zeros);
-  // nullptr with *error.
+  // no coincident ones, a truck actuator model that is not all zeros;
+  // estimate_model_params only for a model with parameters); nullptr with
+  // *error.
   static std::unique_ptr<EkfEstimator> Create(const Options& options, const RigidBody& body,
                                               std::string* error);
 
@@ -163,7 +186,15 @@ class EkfEstimator : public Estimator {
   void AddControls(double time_s, const Controls& controls) { controls_.Add(time_s, controls); }
 
   const StateVector& state() const { return x_; }
-  const TangentMatrix& covariance() const { return P_; }
+  // The model state's covariance (its tangent), and the whole error state's
+  // (with the parameter block).
+  TangentMatrix covariance() const {
+    return P_.template topLeftCorner<kTangentSize, kTangentSize>();
+  }
+  const ErrorMatrix& error_covariance() const { return P_; }
+  // The model's parameters (meaningful for models with parameters).
+  const ParamVector& params() const { return params_; }
+  bool estimates_model_params() const { return estimate_params_; }
   bool initialized() const { return initialized_; }
   int total_markers_rejected() const { return total_rejected_; }
   int total_reanchors() const { return total_reanchors_; }
@@ -172,6 +203,11 @@ class EkfEstimator : public Estimator {
 
  private:
   EkfEstimator(const Options& options, const RigidBody& body);
+  // PredictStep on the whole error state: F = [F_x F_p; 0 I],
+  // Q = diag(Q_x, q^2 dt) (file comment; F_p and q zero unless the
+  // parameters are estimated).
+  void PredictErrorStep(const StateVector& x, const ParamVector& params, double time_s,
+                        double dt_s, StateVector* next, ErrorMatrix* F, ErrorMatrix* Q) const;
   // From the rigid fit of the frame's seen markers; false when FitPose refuses them.
   bool TryInitialize(const Frame& frame);
   // Some markers failed the gate: the pose to their rigid fit when it fits
@@ -186,12 +222,16 @@ class EkfEstimator : public Estimator {
   void MarkSeenAsUsed(const Frame& frame);
   // Resets the pose block of P to the initial variances (correlations dropped).
   void ResetPoseCovariance();
+  // Resets the model state's block of P to the initial variances, its
+  // correlations dropped; the parameters' variance kept.
+  void ResetStateCovariance();
   Eigen::Vector3d MarkerWorld(const StateVector& x, int marker) const;
-  // The estimate at time_s of state x with covariance P (its motion and the
-  // truck's inputs at state_time_s), the markers `used` from frame as
-  // measured, the others filled (fill_from_used_markers) or from the pose.
+  // The estimate at time_s of state x and parameters params with covariance P
+  // (its motion and the truck's inputs at state_time_s), the markers `used`
+  // from frame as measured, the others filled (fill_from_used_markers) or
+  // from the pose.
   Estimate MakeEstimate(double time_s, const Frame* frame, const StateVector& x,
-                        const TangentMatrix& P, double state_time_s,
+                        const ParamVector& params, const ErrorMatrix& P, double state_time_s,
                         const std::vector<bool>& used) const;
 
   // The fixed-lag smoother's record of one filter step (a prediction to
@@ -199,8 +239,9 @@ class EkfEstimator : public Estimator {
   struct Step {
     int64_t id = 0;
     StateVector x_prior, x_posterior;
-    TangentMatrix P_prior, P_posterior;
-    TangentMatrix F;       // from the previous step's posterior to this prior
+    ParamVector params_prior, params_posterior;
+    ErrorMatrix P_prior, P_posterior;
+    ErrorMatrix F;         // from the previous step's posterior to this prior
     bool chained = false;  // false: the first initialisation (nothing before it)
     double state_time_s = 0.0;
   };
@@ -213,18 +254,20 @@ class EkfEstimator : public Estimator {
     Frame frame;
     std::vector<bool> used;
   };
-  void BeginStep(bool chained, const TangentMatrix& F);
+  void BeginStep(bool chained, const ErrorMatrix& F);
   void EndStep();
   Estimate MakeLaggedEstimate(const LaggedTick& tick) const;
 
   Options options_;
   RigidBody body_;
   ControlHistory controls_;
-  Eigen::Matrix<double, (Model::kParamSize > 0 ? Model::kParamSize : 1), 1> params_;
+  ParamVector params_;
+  bool estimate_params_ = false;  // estimate_model_params on a model with parameters
+  ParamVector params_variance_rate_;  // q^2 of the parameters' random walk, per s
   bool initialized_ = false;
   StateVector x_;
-  TangentMatrix P_;
-  DeadReckoningLevel<Model> level_;
+  ErrorMatrix P_;
+  DeadReckoningLevel<Model, kParamSize> level_;
   TangentVector initial_variance_;
   // Per-tick work lists, reused (no allocation once grown).
   std::vector<bool> used_;

@@ -34,7 +34,7 @@ struct NeesStudyOptions {
   int seeds = 20;
   uint64_t first_seed = 1;  // seeds first_seed .. first_seed + seeds - 1
   // Estimator methods of the paper cases, optionally lagged ("ekf@5").
-  std::vector<std::string> methods = {"ekf", "window"};
+  std::vector<std::string> methods = {"ekf", "ekf_actuator", "window"};
   // Base options (calibration drive, estimator configuration); its seed is
   // replaced by each study seed.
   PaperCaseOptions paper;

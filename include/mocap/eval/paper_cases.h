@@ -101,7 +101,7 @@ bool FitPaperActuatorModel(const PaperCaseOptions& options, TruckActuatorModel* 
                            std::string* error);
 
 // The estimator configuration of a paper-case method on `base`: "ekf",
-// "window" or a window ablation (window_no_distance, window_no_prior,
+// "ekf_actuator" (EkfOptions::estimate_model_params), "window" or a window ablation (window_no_distance, window_no_prior,
 // window_no_robust), with an optional lag ("window@10"), the actuator model
 // replaced by the fitted one.
 EstimatorConfig PaperMethodConfig(const std::string& method, const EstimatorConfig& base,

@@ -12,7 +12,9 @@
 //   The filter's step follows from r = noise: b = -B^-1 A a - B^-1 noise, so
 //     F = -B^-1 A,   Q = B^-1 Sigma B^-T
 //   in the tangent at the prediction: one process-noise definition, the
-//   window's factor and the filter's step.
+//   window's factor and the filter's step. With the model's parameter block
+//   p (kParamSize) as an error too (p + c; the EKF's estimate_model_params):
+//   r ~= A a + B b + C c, so the step's transition of c is F_p = -B^-1 C.
 // - Reset: after a correction x+ = x [+] d, an error e about x maps to the
 //   error about x+ as (x [+] (d + e)) [-] x+ ~= G e,
 //   G = d ((x [+] (d + e)) [-] (x [+] d)) / d e at e = 0 (the identity for the
@@ -36,6 +38,8 @@ struct TangentLinearization {
   using TangentMatrix = Eigen::Matrix<double, kT, kT>;
   using MarkerVector = Eigen::Matrix<double, kD, 1>;
   using MarkerJacobian = Eigen::Matrix<double, kD, kT>;
+  static constexpr int kP = Model::kParamSize;
+  using ParamJacobian = Eigen::Matrix<double, kT, (kP > 0 ? kP : 1)>;
 
   // z = MarkerWorld(x, marker_body_m) and H (see above).
   static void Marker(const double* x, const double* marker_body_m, MarkerVector* z,
@@ -60,26 +64,31 @@ struct TangentLinearization {
     }
   }
 
-  // One filter step of dt_s from x: *next = Model::Predict, F and Q (see above).
+  // One filter step of dt_s from x: *next = Model::Predict, F and Q (see
+  // above); F_params (models with parameters; may be null): F_p.
   static void Step(const double* x, const double* params, const typename Model::StepInput& input,
                    const typename Model::Options& options, double dt_s, double* next,
-                   TangentMatrix* F, TangentMatrix* Q) {
+                   TangentMatrix* F, TangentMatrix* Q, ParamJacobian* F_params = nullptr) {
     Model::Predict(x, params, input, dt_s, next);
     TangentMatrix A, B;
-    ProcessJacobians(x, next, params, input, dt_s, &A, &B);
+    ParamJacobian C = ParamJacobian::Zero();
+    ProcessJacobians(x, next, params, input, dt_s, &A, &B, F_params != nullptr ? &C : nullptr);
     const Eigen::PartialPivLU<TangentMatrix> B_lu(B);
     const TangentMatrix B_inverse = B_lu.inverse();
     *F = -B_inverse * A;
+    if (F_params != nullptr) *F_params = -B_inverse * C;
     *Q = B_inverse * Model::ProcessCovariance(options, dt_s) * B_inverse.transpose();
     *Q = 0.5 * (*Q + Q->transpose());
   }
 
-  // A and B of the process residual at (x_k, x_k1) (see above).
+  // A and B of the process residual at (x_k, x_k1) (see above); C (models
+  // with parameters; may be null): its Jacobian in the parameters.
   static void ProcessJacobians(const double* x_k, const double* x_k1, const double* params,
                                const typename Model::StepInput& input, double dt_s,
-                               TangentMatrix* A, TangentMatrix* B) {
+                               TangentMatrix* A, TangentMatrix* B, ParamJacobian* C = nullptr) {
     if constexpr (Model::kAnalyticJacobians) {
       static_assert(Model::kParamSize == 0, "analytic process Jacobians without parameters");
+      (void)C;
       Eigen::Matrix<double, kT, 1> error;
       Eigen::Matrix<double, kT, kS, Eigen::RowMajor> J0, J1;
       Model::ProcessErrorWithJacobians(x_k, x_k1, input, dt_s, error.data(), J0.data(),
@@ -87,7 +96,7 @@ struct TangentLinearization {
       *A = ToTangent(x_k, J0);
       *B = ToTangent(x_k1, J1);
     } else {
-      using Jet = ceres::Jet<double, 2 * kT>;  // a, then b
+      using Jet = ceres::Jet<double, 2 * kT + kP>;  // a, then b, then c
       Jet a[kT], b[kT], x0[kS], x1[kS], x0_plus[kS], x1_plus[kS], error[kT];
       for (int i = 0; i < kT; ++i) {
         a[i] = Jet(0.0, i);
@@ -100,12 +109,15 @@ struct TangentLinearization {
       Model::Plus(x0, a, x0_plus);
       Model::Plus(x1, b, x1_plus);
       Jet params_jet[Model::kParamSize > 0 ? Model::kParamSize : 1];
-      for (int i = 0; i < Model::kParamSize; ++i) params_jet[i] = Jet(params[i]);
+      for (int i = 0; i < kP; ++i) params_jet[i] = Jet(params[i], 2 * kT + i);
       Model::ProcessError(x0_plus, x1_plus, Model::kParamSize > 0 ? params_jet : nullptr, input,
                           dt_s, error);
       for (int r = 0; r < kT; ++r) {
         A->row(r) = error[r].v.template head<kT>().transpose();
-        B->row(r) = error[r].v.template tail<kT>().transpose();
+        B->row(r) = error[r].v.template segment<kT>(kT).transpose();
+        if constexpr (kP > 0) {
+          if (C != nullptr) C->row(r) = error[r].v.template tail<kP>().transpose();
+        }
       }
     }
   }
