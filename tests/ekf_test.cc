@@ -11,6 +11,7 @@
 #include "mocap/core/math.h"
 #include "mocap/estimation/offline_run.h"
 #include "mocap/model/actuator_fit.h"
+#include "mocap/model/tangent_linearization.h"
 #include "mocap/sim/truck_simulator.h"
 #include "mocap/sim/truth_errors.h"
 
@@ -142,6 +143,48 @@ TEST(EkfTest, ProcessAndObservationJacobiansMatchNumericDifferentiation) {
   std::mt19937_64 rng(11);
   CheckJacobians<TruckModel>(&rng);
   CheckJacobians<UnicycleModel>(&rng);
+}
+
+// The step's transition of a parameter error (estimate_model_params):
+// F_p = -B^-1 C equals d Predict / d params (the truck's chart is Euclidean),
+// with the state's F and Q as without it; at random states, commands and
+// actuator models.
+TEST(EkfTest, ParameterJacobianOfTheStepMatchesNumericDifferentiation) {
+  using Linearization = TangentLinearization<TruckModel>;
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> uniform(-1.0, 1.0);
+  const TruckModelOptions options = TruckOptions().model;
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::Vector3d x(3.0 * uniform(rng), 3.0 * uniform(rng), 3.0 * uniform(rng));
+    Eigen::Vector4d params(0.02 + 0.01 * uniform(rng), 0.1 * uniform(rng),
+                           0.01 + 0.005 * uniform(rng), 0.1 * uniform(rng));
+    const TruckModel::StepInput input(Controls{80.0 + 10.0 * uniform(rng), 60.0 + 10.0 * uniform(rng)});
+    const double dt_s = 0.1;
+    Eigen::Vector3d next, next_without;
+    Linearization::TangentMatrix F, Q, F_without, Q_without;
+    Linearization::ParamJacobian F_p;
+    Linearization::Step(x.data(), params.data(), input, options, dt_s, next.data(), &F, &Q, &F_p);
+    Linearization::Step(x.data(), params.data(), input, options, dt_s, next_without.data(),
+                        &F_without, &Q_without);
+    EXPECT_EQ(next, next_without);
+    EXPECT_LT((F - F_without).cwiseAbs().maxCoeff(), 1e-15);
+    EXPECT_LT((Q - Q_without).cwiseAbs().maxCoeff(), 1e-15);
+    Linearization::ParamJacobian F_p_numeric;
+    for (int j = 0; j < 4; ++j) {
+      const double h = 1e-6;
+      Eigen::Vector4d plus = params, minus = params;
+      plus(j) += h;
+      minus(j) -= h;
+      Eigen::Vector3d n_plus, n_minus;
+      TruckModel::Predict(x.data(), plus.data(), input, dt_s, n_plus.data());
+      TruckModel::Predict(x.data(), minus.data(), input, dt_s, n_minus.data());
+      Eigen::Vector3d d;
+      TruckModel::Minus(n_plus.data(), n_minus.data(), d.data());
+      F_p_numeric.col(j) = d / (2.0 * h);
+    }
+    EXPECT_LT((F_p - F_p_numeric).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + F_p.cwiseAbs().maxCoeff()))
+        << F_p << "\n" << F_p_numeric;
+  }
 }
 
 // The filter's process noise is the window's (one definition): Q = B^-1 Sigma

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -128,9 +129,19 @@ TEST_F(ToolTest, WritesOneRowPerTickWithEveryMarkerTagged) {
   ASSERT_EQ(RunCommand(Estimator() + " --mode=ekf --input=" + markers_ + " --output=" + output +
                        " --body_prefix=truck --model=truck --rate_hz=10 --ekf_estimate_actuator"),
             0);
+  const std::vector<mocap::EstimateCsvRow> fixed_rows = rows;
   ASSERT_TRUE(mocap::ReadEstimateCsv(output, &labels, &rows, &error)) << error;
   ASSERT_EQ(rows.size(), 601u);
-  for (const mocap::EstimateCsvRow& row : rows) EXPECT_EQ(row.status, "tracking");
+  double largest_difference_m = 0.0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i].status, "tracking");
+    largest_difference_m = std::max(largest_difference_m, std::hypot(rows[i].x_m - fixed_rows[i].x_m,
+                                                                     rows[i].y_m - fixed_rows[i].y_m));
+  }
+  // The flag reaches the filter: its poses differ from the paper filter's, but
+  // by no more than the marker noise here (the calibration is right).
+  EXPECT_GT(largest_difference_m, 0.0);
+  EXPECT_LT(largest_difference_m, 0.005);
   std::string log;
   EXPECT_EQ(RunCapture(Estimator() + " --mode=window --input=" + markers_ + " --ekf_estimate_actuator",
                        &log),

@@ -86,6 +86,13 @@ std::unique_ptr<EkfEstimator<Model>> EkfEstimator<Model>::Create(const Options& 
              " model has no parameters to estimate (the truck's actuator model has)";
     return nullptr;
   }
+  if constexpr (Model::kParamSize > 0) {
+    if (options.estimate_model_params && !Model::EstimateParams(options.model)) {
+      *error = std::string("ekf: estimate_model_params with the ") + Model::kName +
+               " model's own switch off (actuator_prior.estimate): turn one on, or both off";
+      return nullptr;
+    }
+  }
   return std::unique_ptr<EkfEstimator>(new EkfEstimator(options, body));
 }
 
@@ -297,10 +304,22 @@ void EkfEstimator<Model>::PredictTo(double time_s) {
                        });
       }
     }
-    PredictErrorStep(x_, params_, state_time_s_, dt_s, &next, &F, &Q);
+    if (estimate_params_) {
+      PredictErrorStep(x_, params_, state_time_s_, dt_s, &next, &F, &Q);
+      P_ = F * P_ * F.transpose() + level_.level() * Q;
+      F_total = F * F_total;
+    } else {
+      // The model state's block only (the parameters' is zero and stays so).
+      constexpr int kT = kTangentSize;
+      TangentMatrix F_x, Q_x;
+      PredictStep(x_, state_time_s_, dt_s, &next, &F_x, &Q_x);
+      P_.template topLeftCorner<kT, kT>() =
+          (F_x * P_.template topLeftCorner<kT, kT>() * F_x.transpose() + level_.level() * Q_x)
+              .eval();
+      F_total.template topLeftCorner<kT, kT>() =
+          (F_x * F_total.template topLeftCorner<kT, kT>()).eval();
+    }
     x_ = next;
-    P_ = F * P_ * F.transpose() + level_.level() * Q;
-    F_total = F * F_total;
     state_time_s_ += dt_s;
   }
   P_ = 0.5 * (P_ + P_.transpose()).eval();
@@ -350,42 +369,71 @@ int EkfEstimator<Model>::UpdateWithFrame(const Frame& frame, int* seen) {
   // done as one kMarkerDim-row update per marker: with every H_i and predicted
   // z_i taken at the prior state x0 and the innovation of marker i corrected by
   // the updates before it (nu_i - H_i dx), the sequence equals the batch Kalman
-  // update exactly (independent measurement blocks). Joseph form. The
-  // markers' Jacobian in the whole error state is [H 0] (they do not depend
-  // on the model's parameters).
+  // update exactly (independent measurement blocks). Joseph form. On the
+  // whole error state where the parameters are estimated, else on the model
+  // state's block (the parameters' block is zero and stays so).
   ErrorVector dx = ErrorVector::Zero();
-  ErrorMatrix P = P_;
-  Eigen::Matrix<double, kMarkerDim, kErrorSize> H_error =
-      Eigen::Matrix<double, kMarkerDim, kErrorSize>::Zero();
+  const TangentMatrix G_x = [&] {
+    constexpr int kT = kTangentSize;
+    if (estimate_params_) {
+      FuseAccepted<kErrorSize>(frame, &P_, &dx);
+    } else {
+      Eigen::Matrix<double, kT, kT> P = P_.template topLeftCorner<kT, kT>();
+      TangentVector dx_state = TangentVector::Zero();
+      FuseAccepted<kT>(frame, &P, &dx_state);
+      P_.template topLeftCorner<kT, kT>() = P;
+      dx.template head<kT>() = dx_state;
+    }
+    return TangentLinearization<Model>::ResetJacobian(x_.data(), dx.template head<kT>());
+  }();
+  // Inject the correction; the error is now about the corrected state (the
+  // parameters' chart is Euclidean: G is the identity on them).
+  const TangentVector dx_state = dx.template head<kTangentSize>();
+  StateVector corrected;
+  Model::Plus(x_.data(), dx_state.data(), corrected.data());
+  x_ = corrected;
+  if (estimate_params_) {
+    if constexpr (kParamSize > 0) params_ += dx.template tail<kParamSize>();
+    ErrorMatrix G = ErrorMatrix::Identity();
+    G.template topLeftCorner<kTangentSize, kTangentSize>() = G_x;
+    const ErrorMatrix P = G * P_ * G.transpose();
+    P_ = 0.5 * (P + P.transpose());
+  } else {
+    const TangentMatrix P =
+        G_x * P_.template topLeftCorner<kTangentSize, kTangentSize>() * G_x.transpose();
+    P_.template topLeftCorner<kTangentSize, kTangentSize>() = 0.5 * (P + P.transpose());
+  }
+  return rejected;
+}
+
+template <class Model>
+template <int kN>
+void EkfEstimator<Model>::FuseAccepted(const Frame& frame, Eigen::Matrix<double, kN, kN>* P,
+                                       Eigen::Matrix<double, kN, 1>* dx) {
+  using InnovationMatrix = Eigen::Matrix<double, kMarkerDim, kMarkerDim>;
+  const double r = options_.marker_noise_stddev_m * options_.marker_noise_stddev_m;
+  const InnovationMatrix R = r * InnovationMatrix::Identity();
+  // The markers' Jacobian in the first kN entries of the error state is
+  // [H 0]: they do not depend on the model's parameters.
+  Eigen::Matrix<double, kMarkerDim, kN> H_error = Eigen::Matrix<double, kMarkerDim, kN>::Zero();
+  MarkerVector z_pred;
+  MarkerJacobian H;
   for (int i : accepted_) {
     ObserveMarker(x_, i, &z_pred, &H);
     H_error.template leftCols<kTangentSize>() = H;
     const MarkerVector innovation = frame.marker_world_m[i]->template head<kMarkerDim>() - z_pred -
-                                    H * dx.template head<kTangentSize>();
-    const Eigen::Matrix<double, kErrorSize, kMarkerDim> PHt =
-        P.template leftCols<kTangentSize>() * H.transpose();
+                                    H * dx->template head<kTangentSize>();
+    const Eigen::Matrix<double, kN, kMarkerDim> PHt =
+        P->template leftCols<kTangentSize>() * H.transpose();
     const InnovationMatrix S = H * PHt.template topRows<kTangentSize>() + R;
     // K = P H^T S^-1, as (S^-1 (H P))^T with S and P symmetric.
-    const Eigen::Matrix<double, kErrorSize, kMarkerDim> K =
-        S.ldlt().solve(PHt.transpose()).transpose();
-    dx += K * innovation;
-    const ErrorMatrix I_KH = ErrorMatrix::Identity() - K * H_error;
-    P = I_KH * P * I_KH.transpose() + r * K * K.transpose();  // K R K^T with R = r I
+    const Eigen::Matrix<double, kN, kMarkerDim> K = S.ldlt().solve(PHt.transpose()).transpose();
+    *dx += K * innovation;
+    using Square = Eigen::Matrix<double, kN, kN>;
+    const Square I_KH = Square::Identity() - K * H_error;
+    *P = (I_KH * *P * I_KH.transpose() + r * K * K.transpose()).eval();  // K R K^T, R = r I
     used_[i] = true;
   }
-  // Inject the correction; the error is now about the corrected state (the
-  // parameters' chart is Euclidean: G is the identity on them).
-  const TangentVector dx_state = dx.template head<kTangentSize>();
-  ErrorMatrix G = ErrorMatrix::Identity();
-  G.template topLeftCorner<kTangentSize, kTangentSize>() =
-      TangentLinearization<Model>::ResetJacobian(x_.data(), dx_state);
-  StateVector corrected;
-  Model::Plus(x_.data(), dx_state.data(), corrected.data());
-  x_ = corrected;
-  if constexpr (kParamSize > 0) params_ += dx.template tail<kParamSize>();
-  P = G * P * G.transpose();
-  P_ = 0.5 * (P + P.transpose());
-  return rejected;
 }
 
 template <class Model>

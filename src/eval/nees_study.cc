@@ -284,8 +284,8 @@ void PrintNeesStudy(const NeesStudyResult& result, std::FILE* out) {
     std::fprintf(out, "Both modes fitted their process noise's level online on their own dead "
                       "reckoning (--adapt_process_noise, dead_reckoning_level.h).\n");
   }
-  std::fprintf(out, "%-5s %-12s | %-48s | %-48s\n", "", "", "markers seen", "markers hidden");
-  std::fprintf(out, "%-5s %-12s | %6s %8s %7s %15s %8s | %6s %8s %7s %15s %8s\n", "case",
+  std::fprintf(out, "%-5s %-15s | %-48s | %-48s\n", "", "", "markers seen", "markers hidden");
+  std::fprintf(out, "%-5s %-15s | %6s %8s %7s %15s %8s | %6s %8s %7s %15s %8s\n", "case",
                "method", "ticks", "ANEES", "inband", "mean NEES", "RMSE_mm", "ticks", "ANEES",
                "inband", "mean NEES", "RMSE_mm");
   auto cell = [](const NeesSplit& s) {
@@ -302,7 +302,7 @@ void PrintNeesStudy(const NeesStudyResult& result, std::FILE* out) {
     return std::string(text);
   };
   for (const NeesStudyRow& row : result.rows) {
-    std::fprintf(out, "%-5d %-12s | %s | %s\n", row.case_number, row.method.c_str(),
+    std::fprintf(out, "%-5d %-15s | %s | %s\n", row.case_number, row.method.c_str(),
                  cell(row.seen).c_str(), cell(row.hidden).c_str());
   }
   auto horizons = [&](const char* label, const ProcessNoiseFitResult& fit) {

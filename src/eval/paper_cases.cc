@@ -198,7 +198,7 @@ EstimatorConfig PaperMethodConfig(const std::string& lagged_method, const Estima
   config.model.truck.actuator = actuator;
   config.mode = method.rfind("ekf", 0) == 0 ? "ekf" : "window";
   // The EKF with the actuator model in its state, as the window has it.
-  if (method == "ekf_actuator") config.ekf.estimate_model_params = true;
+  config.ekf.estimate_model_params = method == "ekf_actuator";
   if (method == "window_no_distance") config.window.use_distance_factors = false;
   if (method == "window_no_prior") config.window.use_prior = false;
   if (method == "window_no_robust") config.window.use_robust_loss = false;

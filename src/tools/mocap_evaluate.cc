@@ -73,7 +73,7 @@ DEFINE_string(truth, "model", "--cases: the simulated truck: model (as the estim
 DEFINE_string(origin_weights, "", "--cases: the estimators' body point P = a M1 + b M2 + c M3 as "
               "a,b,c (summing to 1; default the marker centroid, 1/3 each); scored against the truth "
               "of that point");
-DEFINE_string(nees, "", "model, fitted or adaptive: pose NEES study (mocap/eval/nees_study.h): ekf and window (or --methods, "
+DEFINE_string(nees, "", "model, fitted or adaptive: pose NEES study (mocap/eval/nees_study.h): ekf, ekf_actuator and window (or --methods, "
             "lags as ekf@5) on --cases (paper: 1..7; default 1,4,6) over --seeds drives (default 20 "
             "with --nees) from --seed: ANEES, fraction of ticks in the chi-square 95% band, mean NEES; "
               "the estimators with their own process noise (model), with the one fitted on the "

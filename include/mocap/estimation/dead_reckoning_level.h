@@ -31,8 +31,9 @@
 // level stays as it was, so an occlusion is predicted with the level learnt
 // before it.
 //
-// The estimator multiplies every Q by level() (the window also the random walk
-// of its model parameters, a process noise too). The criterion is the offline
+// The estimator multiplies every Q by level() (with it the random walk of its
+// model parameters, a process noise too: the window's, and the EKF's when it
+// estimates them). The criterion is the offline
 // fit's on a calibration drive (process_noise_fit.h: the Gaussian likelihood of
 // dead-reckoning errors over horizons), applied to the capture itself.
 #pragma once

@@ -219,6 +219,12 @@ class EkfEstimator : public Estimator {
   void PredictTo(double time_s);
   // Fuses the frame's gated markers; fills used_, *seen; returns the rejected count.
   int UpdateWithFrame(const Frame& frame, int* seen);
+  // The Joseph updates of the markers accepted_ of frame on the first kN
+  // entries of the error state (kErrorSize: the parameters estimated;
+  // kTangentSize: not), all linearised at x_; accumulates the correction *dx.
+  template <int kN>
+  void FuseAccepted(const Frame& frame, Eigen::Matrix<double, kN, kN>* P,
+                    Eigen::Matrix<double, kN, 1>* dx);
   void MarkSeenAsUsed(const Frame& frame);
   // Resets the pose block of P to the initial variances (correlations dropped).
   void ResetPoseCovariance();

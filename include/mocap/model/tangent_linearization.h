@@ -95,8 +95,23 @@ struct TangentLinearization {
                                        J1.data());
       *A = ToTangent(x_k, J0);
       *B = ToTangent(x_k1, J1);
+    } else if (C != nullptr) {
+      ProcessJacobiansThroughJets<true>(x_k, x_k1, params, input, dt_s, A, B, C);
     } else {
-      using Jet = ceres::Jet<double, 2 * kT + kP>;  // a, then b, then c
+      ProcessJacobiansThroughJets<false>(x_k, x_k1, params, input, dt_s, A, B, nullptr);
+    }
+  }
+
+  // ProcessJacobians through Jets: derivatives a, then b, then (kWithParams)
+  // c, so that the steps without C pay for 2 kT derivatives only.
+  template <bool kWithParams>
+  static void ProcessJacobiansThroughJets(const double* x_k, const double* x_k1,
+                                          const double* params,
+                                          const typename Model::StepInput& input, double dt_s,
+                                          TangentMatrix* A, TangentMatrix* B, ParamJacobian* C) {
+    {
+      constexpr int kC = kWithParams ? kP : 0;
+      using Jet = ceres::Jet<double, 2 * kT + kC>;
       Jet a[kT], b[kT], x0[kS], x1[kS], x0_plus[kS], x1_plus[kS], error[kT];
       for (int i = 0; i < kT; ++i) {
         a[i] = Jet(0.0, i);
@@ -109,15 +124,15 @@ struct TangentLinearization {
       Model::Plus(x0, a, x0_plus);
       Model::Plus(x1, b, x1_plus);
       Jet params_jet[Model::kParamSize > 0 ? Model::kParamSize : 1];
-      for (int i = 0; i < kP; ++i) params_jet[i] = Jet(params[i], 2 * kT + i);
+      for (int i = 0; i < kP; ++i) {
+        params_jet[i] = kWithParams ? Jet(params[i], 2 * kT + i) : Jet(params[i]);
+      }
       Model::ProcessError(x0_plus, x1_plus, Model::kParamSize > 0 ? params_jet : nullptr, input,
                           dt_s, error);
       for (int r = 0; r < kT; ++r) {
         A->row(r) = error[r].v.template head<kT>().transpose();
         B->row(r) = error[r].v.template segment<kT>(kT).transpose();
-        if constexpr (kP > 0) {
-          if (C != nullptr) C->row(r) = error[r].v.template tail<kP>().transpose();
-        }
+        if constexpr (kC > 0) C->row(r) = error[r].v.template tail<kC>().transpose();
       }
     }
   }
