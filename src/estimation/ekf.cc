@@ -373,22 +373,20 @@ int EkfEstimator<Model>::UpdateWithFrame(const Frame& frame, int* seen) {
   // whole error state where the parameters are estimated, else on the model
   // state's block (the parameters' block is zero and stays so).
   ErrorVector dx = ErrorVector::Zero();
-  const TangentMatrix G_x = [&] {
-    constexpr int kT = kTangentSize;
-    if (estimate_params_) {
-      FuseAccepted<kErrorSize>(frame, &P_, &dx);
-    } else {
-      Eigen::Matrix<double, kT, kT> P = P_.template topLeftCorner<kT, kT>();
-      TangentVector dx_state = TangentVector::Zero();
-      FuseAccepted<kT>(frame, &P, &dx_state);
-      P_.template topLeftCorner<kT, kT>() = P;
-      dx.template head<kT>() = dx_state;
-    }
-    return TangentLinearization<Model>::ResetJacobian(x_.data(), dx.template head<kT>());
-  }();
+  constexpr int kT = kTangentSize;
+  if (estimate_params_) {
+    FuseAccepted<kErrorSize>(frame, &P_, &dx);
+  } else {
+    TangentMatrix P_x = P_.template topLeftCorner<kT, kT>();
+    TangentVector dx_x = TangentVector::Zero();
+    FuseAccepted<kT>(frame, &P_x, &dx_x);
+    P_.template topLeftCorner<kT, kT>() = P_x;
+    dx.template head<kT>() = dx_x;
+  }
   // Inject the correction; the error is now about the corrected state (the
   // parameters' chart is Euclidean: G is the identity on them).
-  const TangentVector dx_state = dx.template head<kTangentSize>();
+  const TangentVector dx_state = dx.template head<kT>();
+  const TangentMatrix G_x = TangentLinearization<Model>::ResetJacobian(x_.data(), dx_state);
   StateVector corrected;
   Model::Plus(x_.data(), dx_state.data(), corrected.data());
   x_ = corrected;
